@@ -1,0 +1,140 @@
+//! The grid world of the paper's section 3.2 (SPEC 8).
+//!
+//! 5 x 5 cells, state `row * 5 + col` with row 0 at the top; start in the centre (12); goal the
+//! upper-right cell (4). Actions up, down, left, right, stay. A move succeeds with probability 1/2
+//! and otherwise leaves the robot in place; a move into a wall leaves it in place. Features are
+//! one-hot per cell. The paper shows its true utility only as a picture; this project uses
+//! `w*(s) ~ 2^{-d(s)}`, `d(s)` the Manhattan distance from `s` to the goal, unit-normalised.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::mdp::{Layout, Mdp};
+
+/// A rectangular grid world with a goal cell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridWorld {
+    /// Rows.
+    pub rows: usize,
+    /// Columns.
+    pub cols: usize,
+    /// Start cell `(row, col)`.
+    pub start: (usize, usize),
+    /// Goal cell `(row, col)`.
+    pub goal: (usize, usize),
+    /// Probability that a move succeeds.
+    pub success: f64,
+}
+
+/// Action names, in index order.
+pub const ACTIONS: [&str; 5] = ["up", "down", "left", "right", "stay"];
+
+impl GridWorld {
+    /// The paper's 5 x 5 world.
+    pub fn paper() -> Self {
+        GridWorld { rows: 5, cols: 5, start: (2, 2), goal: (0, 4), success: 0.5 }
+    }
+
+    /// The state index of a cell.
+    pub fn state(&self, row: usize, col: usize) -> usize {
+        row * self.cols + col
+    }
+
+    /// The goal's state index.
+    pub fn goal_state(&self) -> usize {
+        self.state(self.goal.0, self.goal.1)
+    }
+
+    /// Builds the MDP.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an empty grid, cells outside it or a success probability outside `[0, 1]`.
+    pub fn build(&self) -> Result<Mdp> {
+        let (r, c) = (self.rows, self.cols);
+        let inside = |(a, b): (usize, usize)| a < r && b < c;
+        if r == 0 || c == 0 || !inside(self.start) || !inside(self.goal) || !(0.0..=1.0).contains(&self.success) {
+            return Err(Error::Config { name: "gridworld", message: format!("invalid grid world {self:?}") });
+        }
+        let mut transitions = Vec::with_capacity(r * c);
+        for row in 0..r {
+            for col in 0..c {
+                let s = self.state(row, col);
+                let targets = [
+                    (row > 0).then(|| self.state(row - 1, col)),
+                    (row + 1 < r).then(|| self.state(row + 1, col)),
+                    (col > 0).then(|| self.state(row, col - 1)),
+                    (col + 1 < c).then(|| self.state(row, col + 1)),
+                ];
+                let mut rows: Vec<Vec<(usize, f64)>> = targets
+                    .iter()
+                    .map(|t| match t {
+                        Some(t) => vec![(*t, self.success), (s, 1.0 - self.success)],
+                        None => vec![(s, 1.0)],
+                    })
+                    .collect();
+                rows.push(vec![(s, 1.0)]);
+                transitions.push(rows);
+            }
+        }
+        let cells = (0..r * c).map(|s| (s / c, s % c)).collect();
+        Mdp::new(r * c, 5, &transitions, &[(self.state(self.start.0, self.start.1), 1.0)])?
+            .with_name(format!("gridworld-{r}x{c}"))
+            .with_names(
+                Some((0..r * c).map(|s| format!("({}, {})", s / c, s % c)).collect()),
+                Some(ACTIONS.iter().map(|a| a.to_string()).collect()),
+            )?
+            .with_layout(Layout { rows: r, cols: c, cells })
+    }
+
+    /// The true utility used for the paper's study: `w*(s) ~ 2^{-d(s)}`, unit-normalised.
+    pub fn true_utility(&self) -> Vec<f64> {
+        let w: Vec<f64> = (0..self.rows * self.cols)
+            .map(|s| {
+                let d = (s / self.cols).abs_diff(self.goal.0) + (s % self.cols).abs_diff(self.goal.1);
+                0.5f64.powi(d as i32)
+            })
+            .collect();
+        let n = crate::sphere::norm(&w);
+        w.into_iter().map(|x| x / n).collect()
+    }
+
+    /// A goal-only utility (1 at the goal, 0 elsewhere), for robustness studies.
+    pub fn goal_only_utility(&self) -> Vec<f64> {
+        let mut w = vec![0.0; self.rows * self.cols];
+        w[self.goal_state()] = 1.0;
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mdp::{PiOptions, policy_iteration};
+
+    #[test]
+    fn paper_grid_has_the_papers_dynamics() {
+        let g = GridWorld::paper();
+        let m = g.build().unwrap();
+        assert_eq!((m.n_states(), m.n_actions(), m.start()), (25, 5, &[(12, 1.0)][..]));
+        // up from the centre: (1, 2) with 1/2, stay with 1/2
+        assert_eq!(m.transitions(12, 0), (&[7usize, 12][..], &[0.5, 0.5][..]));
+        // up from the top row is a wall: stay with probability 1
+        assert_eq!(m.transitions(2, 0), (&[2usize][..], &[1.0][..]));
+        assert_eq!(m.transitions(4, 3), (&[4usize][..], &[1.0][..]));
+        let w = g.true_utility();
+        assert!((crate::sphere::norm(&w) - 1.0).abs() < 1e-12);
+        assert!((w[4] / w[3] - 2.0).abs() < 1e-12 && (w[4] / w[12] - 16.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn optimal_policy_heads_for_the_goal() {
+        let g = GridWorld::paper();
+        let m = g.build().unwrap();
+        let pi = policy_iteration(&m, &g.true_utility(), &PiOptions::default()).unwrap();
+        // from the centre, go up or right; at the goal, stay
+        assert!(pi.action(12) == 0 || pi.action(12) == 3);
+        assert_eq!(m.transitions(4, pi.action(4)), (&[4usize][..], &[1.0][..]), "stays at the goal");
+        assert_eq!(pi.action(3), 3);
+        assert_eq!(pi.action(9), 0);
+    }
+}

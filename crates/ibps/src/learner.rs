@@ -1,0 +1,434 @@
+//! The learner: an ask/tell engine that owns no loop (paper section 2.5, SPEC 6).
+//!
+//! - [`Learner::ask`] says what to demonstrate next and changes nothing: first a uniformly random
+//!   behaviour, then the policy chosen by [`crate::select::select`]. Its randomness comes from a
+//!   stream derived from the seed and the number of demonstrations so far, so asking twice gives
+//!   the same answer, and so does a learner rebuilt by replaying its archive.
+//! - [`Learner::tell`] records the demonstrated trajectory and the expert's verdict, and updates
+//!   the posterior.
+//! - [`Learner::best_policy`] is the answer at any time: Policy Iteration on the posterior mean.
+//!
+//! [`run_simulated`] is the short loop on top for a simulated expert, with an [`Observer`].
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::expert::{Expert, Shown, Verdict, is_error};
+use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
+use crate::noise::Noise;
+use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::rng::{Rng64, role, stream};
+use crate::select::{SelectOptions, Selection, select};
+use crate::sphere::dot;
+
+/// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// The agent's model of the expert's noise (`M_A` for `ridge-integrated`).
+    pub agent_noise: Noise,
+    /// Particles `n`.
+    pub particles: usize,
+    /// Rejuvenate when ESS < n / ess_ratio.
+    pub ess_ratio: f64,
+    /// MCMC thinning.
+    pub thin: usize,
+    /// Smallest MCMC proposal radius.
+    pub d_min: f64,
+    /// Largest MCMC proposal radius.
+    pub d_max: f64,
+    /// Parallel MCMC chains.
+    pub chains: usize,
+    /// Whether to rejuvenate at all.
+    pub rejuvenate: bool,
+    /// Restarts `R` of query iteration.
+    pub restarts: usize,
+    /// Policy Iteration solves per restart, at most.
+    pub k_max: usize,
+    /// Trajectories `m` that score a candidate.
+    pub samples: usize,
+    /// Demonstration horizon `H`.
+    pub horizon: usize,
+    /// Discount `gamma`.
+    pub gamma: f64,
+    /// L1-normalise trajectory features.
+    pub normalize: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let p = PosteriorConfig::default();
+        let s = SelectOptions::default();
+        Settings {
+            agent_noise: Noise::default(),
+            particles: p.particles,
+            ess_ratio: p.ess_ratio,
+            thin: p.thin,
+            d_min: p.d_min,
+            d_max: p.d_max,
+            chains: p.chains,
+            rejuvenate: p.rejuvenate,
+            restarts: s.restarts,
+            k_max: s.k_max,
+            samples: s.samples,
+            horizon: s.horizon,
+            gamma: s.gamma,
+            normalize: s.normalize,
+        }
+    }
+}
+
+impl Settings {
+    /// The posterior's part.
+    pub fn posterior(&self) -> PosteriorConfig {
+        PosteriorConfig {
+            particles: self.particles,
+            ess_ratio: self.ess_ratio,
+            thin: self.thin,
+            d_min: self.d_min,
+            d_max: self.d_max,
+            chains: self.chains,
+            rejuvenate: self.rejuvenate,
+        }
+    }
+
+    /// The selection's part.
+    pub fn select(&self) -> SelectOptions {
+        SelectOptions {
+            restarts: self.restarts,
+            k_max: self.k_max,
+            samples: self.samples,
+            horizon: self.horizon,
+            gamma: self.gamma,
+            normalize: self.normalize,
+        }
+    }
+
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        self.agent_noise.checked()?;
+        self.posterior().validate()?;
+        self.select().validate()
+    }
+}
+
+/// One judgment: `winner > loser`, as indices into the archive's trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Judgment {
+    /// The preferred trajectory.
+    pub winner: usize,
+    /// The other one.
+    pub loser: usize,
+}
+
+/// Every demonstrated trajectory and every judgment so far, in order (`U_t`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Archive {
+    /// Feature vectors of the demonstrations, `u_0` first.
+    pub trajectories: Vec<Vec<f64>>,
+    /// The verdict given on each demonstration after `u_0` (`verdicts[k]` is on trajectory `k + 1`).
+    pub verdicts: Vec<Verdict>,
+    /// The judgments, in order.
+    pub judgments: Vec<Judgment>,
+    /// Index of the best-so-far trajectory.
+    pub best: usize,
+}
+
+/// The IBPS learner for one tabular model.
+#[derive(Debug, Clone)]
+pub struct Learner {
+    mdp: Mdp,
+    settings: Settings,
+    seed: u64,
+    posterior: Posterior,
+    archive: Archive,
+    diffs: Diffs,
+    last_update: Option<UpdateReport>,
+}
+
+impl Learner {
+    /// A fresh learner: prior particles drawn from the seed's prior stream.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for invalid settings.
+    pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
+        settings.validate()?;
+        let dim = mdp.dim();
+        let posterior =
+            Posterior::prior(dim, settings.posterior(), settings.agent_noise, &mut stream(seed, &[role::PRIOR]))?;
+        Ok(Learner { mdp, settings, seed, posterior, archive: Archive::default(), diffs: Diffs::new(dim), last_update: None })
+    }
+
+    /// The tabular model.
+    pub fn mdp(&self) -> &Mdp {
+        &self.mdp
+    }
+    /// The settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// The posterior.
+    pub fn posterior(&self) -> &Posterior {
+        &self.posterior
+    }
+    /// The archive `U_t`.
+    pub fn archive(&self) -> &Archive {
+        &self.archive
+    }
+    /// What the last judgment's update did.
+    pub fn last_update(&self) -> Option<UpdateReport> {
+        self.last_update
+    }
+    /// Number of demonstrations told so far (`u_0` included).
+    pub fn n_demonstrations(&self) -> usize {
+        self.archive.trajectories.len()
+    }
+    /// The best-so-far trajectory's features, once there is one.
+    pub fn u_best(&self) -> Option<&[f64]> {
+        self.archive.trajectories.get(self.archive.best).map(Vec::as_slice)
+    }
+
+    /// The random stream for `role` at the current step.
+    fn step_stream(&self, role: u64, extra: u64) -> Rng64 {
+        stream(self.seed, &[role, self.archive.trajectories.len() as u64, extra])
+    }
+
+    /// What to demonstrate next: a uniformly random behaviour first, then the selected policy.
+    /// Changes nothing; the same state gives the same answer.
+    ///
+    /// # Errors
+    /// Errors of [`select`].
+    pub fn ask(&self) -> Result<Behaviour> {
+        Ok(match self.selection()? {
+            None => Behaviour::UniformRandom,
+            Some(sel) => Behaviour::Policy(sel.policy),
+        })
+    }
+
+    /// The full selection behind [`Learner::ask`] (`None` before the first demonstration).
+    ///
+    /// # Errors
+    /// Errors of [`select`].
+    pub fn selection(&self) -> Result<Option<Selection>> {
+        let Some(u_best) = self.u_best() else { return Ok(None) };
+        let mut rng = self.step_stream(role::SELECT, 0);
+        select(&self.mdp, &self.posterior, u_best, &self.settings.select(), &mut rng).map(Some)
+    }
+
+    /// The feature vector of a trajectory of model states, with the session's `gamma` and normalisation.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for an empty trajectory or a state out of range.
+    pub fn features(&self, states: &[usize]) -> Result<Vec<f64>> {
+        self.mdp.trajectory_features(states, self.settings.gamma, self.settings.normalize)
+    }
+
+    /// Records a demonstration `u` and, except for the first, the expert's verdict on it against
+    /// the best so far; updates the posterior.
+    ///
+    /// # Errors
+    /// [`Error::OutOfTurn`] for a verdict on the first demonstration or none on a later one;
+    /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u`; [`Error::Inconsistent`] when the
+    /// judgments admit no utility (the learner is then left as it was before the call).
+    pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
+        if u.len() != self.mdp.dim() {
+            return Err(Error::Dimension { what: "trajectory features", got: u.len(), expected: self.mdp.dim() });
+        }
+        if let Some(i) = u.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(format!("u[{i}]"), format!("{} is not finite", u[i])));
+        }
+        let first = self.archive.trajectories.is_empty();
+        let verdict = match (first, verdict) {
+            (true, None) => {
+                self.archive.trajectories.push(u.to_vec());
+                return Ok(None);
+            }
+            (true, Some(_)) => return Err(Error::OutOfTurn("the first demonstration takes no verdict".into())),
+            (false, None) => return Err(Error::OutOfTurn("a demonstration after the first needs a verdict".into())),
+            (false, Some(v)) => v,
+        };
+        let new = self.archive.trajectories.len();
+        let best = self.archive.best;
+        let judgment = match verdict {
+            Verdict::Better => Some(Judgment { winner: new, loser: best }),
+            Verdict::Worse => Some(Judgment { winner: best, loser: new }),
+            Verdict::CantTell => None,
+        };
+        let report = if let Some(j) = judgment {
+            let mut diffs = self.diffs.clone();
+            let winner = if j.winner == new { u } else { &self.archive.trajectories[j.winner] };
+            let loser = if j.loser == new { u } else { &self.archive.trajectories[j.loser] };
+            diffs.push(winner, loser);
+            let mut posterior = self.posterior.clone();
+            let (seed, step) = (self.seed, new as u64);
+            let report = posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
+            self.posterior = posterior;
+            self.diffs = diffs;
+            self.archive.judgments.push(j);
+            Some(report)
+        } else {
+            None
+        };
+        self.archive.trajectories.push(u.to_vec());
+        self.archive.verdicts.push(verdict);
+        if verdict == Verdict::Better {
+            self.archive.best = new;
+        }
+        self.last_update = report;
+        Ok(report)
+    }
+
+    /// Rebuilds a learner by replaying an archive's demonstrations and verdicts: the result is the
+    /// same learner, posterior included, as the one that produced the archive.
+    ///
+    /// # Errors
+    /// Errors of [`Learner::new`] and [`Learner::tell`].
+    pub fn replay(mdp: Mdp, settings: Settings, seed: u64, demos: &[(Vec<f64>, Option<Verdict>)]) -> Result<Self> {
+        let mut l = Learner::new(mdp, settings, seed)?;
+        for (u, v) in demos {
+            l.tell(u, *v)?;
+        }
+        Ok(l)
+    }
+
+    /// The (demonstration, verdict) sequence that [`Learner::replay`] takes.
+    pub fn history(&self) -> Vec<(Vec<f64>, Option<Verdict>)> {
+        self.archive
+            .trajectories
+            .iter()
+            .enumerate()
+            .map(|(i, u)| (u.clone(), i.checked_sub(1).map(|k| self.archive.verdicts[k])))
+            .collect()
+    }
+
+    /// The posterior mean utility `w_bar`.
+    pub fn posterior_mean(&self) -> Vec<f64> {
+        self.posterior.mean()
+    }
+
+    /// The current answer: the policy maximising EU (Policy Iteration on `<w_bar, phi>`).
+    pub fn best_policy(&self) -> Policy {
+        let reward = self.mdp.reward(&self.posterior.mean()).expect("posterior has the MDP's dimension");
+        policy_iteration(&self.mdp, &reward, &self.settings.select().pi()).expect("validated settings")
+    }
+
+    /// `u_bar` of a policy under the session's horizon, discount and normalisation.
+    pub fn expected_features(&self, policy: &Policy) -> Vec<f64> {
+        let s = &self.settings;
+        expected_features(&self.mdp, policy, s.gamma, s.horizon, s.normalize)
+    }
+}
+
+/// One row of a simulated run (SPEC 7), written after the `interaction`-th judgment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InteractionRecord {
+    /// 1-based interaction number.
+    pub interaction: usize,
+    /// `<w*, u_bar(pi_EU)>`.
+    pub true_utility: f64,
+    /// `<w*, u_bar(pi*)>` for the policy optimal under `w*`.
+    pub optimal_true_utility: f64,
+    /// Whether the verdict contradicted the sign of `<w*, u - u_best>`.
+    pub expert_error: bool,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// ESS after the update.
+    pub ess: f64,
+    /// Whether the particles were rejuvenated.
+    pub rejuvenated: bool,
+    /// Wall time spent choosing the policy, in milliseconds.
+    pub select_ms: f64,
+    /// Wall time spent updating the posterior, in milliseconds.
+    pub update_ms: f64,
+}
+
+/// Receives the records of a simulated run.
+pub trait Observer {
+    /// Called after each interaction.
+    fn on_interaction(&mut self, _learner: &Learner, _record: &InteractionRecord) {}
+}
+
+impl Observer for () {}
+
+impl<F: FnMut(&Learner, &InteractionRecord)> Observer for F {
+    fn on_interaction(&mut self, learner: &Learner, record: &InteractionRecord) {
+        self(learner, record)
+    }
+}
+
+/// Runs `interactions` rounds of IBPS against a simulated expert in `env`.
+/// The world's randomness comes from `world_rng`; the learner's from `learner.seed()`.
+///
+/// # Errors
+/// [`Error::Config`] when the expert has no true utility or it does not fit; errors of the learner.
+pub fn run_simulated(
+    env: &dyn Environment,
+    learner: &mut Learner,
+    expert: &mut dyn Expert,
+    interactions: usize,
+    world_rng: &mut Rng64,
+    observer: &mut dyn Observer,
+) -> Result<Vec<InteractionRecord>> {
+    let w_star = expert
+        .true_utility()
+        .ok_or(Error::Config { name: "expert", message: "a simulated run needs an expert with a known utility".into() })?
+        .to_vec();
+    let dim = learner.mdp().dim();
+    if w_star.len() != dim {
+        return Err(Error::Dimension { what: "true utility", got: w_star.len(), expected: dim });
+    }
+    let horizon = learner.settings().horizon;
+    let optimal = {
+        let reward = learner.mdp().reward(&w_star)?;
+        let pi = policy_iteration(learner.mdp(), &reward, &learner.settings().select().pi())?;
+        dot(&w_star, &learner.expected_features(&pi))
+    };
+    let mut best_states = if learner.n_demonstrations() == 0 {
+        let states = env.demonstrate(&Behaviour::UniformRandom, horizon, world_rng);
+        let u0 = learner.features(&states)?;
+        learner.tell(&u0, None)?;
+        states
+    } else {
+        Vec::new()
+    };
+    let mut records = Vec::with_capacity(interactions);
+    for t in 1..=interactions {
+        let clock = Instant::now();
+        let behaviour = learner.ask()?;
+        let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+        let states = env.demonstrate(&behaviour, horizon, world_rng);
+        let u = learner.features(&states)?;
+        let u_best = learner.u_best().expect("u_0 was told").to_vec();
+        let verdict = expert.judge(Shown { states: &states, u: &u }, Shown { states: &best_states, u: &u_best });
+        let clock = Instant::now();
+        let report = learner.tell(&u, Some(verdict))?;
+        let update_ms = clock.elapsed().as_secs_f64() * 1e3;
+        if verdict == Verdict::Better {
+            best_states = states;
+        }
+        let pi_eu = learner.best_policy();
+        let record = InteractionRecord {
+            interaction: t,
+            true_utility: dot(&w_star, &learner.expected_features(&pi_eu)),
+            optimal_true_utility: optimal,
+            expert_error: is_error(&w_star, &u, &u_best, verdict),
+            verdict,
+            ess: report.map_or_else(|| learner.posterior().ess(), |r| r.ess),
+            rejuvenated: report.is_some_and(|r| r.rejuvenated),
+            select_ms,
+            update_ms,
+        };
+        observer.on_interaction(learner, &record);
+        records.push(record);
+    }
+    Ok(records)
+}

@@ -1,0 +1,49 @@
+//! # ibps — Interactive Bayesian Policy Search
+//!
+//! A robot demonstrates a behaviour; a fallible human says whether it is better or worse than the
+//! best one so far; the robot keeps a Bayesian posterior over the human's utility on the unit
+//! sphere ([`posterior`]), models the human's mistakes with a noise model ([`noise`]), and picks
+//! the next behaviour by maximising the Expected Utility of Selection ([`criteria`]), found by
+//! query iteration around Policy Iteration ([`select`], [`mdp`]). This crate implements the paper
+//! *Interactive Robot Education* (Akrour, Schoenauer, Sebag, Souplet).
+//!
+//! The [`Learner`] owns no loop: [`Learner::ask`] says what to demonstrate, [`Learner::tell`]
+//! records the demonstration and the verdict. The same engine serves a simulation, a person at a
+//! web page and a remote robot.
+//!
+//! ```
+//! use ibps::{GridWorld, Learner, Settings, SimulatedExpert, Noise, rng, run_simulated};
+//!
+//! let world = GridWorld::paper();
+//! let mdp = world.build()?;
+//! let settings = Settings { particles: 500, thin: 5, restarts: 5, samples: 2, ..Settings::default() };
+//! let mut learner = Learner::new(mdp.clone(), settings, 42)?;
+//! let mut expert = SimulatedExpert::new(&world.true_utility(), Noise::RidgeIntegrated(0.25), rng::stream(42, &[rng::role::EXPERT]))?;
+//! let mut world_rng = rng::stream(42, &[rng::role::WORLD]);
+//! let records = run_simulated(&mdp, &mut learner, &mut expert, 5, &mut world_rng, &mut ())?;
+//! assert_eq!(records.len(), 5);
+//! let answer = learner.best_policy();
+//! assert_eq!(answer.0.len(), 25);
+//! # Ok::<(), ibps::Error>(())
+//! ```
+
+pub mod criteria;
+pub mod env;
+pub mod error;
+pub mod expert;
+pub mod learner;
+pub mod mdp;
+pub mod noise;
+pub mod posterior;
+pub mod rng;
+pub mod select;
+pub mod sphere;
+
+pub use env::GridWorld;
+pub use error::{Error, Result};
+pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
+pub use learner::{Archive, InteractionRecord, Judgment, Learner, Observer, Settings, run_simulated};
+pub use mdp::{Behaviour, Environment, Mdp, Policy};
+pub use noise::{Noise, NoiseModel, lemma1_constant};
+pub use posterior::{Posterior, PosteriorConfig};
+pub use select::{SelectOptions, Selection, select};

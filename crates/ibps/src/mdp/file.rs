@@ -1,0 +1,289 @@
+//! The `ibps-mdp/1` and `ibps-utility/1` JSON formats (SPEC section 9).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::{Features, Layout, Mdp};
+use crate::error::{Error, Result};
+
+/// The format tag of MDP files.
+pub const MDP_FORMAT: &str = "ibps-mdp/1";
+/// The format tag of utility files.
+pub const UTILITY_FORMAT: &str = "ibps-utility/1";
+
+/// The JSON shape of an `ibps-mdp/1` file, before validation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MdpFile {
+    /// Must be `ibps-mdp/1`.
+    pub format: String,
+    /// A name for the MDP.
+    #[serde(default)]
+    pub name: String,
+    /// `S`.
+    pub num_states: i64,
+    /// `A`.
+    pub num_actions: i64,
+    /// Optional state names.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_names: Option<Vec<String>>,
+    /// Optional action names.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub action_names: Option<Vec<String>>,
+    /// Sparse start distribution: `[state, probability]` pairs.
+    pub start: Vec<(i64, f64)>,
+    /// `transitions[s][a]`: `[next_state, probability]` pairs.
+    pub transitions: Vec<Vec<Vec<(i64, f64)>>>,
+    /// Optional features, one row of `D` numbers per state (default one-hot).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<Vec<Vec<f64>>>,
+    /// Optional layout for drawing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<Layout>,
+}
+
+fn json_error(e: &serde_json::Error) -> Error {
+    Error::Json { line: e.line(), column: e.column(), message: e.to_string() }
+}
+
+fn index(place: String, i: i64, n: usize) -> Result<usize> {
+    usize::try_from(i)
+        .ok()
+        .filter(|&i| i < n)
+        .ok_or_else(|| Error::invalid(place, format!("state {i} out of range (0..{n})")))
+}
+
+fn sparse(place: &str, entries: &[(i64, f64)], n: usize) -> Result<Vec<(usize, f64)>> {
+    entries
+        .iter()
+        .enumerate()
+        .map(|(k, &(s, p))| Ok((index(format!("{place}[{k}]"), s, n)?, p)))
+        .collect()
+}
+
+impl MdpFile {
+    /// Validates the document and builds the [`Mdp`].
+    ///
+    /// # Errors
+    /// Every rule of SPEC section 9, each an error naming the place.
+    pub fn into_mdp(self) -> Result<Mdp> {
+        if self.format != MDP_FORMAT {
+            return Err(Error::invalid("format", format!("unknown format `{}`, expected `{MDP_FORMAT}`", self.format)));
+        }
+        let n_states = usize::try_from(self.num_states)
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| Error::invalid("num_states", format!("{} states: an MDP needs at least one", self.num_states)))?;
+        let n_actions = usize::try_from(self.num_actions)
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| {
+                Error::invalid("num_actions", format!("{} actions: an MDP needs at least one", self.num_actions))
+            })?;
+        if self.transitions.len() != n_states {
+            return Err(Error::invalid(
+                "transitions",
+                format!("{} entries, but num_states is {n_states}", self.transitions.len()),
+            ));
+        }
+        let transitions = self
+            .transitions
+            .iter()
+            .enumerate()
+            .map(|(s, rows)| {
+                if rows.len() != n_actions {
+                    return Err(Error::invalid(
+                        format!("transitions[{s}]"),
+                        format!("{} actions listed, but num_actions is {n_actions}", rows.len()),
+                    ));
+                }
+                rows.iter()
+                    .enumerate()
+                    .map(|(a, row)| sparse(&format!("transitions[{s}][{a}]"), row, n_states))
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let start = sparse("start", &self.start, n_states)?;
+        let mut mdp = Mdp::new(n_states, n_actions, &transitions, &start)?
+            .with_name(self.name)
+            .with_names(self.state_names, self.action_names)?;
+        if let Some(f) = &self.features {
+            mdp = mdp.with_features(f)?;
+        }
+        if let Some(l) = self.layout {
+            mdp = mdp.with_layout(l)?;
+        }
+        Ok(mdp)
+    }
+
+    /// The file form of an MDP.
+    pub fn from_mdp(mdp: &Mdp) -> MdpFile {
+        let n = mdp.n_states();
+        MdpFile {
+            format: MDP_FORMAT.into(),
+            name: mdp.name().into(),
+            num_states: n as i64,
+            num_actions: mdp.n_actions() as i64,
+            state_names: mdp.state_names().map(<[_]>::to_vec),
+            action_names: mdp.action_names().map(<[_]>::to_vec),
+            start: mdp.start().iter().map(|&(s, p)| (s as i64, p)).collect(),
+            transitions: (0..n)
+                .map(|s| {
+                    (0..mdp.n_actions())
+                        .map(|a| {
+                            let (next, prob) = mdp.transitions(s, a);
+                            next.iter().zip(prob).map(|(&t, &p)| (t as i64, p)).collect()
+                        })
+                        .collect()
+                })
+                .collect(),
+            features: match mdp.features() {
+                Features::OneHot => None,
+                Features::Dense { dim, data } => Some(data.chunks_exact(*dim).map(<[f64]>::to_vec).collect()),
+            },
+            layout: mdp.layout().cloned(),
+        }
+    }
+}
+
+/// Parses and validates an `ibps-mdp/1` document.
+///
+/// # Errors
+/// [`Error::Json`] for malformed JSON, otherwise the validation errors of [`MdpFile::into_mdp`].
+pub fn parse_mdp(text: &str) -> Result<Mdp> {
+    serde_json::from_str::<MdpFile>(text).map_err(|e| json_error(&e))?.into_mdp()
+}
+
+/// Reads, parses and validates an `ibps-mdp/1` file; errors name the file.
+///
+/// # Errors
+/// [`Error::File`] wrapping an I/O, JSON or validation error.
+pub fn load_mdp(path: impl AsRef<Path>) -> Result<Mdp> {
+    let path = path.as_ref();
+    std::fs::read_to_string(path)
+        .map_err(Error::from)
+        .and_then(|t| parse_mdp(&t))
+        .map_err(|e| e.in_file(path.display().to_string()))
+}
+
+#[derive(Deserialize)]
+struct UtilityFile {
+    format: String,
+    weights: Vec<f64>,
+}
+
+/// Parses an `ibps-utility/1` document for an MDP of feature dimension `dim`; the weights are
+/// normalised to unit length.
+///
+/// # Errors
+/// Unknown format, a length other than `dim`, a non-finite number, or a zero vector.
+pub fn parse_utility(text: &str, dim: usize) -> Result<Vec<f64>> {
+    let f: UtilityFile = serde_json::from_str(text).map_err(|e| json_error(&e))?;
+    if f.format != UTILITY_FORMAT {
+        return Err(Error::invalid("format", format!("unknown format `{}`, expected `{UTILITY_FORMAT}`", f.format)));
+    }
+    crate::sphere::unit(&f.weights, dim, "weights")
+}
+
+/// Reads an `ibps-utility/1` file; errors name the file.
+///
+/// # Errors
+/// [`Error::File`] wrapping the errors of [`parse_utility`] or an I/O error.
+pub fn load_utility(path: impl AsRef<Path>, dim: usize) -> Result<Vec<f64>> {
+    let path = path.as_ref();
+    std::fs::read_to_string(path)
+        .map_err(Error::from)
+        .and_then(|t| parse_utility(&t, dim))
+        .map_err(|e| e.in_file(path.display().to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{
+      "format": "ibps-mdp/1", "name": "two", "num_states": 2, "num_actions": 2,
+      "start": [[0, 1.0]],
+      "transitions": [ [ [[0, 1.0]], [[1, 0.5], [0, 0.5]] ], [ [[1, 1.0]], [[1, 1.0]] ] ]
+    }"#;
+
+    fn with(from: &str, to: &str) -> String {
+        assert!(GOOD.contains(from), "{from}");
+        GOOD.replacen(from, to, 1)
+    }
+
+    fn err(text: &str) -> String {
+        parse_mdp(text).expect_err("must be rejected").to_string()
+    }
+
+    #[test]
+    fn good_file_parses_and_round_trips() {
+        let m = parse_mdp(GOOD).unwrap();
+        assert_eq!((m.n_states(), m.n_actions(), m.dim()), (2, 2, 2));
+        let text = serde_json::to_string(&MdpFile::from_mdp(&m)).unwrap();
+        assert_eq!(parse_mdp(&text).unwrap(), m);
+    }
+
+    #[test]
+    fn every_validation_rule_names_the_place() {
+        let cases: Vec<(String, &str)> = vec![
+            (with("ibps-mdp/1", "ibps-mdp/9"), "format"),
+            (with("\"num_states\": 2", "\"num_states\": 3"), "transitions"),
+            (with("\"num_actions\": 2", "\"num_actions\": 3"), "transitions[0]"),
+            (with("\"num_states\": 2", "\"num_states\": 0"), "num_states"),
+            (with("\"num_actions\": 2", "\"num_actions\": 0"), "num_actions"),
+            (with("[[1, 0.5], [0, 0.5]]", "[[2, 0.5], [0, 0.5]]"), "transitions[0][1][0]"),
+            (with("[[1, 0.5], [0, 0.5]]", "[[-1, 0.5], [0, 0.5]]"), "transitions[0][1][0]"),
+            (with("[[1, 0.5], [0, 0.5]]", "[[1, -0.5], [0, 1.5]]"), "transitions[0][1][0]"),
+            (with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 1.5]]"), "transitions[0][1][1]"),
+            (with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 0.4]]"), "transitions[0][1]"),
+            (with("[[1, 0.5], [0, 0.5]]", "[]"), "transitions[0][1]"),
+            (with("\"start\": [[0, 1.0]]", "\"start\": [[0, 0.9]]"), "start"),
+            (with("\"start\": [[0, 1.0]]", "\"start\": [[5, 1.0]]"), "start[0]"),
+            (with("\"start\": [[0, 1.0]]", "\"start\": []"), "start"),
+            (with("\"start\"", "\"features\": [[1.0, 2.0], [1.0]], \"start\""), "features[1]"),
+            (with("\"start\"", "\"features\": [[1.0]], \"start\""), "features"),
+            (with("\"start\"", "\"state_names\": [\"a\"], \"start\""), "state_names"),
+            (with("\"start\"", "\"action_names\": [\"a\"], \"start\""), "action_names"),
+            (
+                with("\"start\"", "\"layout\": {\"rows\": 1, \"cols\": 1, \"cells\": [[0, 0], [0, 1]]}, \"start\""),
+                "layout.cells[1]",
+            ),
+        ];
+        for (text, place) in cases {
+            let e = err(&text);
+            assert!(e.starts_with(&format!("{place}:")), "expected the place `{place}` in: {e}");
+        }
+        // Malformed JSON and wrong types give line and column.
+        assert!(err("{\"format\": ").starts_with("line 1"));
+        assert!(err(&with("\"num_states\": 2", "\"num_states\": \"two\"")).starts_with("line"));
+        assert!(err(&with("[[1, 0.5], [0, 0.5]]", "[[1, 1e999]]")).starts_with("line"));
+    }
+
+    #[test]
+    fn file_errors_name_the_file() {
+        let dir = std::env::temp_dir().join(format!("ibps-file-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.json");
+        std::fs::write(&path, with("ibps-mdp/1", "nope")).unwrap();
+        let e = load_mdp(&path).unwrap_err().to_string();
+        assert!(e.contains("bad.json") && e.contains("format"), "{e}");
+        let e = load_mdp(dir.join("missing.json")).unwrap_err().to_string();
+        assert!(e.contains("missing.json"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn utility_files_are_checked_and_normalised() {
+        let w = parse_utility(r#"{"format": "ibps-utility/1", "weights": [3, 4]}"#, 2).unwrap();
+        assert_eq!(w, vec![0.6, 0.8]);
+        for (bad, what) in [
+            (r#"{"format": "x", "weights": [3, 4]}"#, "format"),
+            (r#"{"format": "ibps-utility/1", "weights": [0, 0]}"#, "weights"),
+            (r#"{"format": "ibps-utility/1", "weights": [1, 2, 3]}"#, "weights"),
+        ] {
+            let e = parse_utility(bad, 2).unwrap_err().to_string();
+            assert!(e.contains(what), "{e}");
+        }
+    }
+}

@@ -1,0 +1,418 @@
+//! Tabular Markov decision processes: the validated [`Mdp`], its file format, Policy Iteration,
+//! exact discounted occupancies and trajectory rollouts.
+//!
+//! A policy is deterministic and stationary ([`Policy`]: one action per state). A trajectory is
+//! the `H` states `s_0 ... s_{H-1}`; its feature vector is
+//! `u = sum_{h<H} gamma^h phi(s_h)`, L1-normalised unless normalisation is turned off (SPEC 1).
+
+mod file;
+mod rollout;
+mod solve;
+
+pub use file::{MdpFile, load_mdp, load_utility, parse_mdp, parse_utility};
+pub use rollout::{Behaviour, Environment, sample_start, sample_step, sample_trajectory};
+pub use solve::{PiOptions, expected_features, occupancy, policy_iteration, policy_value};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Tolerance on the sum of a probability row.
+pub const SUM_TOLERANCE: f64 = 1e-6;
+
+/// A deterministic stationary policy: `actions[s]` is the action taken in state `s`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Policy(pub Vec<usize>);
+
+impl Policy {
+    /// The action in state `s`.
+    pub fn action(&self, s: usize) -> usize {
+        self.0[s]
+    }
+
+    /// Checks that the policy fits `mdp`.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] or [`Error::Invalid`] when it has the wrong length or an action out of range.
+    pub fn check(&self, mdp: &Mdp) -> Result<()> {
+        if self.0.len() != mdp.n_states() {
+            return Err(Error::Dimension { what: "policy", got: self.0.len(), expected: mdp.n_states() });
+        }
+        match self.0.iter().position(|&a| a >= mdp.n_actions()) {
+            Some(s) => Err(Error::invalid(
+                format!("policy[{s}]"),
+                format!("action {} out of range (the MDP has {} actions)", self.0[s], mdp.n_actions()),
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
+/// State features `phi(s)`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Features {
+    /// The canonical one-hot map: `phi(s) = e_s`, `D = S`.
+    OneHot,
+    /// Dense features, `D` numbers per state, row-major.
+    Dense {
+        /// Feature dimension `D`.
+        dim: usize,
+        /// `S * D` numbers.
+        data: Vec<f64>,
+    },
+}
+
+/// How to draw the states of an MDP on a grid (for plots and the web page).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    /// Grid rows.
+    pub rows: usize,
+    /// Grid columns.
+    pub cols: usize,
+    /// `(row, col)` of each state.
+    pub cells: Vec<(usize, usize)>,
+}
+
+/// A validated tabular MDP with sparse transitions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mdp {
+    name: String,
+    n_states: usize,
+    n_actions: usize,
+    /// CSR offsets: the row of `(s, a)` is `row_start[s * A + a] .. row_start[s * A + a + 1]`.
+    row_start: Vec<usize>,
+    next: Vec<usize>,
+    prob: Vec<f64>,
+    start: Vec<(usize, f64)>,
+    features: Features,
+    state_names: Option<Vec<String>>,
+    action_names: Option<Vec<String>>,
+    layout: Option<Layout>,
+}
+
+/// Checks a sparse distribution over `n` outcomes and merges repeated entries.
+fn check_distribution(place: &str, entries: &[(usize, f64)], n: usize) -> Result<Vec<(usize, f64)>> {
+    if entries.is_empty() {
+        return Err(Error::invalid(place, "empty distribution"));
+    }
+    let mut merged: Vec<(usize, f64)> = Vec::with_capacity(entries.len());
+    let mut sum = 0.0;
+    for (i, &(s, p)) in entries.iter().enumerate() {
+        if s >= n {
+            return Err(Error::invalid(format!("{place}[{i}]"), format!("state {s} out of range (0..{n})")));
+        }
+        if !p.is_finite() || !(0.0..=1.0).contains(&p) {
+            return Err(Error::invalid(format!("{place}[{i}]"), format!("probability {p} is not in [0, 1]")));
+        }
+        sum += p;
+        match merged.iter_mut().find(|(t, _)| *t == s) {
+            Some(e) => e.1 += p,
+            None => merged.push((s, p)),
+        }
+    }
+    if (sum - 1.0).abs() > SUM_TOLERANCE {
+        return Err(Error::NotNormalized { place: crate::error::Place(place.to_string()), sum });
+    }
+    merged.retain(|&(_, p)| p > 0.0);
+    merged.sort_by_key(|&(s, _)| s);
+    Ok(merged)
+}
+
+impl Mdp {
+    /// Builds an MDP from `transitions[s][a]` (lists of `(next_state, probability)`) and a sparse
+    /// start distribution, with one-hot features. Repeated next states add up.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for no states, no actions, a row count that disagrees, an index out of
+    /// range or a bad probability; [`Error::NotNormalized`] for a row or start that does not sum to 1.
+    pub fn new(
+        n_states: usize,
+        n_actions: usize,
+        transitions: &[Vec<Vec<(usize, f64)>>],
+        start: &[(usize, f64)],
+    ) -> Result<Mdp> {
+        if n_states == 0 {
+            return Err(Error::invalid("num_states", "an MDP needs at least one state"));
+        }
+        if n_actions == 0 {
+            return Err(Error::invalid("num_actions", "an MDP needs at least one action"));
+        }
+        if transitions.len() != n_states {
+            return Err(Error::invalid(
+                "transitions",
+                format!("{} entries, but num_states is {n_states}", transitions.len()),
+            ));
+        }
+        let mut row_start = Vec::with_capacity(n_states * n_actions + 1);
+        let mut next = Vec::new();
+        let mut prob = Vec::new();
+        row_start.push(0);
+        for (s, rows) in transitions.iter().enumerate() {
+            if rows.len() != n_actions {
+                return Err(Error::invalid(
+                    format!("transitions[{s}]"),
+                    format!("{} actions listed, but num_actions is {n_actions}", rows.len()),
+                ));
+            }
+            for (a, row) in rows.iter().enumerate() {
+                for (t, p) in check_distribution(&format!("transitions[{s}][{a}]"), row, n_states)? {
+                    next.push(t);
+                    prob.push(p);
+                }
+                row_start.push(next.len());
+            }
+        }
+        let start = check_distribution("start", start, n_states)?;
+        Ok(Mdp {
+            name: String::new(),
+            n_states,
+            n_actions,
+            row_start,
+            next,
+            prob,
+            start,
+            features: Features::OneHot,
+            state_names: None,
+            action_names: None,
+            layout: None,
+        })
+    }
+
+    /// Sets dense features, one row of `D` numbers per state.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for a wrong row count, rows of unequal length, `D = 0` or a non-finite number.
+    pub fn with_features(mut self, rows: &[Vec<f64>]) -> Result<Mdp> {
+        if rows.len() != self.n_states {
+            return Err(Error::invalid(
+                "features",
+                format!("{} rows, but num_states is {}", rows.len(), self.n_states),
+            ));
+        }
+        let dim = rows.first().map_or(0, Vec::len);
+        if dim == 0 {
+            return Err(Error::invalid("features[0]", "a feature row needs at least one number"));
+        }
+        let mut data = Vec::with_capacity(dim * rows.len());
+        for (s, row) in rows.iter().enumerate() {
+            if row.len() != dim {
+                return Err(Error::invalid(
+                    format!("features[{s}]"),
+                    format!("{} numbers, but features[0] has {dim}", row.len()),
+                ));
+            }
+            if let Some(j) = row.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(format!("features[{s}][{j}]"), format!("{} is not finite", row[j])));
+            }
+            data.extend_from_slice(row);
+        }
+        self.features = Features::Dense { dim, data };
+        Ok(self)
+    }
+
+    /// Sets the layout used to draw the states.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when the cell count is not the state count or a cell lies outside the grid.
+    pub fn with_layout(mut self, layout: Layout) -> Result<Mdp> {
+        if layout.cells.len() != self.n_states {
+            return Err(Error::invalid(
+                "layout.cells",
+                format!("{} cells, but num_states is {}", layout.cells.len(), self.n_states),
+            ));
+        }
+        if let Some(i) = layout.cells.iter().position(|&(r, c)| r >= layout.rows || c >= layout.cols) {
+            return Err(Error::invalid(
+                format!("layout.cells[{i}]"),
+                format!("cell {:?} outside the {} x {} grid", layout.cells[i], layout.rows, layout.cols),
+            ));
+        }
+        self.layout = Some(layout);
+        Ok(self)
+    }
+
+    /// Sets state and action names.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when a list's length disagrees with the counts.
+    pub fn with_names(mut self, states: Option<Vec<String>>, actions: Option<Vec<String>>) -> Result<Mdp> {
+        if let Some(s) = &states
+            && s.len() != self.n_states
+        {
+            return Err(Error::invalid(
+                "state_names",
+                format!("{} names, but num_states is {}", s.len(), self.n_states),
+            ));
+        }
+        if let Some(a) = &actions
+            && a.len() != self.n_actions
+        {
+            return Err(Error::invalid(
+                "action_names",
+                format!("{} names, but num_actions is {}", a.len(), self.n_actions),
+            ));
+        }
+        self.state_names = states;
+        self.action_names = actions;
+        Ok(self)
+    }
+
+    /// Sets the MDP's name.
+    pub fn with_name(mut self, name: impl Into<String>) -> Mdp {
+        self.name = name.into();
+        self
+    }
+
+    /// The MDP's name (may be empty).
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Number of states `S`.
+    pub fn n_states(&self) -> usize {
+        self.n_states
+    }
+    /// Number of actions `A`.
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    /// Feature dimension `D`.
+    pub fn dim(&self) -> usize {
+        match &self.features {
+            Features::OneHot => self.n_states,
+            Features::Dense { dim, .. } => *dim,
+        }
+    }
+    /// The features.
+    pub fn features(&self) -> &Features {
+        &self.features
+    }
+    /// The start distribution, sparse and sorted by state.
+    pub fn start(&self) -> &[(usize, f64)] {
+        &self.start
+    }
+    /// The layout, if any.
+    pub fn layout(&self) -> Option<&Layout> {
+        self.layout.as_ref()
+    }
+    /// State names, if given.
+    pub fn state_names(&self) -> Option<&[String]> {
+        self.state_names.as_deref()
+    }
+    /// Action names, if given.
+    pub fn action_names(&self) -> Option<&[String]> {
+        self.action_names.as_deref()
+    }
+
+    /// The sparse row `P(. | s, a)`: next states and their probabilities.
+    pub fn transitions(&self, s: usize, a: usize) -> (&[usize], &[f64]) {
+        let i = s * self.n_actions + a;
+        let (lo, hi) = (self.row_start[i], self.row_start[i + 1]);
+        (&self.next[lo..hi], &self.prob[lo..hi])
+    }
+
+    /// The state reward `r(s) = <w, phi(s)>` for every state.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] when `w` does not have length `D`.
+    pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>> {
+        if w.len() != self.dim() {
+            return Err(Error::Dimension { what: "utility", got: w.len(), expected: self.dim() });
+        }
+        Ok(match &self.features {
+            Features::OneHot => w.to_vec(),
+            Features::Dense { dim, data } => {
+                data.chunks_exact(*dim).map(|row| row.iter().zip(w).map(|(a, b)| a * b).sum()).collect()
+            }
+        })
+    }
+
+    /// Maps per-state weights `x` (a visit count or occupancy) to `sum_s x_s phi(s)`, then
+    /// L1-normalises it when `normalize` is set (a zero vector stays zero).
+    pub fn features_of_visits(&self, x: &[f64], normalize: bool) -> Vec<f64> {
+        let mut u = match &self.features {
+            Features::OneHot => x.to_vec(),
+            Features::Dense { dim, data } => {
+                let mut u = vec![0.0; *dim];
+                for (row, &xs) in data.chunks_exact(*dim).zip(x) {
+                    if xs != 0.0 {
+                        u.iter_mut().zip(row).for_each(|(ui, fi)| *ui += xs * fi);
+                    }
+                }
+                u
+            }
+        };
+        if normalize {
+            l1_normalize(&mut u);
+        }
+        u
+    }
+
+    /// The feature vector of a trajectory `s_0 ... s_{H-1}`:
+    /// `u = sum_h gamma^h phi(s_h)`, L1-normalised when `normalize` is set.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] for an empty trajectory or a state out of range.
+    pub fn trajectory_features(&self, states: &[usize], gamma: f64, normalize: bool) -> Result<Vec<f64>> {
+        if states.is_empty() {
+            return Err(Error::invalid("states", "a trajectory needs at least one state"));
+        }
+        let mut visits = vec![0.0; self.n_states];
+        let mut g = 1.0;
+        for (h, &s) in states.iter().enumerate() {
+            if s >= self.n_states {
+                return Err(Error::invalid(
+                    format!("states[{h}]"),
+                    format!("state {s} out of range (0..{})", self.n_states),
+                ));
+            }
+            visits[s] += g;
+            g *= gamma;
+        }
+        Ok(self.features_of_visits(&visits, normalize))
+    }
+}
+
+/// Divides `u` by its L1 norm (leaves a zero vector alone).
+pub fn l1_normalize(u: &mut [f64]) {
+    let n: f64 = u.iter().map(|x| x.abs()).sum();
+    if n > 0.0 {
+        u.iter_mut().for_each(|x| *x /= n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_state() -> Mdp {
+        Mdp::new(2, 1, &[vec![vec![(1, 1.0)]], vec![vec![(1, 0.5), (1, 0.5)]]], &[(0, 1.0)]).unwrap()
+    }
+
+    #[test]
+    fn repeated_next_states_add_up() {
+        let m = two_state();
+        assert_eq!(m.transitions(1, 0), (&[1usize][..], &[1.0][..]));
+    }
+
+    #[test]
+    fn trajectory_features_are_discounted_and_normalised() {
+        let m = two_state();
+        let u = m.trajectory_features(&[0, 1, 1], 0.5, false).unwrap();
+        assert_eq!(u, vec![1.0, 0.75]);
+        let u = m.trajectory_features(&[0, 1, 1], 0.5, true).unwrap();
+        assert!((u[0] - 1.0 / 1.75).abs() < 1e-15 && (u[1] - 0.75 / 1.75).abs() < 1e-15);
+        assert!(m.trajectory_features(&[0, 2], 0.5, true).is_err());
+        assert!(m.trajectory_features(&[], 0.5, true).is_err());
+    }
+
+    #[test]
+    fn dense_features_map_visits() {
+        let m = two_state().with_features(&[vec![1.0, 2.0, 0.0], vec![0.0, 1.0, 1.0]]).unwrap();
+        assert_eq!(m.dim(), 3);
+        assert_eq!(m.reward(&[1.0, 1.0, 1.0]).unwrap(), vec![3.0, 2.0]);
+        assert_eq!(m.features_of_visits(&[1.0, 2.0], false), vec![1.0, 4.0, 2.0]);
+        assert!(two_state().with_features(&[vec![1.0], vec![1.0, 2.0]]).is_err());
+        assert!(two_state().with_features(&[vec![f64::NAN], vec![1.0]]).is_err());
+    }
+}

@@ -1,0 +1,395 @@
+//! Preference noise models (paper section 2.1, SPEC section 2).
+//!
+//! Every model gives the probability that a judge prefers `u` to `u'` as a function of the true
+//! utility margin `z = <w, u - u'>` alone, with `P(-z) = 1 - P(z)`:
+//!
+//! | model | parameter | `P(z)` |
+//! | --- | --- | --- |
+//! | `ridge-integrated` (eq. 1) | `M` | `1/2 + z/(2M) (1 + ln(M/|z|))` on `|z| < M`, 1 above, 0 below |
+//! | `ridge` | `delta` | `z/(2 delta) + 1/2` clipped to `[0, 1]` |
+//! | `gaussian` (probit) | `sigma` | `1/2 + 1/2 erf(z / (sqrt 2 sigma))` |
+//! | `logistic` (Bradley-Terry) | `tau` | `1 / (1 + exp(-z / tau))` |
+//! | `noiseless` | | `1{z > 0}`, `1/2` at 0 |
+//!
+//! The `ridge-integrated` model is the fixed-threshold `ridge` model integrated over a threshold
+//! uniform on `[0, M]`. Its Lemma 1 constant [`lemma1_constant`] bounds the gap between `EUS_NL`
+//! and `EUS_N`.
+//!
+//! The same object scores verdicts on the agent's side and samples them on the simulated expert's
+//! side, so simulation and inference cannot drift apart.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// A model of how a fallible judge answers a comparison.
+pub trait NoiseModel {
+    /// `P(u > u' | z)` with `z = <w, u - u'>`.
+    fn p(&self, z: f64) -> f64;
+    /// `ln P(u > u' | z)`, accurate far into the tails; `-inf` exactly where `p` is 0, never NaN
+    /// for a non-NaN `z`.
+    fn ln_p(&self, z: f64) -> f64;
+    /// The margin below which the probability is exactly zero: `p(z) > 0` iff `z > -margin`
+    /// (`Some(0.0)` for the noiseless model means `z >= 0`); `None` when `p > 0` everywhere.
+    fn zero_below(&self) -> Option<f64>;
+}
+
+/// The five noise models of the SPEC, as one serialisable value.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", content = "param", rename_all = "kebab-case")]
+pub enum Noise {
+    /// The paper's model: a ridge whose threshold is uniform on `[0, M]` (eq. 1).
+    RidgeIntegrated(f64),
+    /// A ridge with a fixed threshold `delta`.
+    Ridge(f64),
+    /// Probit noise with standard deviation `sigma`.
+    Gaussian(f64),
+    /// Luce-Shepard / Bradley-Terry noise with temperature `tau`.
+    Logistic(f64),
+    /// A judge who never errs (ties answered at random).
+    Noiseless,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Noise::RidgeIntegrated(0.25)
+    }
+}
+
+impl Noise {
+    /// Builds a model, checking that its parameter is finite and positive.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for a parameter that is not finite and positive.
+    pub fn checked(self) -> Result<Self> {
+        match self.param() {
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(Error::Config {
+                name: "noise",
+                message: format!("the parameter of `{}` must be finite and positive, got {x}", self.name()),
+            }),
+            _ => Ok(self),
+        }
+    }
+
+    /// The model's name as used on the command line and in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Noise::RidgeIntegrated(_) => "ridge-integrated",
+            Noise::Ridge(_) => "ridge",
+            Noise::Gaussian(_) => "gaussian",
+            Noise::Logistic(_) => "logistic",
+            Noise::Noiseless => "noiseless",
+        }
+    }
+
+    /// The model's parameter (`M`, `delta`, `sigma` or `tau`), if it has one.
+    pub fn param(&self) -> Option<f64> {
+        match *self {
+            Noise::RidgeIntegrated(x) | Noise::Ridge(x) | Noise::Gaussian(x) | Noise::Logistic(x) => Some(x),
+            Noise::Noiseless => None,
+        }
+    }
+}
+
+impl fmt::Display for Noise {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.param() {
+            Some(x) => write!(f, "{}:{}", self.name(), x),
+            None => f.write_str(self.name()),
+        }
+    }
+}
+
+impl FromStr for Noise {
+    type Err = Error;
+
+    /// Parses `MODEL[:PARAM]`, for example `ridge-integrated:0.25`, `logistic:0.05`, `noiseless`.
+    /// A bare `ridge-integrated` takes the SPEC's default `M = 1/4`. Fractions like `1/4` are accepted.
+    fn from_str(s: &str) -> Result<Self> {
+        let (name, param) = match s.split_once(':') {
+            Some((n, p)) => (n.trim(), Some(p.trim())),
+            None => (s.trim(), None),
+        };
+        let bad = |message: String| Error::Config { name: "noise", message };
+        let value = match param {
+            None => None,
+            Some(p) => Some(parse_number(p).ok_or_else(|| bad(format!("`{p}` in `{s}` is not a number")))?),
+        };
+        let need = |default: Option<f64>| {
+            value
+                .or(default)
+                .ok_or_else(|| bad(format!("`{name}` needs a parameter, as in `{name}:0.1`")))
+        };
+        let model = match name {
+            "ridge-integrated" => Noise::RidgeIntegrated(need(Some(0.25))?),
+            "ridge" => Noise::Ridge(need(None)?),
+            "gaussian" => Noise::Gaussian(need(None)?),
+            "logistic" => Noise::Logistic(need(None)?),
+            "noiseless" => {
+                if value.is_some() {
+                    return Err(bad("`noiseless` takes no parameter".into()));
+                }
+                Noise::Noiseless
+            }
+            other => {
+                return Err(bad(format!(
+                    "unknown noise model `{other}`; expected one of ridge-integrated, ridge, gaussian, logistic, noiseless"
+                )));
+            }
+        };
+        model.checked()
+    }
+}
+
+/// Parses a decimal number or a fraction `a/b`.
+pub fn parse_number(s: &str) -> Option<f64> {
+    match s.split_once('/') {
+        Some((a, b)) => Some(a.trim().parse::<f64>().ok()? / b.trim().parse::<f64>().ok()?),
+        None => s.trim().parse().ok(),
+    }
+}
+
+/// `f(x) = 1 - x + x ln x` for `x` in `(0, 1]`, accurate near `x = 1` where it vanishes like
+/// `(1 - x)^2 / 2`: there it is summed as `sum_{k >= 2} e^k / (k (k - 1))` with `e = 1 - x`.
+fn one_minus_x_plus_x_ln_x(x: f64) -> f64 {
+    let e = 1.0 - x;
+    if e < 0.125 {
+        let mut term = e;
+        let mut sum = 0.0;
+        for k in 2..40 {
+            term *= e;
+            let t = term / (k * (k - 1)) as f64;
+            sum += t;
+            if t < sum * 1e-17 {
+                break;
+            }
+        }
+        sum
+    } else {
+        1.0 - x + x * x.ln()
+    }
+}
+
+/// `ln(1 / (1 + exp(-x)))`, stable for every `x`.
+fn ln_sigmoid(x: f64) -> f64 {
+    if x > 0.0 { -(-x).exp().ln_1p() } else { x - x.exp().ln_1p() }
+}
+
+/// `ln(erfc(t) / 2)`, accurate for large `t` where `erfc` underflows.
+fn ln_half_erfc(t: f64) -> f64 {
+    if t < 25.0 {
+        (0.5 * libm::erfc(t)).ln()
+    } else {
+        // erfc(t) ~ exp(-t^2) / (t sqrt(pi)) (1 - 1/(2t^2) + 3/(4t^4) - 15/(8t^6))
+        let t2 = t * t;
+        let series = 1.0 - 1.0 / (2.0 * t2) + 3.0 / (4.0 * t2 * t2) - 15.0 / (8.0 * t2 * t2 * t2);
+        -t2 - (t * std::f64::consts::PI.sqrt()).ln() + series.ln() - std::f64::consts::LN_2
+    }
+}
+
+impl NoiseModel for Noise {
+    fn p(&self, z: f64) -> f64 {
+        match *self {
+            Noise::RidgeIntegrated(m) => {
+                if z >= m {
+                    1.0
+                } else if z <= -m {
+                    0.0
+                } else if z == 0.0 {
+                    0.5
+                } else if z > 0.0 {
+                    1.0 - 0.5 * one_minus_x_plus_x_ln_x(z / m)
+                } else {
+                    0.5 * one_minus_x_plus_x_ln_x(-z / m)
+                }
+            }
+            Noise::Ridge(d) => ((z + d) / (2.0 * d)).clamp(0.0, 1.0),
+            Noise::Gaussian(s) => 0.5 * libm::erfc(-z / (std::f64::consts::SQRT_2 * s)),
+            Noise::Logistic(t) => {
+                let x = z / t;
+                if x >= 0.0 { 1.0 / (1.0 + (-x).exp()) } else { x.exp() / (1.0 + x.exp()) }
+            }
+            Noise::Noiseless => {
+                if z > 0.0 {
+                    1.0
+                } else if z < 0.0 {
+                    0.0
+                } else {
+                    0.5
+                }
+            }
+        }
+    }
+
+    fn ln_p(&self, z: f64) -> f64 {
+        match *self {
+            Noise::RidgeIntegrated(m) => {
+                if z >= m {
+                    0.0
+                } else if z <= -m {
+                    f64::NEG_INFINITY
+                } else if z >= 0.0 {
+                    self.p(z).ln()
+                } else {
+                    one_minus_x_plus_x_ln_x(-z / m).ln() - std::f64::consts::LN_2
+                }
+            }
+            Noise::Ridge(_) => self.p(z).ln(),
+            Noise::Gaussian(s) => ln_half_erfc(-z / (std::f64::consts::SQRT_2 * s)),
+            Noise::Logistic(t) => ln_sigmoid(z / t),
+            Noise::Noiseless => self.p(z).ln(),
+        }
+    }
+
+    fn zero_below(&self) -> Option<f64> {
+        match *self {
+            Noise::RidgeIntegrated(m) => Some(m),
+            Noise::Ridge(d) => Some(d),
+            Noise::Noiseless => Some(0.0),
+            Noise::Gaussian(_) | Noise::Logistic(_) => None,
+        }
+    }
+}
+
+/// The `lambda` of Lemma 1: `exp(-1/2 - W_{-1}(-(1/2) e^{-1/2}))` (about 3.5129).
+pub fn lemma1_lambda() -> f64 {
+    let w = lambert_w::lambert_wm1(-0.5 * (-0.5f64).exp());
+    (-0.5 - w).exp()
+}
+
+/// Lemma 1's constant `L_N(M) = M/(2 lambda) (1 - (1 + ln lambda)/lambda)`, about `M / 19.6433`:
+/// the largest gap between `EUS_NL` and `EUS_N` under the `ridge-integrated` model with parameter `M`.
+pub fn lemma1_constant(m: f64) -> f64 {
+    let lambda = lemma1_lambda();
+    m / (2.0 * lambda) * (1.0 - (1.0 + lambda.ln()) / lambda)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn models() -> Vec<Noise> {
+        vec![
+            Noise::RidgeIntegrated(0.25),
+            Noise::RidgeIntegrated(1.0),
+            Noise::Ridge(0.1),
+            Noise::Gaussian(0.1),
+            Noise::Logistic(0.05),
+            Noise::Noiseless,
+        ]
+    }
+
+    #[test]
+    fn ridge_integrated_matches_equation_one() {
+        let m = 0.5;
+        let model = Noise::RidgeIntegrated(m);
+        for &z in &[-0.49, -0.3, -0.01, 0.001, 0.2, 0.4999] {
+            let direct: f64 = 0.5 + z / (2.0 * m) * (1.0 + (m / f64::abs(z)).ln());
+            assert!((model.p(z) - direct).abs() < 1e-12, "z = {z}");
+        }
+        assert_eq!(model.p(0.0), 0.5);
+        assert_eq!(model.p(0.5), 1.0);
+        assert_eq!(model.p(0.7), 1.0);
+        assert_eq!(model.p(-0.5), 0.0);
+        assert_eq!(model.ln_p(-0.5), f64::NEG_INFINITY);
+        assert_eq!(model.ln_p(0.5), 0.0);
+    }
+
+    #[test]
+    fn ridge_integrated_is_the_ridge_averaged_over_its_threshold() {
+        // P_N(z) = (1/M) * integral_0^M P_ridge(z | delta) d delta, by the midpoint rule.
+        let m = 0.8;
+        for &z in &[-0.6, -0.2, 0.05, 0.3, 0.79] {
+            let k = 200_000;
+            let avg: f64 = (0..k)
+                .map(|i| Noise::Ridge((i as f64 + 0.5) / k as f64 * m).p(z))
+                .sum::<f64>()
+                / k as f64;
+            assert!((avg - Noise::RidgeIntegrated(m).p(z)).abs() < 1e-6, "z = {z}");
+        }
+    }
+
+    #[test]
+    fn ln_p_is_accurate_in_the_tails() {
+        let ri = Noise::RidgeIntegrated(1.0);
+        // Near z = -M, p ~ (1 - x)^2 / 4 with x = |z|/M.
+        let e = 1e-6;
+        let want = (e * e / 4.0f64).ln();
+        assert!((ri.ln_p(-(1.0 - e)) - want).abs() < 1e-5);
+        assert!(ri.ln_p(-(1.0 - 1e-12)).is_finite());
+        // Gaussian and logistic far tails: finite and matching asymptotics.
+        let g = Noise::Gaussian(0.1);
+        let t: f64 = 40.0 / std::f64::consts::SQRT_2;
+        let asym = -t * t - (t * std::f64::consts::PI.sqrt()).ln() - std::f64::consts::LN_2;
+        assert!((g.ln_p(-4.0) - asym).abs() < 1e-3);
+        assert!(g.ln_p(-100.0).is_finite());
+        let l = Noise::Logistic(0.05);
+        assert!((l.ln_p(-50.0) - (-1000.0)).abs() < 1e-9);
+        // Continuity of the gaussian across the branch at t = 25.
+        let s = std::f64::consts::SQRT_2 * 0.1;
+        assert!((g.ln_p(-25.0 * s * (1.0 - 1e-9)) - g.ln_p(-25.0 * s * (1.0 + 1e-9))).abs() < 1e-5);
+    }
+
+    #[test]
+    fn parses_cli_names() {
+        assert_eq!("ridge-integrated:0.25".parse::<Noise>().unwrap(), Noise::RidgeIntegrated(0.25));
+        assert_eq!("ridge-integrated:1/4".parse::<Noise>().unwrap(), Noise::RidgeIntegrated(0.25));
+        assert_eq!("ridge:0.1".parse::<Noise>().unwrap(), Noise::Ridge(0.1));
+        assert_eq!("gaussian:0.1".parse::<Noise>().unwrap(), Noise::Gaussian(0.1));
+        assert_eq!("logistic:0.05".parse::<Noise>().unwrap(), Noise::Logistic(0.05));
+        assert_eq!("noiseless".parse::<Noise>().unwrap(), Noise::Noiseless);
+        for bad in ["ridge", "ridge:-1", "ridge:nan", "gauss:1", "noiseless:1", "logistic:abc", "ridge:0"] {
+            assert!(bad.parse::<Noise>().is_err(), "{bad}");
+        }
+        for m in models() {
+            assert_eq!(m.to_string().parse::<Noise>().unwrap(), m);
+        }
+    }
+
+    #[test]
+    fn lemma1_constant_is_m_over_19_6433_and_the_max_of_z_times_one_minus_p() {
+        let lambda = lemma1_lambda();
+        assert!((1.0 / lambda - 0.2847).abs() < 1e-4, "maximiser z = M/lambda = {}", 1.0 / lambda);
+        for &m in &[0.25, 0.5, 1.0, 3.0] {
+            let l = lemma1_constant(m);
+            assert!((l - m / 19.6433).abs() < 1e-5 * m, "L_N({m}) = {l}");
+            let model = Noise::RidgeIntegrated(m);
+            let k = 100_000;
+            let max = (1..k)
+                .map(|i| {
+                    let z = m * i as f64 / k as f64;
+                    z * (1.0 - model.p(z))
+                })
+                .fold(0.0, f64::max);
+            assert!((max - l).abs() < 1e-8 * m.max(1.0), "grid max {max} vs L_N {l}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn symmetric_monotone_and_consistent(z in -3.0f64..3.0, dz in 0.0f64..0.5, i in 0usize..6) {
+            let m = models()[i];
+            let p = m.p(z);
+            prop_assert!((0.0..=1.0).contains(&p));
+            prop_assert!((p + m.p(-z) - 1.0).abs() < 1e-12);
+            prop_assert!(m.p(z + dz) >= p - 1e-15);
+            let lp = m.ln_p(z);
+            prop_assert!(!lp.is_nan());
+            prop_assert!(lp <= 0.0);
+            if p > 1e-300 {
+                prop_assert!((lp - p.ln()).abs() < 1e-9 * (1.0 + p.ln().abs()), "{} vs {}", lp, p.ln());
+            }
+            if p == 0.0 { prop_assert_eq!(lp, f64::NEG_INFINITY); }
+            prop_assert_eq!(m.p(0.0), 0.5);
+            // zero_below agrees with where p vanishes
+            match m.zero_below() {
+                Some(margin) => prop_assert_eq!(p > 0.0, z > -margin || (margin == 0.0 && z >= 0.0)),
+                None => prop_assert!(lp.is_finite()),
+            }
+        }
+    }
+}

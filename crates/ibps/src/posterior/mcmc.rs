@@ -1,0 +1,198 @@
+//! Random-walk Metropolis rejuvenation on the sphere (paper section 2.4, SPEC 3).
+//!
+//! Proposal: a radius `d ~ U[d_min, d_max]`, a point uniform in the ball `B(w, d)`, projected back
+//! on the sphere by normalisation. The paper treats the proposal as symmetric, so a move is
+//! accepted with probability `min(1, p(w') / p(w))`. Each chain runs `thin * n_c` steps and keeps
+//! every `thin`-th state.
+//!
+//! Every term `ln P(<w', d_i>)` is `<= 0`, so the log-density of a proposal can only fall as the
+//! judgments are summed: a proposal is rejected as soon as the partial sum drops below the
+//! acceptance threshold `ln p(w) + ln U`. Judgments that cause rejections move towards the front of
+//! the order in which they are summed, so most rejections cost one or two dot products.
+
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+
+use super::{Diffs, Posterior, PosteriorConfig};
+use crate::error::{Error, Result};
+use crate::noise::{Noise, NoiseModel};
+use crate::sphere;
+
+/// One Metropolis chain's state and scratch space.
+struct Chain<'a> {
+    diffs: &'a Diffs,
+    noise: &'a Noise,
+    cfg: &'a PosteriorConfig,
+    w: Vec<f64>,
+    ln_p: f64,
+    proposal: Vec<f64>,
+    order: Vec<usize>,
+}
+
+impl<'a> Chain<'a> {
+    fn new(start: &[f64], diffs: &'a Diffs, noise: &'a Noise, cfg: &'a PosteriorConfig) -> Self {
+        Chain {
+            diffs,
+            noise,
+            cfg,
+            w: start.to_vec(),
+            ln_p: diffs.ln_likelihood(noise, start, 0),
+            proposal: vec![0.0; start.len()],
+            order: (0..diffs.len()).collect(),
+        }
+    }
+
+    /// One Metropolis step; returns whether the proposal was accepted.
+    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
+        let dim = self.w.len();
+        // Proposal: uniform in the ball B(w, d), d ~ U[d_min, d_max], then normalised.
+        let d = self.cfg.d_min + (self.cfg.d_max - self.cfg.d_min) * rng.random::<f64>();
+        let mut sq = 0.0;
+        for x in self.proposal.iter_mut() {
+            let g: f64 = StandardNormal.sample(rng);
+            *x = g;
+            sq += g * g;
+        }
+        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sq.sqrt();
+        let mut norm2 = 0.0;
+        for (p, &w) in self.proposal.iter_mut().zip(&self.w) {
+            *p = w + radius * *p;
+            norm2 += *p * *p;
+        }
+        if !(norm2 > 0.0) {
+            return false;
+        }
+        let inv = 1.0 / norm2.sqrt();
+        self.proposal.iter_mut().for_each(|p| *p *= inv);
+        // Accept when ln p(w') >= ln p(w) + ln U, summing with early rejection.
+        let threshold = self.ln_p + rng.random::<f64>().ln();
+        let mut total = 0.0;
+        for k in 0..self.order.len() {
+            let j = self.order[k];
+            total += self.noise.ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
+            if total < threshold {
+                if k > 0 {
+                    // transpose heuristic: rejecting judgments drift to the front
+                    self.order.swap(k, k - 1);
+                }
+                return false;
+            }
+        }
+        std::mem::swap(&mut self.w, &mut self.proposal);
+        self.ln_p = total;
+        true
+    }
+}
+
+/// Runs the chains from `start` and returns the `n` kept states (`n * D` coordinates).
+/// Chain `c` keeps `n_c` states (`n / C`, the first `n % C` chains one more) after every `thin`
+/// steps and uses the generator `rng_for_chain(c)`; chains run on scoped threads, so the result
+/// depends on the number of chains, never on the number of threads.
+pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    rng_for_chain: F,
+) -> Vec<f64> {
+    let n = cfg.particles;
+    let c = cfg.chains.clamp(1, n);
+    let keep = |i: usize| n / c + usize::from(i < n % c);
+    let run = |i: usize| -> Vec<f64> {
+        let mut rng = rng_for_chain(i);
+        let mut chain = Chain::new(start, diffs, noise, cfg);
+        let mut out = Vec::with_capacity(keep(i) * start.len());
+        for _ in 0..keep(i) {
+            for _ in 0..cfg.thin {
+                chain.step(&mut rng);
+            }
+            out.extend_from_slice(&chain.w);
+        }
+        out
+    };
+    if c == 1 {
+        return run(0);
+    }
+    let threads = std::thread::available_parallelism().map_or(1, usize::from).min(c);
+    let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
+    std::thread::scope(|scope| {
+        let run = &run;
+        let handles: Vec<_> = (0..threads)
+            .map(|t| scope.spawn(move || (t..c).step_by(threads).map(|i| (i, run(i))).collect::<Vec<_>>()))
+            .collect();
+        for h in handles {
+            for (i, part) in h.join().expect("a chain thread panicked") {
+                parts[i] = part;
+            }
+        }
+    });
+    parts.concat()
+}
+
+/// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic).
+pub fn acceptance_rate<R: Rng + ?Sized>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    steps: usize,
+    rng: &mut R,
+) -> f64 {
+    let mut chain = Chain::new(start, diffs, noise, cfg);
+    (0..steps).filter(|_| chain.step(rng)).count() as f64 / steps.max(1) as f64
+}
+
+/// A point of positive posterior density, for the degenerate case where every particle has
+/// weight zero. Under a model with `P(z) = 0` for `z <= -m`, each judgment asks `<w, d_i> > -m`;
+/// starting from the particles that violate the judgments least, a perceptron walk on the sphere
+/// pushes `w` along the violated `d_i` until none is violated.
+///
+/// # Errors
+/// [`Error::Inconsistent`] when no such point is found.
+pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
+    let noise = *post.noise();
+    let Some(margin) = noise.zero_below() else {
+        // full support: every point has positive density
+        return Ok(post.point(post.best_index()).to_vec());
+    };
+    // Aim a little inside the feasible set.
+    let target = -margin + 1e-9_f64.max(margin * 1e-6);
+    let violation = |w: &[f64]| -> f64 {
+        (0..diffs.len()).map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0)).sum()
+    };
+    let mut ranked: Vec<(f64, usize)> = (0..post.n()).map(|i| (violation(post.point(i)), i)).collect();
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let norms: Vec<f64> = (0..diffs.len()).map(|i| sphere::norm(diffs.get(i)).max(1e-300)).collect();
+    for &(_, i) in ranked.iter().take(16) {
+        let mut w = post.point(i).to_vec();
+        for it in 0..20_000 {
+            let mut step = vec![0.0; w.len()];
+            let mut any = false;
+            for j in 0..diffs.len() {
+                let d = diffs.get(j);
+                if sphere::dot(&w, d) <= target {
+                    any = true;
+                    step.iter_mut().zip(d).for_each(|(s, x)| *s += x / norms[j]);
+                }
+            }
+            if !any {
+                if diffs.ln_likelihood(&noise, &w, 0) > f64::NEG_INFINITY {
+                    return Ok(w);
+                }
+                break;
+            }
+            let eta = 0.5 / (1.0 + it as f64).sqrt();
+            let sn = sphere::norm(&step);
+            if sn == 0.0 {
+                break;
+            }
+            w.iter_mut().zip(&step).for_each(|(a, s)| *a += eta * s / sn);
+            let wn = sphere::norm(&w);
+            if wn == 0.0 {
+                break;
+            }
+            w.iter_mut().for_each(|a| *a /= wn);
+        }
+    }
+    Err(Error::Inconsistent { n_judgments: diffs.len(), noise: noise.to_string() })
+}

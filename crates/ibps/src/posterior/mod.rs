@@ -1,0 +1,342 @@
+//! The posterior over the expert's utility `w` on the unit sphere (paper section 2.4, SPEC 3).
+//!
+//! `n` particles `w_i` with log-weights. The prior is uniform on the sphere. After a judgment
+//! `winner > loser` every log-weight gains `ln P_A(<w_i, winner - loser>)`. When the effective
+//! sample size `1 / sum omega_i^2` falls below `n / r`, the particles are rejuvenated by a
+//! random-walk Metropolis chain on the full posterior ([`mcmc`]), started at the highest-weight
+//! particle; the new particles' weights are reset to uniform, and later updates only add the
+//! judgments made after the rejuvenation (the importance weight `p(w; U_k') / p(w; U_k)`).
+//!
+//! When every weight is zero (each particle contradicts some judgment by more than the model
+//! tolerates) the posterior is recovered from a point of positive density found by
+//! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
+
+pub mod mcmc;
+
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::noise::{Noise, NoiseModel};
+use crate::sphere;
+
+/// Settings of the particle posterior; `Default` is the paper's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PosteriorConfig {
+    /// Number of particles `n`.
+    pub particles: usize,
+    /// Rejuvenate when ESS falls below `n / ess_ratio` (the paper's `r`, > 1).
+    pub ess_ratio: f64,
+    /// Chain length per kept particle (`thin`; the chain runs `thin * n` steps).
+    pub thin: usize,
+    /// Smallest proposal radius.
+    pub d_min: f64,
+    /// Largest proposal radius.
+    pub d_max: f64,
+    /// Independent parallel chains (the result depends on this number, never on the thread count).
+    pub chains: usize,
+    /// Whether to rejuvenate at all (the paper's reaching robot ran without MCMC).
+    pub rejuvenate: bool,
+}
+
+impl Default for PosteriorConfig {
+    fn default() -> Self {
+        PosteriorConfig { particles: 10_000, ess_ratio: 5.0, thin: 500, d_min: 0.4, d_max: 3.0, chains: 1, rejuvenate: true }
+    }
+}
+
+impl PosteriorConfig {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, message: String| Err(Error::Config { name, message });
+        if self.particles == 0 {
+            return bad("particles", "needs at least one particle".into());
+        }
+        if !(self.ess_ratio > 1.0 && self.ess_ratio.is_finite()) {
+            return bad("ess_ratio", format!("r must be finite and > 1, got {}", self.ess_ratio));
+        }
+        if self.thin == 0 {
+            return bad("thin", "must be at least 1".into());
+        }
+        if !(self.d_min.is_finite() && self.d_max.is_finite() && 0.0 < self.d_min && self.d_min <= self.d_max) {
+            return bad("d_min", format!("need 0 < d_min <= d_max, got {} and {}", self.d_min, self.d_max));
+        }
+        if self.chains == 0 || self.chains > self.particles {
+            return bad("chains", format!("need 1 <= chains <= particles, got {}", self.chains));
+        }
+        Ok(())
+    }
+}
+
+/// The judgments as flat difference vectors `winner - loser`, `D` numbers each.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Diffs {
+    /// Feature dimension.
+    pub dim: usize,
+    /// `len * dim` numbers.
+    pub data: Vec<f64>,
+}
+
+impl Diffs {
+    /// An empty set of dimension `dim`.
+    pub fn new(dim: usize) -> Self {
+        Diffs { dim, data: Vec::new() }
+    }
+    /// Number of judgments.
+    pub fn len(&self) -> usize {
+        self.data.len().checked_div(self.dim).unwrap_or(0)
+    }
+    /// Whether there is none.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+    /// The `i`-th difference.
+    pub fn get(&self, i: usize) -> &[f64] {
+        &self.data[i * self.dim..(i + 1) * self.dim]
+    }
+    /// Appends `winner - loser`.
+    pub fn push(&mut self, winner: &[f64], loser: &[f64]) {
+        self.data.extend(winner.iter().zip(loser).map(|(a, b)| a - b));
+    }
+    /// `sum_i ln P(<w, d_i>)` over the judgments from `from` on.
+    pub fn ln_likelihood(&self, noise: &Noise, w: &[f64], from: usize) -> f64 {
+        (from..self.len()).map(|i| noise.ln_p(sphere::dot(w, self.get(i)))).sum()
+    }
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UpdateReport {
+    /// ESS after the update (and after any rejuvenation).
+    pub ess: f64,
+    /// Whether the particles were rejuvenated.
+    pub rejuvenated: bool,
+    /// Whether every weight had fallen to zero before rejuvenation.
+    pub degenerate: bool,
+}
+
+/// Weighted particles on the unit sphere.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Posterior {
+    config: PosteriorConfig,
+    noise: Noise,
+    dim: usize,
+    /// `n * dim` coordinates.
+    points: Vec<f64>,
+    ln_weights: Vec<f64>,
+    /// Normalised weights, kept in step with `ln_weights`.
+    weights: Vec<f64>,
+    /// Judgments already reflected by the current particles and weights.
+    n_seen: usize,
+    /// Index of the first judgment whose likelihood the weights carry (the last rejuvenation).
+    since: usize,
+}
+
+impl Posterior {
+    /// `n` particles uniform on the sphere of `R^dim`, equal weights.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an invalid configuration, noise model or `dim = 0`.
+    pub fn prior<R: Rng + ?Sized>(dim: usize, config: PosteriorConfig, noise: Noise, rng: &mut R) -> Result<Self> {
+        config.validate()?;
+        noise.checked()?;
+        if dim == 0 {
+            return Err(Error::Config { name: "dim", message: "the feature dimension must be at least 1".into() });
+        }
+        let n = config.particles;
+        let mut points = vec![0.0; n * dim];
+        for p in points.chunks_exact_mut(dim) {
+            sphere::sample_uniform(rng, p);
+        }
+        Ok(Posterior {
+            config,
+            noise,
+            dim,
+            points,
+            ln_weights: vec![0.0; n],
+            weights: vec![1.0 / n as f64; n],
+            n_seen: 0,
+            since: 0,
+        })
+    }
+
+    /// Builds a posterior from explicit points and log-weights (for tests and quadrature checks).
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] for mismatched lengths, [`Error::Invalid`] for a point off the sphere
+    /// or a NaN log-weight.
+    pub fn from_points(dim: usize, points: Vec<f64>, ln_weights: Vec<f64>, noise: Noise) -> Result<Self> {
+        let n = ln_weights.len();
+        if points.len() != n * dim || n == 0 {
+            return Err(Error::Dimension { what: "points", got: points.len(), expected: n * dim });
+        }
+        if let Some(i) = points.chunks_exact(dim).position(|p| (sphere::norm(p) - 1.0).abs() > 1e-9) {
+            return Err(Error::invalid(format!("points[{i}]"), "not on the unit sphere"));
+        }
+        if let Some(i) = ln_weights.iter().position(|x| x.is_nan()) {
+            return Err(Error::invalid(format!("ln_weights[{i}]"), "NaN"));
+        }
+        let config = PosteriorConfig { particles: n, ..PosteriorConfig::default() };
+        let mut post = Posterior {
+            config,
+            noise,
+            dim,
+            points,
+            ln_weights,
+            weights: vec![0.0; n],
+            n_seen: 0,
+            since: 0,
+        };
+        post.normalize();
+        Ok(post)
+    }
+
+    /// Recomputes the normalised weights; returns false when every weight is zero.
+    fn normalize(&mut self) -> bool {
+        let max = self.ln_weights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if max == f64::NEG_INFINITY {
+            self.weights.iter_mut().for_each(|w| *w = 0.0);
+            return false;
+        }
+        let mut sum = 0.0;
+        for (w, &l) in self.weights.iter_mut().zip(&self.ln_weights) {
+            *w = (l - max).exp();
+            sum += *w;
+        }
+        self.weights.iter_mut().for_each(|w| *w /= sum);
+        true
+    }
+
+    /// Number of particles.
+    pub fn n(&self) -> usize {
+        self.ln_weights.len()
+    }
+    /// Dimension `D`.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// The agent's noise model.
+    pub fn noise(&self) -> &Noise {
+        &self.noise
+    }
+    /// The configuration.
+    pub fn config(&self) -> &PosteriorConfig {
+        &self.config
+    }
+    /// The `i`-th particle.
+    pub fn point(&self, i: usize) -> &[f64] {
+        &self.points[i * self.dim..(i + 1) * self.dim]
+    }
+    /// All coordinates, `n * D`, row-major.
+    pub fn points(&self) -> &[f64] {
+        &self.points
+    }
+    /// Normalised weights `omega_i` (sum 1).
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+    /// Log-weights (unnormalised).
+    pub fn ln_weights(&self) -> &[f64] {
+        &self.ln_weights
+    }
+    /// The first judgment whose likelihood the weights still carry (the last rejuvenation's).
+    pub fn since(&self) -> usize {
+        self.since
+    }
+    /// How many judgments the posterior reflects.
+    pub fn n_seen(&self) -> usize {
+        self.n_seen
+    }
+
+    /// Effective sample size `1 / sum omega_i^2`, in `[1, n]`.
+    pub fn ess(&self) -> f64 {
+        1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
+    }
+
+    /// The posterior mean `w_bar = sum omega_i w_i` (not normalised).
+    pub fn mean(&self) -> Vec<f64> {
+        let mut m = vec![0.0; self.dim];
+        for (p, &w) in self.points.chunks_exact(self.dim).zip(&self.weights) {
+            if w != 0.0 {
+                m.iter_mut().zip(p).for_each(|(a, x)| *a += w * x);
+            }
+        }
+        m
+    }
+
+    /// The per-coordinate posterior standard deviation.
+    pub fn spread(&self) -> Vec<f64> {
+        let mean = self.mean();
+        let mut v = vec![0.0; self.dim];
+        for (p, &w) in self.points.chunks_exact(self.dim).zip(&self.weights) {
+            v.iter_mut().zip(p).zip(&mean).for_each(|((a, x), m)| *a += w * (x - m) * (x - m));
+        }
+        v.into_iter().map(f64::sqrt).collect()
+    }
+
+    /// A particle index drawn by weight.
+    pub fn sample_index<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
+        let mut u: f64 = rng.random();
+        for (i, &w) in self.weights.iter().enumerate() {
+            if u < w {
+                return i;
+            }
+            u -= w;
+        }
+        self.weights.iter().rposition(|&w| w > 0.0).unwrap_or(0)
+    }
+
+    /// The highest-weight particle.
+    pub fn best_index(&self) -> usize {
+        self.ln_weights
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(0, |(i, _)| i)
+    }
+
+    /// Brings the posterior up to date with every judgment in `diffs`: importance updates for
+    /// the new ones, then a rejuvenation when ESS < n / r or when every weight is zero.
+    /// `rng_for_chain(c)` gives chain `c`'s generator (derive it from the run's seed).
+    ///
+    /// # Errors
+    /// [`Error::Inconsistent`] when no point of the sphere has positive posterior density;
+    /// [`Error::Dimension`] for a dimension mismatch.
+    pub fn observe<R: Rng + Send, F: Fn(usize) -> R + Sync>(&mut self, diffs: &Diffs, rng_for_chain: F) -> Result<UpdateReport> {
+        if diffs.dim != self.dim {
+            return Err(Error::Dimension { what: "judgment", got: diffs.dim, expected: self.dim });
+        }
+        for j in self.n_seen..diffs.len() {
+            let d = diffs.get(j);
+            for (p, lw) in self.points.chunks_exact(self.dim).zip(self.ln_weights.iter_mut()) {
+                if *lw != f64::NEG_INFINITY {
+                    *lw += self.noise.ln_p(sphere::dot(p, d));
+                }
+            }
+        }
+        self.n_seen = diffs.len();
+        let alive = self.normalize();
+        let threshold = self.n() as f64 / self.config.ess_ratio;
+        let degenerate = !alive;
+        if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
+            let start = if degenerate {
+                mcmc::find_feasible(self, diffs)?
+            } else {
+                self.point(self.best_index()).to_vec()
+            };
+            self.points = mcmc::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
+            self.ln_weights.iter_mut().for_each(|l| *l = 0.0);
+            self.since = diffs.len();
+            self.normalize();
+            return Ok(UpdateReport { ess: self.ess(), rejuvenated: true, degenerate });
+        }
+        Ok(UpdateReport { ess: self.ess(), rejuvenated: false, degenerate: false })
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,1 +1,57 @@
-fn main() {}
+//! The `ibps` command: run IBPS sessions against a simulated expert, and print Lemma 1's bound.
+
+mod learn_args;
+mod run;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Interactive Bayesian Policy Search: teach a robot by preference.
+#[derive(Parser)]
+#[command(name = "ibps", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run seeded IBPS sessions against a simulated expert (built-in grid world by default);
+    /// writes one JSON line per interaction.
+    Run(Box<run::RunArgs>),
+    /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
+    Bound {
+        /// The noise parameter M (a number or a fraction like 1/4).
+        #[arg(long, value_parser = parse_positive)]
+        m: f64,
+    },
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match ibps::noise::parse_number(s) {
+        Some(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("`{s}` is not a positive number")),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => run::run(*args),
+        Command::Bound { m } => {
+            println!("{}", ibps::lemma1_constant(m));
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -15,7 +15,10 @@ use crate::sphere::dot;
 
 /// `<w_i, u>` for every particle.
 pub fn utilities(post: &Posterior, u: &[f64]) -> Vec<f64> {
-    post.points().chunks_exact(post.dim()).map(|p| dot(p, u)).collect()
+    post.points()
+        .chunks_exact(post.dim())
+        .map(|p| dot(p, u))
+        .collect()
 }
 
 /// Expected utility `EU(u)`.
@@ -28,7 +31,13 @@ pub fn eus_nl(post: &Posterior, u: &[f64], u_best: &[f64]) -> f64 {
     post.points()
         .chunks_exact(post.dim())
         .zip(post.weights())
-        .map(|(p, &w)| if w == 0.0 { 0.0 } else { w * dot(p, u).max(dot(p, u_best)) })
+        .map(|(p, &w)| {
+            if w == 0.0 {
+                0.0
+            } else {
+                w * dot(p, u).max(dot(p, u_best))
+            }
+        })
         .sum()
 }
 
@@ -60,7 +69,13 @@ pub fn prob_prefer(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) -> f6
 /// `EPU_N({u1, u2})` (eq. 2): `sum over answers of P_N(answer | U_t) * EU*(U_t + answer)`, where
 /// `eu_star(w_bar)` returns `max_u <w_bar, u>` for an (unnormalised) posterior mean. Each answer
 /// re-weights the particles by `P(answer | w_i)`.
-pub fn epu_n(post: &Posterior, noise: &Noise, u1: &[f64], u2: &[f64], eu_star: impl Fn(&[f64]) -> f64) -> f64 {
+pub fn epu_n(
+    post: &Posterior,
+    noise: &Noise,
+    u1: &[f64],
+    u2: &[f64],
+    eu_star: impl Fn(&[f64]) -> f64,
+) -> f64 {
     let dim = post.dim();
     let mut total = 0.0;
     for (a, b) in [(u1, u2), (u2, u1)] {
@@ -81,14 +96,28 @@ pub fn epu_n(post: &Posterior, noise: &Noise, u1: &[f64], u2: &[f64], eu_star: i
 
 /// `EU*` over a finite set of candidate feature vectors.
 pub fn eu_star_over(candidates: &[Vec<f64>]) -> impl Fn(&[f64]) -> f64 + '_ {
-    move |w| candidates.iter().map(|u| dot(w, u)).fold(f64::NEG_INFINITY, f64::max)
+    move |w| {
+        candidates
+            .iter()
+            .map(|u| dot(w, u))
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
 }
 
 /// `EU*` over the policies of an MDP: Policy Iteration for the reward `<w_bar, phi(s)>`.
-pub fn eu_star_mdp<'a>(mdp: &'a Mdp, opts: &'a PiOptions, normalize: bool) -> impl Fn(&[f64]) -> f64 + 'a {
+pub fn eu_star_mdp<'a>(
+    mdp: &'a Mdp,
+    opts: &'a PiOptions,
+    normalize: bool,
+) -> impl Fn(&[f64]) -> f64 + 'a {
     move |w| {
-        let reward = mdp.reward(w).expect("posterior mean has the MDP's dimension");
+        let reward = mdp
+            .reward(w)
+            .expect("posterior mean has the MDP's dimension");
         let pi = policy_iteration(mdp, &reward, opts).expect("validated options");
-        dot(w, &expected_features(mdp, &pi, opts.gamma, opts.horizon, normalize))
+        dot(
+            w,
+            &expected_features(mdp, &pi, opts.gamma, opts.horizon, normalize),
+        )
     }
 }

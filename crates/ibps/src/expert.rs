@@ -27,7 +27,9 @@ impl std::str::FromStr for Verdict {
             "better" => Ok(Verdict::Better),
             "worse" => Ok(Verdict::Worse),
             "cant_tell" | "cant-tell" => Ok(Verdict::CantTell),
-            other => Err(format!("unknown verdict `{other}`; expected better, worse or cant_tell")),
+            other => Err(format!(
+                "unknown verdict `{other}`; expected better, worse or cant_tell"
+            )),
         }
     }
 }
@@ -66,7 +68,11 @@ impl SimulatedExpert {
     /// # Errors
     /// Errors of [`crate::sphere::unit`] for a zero or non-finite `w_star`, or an invalid noise parameter.
     pub fn new(w_star: &[f64], noise: Noise, rng: Rng64) -> crate::Result<Self> {
-        Ok(SimulatedExpert { w_star: crate::sphere::unit(w_star, w_star.len(), "w_star")?, noise: noise.checked()?, rng })
+        Ok(SimulatedExpert {
+            w_star: crate::sphere::unit(w_star, w_star.len(), "w_star")?,
+            noise: noise.checked()?,
+            rng,
+        })
     }
 
     /// The expert's noise model.
@@ -76,7 +82,11 @@ impl SimulatedExpert {
 
     /// Draws a verdict for the margin `z = <w*, u_new - u_best>`.
     pub fn answer<R: Rng + ?Sized>(noise: &Noise, z: f64, rng: &mut R) -> Verdict {
-        if rng.random::<f64>() < noise.p(z) { Verdict::Better } else { Verdict::Worse }
+        if rng.random::<f64>() < noise.p(z) {
+            Verdict::Better
+        } else {
+            Verdict::Worse
+        }
     }
 }
 
@@ -93,5 +103,9 @@ impl Expert for SimulatedExpert {
 /// Whether `verdict` contradicts the sign of `<w*, u_new - u_best>` (ties and "can't tell" are no error).
 pub fn is_error(w_star: &[f64], new: &[f64], best: &[f64], verdict: Verdict) -> bool {
     let z = dot(w_star, new) - dot(w_star, best);
-    matches!((verdict, z.partial_cmp(&0.0)), (Verdict::Better, Some(std::cmp::Ordering::Less)) | (Verdict::Worse, Some(std::cmp::Ordering::Greater)))
+    matches!(
+        (verdict, z.partial_cmp(&0.0)),
+        (Verdict::Better, Some(std::cmp::Ordering::Less))
+            | (Verdict::Worse, Some(std::cmp::Ordering::Greater))
+    )
 }

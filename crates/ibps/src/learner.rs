@@ -20,7 +20,7 @@ use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_
 use crate::noise::Noise;
 use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
 use crate::rng::{Rng64, role, stream};
-use crate::select::{SelectOptions, Selection, select};
+use crate::select::{SelectOptions, Selection, Strategy, select_with};
 use crate::sphere::dot;
 
 /// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
@@ -29,6 +29,8 @@ use crate::sphere::dot;
 pub struct Settings {
     /// The agent's model of the expert's noise (`M_A` for `ridge-integrated`).
     pub agent_noise: Noise,
+    /// How the next policy is chosen (the paper's EUS by default).
+    pub strategy: Strategy,
     /// Particles `n`.
     pub particles: usize,
     /// Rejuvenate when ESS < n / ess_ratio.
@@ -63,6 +65,7 @@ impl Default for Settings {
         let s = SelectOptions::default();
         Settings {
             agent_noise: Noise::default(),
+            strategy: Strategy::default(),
             particles: p.particles,
             ess_ratio: p.ess_ratio,
             thin: p.thin,
@@ -159,9 +162,21 @@ impl Learner {
     pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
         settings.validate()?;
         let dim = mdp.dim();
-        let posterior =
-            Posterior::prior(dim, settings.posterior(), settings.agent_noise, &mut stream(seed, &[role::PRIOR]))?;
-        Ok(Learner { mdp, settings, seed, posterior, archive: Archive::default(), diffs: Diffs::new(dim), last_update: None })
+        let posterior = Posterior::prior(
+            dim,
+            settings.posterior(),
+            settings.agent_noise,
+            &mut stream(seed, &[role::PRIOR]),
+        )?;
+        Ok(Learner {
+            mdp,
+            settings,
+            seed,
+            posterior,
+            archive: Archive::default(),
+            diffs: Diffs::new(dim),
+            last_update: None,
+        })
     }
 
     /// The tabular model.
@@ -194,19 +209,25 @@ impl Learner {
     }
     /// The best-so-far trajectory's features, once there is one.
     pub fn u_best(&self) -> Option<&[f64]> {
-        self.archive.trajectories.get(self.archive.best).map(Vec::as_slice)
+        self.archive
+            .trajectories
+            .get(self.archive.best)
+            .map(Vec::as_slice)
     }
 
     /// The random stream for `role` at the current step.
     fn step_stream(&self, role: u64, extra: u64) -> Rng64 {
-        stream(self.seed, &[role, self.archive.trajectories.len() as u64, extra])
+        stream(
+            self.seed,
+            &[role, self.archive.trajectories.len() as u64, extra],
+        )
     }
 
     /// What to demonstrate next: a uniformly random behaviour first, then the selected policy.
     /// Changes nothing; the same state gives the same answer.
     ///
     /// # Errors
-    /// Errors of [`select`].
+    /// Errors of [`select_with`].
     pub fn ask(&self) -> Result<Behaviour> {
         Ok(match self.selection()? {
             None => Behaviour::UniformRandom,
@@ -217,11 +238,21 @@ impl Learner {
     /// The full selection behind [`Learner::ask`] (`None` before the first demonstration).
     ///
     /// # Errors
-    /// Errors of [`select`].
+    /// Errors of [`select_with`].
     pub fn selection(&self) -> Result<Option<Selection>> {
-        let Some(u_best) = self.u_best() else { return Ok(None) };
+        let Some(u_best) = self.u_best() else {
+            return Ok(None);
+        };
         let mut rng = self.step_stream(role::SELECT, 0);
-        select(&self.mdp, &self.posterior, u_best, &self.settings.select(), &mut rng).map(Some)
+        select_with(
+            self.settings.strategy,
+            &self.mdp,
+            &self.posterior,
+            u_best,
+            &self.settings.select(),
+            &mut rng,
+        )
+        .map(Some)
     }
 
     /// The feature vector of a trajectory of model states, with the session's `gamma` and normalisation.
@@ -229,7 +260,8 @@ impl Learner {
     /// # Errors
     /// [`Error::Invalid`] for an empty trajectory or a state out of range.
     pub fn features(&self, states: &[usize]) -> Result<Vec<f64>> {
-        self.mdp.trajectory_features(states, self.settings.gamma, self.settings.normalize)
+        self.mdp
+            .trajectory_features(states, self.settings.gamma, self.settings.normalize)
     }
 
     /// Records a demonstration `u` and, except for the first, the expert's verdict on it against
@@ -241,10 +273,17 @@ impl Learner {
     /// judgments admit no utility (the learner is then left as it was before the call).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
         if u.len() != self.mdp.dim() {
-            return Err(Error::Dimension { what: "trajectory features", got: u.len(), expected: self.mdp.dim() });
+            return Err(Error::Dimension {
+                what: "trajectory features",
+                got: u.len(),
+                expected: self.mdp.dim(),
+            });
         }
         if let Some(i) = u.iter().position(|x| !x.is_finite()) {
-            return Err(Error::invalid(format!("u[{i}]"), format!("{} is not finite", u[i])));
+            return Err(Error::invalid(
+                format!("u[{i}]"),
+                format!("{} is not finite", u[i]),
+            ));
         }
         let first = self.archive.trajectories.is_empty();
         let verdict = match (first, verdict) {
@@ -252,25 +291,48 @@ impl Learner {
                 self.archive.trajectories.push(u.to_vec());
                 return Ok(None);
             }
-            (true, Some(_)) => return Err(Error::OutOfTurn("the first demonstration takes no verdict".into())),
-            (false, None) => return Err(Error::OutOfTurn("a demonstration after the first needs a verdict".into())),
+            (true, Some(_)) => {
+                return Err(Error::OutOfTurn(
+                    "the first demonstration takes no verdict".into(),
+                ));
+            }
+            (false, None) => {
+                return Err(Error::OutOfTurn(
+                    "a demonstration after the first needs a verdict".into(),
+                ));
+            }
             (false, Some(v)) => v,
         };
         let new = self.archive.trajectories.len();
         let best = self.archive.best;
         let judgment = match verdict {
-            Verdict::Better => Some(Judgment { winner: new, loser: best }),
-            Verdict::Worse => Some(Judgment { winner: best, loser: new }),
+            Verdict::Better => Some(Judgment {
+                winner: new,
+                loser: best,
+            }),
+            Verdict::Worse => Some(Judgment {
+                winner: best,
+                loser: new,
+            }),
             Verdict::CantTell => None,
         };
         let report = if let Some(j) = judgment {
             let mut diffs = self.diffs.clone();
-            let winner = if j.winner == new { u } else { &self.archive.trajectories[j.winner] };
-            let loser = if j.loser == new { u } else { &self.archive.trajectories[j.loser] };
+            let winner = if j.winner == new {
+                u
+            } else {
+                &self.archive.trajectories[j.winner]
+            };
+            let loser = if j.loser == new {
+                u
+            } else {
+                &self.archive.trajectories[j.loser]
+            };
             diffs.push(winner, loser);
             let mut posterior = self.posterior.clone();
             let (seed, step) = (self.seed, new as u64);
-            let report = posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
+            let report =
+                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
             self.posterior = posterior;
             self.diffs = diffs;
             self.archive.judgments.push(j);
@@ -292,7 +354,12 @@ impl Learner {
     ///
     /// # Errors
     /// Errors of [`Learner::new`] and [`Learner::tell`].
-    pub fn replay(mdp: Mdp, settings: Settings, seed: u64, demos: &[(Vec<f64>, Option<Verdict>)]) -> Result<Self> {
+    pub fn replay(
+        mdp: Mdp,
+        settings: Settings,
+        seed: u64,
+        demos: &[(Vec<f64>, Option<Verdict>)],
+    ) -> Result<Self> {
         let mut l = Learner::new(mdp, settings, seed)?;
         for (u, v) in demos {
             l.tell(u, *v)?;
@@ -306,7 +373,12 @@ impl Learner {
             .trajectories
             .iter()
             .enumerate()
-            .map(|(i, u)| (u.clone(), i.checked_sub(1).map(|k| self.archive.verdicts[k])))
+            .map(|(i, u)| {
+                (
+                    u.clone(),
+                    i.checked_sub(1).map(|k| self.archive.verdicts[k]),
+                )
+            })
             .collect()
     }
 
@@ -317,8 +389,12 @@ impl Learner {
 
     /// The current answer: the policy maximising EU (Policy Iteration on `<w_bar, phi>`).
     pub fn best_policy(&self) -> Policy {
-        let reward = self.mdp.reward(&self.posterior.mean()).expect("posterior has the MDP's dimension");
-        policy_iteration(&self.mdp, &reward, &self.settings.select().pi()).expect("validated settings")
+        let reward = self
+            .mdp
+            .reward(&self.posterior.mean())
+            .expect("posterior has the MDP's dimension");
+        policy_iteration(&self.mdp, &reward, &self.settings.select().pi())
+            .expect("validated settings")
     }
 
     /// `u_bar` of a policy under the session's horizon, discount and normalisation.
@@ -380,11 +456,18 @@ pub fn run_simulated(
 ) -> Result<Vec<InteractionRecord>> {
     let w_star = expert
         .true_utility()
-        .ok_or(Error::Config { name: "expert", message: "a simulated run needs an expert with a known utility".into() })?
+        .ok_or(Error::Config {
+            name: "expert",
+            message: "a simulated run needs an expert with a known utility".into(),
+        })?
         .to_vec();
     let dim = learner.mdp().dim();
     if w_star.len() != dim {
-        return Err(Error::Dimension { what: "true utility", got: w_star.len(), expected: dim });
+        return Err(Error::Dimension {
+            what: "true utility",
+            got: w_star.len(),
+            expected: dim,
+        });
     }
     let horizon = learner.settings().horizon;
     let optimal = {
@@ -408,7 +491,16 @@ pub fn run_simulated(
         let states = env.demonstrate(&behaviour, horizon, world_rng);
         let u = learner.features(&states)?;
         let u_best = learner.u_best().expect("u_0 was told").to_vec();
-        let verdict = expert.judge(Shown { states: &states, u: &u }, Shown { states: &best_states, u: &u_best });
+        let verdict = expert.judge(
+            Shown {
+                states: &states,
+                u: &u,
+            },
+            Shown {
+                states: &best_states,
+                u: &u_best,
+            },
+        );
         let clock = Instant::now();
         let report = learner.tell(&u, Some(verdict))?;
         let update_ms = clock.elapsed().as_secs_f64() * 1e3;

@@ -38,12 +38,16 @@ pub mod posterior;
 pub mod rng;
 pub mod select;
 pub mod sphere;
+pub mod teacher;
 
 pub use env::GridWorld;
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
-pub use learner::{Archive, InteractionRecord, Judgment, Learner, Observer, Settings, run_simulated};
+pub use learner::{
+    Archive, InteractionRecord, Judgment, Learner, Observer, Settings, run_simulated,
+};
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{Noise, NoiseModel, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
-pub use select::{SelectOptions, Selection, select};
+pub use select::{SelectOptions, Selection, Strategy, select, select_with};
+pub use teacher::Teacher;

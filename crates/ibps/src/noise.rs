@@ -68,7 +68,10 @@ impl Noise {
         match self.param() {
             Some(x) if !(x.is_finite() && x > 0.0) => Err(Error::Config {
                 name: "noise",
-                message: format!("the parameter of `{}` must be finite and positive, got {x}", self.name()),
+                message: format!(
+                    "the parameter of `{}` must be finite and positive, got {x}",
+                    self.name()
+                ),
             }),
             _ => Ok(self),
         }
@@ -88,7 +91,10 @@ impl Noise {
     /// The model's parameter (`M`, `delta`, `sigma` or `tau`), if it has one.
     pub fn param(&self) -> Option<f64> {
         match *self {
-            Noise::RidgeIntegrated(x) | Noise::Ridge(x) | Noise::Gaussian(x) | Noise::Logistic(x) => Some(x),
+            Noise::RidgeIntegrated(x)
+            | Noise::Ridge(x)
+            | Noise::Gaussian(x)
+            | Noise::Logistic(x) => Some(x),
             Noise::Noiseless => None,
         }
     }
@@ -113,10 +119,15 @@ impl FromStr for Noise {
             Some((n, p)) => (n.trim(), Some(p.trim())),
             None => (s.trim(), None),
         };
-        let bad = |message: String| Error::Config { name: "noise", message };
+        let bad = |message: String| Error::Config {
+            name: "noise",
+            message,
+        };
         let value = match param {
             None => None,
-            Some(p) => Some(parse_number(p).ok_or_else(|| bad(format!("`{p}` in `{s}` is not a number")))?),
+            Some(p) => Some(
+                parse_number(p).ok_or_else(|| bad(format!("`{p}` in `{s}` is not a number")))?,
+            ),
         };
         let need = |default: Option<f64>| {
             value
@@ -175,7 +186,11 @@ fn one_minus_x_plus_x_ln_x(x: f64) -> f64 {
 
 /// `ln(1 / (1 + exp(-x)))`, stable for every `x`.
 fn ln_sigmoid(x: f64) -> f64 {
-    if x > 0.0 { -(-x).exp().ln_1p() } else { x - x.exp().ln_1p() }
+    if x > 0.0 {
+        -(-x).exp().ln_1p()
+    } else {
+        x - x.exp().ln_1p()
+    }
 }
 
 /// `ln(erfc(t) / 2)`, accurate for large `t` where `erfc` underflows.
@@ -210,7 +225,11 @@ impl NoiseModel for Noise {
             Noise::Gaussian(s) => 0.5 * libm::erfc(-z / (std::f64::consts::SQRT_2 * s)),
             Noise::Logistic(t) => {
                 let x = z / t;
-                if x >= 0.0 { 1.0 / (1.0 + (-x).exp()) } else { x.exp() / (1.0 + x.exp()) }
+                if x >= 0.0 {
+                    1.0 / (1.0 + (-x).exp())
+                } else {
+                    x.exp() / (1.0 + x.exp())
+                }
             }
             Noise::Noiseless => {
                 if z > 0.0 {
@@ -309,7 +328,10 @@ mod tests {
                 .map(|i| Noise::Ridge((i as f64 + 0.5) / k as f64 * m).p(z))
                 .sum::<f64>()
                 / k as f64;
-            assert!((avg - Noise::RidgeIntegrated(m).p(z)).abs() < 1e-6, "z = {z}");
+            assert!(
+                (avg - Noise::RidgeIntegrated(m).p(z)).abs() < 1e-6,
+                "z = {z}"
+            );
         }
     }
 
@@ -336,13 +358,33 @@ mod tests {
 
     #[test]
     fn parses_cli_names() {
-        assert_eq!("ridge-integrated:0.25".parse::<Noise>().unwrap(), Noise::RidgeIntegrated(0.25));
-        assert_eq!("ridge-integrated:1/4".parse::<Noise>().unwrap(), Noise::RidgeIntegrated(0.25));
+        assert_eq!(
+            "ridge-integrated:0.25".parse::<Noise>().unwrap(),
+            Noise::RidgeIntegrated(0.25)
+        );
+        assert_eq!(
+            "ridge-integrated:1/4".parse::<Noise>().unwrap(),
+            Noise::RidgeIntegrated(0.25)
+        );
         assert_eq!("ridge:0.1".parse::<Noise>().unwrap(), Noise::Ridge(0.1));
-        assert_eq!("gaussian:0.1".parse::<Noise>().unwrap(), Noise::Gaussian(0.1));
-        assert_eq!("logistic:0.05".parse::<Noise>().unwrap(), Noise::Logistic(0.05));
+        assert_eq!(
+            "gaussian:0.1".parse::<Noise>().unwrap(),
+            Noise::Gaussian(0.1)
+        );
+        assert_eq!(
+            "logistic:0.05".parse::<Noise>().unwrap(),
+            Noise::Logistic(0.05)
+        );
         assert_eq!("noiseless".parse::<Noise>().unwrap(), Noise::Noiseless);
-        for bad in ["ridge", "ridge:-1", "ridge:nan", "gauss:1", "noiseless:1", "logistic:abc", "ridge:0"] {
+        for bad in [
+            "ridge",
+            "ridge:-1",
+            "ridge:nan",
+            "gauss:1",
+            "noiseless:1",
+            "logistic:abc",
+            "ridge:0",
+        ] {
             assert!(bad.parse::<Noise>().is_err(), "{bad}");
         }
         for m in models() {
@@ -353,7 +395,11 @@ mod tests {
     #[test]
     fn lemma1_constant_is_m_over_19_6433_and_the_max_of_z_times_one_minus_p() {
         let lambda = lemma1_lambda();
-        assert!((1.0 / lambda - 0.2847).abs() < 1e-4, "maximiser z = M/lambda = {}", 1.0 / lambda);
+        assert!(
+            (1.0 / lambda - 0.2847).abs() < 1e-4,
+            "maximiser z = M/lambda = {}",
+            1.0 / lambda
+        );
         for &m in &[0.25, 0.5, 1.0, 3.0] {
             let l = lemma1_constant(m);
             assert!((l - m / 19.6433).abs() < 1e-5 * m, "L_N({m}) = {l}");
@@ -365,7 +411,10 @@ mod tests {
                     z * (1.0 - model.p(z))
                 })
                 .fold(0.0, f64::max);
-            assert!((max - l).abs() < 1e-8 * m.max(1.0), "grid max {max} vs L_N {l}");
+            assert!(
+                (max - l).abs() < 1e-8 * m.max(1.0),
+                "grid max {max} vs L_N {l}"
+            );
         }
     }
 

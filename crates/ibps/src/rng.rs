@@ -20,7 +20,8 @@ pub fn mix64(mut z: u64) -> u64 {
 
 /// Derives a sub-seed from a seed and a path of labels (role, run, step, ...).
 pub fn derive(seed: u64, path: &[u64]) -> u64 {
-    path.iter().fold(mix64(seed), |acc, &p| mix64(acc ^ mix64(p)))
+    path.iter()
+        .fold(mix64(seed), |acc, &p| mix64(acc ^ mix64(p)))
 }
 
 /// A generator for the stream named by `path` under `seed`.

@@ -20,7 +20,9 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::mdp::{Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, sample_trajectory};
+use crate::mdp::{
+    Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, sample_trajectory,
+};
 use crate::posterior::Posterior;
 use crate::sphere::dot;
 
@@ -44,14 +46,25 @@ pub struct SelectOptions {
 
 impl Default for SelectOptions {
     fn default() -> Self {
-        SelectOptions { restarts: 50, k_max: 20, samples: 10, horizon: 300, gamma: 0.95, normalize: true }
+        SelectOptions {
+            restarts: 50,
+            k_max: 20,
+            samples: 10,
+            horizon: 300,
+            gamma: 0.95,
+            normalize: true,
+        }
     }
 }
 
 impl SelectOptions {
     /// The Policy Iteration options these settings imply.
     pub fn pi(&self) -> PiOptions {
-        PiOptions { gamma: self.gamma, horizon: self.horizon, ..PiOptions::default() }
+        PiOptions {
+            gamma: self.gamma,
+            horizon: self.horizon,
+            ..PiOptions::default()
+        }
     }
 
     /// Checks every field.
@@ -73,6 +86,52 @@ impl SelectOptions {
             return bad("gamma", format!("must lie in (0, 1], got {}", self.gamma));
         }
         Ok(())
+    }
+}
+
+/// How the learner chooses the next policy to demonstrate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// The paper's: query iteration on `EUS_NL`, candidates scored by sampled `EUS_NL` (SPEC 5).
+    #[default]
+    Eus,
+}
+
+impl std::fmt::Display for Strategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Strategy::Eus => "eus",
+        })
+    }
+}
+
+impl std::str::FromStr for Strategy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+            Error::Config {
+                name: "strategy",
+                message: format!("unknown strategy `{s}`"),
+            }
+        })
+    }
+}
+
+/// Chooses the next policy with `strategy`.
+///
+/// # Errors
+/// The errors of [`select`].
+pub fn select_with<R: Rng + ?Sized>(
+    strategy: Strategy,
+    mdp: &Mdp,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    rng: &mut R,
+) -> Result<Selection> {
+    match strategy {
+        Strategy::Eus => select(mdp, post, u_best, opts, rng),
     }
 }
 
@@ -132,7 +191,10 @@ impl<'a> Scorer<'a> {
                 })
                 .collect()
         } else {
-            self.alive.iter().map(|&i| dot(self.post.point(i), u)).collect()
+            self.alive
+                .iter()
+                .map(|&i| dot(self.post.point(i), u))
+                .collect()
         }
     }
 
@@ -155,7 +217,9 @@ impl<'a> Scorer<'a> {
         for ((&b, &a), &i) in self.utilities(u).iter().zip(&self.best).zip(&self.alive) {
             eus += w[i] * b.max(a);
             if b > a {
-                next.iter_mut().zip(self.post.point(i)).for_each(|(n, x)| *n += w[i] * x);
+                next.iter_mut()
+                    .zip(self.post.point(i))
+                    .for_each(|(n, x)| *n += w[i] * x);
             }
         }
         (eus, next)
@@ -183,7 +247,14 @@ pub struct QueryCache<'a> {
 impl<'a> QueryCache<'a> {
     /// An empty cache for one (posterior, `u_best`) pair.
     pub fn new(mdp: &'a Mdp, post: &'a Posterior, u_best: &[f64], opts: SelectOptions) -> Self {
-        QueryCache { mdp, scorer: Scorer::new(post, u_best), opts, nodes: HashMap::new(), next: HashMap::new(), solves: 0 }
+        QueryCache {
+            mdp,
+            scorer: Scorer::new(post, u_best),
+            opts,
+            nodes: HashMap::new(),
+            next: HashMap::new(),
+            solves: 0,
+        }
     }
 
     fn solve(&mut self, w: &[f64]) -> Result<Policy> {
@@ -193,7 +264,13 @@ impl<'a> QueryCache<'a> {
 
     fn node(&mut self, pi: &Policy) -> &Node {
         if !self.nodes.contains_key(pi) {
-            let u_bar = expected_features(self.mdp, pi, self.opts.gamma, self.opts.horizon, self.opts.normalize);
+            let u_bar = expected_features(
+                self.mdp,
+                pi,
+                self.opts.gamma,
+                self.opts.horizon,
+                self.opts.normalize,
+            );
             let (eus, w_next) = self.scorer.eus_nl_and_next(&u_bar);
             self.nodes.insert(pi.clone(), Node { u_bar, eus, w_next });
         }
@@ -206,7 +283,11 @@ impl<'a> QueryCache<'a> {
             return Ok(n.clone());
         }
         let w = self.node(pi).w_next.clone();
-        let n = if w.iter().all(|&x| x == 0.0) { None } else { Some(self.solve(&w)?) };
+        let n = if w.iter().all(|&x| x == 0.0) {
+            None
+        } else {
+            Some(self.solve(&w)?)
+        };
         self.next.insert(pi.clone(), n.clone());
         Ok(n)
     }
@@ -222,7 +303,9 @@ impl<'a> QueryCache<'a> {
         let mut pi = self.solve(w0)?;
         let mut trace = vec![(pi.clone(), self.node(&pi).eus)];
         for _ in 1..self.opts.k_max {
-            let Some(next) = self.successor(&pi)? else { break };
+            let Some(next) = self.successor(&pi)? else {
+                break;
+            };
             self.node(&next);
             let same = next == pi || self.nodes[&next].u_bar == self.nodes[&pi].u_bar;
             if same {
@@ -252,7 +335,11 @@ pub fn select<R: Rng + ?Sized>(
 ) -> Result<Selection> {
     opts.validate()?;
     if u_best.len() != mdp.dim() || post.dim() != mdp.dim() {
-        return Err(Error::Dimension { what: "u_best", got: u_best.len(), expected: mdp.dim() });
+        return Err(Error::Dimension {
+            what: "u_best",
+            got: u_best.len(),
+            expected: mdp.dim(),
+        });
     }
     let mut cache = QueryCache::new(mdp, post, u_best, *opts);
     let mut candidates: Vec<Candidate> = Vec::new();
@@ -260,11 +347,20 @@ pub fn select<R: Rng + ?Sized>(
         // step 1: w_0 sampled from the posterior
         let w0 = post.point(post.sample_index(rng)).to_vec();
         let trace = cache.iterate(&w0, true)?;
-        let (pi, eus) = trace.last().expect("query iteration visits at least one policy").clone();
+        let (pi, eus) = trace
+            .last()
+            .expect("query iteration visits at least one policy")
+            .clone();
         let u_bar = cache.node(&pi).u_bar.clone();
         match candidates.iter_mut().find(|c| c.u_bar == u_bar) {
             Some(c) => c.restarts += 1,
-            None => candidates.push(Candidate { policy: pi, u_bar, eus_nl: eus, score: eus, restarts: 1 }),
+            None => candidates.push(Candidate {
+                policy: pi,
+                u_bar,
+                eus_nl: eus,
+                score: eus,
+                restarts: 1,
+            }),
         }
     }
     // Final choice: the best empirical average EUS_NL over m sampled trajectories.

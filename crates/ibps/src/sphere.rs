@@ -32,10 +32,17 @@ pub fn norm(a: &[f64]) -> f64 {
 /// [`Error::Dimension`] or [`Error::Invalid`] (naming `what`).
 pub fn unit(w: &[f64], dim: usize, what: &'static str) -> Result<Vec<f64>> {
     if w.len() != dim {
-        return Err(Error::Dimension { what, got: w.len(), expected: dim });
+        return Err(Error::Dimension {
+            what,
+            got: w.len(),
+            expected: dim,
+        });
     }
     if let Some(i) = w.iter().position(|x| !x.is_finite()) {
-        return Err(Error::invalid(format!("{what}[{i}]"), format!("{} is not finite", w[i])));
+        return Err(Error::invalid(
+            format!("{what}[{i}]"),
+            format!("{} is not finite", w[i]),
+        ));
     }
     let n = norm(w);
     if n == 0.0 || !n.is_finite() {
@@ -78,7 +85,9 @@ mod tests {
         for _ in 0..20_000 {
             sample_uniform(&mut rng, &mut p);
             assert!((norm(&p) - 1.0).abs() < 1e-12);
-            mean.iter_mut().zip(&p).for_each(|(m, x)| *m += x / 20_000.0);
+            mean.iter_mut()
+                .zip(&p)
+                .for_each(|(m, x)| *m += x / 20_000.0);
         }
         assert!(norm(&mean) < 0.02, "{mean:?}");
     }

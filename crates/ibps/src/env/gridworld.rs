@@ -32,7 +32,13 @@ pub const ACTIONS: [&str; 5] = ["up", "down", "left", "right", "stay"];
 impl GridWorld {
     /// The paper's 5 x 5 world.
     pub fn paper() -> Self {
-        GridWorld { rows: 5, cols: 5, start: (2, 2), goal: (0, 4), success: 0.5 }
+        GridWorld {
+            rows: 5,
+            cols: 5,
+            start: (2, 2),
+            goal: (0, 4),
+            success: 0.5,
+        }
     }
 
     /// The state index of a cell.
@@ -52,8 +58,16 @@ impl GridWorld {
     pub fn build(&self) -> Result<Mdp> {
         let (r, c) = (self.rows, self.cols);
         let inside = |(a, b): (usize, usize)| a < r && b < c;
-        if r == 0 || c == 0 || !inside(self.start) || !inside(self.goal) || !(0.0..=1.0).contains(&self.success) {
-            return Err(Error::Config { name: "gridworld", message: format!("invalid grid world {self:?}") });
+        if r == 0
+            || c == 0
+            || !inside(self.start)
+            || !inside(self.goal)
+            || !(0.0..=1.0).contains(&self.success)
+        {
+            return Err(Error::Config {
+                name: "gridworld",
+                message: format!("invalid grid world {self:?}"),
+            });
         }
         let mut transitions = Vec::with_capacity(r * c);
         for row in 0..r {
@@ -77,20 +91,34 @@ impl GridWorld {
             }
         }
         let cells = (0..r * c).map(|s| (s / c, s % c)).collect();
-        Mdp::new(r * c, 5, &transitions, &[(self.state(self.start.0, self.start.1), 1.0)])?
-            .with_name(format!("gridworld-{r}x{c}"))
-            .with_names(
-                Some((0..r * c).map(|s| format!("({}, {})", s / c, s % c)).collect()),
-                Some(ACTIONS.iter().map(|a| a.to_string()).collect()),
-            )?
-            .with_layout(Layout { rows: r, cols: c, cells })
+        Mdp::new(
+            r * c,
+            5,
+            &transitions,
+            &[(self.state(self.start.0, self.start.1), 1.0)],
+        )?
+        .with_name(format!("gridworld-{r}x{c}"))
+        .with_names(
+            Some(
+                (0..r * c)
+                    .map(|s| format!("({}, {})", s / c, s % c))
+                    .collect(),
+            ),
+            Some(ACTIONS.iter().map(|a| a.to_string()).collect()),
+        )?
+        .with_layout(Layout {
+            rows: r,
+            cols: c,
+            cells,
+        })
     }
 
     /// The true utility used for the paper's study: `w*(s) ~ 2^{-d(s)}`, unit-normalised.
     pub fn true_utility(&self) -> Vec<f64> {
         let w: Vec<f64> = (0..self.rows * self.cols)
             .map(|s| {
-                let d = (s / self.cols).abs_diff(self.goal.0) + (s % self.cols).abs_diff(self.goal.1);
+                let d =
+                    (s / self.cols).abs_diff(self.goal.0) + (s % self.cols).abs_diff(self.goal.1);
                 0.5f64.powi(d as i32)
             })
             .collect();
@@ -115,7 +143,10 @@ mod tests {
     fn paper_grid_has_the_papers_dynamics() {
         let g = GridWorld::paper();
         let m = g.build().unwrap();
-        assert_eq!((m.n_states(), m.n_actions(), m.start()), (25, 5, &[(12, 1.0)][..]));
+        assert_eq!(
+            (m.n_states(), m.n_actions(), m.start()),
+            (25, 5, &[(12, 1.0)][..])
+        );
         // up from the centre: (1, 2) with 1/2, stay with 1/2
         assert_eq!(m.transitions(12, 0), (&[7usize, 12][..], &[0.5, 0.5][..]));
         // up from the top row is a wall: stay with probability 1
@@ -133,7 +164,11 @@ mod tests {
         let pi = policy_iteration(&m, &g.true_utility(), &PiOptions::default()).unwrap();
         // from the centre, go up or right; at the goal, stay
         assert!(pi.action(12) == 0 || pi.action(12) == 3);
-        assert_eq!(m.transitions(4, pi.action(4)), (&[4usize][..], &[1.0][..]), "stays at the goal");
+        assert_eq!(
+            m.transitions(4, pi.action(4)),
+            (&[4usize][..], &[1.0][..]),
+            "stays at the goal"
+        );
         assert_eq!(pi.action(3), 3);
         assert_eq!(pi.action(9), 0);
     }

@@ -43,7 +43,11 @@ pub struct MdpFile {
 }
 
 fn json_error(e: &serde_json::Error) -> Error {
-    Error::Json { line: e.line(), column: e.column(), message: e.to_string() }
+    Error::Json {
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    }
 }
 
 fn index(place: String, i: i64, n: usize) -> Result<usize> {
@@ -68,22 +72,36 @@ impl MdpFile {
     /// Every rule of SPEC section 9, each an error naming the place.
     pub fn into_mdp(self) -> Result<Mdp> {
         if self.format != MDP_FORMAT {
-            return Err(Error::invalid("format", format!("unknown format `{}`, expected `{MDP_FORMAT}`", self.format)));
+            return Err(Error::invalid(
+                "format",
+                format!("unknown format `{}`, expected `{MDP_FORMAT}`", self.format),
+            ));
         }
         let n_states = usize::try_from(self.num_states)
             .ok()
             .filter(|&n| n > 0)
-            .ok_or_else(|| Error::invalid("num_states", format!("{} states: an MDP needs at least one", self.num_states)))?;
+            .ok_or_else(|| {
+                Error::invalid(
+                    "num_states",
+                    format!("{} states: an MDP needs at least one", self.num_states),
+                )
+            })?;
         let n_actions = usize::try_from(self.num_actions)
             .ok()
             .filter(|&n| n > 0)
             .ok_or_else(|| {
-                Error::invalid("num_actions", format!("{} actions: an MDP needs at least one", self.num_actions))
+                Error::invalid(
+                    "num_actions",
+                    format!("{} actions: an MDP needs at least one", self.num_actions),
+                )
             })?;
         if self.transitions.len() != n_states {
             return Err(Error::invalid(
                 "transitions",
-                format!("{} entries, but num_states is {n_states}", self.transitions.len()),
+                format!(
+                    "{} entries, but num_states is {n_states}",
+                    self.transitions.len()
+                ),
             ));
         }
         let transitions = self
@@ -94,7 +112,10 @@ impl MdpFile {
                 if rows.len() != n_actions {
                     return Err(Error::invalid(
                         format!("transitions[{s}]"),
-                        format!("{} actions listed, but num_actions is {n_actions}", rows.len()),
+                        format!(
+                            "{} actions listed, but num_actions is {n_actions}",
+                            rows.len()
+                        ),
                     ));
                 }
                 rows.iter()
@@ -132,14 +153,19 @@ impl MdpFile {
                     (0..mdp.n_actions())
                         .map(|a| {
                             let (next, prob) = mdp.transitions(s, a);
-                            next.iter().zip(prob).map(|(&t, &p)| (t as i64, p)).collect()
+                            next.iter()
+                                .zip(prob)
+                                .map(|(&t, &p)| (t as i64, p))
+                                .collect()
                         })
                         .collect()
                 })
                 .collect(),
             features: match mdp.features() {
                 Features::OneHot => None,
-                Features::Dense { dim, data } => Some(data.chunks_exact(*dim).map(<[f64]>::to_vec).collect()),
+                Features::Dense { dim, data } => {
+                    Some(data.chunks_exact(*dim).map(<[f64]>::to_vec).collect())
+                }
             },
             layout: mdp.layout().cloned(),
         }
@@ -151,7 +177,9 @@ impl MdpFile {
 /// # Errors
 /// [`Error::Json`] for malformed JSON, otherwise the validation errors of [`MdpFile::into_mdp`].
 pub fn parse_mdp(text: &str) -> Result<Mdp> {
-    serde_json::from_str::<MdpFile>(text).map_err(|e| json_error(&e))?.into_mdp()
+    serde_json::from_str::<MdpFile>(text)
+        .map_err(|e| json_error(&e))?
+        .into_mdp()
 }
 
 /// Reads, parses and validates an `ibps-mdp/1` file; errors name the file.
@@ -180,7 +208,10 @@ struct UtilityFile {
 pub fn parse_utility(text: &str, dim: usize) -> Result<Vec<f64>> {
     let f: UtilityFile = serde_json::from_str(text).map_err(|e| json_error(&e))?;
     if f.format != UTILITY_FORMAT {
-        return Err(Error::invalid("format", format!("unknown format `{}`, expected `{UTILITY_FORMAT}`", f.format)));
+        return Err(Error::invalid(
+            "format",
+            format!("unknown format `{}`, expected `{UTILITY_FORMAT}`", f.format),
+        ));
     }
     crate::sphere::unit(&f.weights, dim, "weights")
 }
@@ -228,31 +259,79 @@ mod tests {
     fn every_validation_rule_names_the_place() {
         let cases: Vec<(String, &str)> = vec![
             (with("ibps-mdp/1", "ibps-mdp/9"), "format"),
-            (with("\"num_states\": 2", "\"num_states\": 3"), "transitions"),
-            (with("\"num_actions\": 2", "\"num_actions\": 3"), "transitions[0]"),
-            (with("\"num_states\": 2", "\"num_states\": 0"), "num_states"),
-            (with("\"num_actions\": 2", "\"num_actions\": 0"), "num_actions"),
-            (with("[[1, 0.5], [0, 0.5]]", "[[2, 0.5], [0, 0.5]]"), "transitions[0][1][0]"),
-            (with("[[1, 0.5], [0, 0.5]]", "[[-1, 0.5], [0, 0.5]]"), "transitions[0][1][0]"),
-            (with("[[1, 0.5], [0, 0.5]]", "[[1, -0.5], [0, 1.5]]"), "transitions[0][1][0]"),
-            (with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 1.5]]"), "transitions[0][1][1]"),
-            (with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 0.4]]"), "transitions[0][1]"),
-            (with("[[1, 0.5], [0, 0.5]]", "[]"), "transitions[0][1]"),
-            (with("\"start\": [[0, 1.0]]", "\"start\": [[0, 0.9]]"), "start"),
-            (with("\"start\": [[0, 1.0]]", "\"start\": [[5, 1.0]]"), "start[0]"),
-            (with("\"start\": [[0, 1.0]]", "\"start\": []"), "start"),
-            (with("\"start\"", "\"features\": [[1.0, 2.0], [1.0]], \"start\""), "features[1]"),
-            (with("\"start\"", "\"features\": [[1.0]], \"start\""), "features"),
-            (with("\"start\"", "\"state_names\": [\"a\"], \"start\""), "state_names"),
-            (with("\"start\"", "\"action_names\": [\"a\"], \"start\""), "action_names"),
             (
-                with("\"start\"", "\"layout\": {\"rows\": 1, \"cols\": 1, \"cells\": [[0, 0], [0, 1]]}, \"start\""),
+                with("\"num_states\": 2", "\"num_states\": 3"),
+                "transitions",
+            ),
+            (
+                with("\"num_actions\": 2", "\"num_actions\": 3"),
+                "transitions[0]",
+            ),
+            (with("\"num_states\": 2", "\"num_states\": 0"), "num_states"),
+            (
+                with("\"num_actions\": 2", "\"num_actions\": 0"),
+                "num_actions",
+            ),
+            (
+                with("[[1, 0.5], [0, 0.5]]", "[[2, 0.5], [0, 0.5]]"),
+                "transitions[0][1][0]",
+            ),
+            (
+                with("[[1, 0.5], [0, 0.5]]", "[[-1, 0.5], [0, 0.5]]"),
+                "transitions[0][1][0]",
+            ),
+            (
+                with("[[1, 0.5], [0, 0.5]]", "[[1, -0.5], [0, 1.5]]"),
+                "transitions[0][1][0]",
+            ),
+            (
+                with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 1.5]]"),
+                "transitions[0][1][1]",
+            ),
+            (
+                with("[[1, 0.5], [0, 0.5]]", "[[1, 0.5], [0, 0.4]]"),
+                "transitions[0][1]",
+            ),
+            (with("[[1, 0.5], [0, 0.5]]", "[]"), "transitions[0][1]"),
+            (
+                with("\"start\": [[0, 1.0]]", "\"start\": [[0, 0.9]]"),
+                "start",
+            ),
+            (
+                with("\"start\": [[0, 1.0]]", "\"start\": [[5, 1.0]]"),
+                "start[0]",
+            ),
+            (with("\"start\": [[0, 1.0]]", "\"start\": []"), "start"),
+            (
+                with("\"start\"", "\"features\": [[1.0, 2.0], [1.0]], \"start\""),
+                "features[1]",
+            ),
+            (
+                with("\"start\"", "\"features\": [[1.0]], \"start\""),
+                "features",
+            ),
+            (
+                with("\"start\"", "\"state_names\": [\"a\"], \"start\""),
+                "state_names",
+            ),
+            (
+                with("\"start\"", "\"action_names\": [\"a\"], \"start\""),
+                "action_names",
+            ),
+            (
+                with(
+                    "\"start\"",
+                    "\"layout\": {\"rows\": 1, \"cols\": 1, \"cells\": [[0, 0], [0, 1]]}, \"start\"",
+                ),
                 "layout.cells[1]",
             ),
         ];
         for (text, place) in cases {
             let e = err(&text);
-            assert!(e.starts_with(&format!("{place}:")), "expected the place `{place}` in: {e}");
+            assert!(
+                e.starts_with(&format!("{place}:")),
+                "expected the place `{place}` in: {e}"
+            );
         }
         // Malformed JSON and wrong types give line and column.
         assert!(err("{\"format\": ").starts_with("line 1"));
@@ -279,8 +358,14 @@ mod tests {
         assert_eq!(w, vec![0.6, 0.8]);
         for (bad, what) in [
             (r#"{"format": "x", "weights": [3, 4]}"#, "format"),
-            (r#"{"format": "ibps-utility/1", "weights": [0, 0]}"#, "weights"),
-            (r#"{"format": "ibps-utility/1", "weights": [1, 2, 3]}"#, "weights"),
+            (
+                r#"{"format": "ibps-utility/1", "weights": [0, 0]}"#,
+                "weights",
+            ),
+            (
+                r#"{"format": "ibps-utility/1", "weights": [1, 2, 3]}"#,
+                "weights",
+            ),
         ] {
             let e = parse_utility(bad, 2).unwrap_err().to_string();
             assert!(e.contains(what), "{e}");

@@ -37,12 +37,20 @@ impl Policy {
     /// [`Error::Dimension`] or [`Error::Invalid`] when it has the wrong length or an action out of range.
     pub fn check(&self, mdp: &Mdp) -> Result<()> {
         if self.0.len() != mdp.n_states() {
-            return Err(Error::Dimension { what: "policy", got: self.0.len(), expected: mdp.n_states() });
+            return Err(Error::Dimension {
+                what: "policy",
+                got: self.0.len(),
+                expected: mdp.n_states(),
+            });
         }
         match self.0.iter().position(|&a| a >= mdp.n_actions()) {
             Some(s) => Err(Error::invalid(
                 format!("policy[{s}]"),
-                format!("action {} out of range (the MDP has {} actions)", self.0[s], mdp.n_actions()),
+                format!(
+                    "action {} out of range (the MDP has {} actions)",
+                    self.0[s],
+                    mdp.n_actions()
+                ),
             )),
             None => Ok(()),
         }
@@ -92,7 +100,11 @@ pub struct Mdp {
 }
 
 /// Checks a sparse distribution over `n` outcomes and merges repeated entries.
-fn check_distribution(place: &str, entries: &[(usize, f64)], n: usize) -> Result<Vec<(usize, f64)>> {
+fn check_distribution(
+    place: &str,
+    entries: &[(usize, f64)],
+    n: usize,
+) -> Result<Vec<(usize, f64)>> {
     if entries.is_empty() {
         return Err(Error::invalid(place, "empty distribution"));
     }
@@ -100,10 +112,16 @@ fn check_distribution(place: &str, entries: &[(usize, f64)], n: usize) -> Result
     let mut sum = 0.0;
     for (i, &(s, p)) in entries.iter().enumerate() {
         if s >= n {
-            return Err(Error::invalid(format!("{place}[{i}]"), format!("state {s} out of range (0..{n})")));
+            return Err(Error::invalid(
+                format!("{place}[{i}]"),
+                format!("state {s} out of range (0..{n})"),
+            ));
         }
         if !p.is_finite() || !(0.0..=1.0).contains(&p) {
-            return Err(Error::invalid(format!("{place}[{i}]"), format!("probability {p} is not in [0, 1]")));
+            return Err(Error::invalid(
+                format!("{place}[{i}]"),
+                format!("probability {p} is not in [0, 1]"),
+            ));
         }
         sum += p;
         match merged.iter_mut().find(|(t, _)| *t == s) {
@@ -112,7 +130,10 @@ fn check_distribution(place: &str, entries: &[(usize, f64)], n: usize) -> Result
         }
     }
     if (sum - 1.0).abs() > SUM_TOLERANCE {
-        return Err(Error::NotNormalized { place: crate::error::Place(place.to_string()), sum });
+        return Err(Error::NotNormalized {
+            place: crate::error::Place(place.to_string()),
+            sum,
+        });
     }
     merged.retain(|&(_, p)| p > 0.0);
     merged.sort_by_key(|&(s, _)| s);
@@ -133,15 +154,24 @@ impl Mdp {
         start: &[(usize, f64)],
     ) -> Result<Mdp> {
         if n_states == 0 {
-            return Err(Error::invalid("num_states", "an MDP needs at least one state"));
+            return Err(Error::invalid(
+                "num_states",
+                "an MDP needs at least one state",
+            ));
         }
         if n_actions == 0 {
-            return Err(Error::invalid("num_actions", "an MDP needs at least one action"));
+            return Err(Error::invalid(
+                "num_actions",
+                "an MDP needs at least one action",
+            ));
         }
         if transitions.len() != n_states {
             return Err(Error::invalid(
                 "transitions",
-                format!("{} entries, but num_states is {n_states}", transitions.len()),
+                format!(
+                    "{} entries, but num_states is {n_states}",
+                    transitions.len()
+                ),
             ));
         }
         let mut row_start = Vec::with_capacity(n_states * n_actions + 1);
@@ -152,11 +182,15 @@ impl Mdp {
             if rows.len() != n_actions {
                 return Err(Error::invalid(
                     format!("transitions[{s}]"),
-                    format!("{} actions listed, but num_actions is {n_actions}", rows.len()),
+                    format!(
+                        "{} actions listed, but num_actions is {n_actions}",
+                        rows.len()
+                    ),
                 ));
             }
             for (a, row) in rows.iter().enumerate() {
-                for (t, p) in check_distribution(&format!("transitions[{s}][{a}]"), row, n_states)? {
+                for (t, p) in check_distribution(&format!("transitions[{s}][{a}]"), row, n_states)?
+                {
                     next.push(t);
                     prob.push(p);
                 }
@@ -192,7 +226,10 @@ impl Mdp {
         }
         let dim = rows.first().map_or(0, Vec::len);
         if dim == 0 {
-            return Err(Error::invalid("features[0]", "a feature row needs at least one number"));
+            return Err(Error::invalid(
+                "features[0]",
+                "a feature row needs at least one number",
+            ));
         }
         let mut data = Vec::with_capacity(dim * rows.len());
         for (s, row) in rows.iter().enumerate() {
@@ -203,7 +240,10 @@ impl Mdp {
                 ));
             }
             if let Some(j) = row.iter().position(|x| !x.is_finite()) {
-                return Err(Error::invalid(format!("features[{s}][{j}]"), format!("{} is not finite", row[j])));
+                return Err(Error::invalid(
+                    format!("features[{s}][{j}]"),
+                    format!("{} is not finite", row[j]),
+                ));
             }
             data.extend_from_slice(row);
         }
@@ -219,13 +259,24 @@ impl Mdp {
         if layout.cells.len() != self.n_states {
             return Err(Error::invalid(
                 "layout.cells",
-                format!("{} cells, but num_states is {}", layout.cells.len(), self.n_states),
+                format!(
+                    "{} cells, but num_states is {}",
+                    layout.cells.len(),
+                    self.n_states
+                ),
             ));
         }
-        if let Some(i) = layout.cells.iter().position(|&(r, c)| r >= layout.rows || c >= layout.cols) {
+        if let Some(i) = layout
+            .cells
+            .iter()
+            .position(|&(r, c)| r >= layout.rows || c >= layout.cols)
+        {
             return Err(Error::invalid(
                 format!("layout.cells[{i}]"),
-                format!("cell {:?} outside the {} x {} grid", layout.cells[i], layout.rows, layout.cols),
+                format!(
+                    "cell {:?} outside the {} x {} grid",
+                    layout.cells[i], layout.rows, layout.cols
+                ),
             ));
         }
         self.layout = Some(layout);
@@ -236,7 +287,11 @@ impl Mdp {
     ///
     /// # Errors
     /// [`Error::Invalid`] when a list's length disagrees with the counts.
-    pub fn with_names(mut self, states: Option<Vec<String>>, actions: Option<Vec<String>>) -> Result<Mdp> {
+    pub fn with_names(
+        mut self,
+        states: Option<Vec<String>>,
+        actions: Option<Vec<String>>,
+    ) -> Result<Mdp> {
         if let Some(s) = &states
             && s.len() != self.n_states
         {
@@ -317,13 +372,18 @@ impl Mdp {
     /// [`Error::Dimension`] when `w` does not have length `D`.
     pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>> {
         if w.len() != self.dim() {
-            return Err(Error::Dimension { what: "utility", got: w.len(), expected: self.dim() });
+            return Err(Error::Dimension {
+                what: "utility",
+                got: w.len(),
+                expected: self.dim(),
+            });
         }
         Ok(match &self.features {
             Features::OneHot => w.to_vec(),
-            Features::Dense { dim, data } => {
-                data.chunks_exact(*dim).map(|row| row.iter().zip(w).map(|(a, b)| a * b).sum()).collect()
-            }
+            Features::Dense { dim, data } => data
+                .chunks_exact(*dim)
+                .map(|row| row.iter().zip(w).map(|(a, b)| a * b).sum())
+                .collect(),
         })
     }
 
@@ -353,9 +413,17 @@ impl Mdp {
     ///
     /// # Errors
     /// [`Error::Invalid`] for an empty trajectory or a state out of range.
-    pub fn trajectory_features(&self, states: &[usize], gamma: f64, normalize: bool) -> Result<Vec<f64>> {
+    pub fn trajectory_features(
+        &self,
+        states: &[usize],
+        gamma: f64,
+        normalize: bool,
+    ) -> Result<Vec<f64>> {
         if states.is_empty() {
-            return Err(Error::invalid("states", "a trajectory needs at least one state"));
+            return Err(Error::invalid(
+                "states",
+                "a trajectory needs at least one state",
+            ));
         }
         let mut visits = vec![0.0; self.n_states];
         let mut g = 1.0;
@@ -386,7 +454,13 @@ mod tests {
     use super::*;
 
     fn two_state() -> Mdp {
-        Mdp::new(2, 1, &[vec![vec![(1, 1.0)]], vec![vec![(1, 0.5), (1, 0.5)]]], &[(0, 1.0)]).unwrap()
+        Mdp::new(
+            2,
+            1,
+            &[vec![vec![(1, 1.0)]], vec![vec![(1, 0.5), (1, 0.5)]]],
+            &[(0, 1.0)],
+        )
+        .unwrap()
     }
 
     #[test]
@@ -408,11 +482,24 @@ mod tests {
 
     #[test]
     fn dense_features_map_visits() {
-        let m = two_state().with_features(&[vec![1.0, 2.0, 0.0], vec![0.0, 1.0, 1.0]]).unwrap();
+        let m = two_state()
+            .with_features(&[vec![1.0, 2.0, 0.0], vec![0.0, 1.0, 1.0]])
+            .unwrap();
         assert_eq!(m.dim(), 3);
         assert_eq!(m.reward(&[1.0, 1.0, 1.0]).unwrap(), vec![3.0, 2.0]);
-        assert_eq!(m.features_of_visits(&[1.0, 2.0], false), vec![1.0, 4.0, 2.0]);
-        assert!(two_state().with_features(&[vec![1.0], vec![1.0, 2.0]]).is_err());
-        assert!(two_state().with_features(&[vec![f64::NAN], vec![1.0]]).is_err());
+        assert_eq!(
+            m.features_of_visits(&[1.0, 2.0], false),
+            vec![1.0, 4.0, 2.0]
+        );
+        assert!(
+            two_state()
+                .with_features(&[vec![1.0], vec![1.0, 2.0]])
+                .is_err()
+        );
+        assert!(
+            two_state()
+                .with_features(&[vec![f64::NAN], vec![1.0]])
+                .is_err()
+        );
     }
 }

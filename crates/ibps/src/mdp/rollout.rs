@@ -51,7 +51,12 @@ pub fn sample_step<R: Rng + ?Sized>(mdp: &Mdp, s: usize, a: usize, rng: &mut R) 
 }
 
 /// A trajectory of `horizon` states `s_0 ... s_{H-1}` of `behaviour` in the tabular model.
-pub fn sample_trajectory<R: Rng + ?Sized>(mdp: &Mdp, behaviour: &Behaviour, horizon: usize, rng: &mut R) -> Vec<usize> {
+pub fn sample_trajectory<R: Rng + ?Sized>(
+    mdp: &Mdp,
+    behaviour: &Behaviour,
+    horizon: usize,
+    rng: &mut R,
+) -> Vec<usize> {
     let mut states = Vec::with_capacity(horizon);
     if horizon == 0 {
         return states;

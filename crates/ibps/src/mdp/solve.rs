@@ -29,7 +29,11 @@ pub struct PiOptions {
 
 impl Default for PiOptions {
     fn default() -> Self {
-        PiOptions { gamma: 0.95, horizon: 300, max_iterations: 1000 }
+        PiOptions {
+            gamma: 0.95,
+            horizon: 300,
+            max_iterations: 1000,
+        }
     }
 }
 
@@ -111,10 +115,14 @@ fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
     Policy(
         (0..mdp.n_states())
             .map(|s| {
-                let q: Vec<f64> = (0..mdp.n_actions()).map(|a| gamma * expect_next(mdp, s, a, v)).collect();
+                let q: Vec<f64> = (0..mdp.n_actions())
+                    .map(|a| gamma * expect_next(mdp, s, a, v))
+                    .collect();
                 let best = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE);
-                q.iter().position(|&x| x >= best - tol).expect("some action attains the max")
+                q.iter()
+                    .position(|&x| x >= best - tol)
+                    .expect("some action attains the max")
             })
             .collect(),
     )
@@ -126,10 +134,17 @@ fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
 /// [`Error::Dimension`] for a reward of the wrong length; [`Error::Config`] for `gamma` outside `(0, 1]`.
 pub fn policy_iteration(mdp: &Mdp, reward: &[f64], opts: &PiOptions) -> Result<Policy> {
     if reward.len() != mdp.n_states() {
-        return Err(Error::Dimension { what: "reward", got: reward.len(), expected: mdp.n_states() });
+        return Err(Error::Dimension {
+            what: "reward",
+            got: reward.len(),
+            expected: mdp.n_states(),
+        });
     }
     if !(opts.gamma > 0.0 && opts.gamma <= 1.0) {
-        return Err(Error::Config { name: "gamma", message: format!("must lie in (0, 1], got {}", opts.gamma) });
+        return Err(Error::Config {
+            name: "gamma",
+            message: format!("must lie in (0, 1], got {}", opts.gamma),
+        });
     }
     let mut policy = Policy(vec![0; mdp.n_states()]);
     for _ in 0..opts.max_iterations.max(1) {
@@ -177,7 +192,13 @@ pub fn occupancy(mdp: &Mdp, policy: &Policy, gamma: f64, horizon: usize) -> Vec<
 
 /// `u_bar`: the expected discounted feature vector of `policy` from `mu0` over horizon `H`,
 /// L1-normalised when `normalize` is set (SPEC 5, step 3).
-pub fn expected_features(mdp: &Mdp, policy: &Policy, gamma: f64, horizon: usize, normalize: bool) -> Vec<f64> {
+pub fn expected_features(
+    mdp: &Mdp,
+    policy: &Policy,
+    gamma: f64,
+    horizon: usize,
+    normalize: bool,
+) -> Vec<f64> {
     mdp.features_of_visits(&occupancy(mdp, policy, gamma, horizon), normalize)
 }
 
@@ -198,7 +219,9 @@ mod tests {
                         let k = rng.random_range(1..=3usize);
                         let raw: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.1).collect();
                         let tot: f64 = raw.iter().sum();
-                        raw.iter().map(|p| (rng.random_range(0..s), p / tot)).collect()
+                        raw.iter()
+                            .map(|p| (rng.random_range(0..s), p / tot))
+                            .collect()
                     })
                     .collect()
             })
@@ -224,7 +247,10 @@ mod tests {
 
     #[test]
     fn policy_iteration_matches_brute_force_on_small_random_mdps() {
-        let opts = PiOptions { gamma: 0.9, ..PiOptions::default() };
+        let opts = PiOptions {
+            gamma: 0.9,
+            ..PiOptions::default()
+        };
         for seed in 0..30 {
             let (s, a) = (3 + (seed % 3) as usize, 2 + (seed % 2) as usize);
             let mdp = random_mdp(seed, s, a);
@@ -235,7 +261,10 @@ mod tests {
             for other in all_policies(s, a) {
                 let vo = policy_value(&mdp, &other, &reward, &opts);
                 for st in 0..s {
-                    assert!(v[st] >= vo[st] - 1e-9, "seed {seed}: PI policy {pi:?} beaten at state {st} by {other:?}");
+                    assert!(
+                        v[st] >= vo[st] - 1e-9,
+                        "seed {seed}: PI policy {pi:?} beaten at state {st} by {other:?}"
+                    );
                 }
             }
         }
@@ -246,11 +275,16 @@ mod tests {
         let mdp = random_mdp(3, 6, 2);
         let reward = vec![1.0, -1.0, 0.5, 0.0, 2.0, -0.3];
         let pi = Policy(vec![0, 1, 0, 1, 1, 0]);
-        let opts = PiOptions { gamma: 0.9, ..PiOptions::default() };
+        let opts = PiOptions {
+            gamma: 0.9,
+            ..PiOptions::default()
+        };
         let dense = solve_dense(&mdp, &pi, &reward, 0.9);
         let mut v = vec![0.0; 6];
         for _ in 0..2000 {
-            v = (0..6).map(|s| reward[s] + 0.9 * expect_next(&mdp, s, pi.action(s), &v)).collect();
+            v = (0..6)
+                .map(|s| reward[s] + 0.9 * expect_next(&mdp, s, pi.action(s), &v))
+                .collect();
         }
         for s in 0..6 {
             assert!((dense[s] - v[s]).abs() < 1e-9);
@@ -281,7 +315,12 @@ mod tests {
         assert!((total - (1.0 - 0.9f64.powi(30)) / 0.1).abs() < 1e-9);
         for s in 0..5 {
             // standard error of each coordinate is below 10 / sqrt(k) = 0.05; allow ~4 sigma of a tighter bound
-            assert!((mc[s] - exact[s]).abs() < 0.06, "state {s}: mc {} vs exact {}", mc[s], exact[s]);
+            assert!(
+                (mc[s] - exact[s]).abs() < 0.06,
+                "state {s}: mc {} vs exact {}",
+                mc[s],
+                exact[s]
+            );
         }
     }
 
@@ -294,9 +333,15 @@ mod tests {
             vec![vec![(2, 1.0)], vec![(2, 1.0)]],
         ];
         let mdp = Mdp::new(3, 2, &t, &[(0, 1.0)]).unwrap();
-        let opts = PiOptions { gamma: 1.0, horizon: 10, ..PiOptions::default() };
+        let opts = PiOptions {
+            gamma: 1.0,
+            horizon: 10,
+            ..PiOptions::default()
+        };
         let pi = policy_iteration(&mdp, &[0.0, 0.0, 1.0], &opts).unwrap();
         assert_eq!(pi.0[..2], [0, 0]);
-        assert!(policy_iteration(&mdp, &[0.0, 0.0, 1.0], &PiOptions { gamma: 1.5, ..opts }).is_err());
+        assert!(
+            policy_iteration(&mdp, &[0.0, 0.0, 1.0], &PiOptions { gamma: 1.5, ..opts }).is_err()
+        );
     }
 }

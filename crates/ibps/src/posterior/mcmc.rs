@@ -59,7 +59,7 @@ impl<'a> Chain<'a> {
             *p = w + radius * *p;
             norm2 += *p * *p;
         }
-        if !(norm2 > 0.0) {
+        if norm2.is_nan() || norm2 <= 0.0 {
             return false;
         }
         let inv = 1.0 / norm2.sqrt();
@@ -69,7 +69,9 @@ impl<'a> Chain<'a> {
         let mut total = 0.0;
         for k in 0..self.order.len() {
             let j = self.order[k];
-            total += self.noise.ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
+            total += self
+                .noise
+                .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
             if total < threshold {
                 if k > 0 {
                     // transpose heuristic: rejecting judgments drift to the front
@@ -113,12 +115,21 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     if c == 1 {
         return run(0);
     }
-    let threads = std::thread::available_parallelism().map_or(1, usize::from).min(c);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, usize::from)
+        .min(c);
     let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
     std::thread::scope(|scope| {
         let run = &run;
         let handles: Vec<_> = (0..threads)
-            .map(|t| scope.spawn(move || (t..c).step_by(threads).map(|i| (i, run(i))).collect::<Vec<_>>()))
+            .map(|t| {
+                scope.spawn(move || {
+                    (t..c)
+                        .step_by(threads)
+                        .map(|i| (i, run(i)))
+                        .collect::<Vec<_>>()
+                })
+            })
             .collect();
         for h in handles {
             for (i, part) in h.join().expect("a chain thread panicked") {
@@ -158,11 +169,17 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
     // Aim a little inside the feasible set.
     let target = -margin + 1e-9_f64.max(margin * 1e-6);
     let violation = |w: &[f64]| -> f64 {
-        (0..diffs.len()).map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0)).sum()
+        (0..diffs.len())
+            .map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0))
+            .sum()
     };
-    let mut ranked: Vec<(f64, usize)> = (0..post.n()).map(|i| (violation(post.point(i)), i)).collect();
+    let mut ranked: Vec<(f64, usize)> = (0..post.n())
+        .map(|i| (violation(post.point(i)), i))
+        .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let norms: Vec<f64> = (0..diffs.len()).map(|i| sphere::norm(diffs.get(i)).max(1e-300)).collect();
+    let norms: Vec<f64> = (0..diffs.len())
+        .map(|i| sphere::norm(diffs.get(i)).max(1e-300))
+        .collect();
     for &(_, i) in ranked.iter().take(16) {
         let mut w = post.point(i).to_vec();
         for it in 0..20_000 {
@@ -186,7 +203,9 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
             if sn == 0.0 {
                 break;
             }
-            w.iter_mut().zip(&step).for_each(|(a, s)| *a += eta * s / sn);
+            w.iter_mut()
+                .zip(&step)
+                .for_each(|(a, s)| *a += eta * s / sn);
             let wn = sphere::norm(&w);
             if wn == 0.0 {
                 break;
@@ -194,5 +213,8 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
             w.iter_mut().for_each(|a| *a /= wn);
         }
     }
-    Err(Error::Inconsistent { n_judgments: diffs.len(), noise: noise.to_string() })
+    Err(Error::Inconsistent {
+        n_judgments: diffs.len(),
+        noise: noise.to_string(),
+    })
 }

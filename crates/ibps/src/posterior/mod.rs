@@ -42,7 +42,15 @@ pub struct PosteriorConfig {
 
 impl Default for PosteriorConfig {
     fn default() -> Self {
-        PosteriorConfig { particles: 10_000, ess_ratio: 5.0, thin: 500, d_min: 0.4, d_max: 3.0, chains: 1, rejuvenate: true }
+        PosteriorConfig {
+            particles: 10_000,
+            ess_ratio: 5.0,
+            thin: 500,
+            d_min: 0.4,
+            d_max: 3.0,
+            chains: 1,
+            rejuvenate: true,
+        }
     }
 }
 
@@ -57,16 +65,32 @@ impl PosteriorConfig {
             return bad("particles", "needs at least one particle".into());
         }
         if !(self.ess_ratio > 1.0 && self.ess_ratio.is_finite()) {
-            return bad("ess_ratio", format!("r must be finite and > 1, got {}", self.ess_ratio));
+            return bad(
+                "ess_ratio",
+                format!("r must be finite and > 1, got {}", self.ess_ratio),
+            );
         }
         if self.thin == 0 {
             return bad("thin", "must be at least 1".into());
         }
-        if !(self.d_min.is_finite() && self.d_max.is_finite() && 0.0 < self.d_min && self.d_min <= self.d_max) {
-            return bad("d_min", format!("need 0 < d_min <= d_max, got {} and {}", self.d_min, self.d_max));
+        if !(self.d_min.is_finite()
+            && self.d_max.is_finite()
+            && 0.0 < self.d_min
+            && self.d_min <= self.d_max)
+        {
+            return bad(
+                "d_min",
+                format!(
+                    "need 0 < d_min <= d_max, got {} and {}",
+                    self.d_min, self.d_max
+                ),
+            );
         }
         if self.chains == 0 || self.chains > self.particles {
-            return bad("chains", format!("need 1 <= chains <= particles, got {}", self.chains));
+            return bad(
+                "chains",
+                format!("need 1 <= chains <= particles, got {}", self.chains),
+            );
         }
         Ok(())
     }
@@ -84,7 +108,10 @@ pub struct Diffs {
 impl Diffs {
     /// An empty set of dimension `dim`.
     pub fn new(dim: usize) -> Self {
-        Diffs { dim, data: Vec::new() }
+        Diffs {
+            dim,
+            data: Vec::new(),
+        }
     }
     /// Number of judgments.
     pub fn len(&self) -> usize {
@@ -100,11 +127,14 @@ impl Diffs {
     }
     /// Appends `winner - loser`.
     pub fn push(&mut self, winner: &[f64], loser: &[f64]) {
-        self.data.extend(winner.iter().zip(loser).map(|(a, b)| a - b));
+        self.data
+            .extend(winner.iter().zip(loser).map(|(a, b)| a - b));
     }
     /// `sum_i ln P(<w, d_i>)` over the judgments from `from` on.
     pub fn ln_likelihood(&self, noise: &Noise, w: &[f64], from: usize) -> f64 {
-        (from..self.len()).map(|i| noise.ln_p(sphere::dot(w, self.get(i)))).sum()
+        (from..self.len())
+            .map(|i| noise.ln_p(sphere::dot(w, self.get(i))))
+            .sum()
     }
 }
 
@@ -141,11 +171,19 @@ impl Posterior {
     ///
     /// # Errors
     /// [`Error::Config`] for an invalid configuration, noise model or `dim = 0`.
-    pub fn prior<R: Rng + ?Sized>(dim: usize, config: PosteriorConfig, noise: Noise, rng: &mut R) -> Result<Self> {
+    pub fn prior<R: Rng + ?Sized>(
+        dim: usize,
+        config: PosteriorConfig,
+        noise: Noise,
+        rng: &mut R,
+    ) -> Result<Self> {
         config.validate()?;
         noise.checked()?;
         if dim == 0 {
-            return Err(Error::Config { name: "dim", message: "the feature dimension must be at least 1".into() });
+            return Err(Error::Config {
+                name: "dim",
+                message: "the feature dimension must be at least 1".into(),
+            });
         }
         let n = config.particles;
         let mut points = vec![0.0; n * dim];
@@ -169,18 +207,36 @@ impl Posterior {
     /// # Errors
     /// [`Error::Dimension`] for mismatched lengths, [`Error::Invalid`] for a point off the sphere
     /// or a NaN log-weight.
-    pub fn from_points(dim: usize, points: Vec<f64>, ln_weights: Vec<f64>, noise: Noise) -> Result<Self> {
+    pub fn from_points(
+        dim: usize,
+        points: Vec<f64>,
+        ln_weights: Vec<f64>,
+        noise: Noise,
+    ) -> Result<Self> {
         let n = ln_weights.len();
         if points.len() != n * dim || n == 0 {
-            return Err(Error::Dimension { what: "points", got: points.len(), expected: n * dim });
+            return Err(Error::Dimension {
+                what: "points",
+                got: points.len(),
+                expected: n * dim,
+            });
         }
-        if let Some(i) = points.chunks_exact(dim).position(|p| (sphere::norm(p) - 1.0).abs() > 1e-9) {
-            return Err(Error::invalid(format!("points[{i}]"), "not on the unit sphere"));
+        if let Some(i) = points
+            .chunks_exact(dim)
+            .position(|p| (sphere::norm(p) - 1.0).abs() > 1e-9)
+        {
+            return Err(Error::invalid(
+                format!("points[{i}]"),
+                "not on the unit sphere",
+            ));
         }
         if let Some(i) = ln_weights.iter().position(|x| x.is_nan()) {
             return Err(Error::invalid(format!("ln_weights[{i}]"), "NaN"));
         }
-        let config = PosteriorConfig { particles: n, ..PosteriorConfig::default() };
+        let config = PosteriorConfig {
+            particles: n,
+            ..PosteriorConfig::default()
+        };
         let mut post = Posterior {
             config,
             noise,
@@ -197,7 +253,11 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
-        let max = self.ln_weights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let max = self
+            .ln_weights
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
         if max == f64::NEG_INFINITY {
             self.weights.iter_mut().for_each(|w| *w = 0.0);
             return false;
@@ -273,7 +333,10 @@ impl Posterior {
         let mean = self.mean();
         let mut v = vec![0.0; self.dim];
         for (p, &w) in self.points.chunks_exact(self.dim).zip(&self.weights) {
-            v.iter_mut().zip(p).zip(&mean).for_each(|((a, x), m)| *a += w * (x - m) * (x - m));
+            v.iter_mut()
+                .zip(p)
+                .zip(&mean)
+                .for_each(|((a, x), m)| *a += w * (x - m) * (x - m));
         }
         v.into_iter().map(f64::sqrt).collect()
     }
@@ -306,13 +369,25 @@ impl Posterior {
     /// # Errors
     /// [`Error::Inconsistent`] when no point of the sphere has positive posterior density;
     /// [`Error::Dimension`] for a dimension mismatch.
-    pub fn observe<R: Rng + Send, F: Fn(usize) -> R + Sync>(&mut self, diffs: &Diffs, rng_for_chain: F) -> Result<UpdateReport> {
+    pub fn observe<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+        &mut self,
+        diffs: &Diffs,
+        rng_for_chain: F,
+    ) -> Result<UpdateReport> {
         if diffs.dim != self.dim {
-            return Err(Error::Dimension { what: "judgment", got: diffs.dim, expected: self.dim });
+            return Err(Error::Dimension {
+                what: "judgment",
+                got: diffs.dim,
+                expected: self.dim,
+            });
         }
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
-            for (p, lw) in self.points.chunks_exact(self.dim).zip(self.ln_weights.iter_mut()) {
+            for (p, lw) in self
+                .points
+                .chunks_exact(self.dim)
+                .zip(self.ln_weights.iter_mut())
+            {
                 if *lw != f64::NEG_INFINITY {
                     *lw += self.noise.ln_p(sphere::dot(p, d));
                 }
@@ -332,9 +407,17 @@ impl Posterior {
             self.ln_weights.iter_mut().for_each(|l| *l = 0.0);
             self.since = diffs.len();
             self.normalize();
-            return Ok(UpdateReport { ess: self.ess(), rejuvenated: true, degenerate });
+            return Ok(UpdateReport {
+                ess: self.ess(),
+                rejuvenated: true,
+                degenerate,
+            });
         }
-        Ok(UpdateReport { ess: self.ess(), rejuvenated: false, degenerate: false })
+        Ok(UpdateReport {
+            ess: self.ess(),
+            rejuvenated: false,
+            degenerate: false,
+        })
     }
 }
 

@@ -305,7 +305,7 @@ mod tests {
         let exact = expected_features(&mdp, &pi, gamma, h, false);
         let mut rng = stream(5, &[]);
         let k = 40_000;
-        let mut mc = vec![0.0; 5];
+        let mut mc = [0.0; 5];
         for _ in 0..k {
             let states = sample_trajectory(&mdp, &Behaviour::Policy(pi.clone()), h, &mut rng);
             let u = mdp.trajectory_features(&states, gamma, false).unwrap();

@@ -1,7 +1,9 @@
-//! The `ibps` command: run IBPS sessions against a simulated expert, and print Lemma 1's bound.
+//! The `ibps` command: run IBPS sessions and sweeps against a simulated expert, merge,
+//! plot and tabulate their results, and print Lemma 1's bound.
 
 mod learn_args;
 mod run;
+mod sweep;
 
 use std::process::ExitCode;
 
@@ -20,6 +22,10 @@ enum Command {
     /// Run seeded IBPS sessions against a simulated expert (built-in grid world by default);
     /// writes one JSON line per interaction.
     Run(Box<run::RunArgs>),
+    /// Run every setting x run of a sweep file in parallel (resumable, shardable); JSON Lines.
+    Sweep(Box<sweep::SweepArgs>),
+    /// Join the results files of a sharded sweep into one canonical file.
+    Merge(sweep::MergeArgs),
     /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
     Bound {
         /// The noise parameter M (a number or a fraction like 1/4).
@@ -39,6 +45,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(*args),
+        Command::Sweep(args) => sweep::run(*args),
+        Command::Merge(args) => sweep::run_merge(args),
         Command::Bound { m } => {
             println!("{}", ibps::lemma1_constant(m));
             Ok(())

@@ -1,17 +1,14 @@
-//! `ibps run`: seeded sessions against a simulated expert, written as JSON Lines (SPEC 9).
+//! `ibps run`: seeded sessions of one setting against a simulated expert, written as JSON Lines
+//! (SPEC 9) in the format of `ibps sweep` (it is a one-setting sweep: same header, same rows,
+//! same seeds, same resume).
 
-use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use ibps::rng::{derive, role, stream};
-use ibps::{
-    GridWorld, InteractionRecord, Learner, Mdp, Noise, Settings, SimulatedExpert, run_simulated,
-};
-use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
-use serde::Serialize;
+use ibps::{Noise, Settings, Teacher};
+use ibps_lab::config::{EnvSpec, Plan, PosteriorRecording, Setting};
+use ibps_lab::{ResultsFile, SweepOptions};
 
 use crate::learn_args::LearnArgs;
 
@@ -33,7 +30,7 @@ pub struct RunArgs {
     /// Master seed; run r uses a seed derived from (seed, r).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Write JSON Lines here (default: standard output).
+    /// Write JSON Lines here (default: standard output). An existing file of the same run is resumed.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// The simulated expert's noise model, MODEL[:PARAM].
@@ -42,6 +39,12 @@ pub struct RunArgs {
     /// A label for this setting in the records.
     #[arg(long)]
     pub setting: Option<String>,
+    /// Record the posterior mean after each interaction of every run (default: run 0 only).
+    #[arg(long)]
+    pub posterior_all: bool,
+    /// Zero the wall-time fields, so that two runs' files compare byte for byte.
+    #[arg(long)]
+    pub no_timing: bool,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -50,149 +53,95 @@ pub struct RunArgs {
     pub learn: LearnArgs,
 }
 
-/// The first line of a results file: everything needed to reproduce any row.
-#[derive(Serialize)]
-struct Header<'a> {
-    format: &'static str,
-    command: &'static str,
-    environment: String,
-    seed: u64,
-    runs: usize,
-    interactions: usize,
-    expert_noise: String,
-    settings: &'a Settings,
-    true_utility: &'a [f64],
-}
-
-/// One row: a run's interaction.
-#[derive(Serialize)]
-struct Row<'a> {
-    setting: &'a str,
-    run: usize,
-    seed: u64,
-    #[serde(flatten)]
-    record: &'a InteractionRecord,
-}
-
-fn environment(args: &RunArgs) -> Result<(Mdp, Vec<f64>, String)> {
-    match (&args.mdp, &args.utility) {
-        (Some(m), Some(u)) => {
-            let mdp = ibps::mdp::load_mdp(m).context("cannot load --mdp")?;
-            let w = ibps::mdp::load_utility(u, mdp.dim()).context("cannot load --utility")?;
-            Ok((mdp, w, m.display().to_string()))
-        }
-        (None, Some(_)) => anyhow::bail!("--utility needs --mdp"),
-        _ => {
-            let g = GridWorld::paper();
-            Ok((
-                g.build()?,
-                g.true_utility(),
-                "gridworld-5x5 (built in)".into(),
-            ))
-        }
-    }
-}
-
 /// Runs `ibps run`.
 pub fn run(args: RunArgs) -> Result<()> {
     let settings = Settings::try_from(&args.learn)?;
     anyhow::ensure!(args.runs > 0, "--runs must be at least 1");
     let expert_noise = args.expert_noise.checked()?;
-    let (mdp, w_star, env_name) = environment(&args)?;
+    let environment = match (&args.mdp, &args.utility) {
+        (Some(m), Some(u)) => EnvSpec::File {
+            mdp: m.clone(),
+            utility: u.clone(),
+        },
+        (None, Some(_)) => anyhow::bail!("--utility needs --mdp"),
+        _ => EnvSpec::default(),
+    };
     let label = args
         .setting
         .clone()
         .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, settings.agent_noise));
-    eprintln!(
-        "ibps run: {env_name}, {} run(s) x {} interactions, seed {}, expert {expert_noise}, agent {}",
-        args.runs, args.interactions, args.seed, settings.agent_noise
-    );
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new((args.runs * args.interactions) as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} interactions  {elapsed} (eta {eta})  {msg}",
-        )
-        .expect("valid template"),
-    );
-    let results: Vec<(u64, Vec<InteractionRecord>)> = (0..args.runs)
-        .into_par_iter()
-        .map(|r| -> Result<(u64, Vec<InteractionRecord>)> {
-            let run_seed = derive(args.seed, &[role::RUN, r as u64]);
-            let mut learner = Learner::new(mdp.clone(), settings, run_seed)?;
-            let mut expert =
-                SimulatedExpert::new(&w_star, expert_noise, stream(run_seed, &[role::EXPERT]))?;
-            let mut world = stream(run_seed, &[role::WORLD]);
-            let mut observer = |_: &Learner, rec: &InteractionRecord| {
-                bar.inc(1);
-                bar.set_message(format!("run {r}: utility {:.4}", rec.true_utility));
-            };
-            let recs = run_simulated(
-                &mdp,
-                &mut learner,
-                &mut expert,
-                args.interactions,
-                &mut world,
-                &mut observer,
-            )
-            .with_context(|| format!("run {r} (seed {run_seed})"))?;
-            Ok((run_seed, recs))
-        })
-        .collect::<Result<_>>()?;
-    bar.finish_and_clear();
-
-    let mut out: Box<dyn Write> = match &args.out {
-        Some(p) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
-        )),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
-    let header = Header {
-        format: "ibps-results/1",
-        command: "run",
-        environment: env_name,
+    let plan = Plan {
         seed: args.seed,
         runs: args.runs,
         interactions: args.interactions,
-        expert_noise: expert_noise.to_string(),
-        settings: &settings,
-        true_utility: &w_star,
+        posterior: if args.posterior_all {
+            PosteriorRecording::All
+        } else {
+            PosteriorRecording::FirstRun
+        },
+        settings: vec![Setting {
+            label,
+            environment,
+            teacher: Teacher::Noisy {
+                noise: expert_noise,
+            },
+            learner: settings,
+        }],
+        base_dir: PathBuf::from("."),
     };
-    writeln!(out, "{}", serde_json::json!({ "header": header }))?;
-    for (r, (seed, recs)) in results.iter().enumerate() {
-        for rec in recs {
-            writeln!(
-                out,
-                "{}",
-                serde_json::to_string(&Row {
-                    setting: &label,
-                    run: r,
-                    seed: *seed,
-                    record: rec
-                })?
-            )?;
+    eprintln!(
+        "ibps run: {} run(s) x {} interactions, seed {}, expert {expert_noise}, agent {}",
+        args.runs, args.interactions, args.seed, settings.agent_noise
+    );
+    // Without --out, write to a private temporary file and copy it to standard output.
+    let (out, temporary) = match &args.out {
+        Some(p) => (p.clone(), false),
+        None => (
+            std::env::temp_dir().join(format!("ibps-run-{}.jsonl", std::process::id())),
+            true,
+        ),
+    };
+    let opts = SweepOptions {
+        out: out.clone(),
+        shard: None,
+        threads: None,
+        timing: !args.no_timing,
+        progress: !args.quiet,
+        command: "run",
+    };
+    let result = ibps_lab::sweep(&plan, &opts);
+    if temporary {
+        if result.is_ok() {
+            let text = std::fs::read_to_string(&out)
+                .with_context(|| format!("cannot read {}", out.display()))?;
+            print!("{text}");
         }
+        std::fs::remove_file(&out).ok();
     }
-    out.flush()?;
-    // A short summary for a person at the terminal.
-    for (r, (_, recs)) in results.iter().enumerate() {
-        if let Some(last) = recs.last() {
-            let errors = recs.iter().filter(|x| x.expert_error).count();
-            let ms: f64 = recs.iter().map(|x| x.select_ms).sum::<f64>() / recs.len() as f64;
-            eprintln!(
-                "run {r}: true utility {:.4} of optimal {:.4} ({:.1}%) after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
-                last.true_utility,
-                last.optimal_true_utility,
-                100.0 * last.true_utility / last.optimal_true_utility,
-                last.interaction
-            );
+    result?;
+    if !temporary {
+        // A short summary for a person at the terminal.
+        let file = ResultsFile::read(&out)?;
+        for r in 0..args.runs {
+            let recs: Vec<_> = file
+                .lines
+                .iter()
+                .filter(|l| l.row.run == r)
+                .map(|l| &l.row.record)
+                .collect();
+            if let Some(last) = recs.last() {
+                let errors = recs.iter().filter(|x| x.expert_error).count();
+                let ms: f64 = recs.iter().map(|x| x.select_ms).sum::<f64>() / recs.len() as f64;
+                eprintln!(
+                    "run {r}: true utility {:.4} of optimal {:.4} ({:.1}%) after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
+                    last.true_utility,
+                    last.optimal_true_utility,
+                    100.0 * last.true_utility / last.optimal_true_utility,
+                    last.interaction
+                );
+            }
         }
-    }
-    if let Some(p) = &args.out {
-        eprintln!("results written to {}", p.display());
+        eprintln!("results written to {}", out.display());
     }
     Ok(())
 }

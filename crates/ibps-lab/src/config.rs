@@ -1,0 +1,547 @@
+//! Sweep files: a grid of settings x runs, in TOML.
+//!
+//! ```toml
+//! seed = 0
+//! runs = 21
+//! interactions = 60
+//! posterior = "first-run"          # which runs record the posterior mean: none | first-run | all
+//!
+//! [environment]                    # shared by every setting unless a setting overrides it
+//! kind = "gridworld"
+//! utility = "distance"             # w*(s) ~ 2^-d(s) (default) or "goal-only"
+//!
+//! [learner]                        # ibps::Settings, shared; name only what changes
+//! particles = 10000
+//!
+//! [teacher]                        # ibps::Teacher, shared
+//! kind = "noisy"
+//! noise = "ridge-integrated:1/4"
+//!
+//! [[setting]]
+//! label = "ME=1 MA=1"
+//! teacher = { noise = "ridge-integrated:1" }
+//! learner = { agent_noise = "ridge-integrated:1" }
+//! ```
+//!
+//! A setting's `learner`, `teacher` and `environment` tables are merged key by key over the shared
+//! ones (a table whose `kind` or `model` differs replaces the shared one). Noise models may be
+//! written as strings `MODEL[:PARAM]`. `--set KEY=VALUE` overrides apply last, to the top level
+//! (`runs=3`) or to every setting (`learner.particles=200`). Because the learner's and teacher's
+//! settings are the core's own serde types, new strategies and teachers appear here unchanged.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail, ensure};
+use ibps::mdp::Layout;
+use ibps::{Environment, GridWorld, Noise, Settings, Teacher};
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+/// Which true utility a grid world's teacher has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GridUtility {
+    /// The project's `w*(s) ~ 2^{-d(s)}`, `d` the Manhattan distance to the goal (SPEC 8).
+    #[default]
+    Distance,
+    /// 1 at the goal, 0 elsewhere.
+    GoalOnly,
+}
+
+/// The environment of a setting.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum EnvSpec {
+    /// The paper's 5 x 5 grid world (section 3.2).
+    Gridworld {
+        /// The teacher's true utility.
+        #[serde(default)]
+        utility: GridUtility,
+    },
+    /// An `ibps-mdp/1` file and an `ibps-utility/1` file (paths relative to the sweep file).
+    File {
+        /// The MDP file.
+        mdp: PathBuf,
+        /// The true-utility file.
+        utility: PathBuf,
+    },
+    // REACHING: the reaching robot (`ibps::env::reaching`, SPEC 8) goes here as a variant, with
+    // its arm in `EnvSpec::build` returning the simulator as the environment (the learner plans
+    // with its `model()`) and its goal-visits metric in `World::goal_visits`.
+}
+
+impl Default for EnvSpec {
+    fn default() -> Self {
+        EnvSpec::Gridworld {
+            utility: GridUtility::Distance,
+        }
+    }
+}
+
+/// The goal-visits metric of an environment, evaluated on the learner after each interaction.
+pub type GoalVisits = Box<dyn Fn(&ibps::Learner) -> f64 + Send + Sync>;
+
+/// A built environment: what demonstrates, the teacher's `w*`, and how to draw it.
+pub struct World {
+    /// Rolls out demonstrations; its `model()` is what the learner plans with.
+    pub env: Box<dyn Environment + Send + Sync>,
+    /// The true utility, unit-normalised.
+    pub w_star: Vec<f64>,
+    /// A human-readable name.
+    pub name: String,
+    /// The model's layout, if any.
+    pub layout: Option<Layout>,
+    /// The goal-visits metric, for environments that have one.
+    pub goal_visits: Option<GoalVisits>,
+}
+
+impl EnvSpec {
+    /// Builds the environment; relative paths are taken from `base_dir`.
+    ///
+    /// # Errors
+    /// Files that cannot be loaded, named.
+    pub fn build(&self, base_dir: &Path) -> Result<World> {
+        match self {
+            EnvSpec::Gridworld { utility } => {
+                let g = GridWorld::paper();
+                let mdp = g.build()?;
+                let (w_star, what) = match utility {
+                    GridUtility::Distance => (g.true_utility(), "w* ~ 2^-d"),
+                    GridUtility::GoalOnly => (g.goal_only_utility(), "goal-only w*"),
+                };
+                Ok(World {
+                    layout: mdp.layout().cloned(),
+                    env: Box::new(mdp),
+                    w_star,
+                    name: format!("gridworld 5x5, {what}"),
+                    goal_visits: None,
+                })
+            }
+            EnvSpec::File { mdp, utility } => {
+                let (m, u) = (base_dir.join(mdp), base_dir.join(utility));
+                let model = ibps::mdp::load_mdp(&m)
+                    .with_context(|| format!("cannot load the MDP {}", m.display()))?;
+                let w_star = ibps::mdp::load_utility(&u, model.dim())
+                    .with_context(|| format!("cannot load the utility {}", u.display()))?;
+                Ok(World {
+                    layout: model.layout().cloned(),
+                    env: Box::new(model),
+                    w_star,
+                    name: mdp.display().to_string(),
+                    goal_visits: None,
+                })
+            }
+        }
+    }
+}
+
+/// Which runs record the posterior mean after every interaction (for Fig. 1.c).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PosteriorRecording {
+    /// None.
+    None,
+    /// Run 0 of every setting (small files, enough for the figure).
+    #[default]
+    FirstRun,
+    /// Every run.
+    All,
+}
+
+impl PosteriorRecording {
+    /// Whether run `run` records it.
+    pub fn records(&self, run: usize) -> bool {
+        match self {
+            PosteriorRecording::None => false,
+            PosteriorRecording::FirstRun => run == 0,
+            PosteriorRecording::All => true,
+        }
+    }
+}
+
+/// One fully resolved setting of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Setting {
+    /// Unique label.
+    pub label: String,
+    /// The environment.
+    pub environment: EnvSpec,
+    /// The simulated teacher.
+    pub teacher: Teacher,
+    /// The learner's settings.
+    pub learner: Settings,
+}
+
+/// A validated sweep: every setting resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Master seed.
+    pub seed: u64,
+    /// Runs per setting.
+    pub runs: usize,
+    /// Interactions per run.
+    pub interactions: usize,
+    /// Which runs record the posterior mean.
+    pub posterior: PosteriorRecording,
+    /// The settings, in file order.
+    pub settings: Vec<Setting>,
+    /// Where relative paths in the file are taken from.
+    pub base_dir: PathBuf,
+}
+
+/// The top level of a sweep file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    seed: u64,
+    #[serde(default = "default_runs")]
+    runs: usize,
+    #[serde(default = "default_interactions")]
+    interactions: usize,
+    #[serde(default)]
+    posterior: PosteriorRecording,
+    #[serde(default)]
+    environment: Table,
+    #[serde(default)]
+    learner: Table,
+    #[serde(default)]
+    teacher: Table,
+    #[serde(default)]
+    setting: Vec<RawSetting>,
+}
+
+fn default_runs() -> usize {
+    21
+}
+fn default_interactions() -> usize {
+    60
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSetting {
+    label: String,
+    #[serde(default)]
+    environment: Table,
+    #[serde(default)]
+    learner: Table,
+    #[serde(default)]
+    teacher: Table,
+}
+
+/// An override `KEY=VALUE` from the command line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// Dotted path, e.g. `learner.particles`.
+    pub path: Vec<String>,
+    /// The value, parsed as TOML (a bare word is a string).
+    pub value: Value,
+}
+
+impl std::str::FromStr for Override {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| format!("`{s}` is not KEY=VALUE"))?;
+        let path: Vec<String> = k.trim().split('.').map(|p| p.trim().to_string()).collect();
+        if path.iter().any(String::is_empty) {
+            return Err(format!("`{k}` is not a dotted key"));
+        }
+        let v = v.trim();
+        let value = toml::from_str::<Table>(&format!("v = {v}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| Value::String(v.to_string()));
+        Ok(Override { path, value })
+    }
+}
+
+/// Merges `over` into `base`, key by key; a sub-table whose `kind` or `model` differs replaces.
+fn merge(base: &mut Table, over: Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) if !tag_differs(b, &o) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+fn tag_differs(a: &Table, b: &Table) -> bool {
+    ["kind", "model"]
+        .iter()
+        .any(|t| matches!((a.get(*t), b.get(*t)), (Some(x), Some(y)) if x != y))
+}
+
+/// Rewrites noise models written as `"MODEL[:PARAM]"` strings into the core's table form.
+fn expand_noise(t: &mut Table) -> Result<()> {
+    for (k, v) in t.iter_mut() {
+        match v {
+            Value::String(s) if k == "noise" || k == "agent_noise" => {
+                let noise: Noise = s.parse().with_context(|| format!("{k} = \"{s}\""))?;
+                *v = Value::try_from(noise)?;
+            }
+            Value::Table(sub) => expand_noise(sub)?,
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+fn set_path(t: &mut Table, path: &[String], value: Value) -> Result<()> {
+    match path {
+        [] => bail!("empty key"),
+        [last] => {
+            t.insert(last.clone(), value);
+            Ok(())
+        }
+        [first, rest @ ..] => {
+            let sub = t
+                .entry(first.clone())
+                .or_insert_with(|| Value::Table(Table::new()));
+            match sub {
+                Value::Table(s) => set_path(s, rest, value),
+                _ => bail!("`{first}` is not a table"),
+            }
+        }
+    }
+}
+
+/// 1-based line of byte offset `at` in `text`.
+fn line_of(text: &str, at: usize) -> usize {
+    text[..at.min(text.len())].matches('\n').count() + 1
+}
+
+/// The line of the `k`-th `[[setting]]` header (1-based), for error messages.
+fn setting_line(text: &str, k: usize) -> Option<usize> {
+    let mut seen = 0;
+    let mut offset = 0;
+    for l in text.split_inclusive('\n') {
+        if l.trim() == "[[setting]]" {
+            if seen == k {
+                return Some(line_of(text, offset));
+            }
+            seen += 1;
+        }
+        offset += l.len();
+    }
+    None
+}
+
+impl Plan {
+    /// Reads a sweep file and applies `overrides`.
+    ///
+    /// # Errors
+    /// Unreadable or invalid TOML, unknown keys, invalid settings, duplicate labels; each naming
+    /// the file and, where it has one, the line.
+    pub fn load(path: &Path, overrides: &[Override]) -> Result<Plan> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the sweep file {}", path.display()))?;
+        let base_dir = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Plan::parse(&text, &path.display().to_string(), base_dir, overrides)
+    }
+
+    /// Parses a sweep file's text; `name` stands for the file in errors.
+    ///
+    /// # Errors
+    /// As [`Plan::load`].
+    pub fn parse(
+        text: &str,
+        name: &str,
+        base_dir: PathBuf,
+        overrides: &[Override],
+    ) -> Result<Plan> {
+        let mut doc: Table = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| line_of(text, s.start));
+            anyhow!(
+                "{name}{}: {}",
+                line.map(|l| format!(":{l}")).unwrap_or_default(),
+                e.message()
+            )
+        })?;
+        // Top-level overrides first; setting-level ones (learner.*, teacher.*, environment.*)
+        // apply to every merged setting below.
+        let scoped = |o: &Override| {
+            matches!(
+                o.path.first().map(String::as_str),
+                Some("learner" | "teacher" | "environment")
+            )
+        };
+        for o in overrides.iter().filter(|o| !scoped(o)) {
+            set_path(&mut doc, &o.path, o.value.clone())
+                .with_context(|| format!("--set {}", o.path.join(".")))?;
+        }
+        let raw: RawFile = Value::Table(doc)
+            .try_into()
+            .map_err(|e: toml::de::Error| anyhow!("{name}: {}", e.message()))?;
+        ensure!(raw.runs > 0, "{name}: runs must be at least 1");
+        ensure!(
+            raw.interactions > 0,
+            "{name}: interactions must be at least 1"
+        );
+        ensure!(
+            !raw.setting.is_empty(),
+            "{name}: no [[setting]]: a sweep needs at least one"
+        );
+        let mut settings: Vec<Setting> = Vec::new();
+        for (k, s) in raw.setting.into_iter().enumerate() {
+            let place = format!(
+                "{name}{}: setting `{}`",
+                setting_line(text, k)
+                    .map(|l| format!(":{l}"))
+                    .unwrap_or_default(),
+                s.label
+            );
+            ensure!(
+                !settings.iter().any(|x| x.label == s.label),
+                "{place}: the label is used twice"
+            );
+            let mut parts = [
+                ("environment", raw.environment.clone(), s.environment),
+                ("learner", raw.learner.clone(), s.learner),
+                ("teacher", raw.teacher.clone(), s.teacher),
+            ];
+            for (part, base, over) in parts.iter_mut() {
+                merge(base, std::mem::take(over));
+                for o in overrides.iter().filter(|o| o.path[0] == *part) {
+                    set_path(base, &o.path[1..], o.value.clone())
+                        .with_context(|| format!("--set {}", o.path.join(".")))?;
+                }
+                expand_noise(base).with_context(|| format!("{place}: {part}"))?;
+            }
+            let [(_, env, _), (_, learner, _), (_, teacher, _)] = parts;
+            let environment: EnvSpec = if env.is_empty() {
+                EnvSpec::default()
+            } else {
+                Value::Table(env).try_into().map_err(|e: toml::de::Error| {
+                    anyhow!("{place}: environment: {}", e.message())
+                })?
+            };
+            let learner: Settings = Value::Table(learner)
+                .try_into()
+                .map_err(|e: toml::de::Error| anyhow!("{place}: learner: {}", e.message()))?;
+            learner
+                .validate()
+                .with_context(|| format!("{place}: learner"))?;
+            let teacher: Teacher = if teacher.is_empty() {
+                Teacher::default()
+            } else {
+                Value::Table(teacher)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| anyhow!("{place}: teacher: {}", e.message()))?
+            };
+            settings.push(Setting {
+                label: s.label,
+                environment,
+                teacher,
+                learner,
+            });
+        }
+        Ok(Plan {
+            seed: raw.seed,
+            runs: raw.runs,
+            interactions: raw.interactions,
+            posterior: raw.posterior,
+            settings,
+            base_dir,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FILE: &str = r#"
+runs = 3
+interactions = 4
+
+[learner]
+particles = 200
+thin = 5
+
+[teacher]
+kind = "noisy"
+noise = "ridge-integrated:1/4"
+
+[[setting]]
+label = "a"
+
+[[setting]]
+label = "b"
+teacher = { noise = "ridge-integrated:1" }
+learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts = 7 }
+"#;
+
+    fn parse(text: &str, o: &[&str]) -> Result<Plan> {
+        let o: Vec<Override> = o.iter().map(|s| s.parse().expect("override")).collect();
+        Plan::parse(text, "x.toml", PathBuf::from("."), &o)
+    }
+
+    #[test]
+    fn settings_merge_over_the_shared_tables() {
+        let p = parse(FILE, &[]).expect("valid");
+        assert_eq!((p.runs, p.interactions), (3, 4));
+        let (a, b) = (&p.settings[0], &p.settings[1]);
+        assert_eq!(a.learner.particles, 200);
+        assert_eq!(b.learner.particles, 200);
+        assert_eq!(b.learner.restarts, 7);
+        assert_eq!(a.learner.restarts, Settings::default().restarts);
+        assert_eq!(b.learner.agent_noise, Noise::RidgeIntegrated(1.0));
+        assert_eq!(
+            b.teacher,
+            Teacher::Noisy {
+                noise: Noise::RidgeIntegrated(1.0)
+            }
+        );
+        assert_eq!(
+            a.teacher,
+            Teacher::Noisy {
+                noise: Noise::RidgeIntegrated(0.25)
+            }
+        );
+        assert_eq!(a.environment, EnvSpec::default());
+    }
+
+    #[test]
+    fn overrides_apply_to_every_setting_and_the_top_level() {
+        let p = parse(FILE, &["runs=2", "learner.restarts=3", "seed=9"]).expect("valid");
+        assert_eq!((p.runs, p.seed), (2, 9));
+        assert!(p.settings.iter().all(|s| s.learner.restarts == 3));
+    }
+
+    #[test]
+    fn errors_name_the_file_and_line() {
+        let bad = FILE.replace(
+            "label = \"a\"",
+            "label = \"a\"\nlearner = { particels = 3 }",
+        );
+        let e = format!("{:#}", parse(&bad, &[]).unwrap_err());
+        assert!(e.contains("x.toml:13") && e.contains("particels"), "{e}");
+        let e = format!("{:#}", parse("runs = = 3", &[]).unwrap_err());
+        assert!(e.contains("x.toml:1"), "{e}");
+        let dup = FILE.replace("label = \"b\"", "label = \"a\"");
+        assert!(format!("{:#}", parse(&dup, &[]).unwrap_err()).contains("twice"));
+    }
+
+    #[test]
+    fn goal_only_environment_parses() {
+        let text = FILE.replace(
+            "[learner]",
+            "[environment]\nkind = \"gridworld\"\nutility = \"goal-only\"\n\n[learner]",
+        );
+        let p = parse(&text, &[]).expect("valid");
+        assert_eq!(
+            p.settings[0].environment,
+            EnvSpec::Gridworld {
+                utility: GridUtility::GoalOnly
+            }
+        );
+    }
+}

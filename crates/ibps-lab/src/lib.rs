@@ -1,0 +1,30 @@
+//! # ibps-lab — experiments for ibps
+//!
+//! A sweep file ([`config`]) names a grid of settings (environment, simulated teacher, learner
+//! settings); [`sweep`] runs every setting x run in parallel with derived seeds, resumably and
+//! shardably, into a JSON Lines results file ([`records`]); [`merge`] joins shards; [`stats`]
+//! turns results into curves with confidence intervals, [`plot`] into the paper's figures and
+//! [`table`] into a markdown comparison table.
+//!
+//! ```
+//! use ibps_lab::config::Plan;
+//!
+//! let plan = Plan::parse(
+//!     "runs = 2\ninteractions = 3\n[[setting]]\nlabel = \"paper\"\n",
+//!     "inline.toml",
+//!     ".".into(),
+//!     &[],
+//! )?;
+//! assert_eq!(plan.settings[0].label, "paper");
+//! assert_eq!(plan.settings[0].learner, ibps::Settings::default());
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+
+pub mod config;
+pub mod merge;
+pub mod records;
+pub mod sweep;
+
+pub use config::{EnvSpec, Plan};
+pub use records::{Header, ResultsFile, Row};
+pub use sweep::{SweepOptions, sweep};

@@ -1,0 +1,3 @@
+//! Integration tests of ibps-lab: sweeps are reproducible, resumable and shardable.
+
+mod sweeps;

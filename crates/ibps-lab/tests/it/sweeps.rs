@@ -1,0 +1,132 @@
+use std::path::{Path, PathBuf};
+
+use ibps_lab::config::Plan;
+use ibps_lab::merge::merge;
+use ibps_lab::records::Shard;
+use ibps_lab::{SweepOptions, sweep};
+
+/// Two settings x 3 runs x 8 interactions at small sizes.
+pub const SMALL: &str = r#"
+seed = 7
+runs = 3
+interactions = 8
+
+[learner]
+particles = 200
+thin = 5
+restarts = 5
+horizon = 50
+samples = 2
+
+[teacher]
+kind = "noisy"
+
+[[setting]]
+label = "ME=1/4 MA=1"
+teacher = { noise = "ridge-integrated:1/4" }
+learner = { agent_noise = "ridge-integrated:1" }
+
+[[setting]]
+label = "ME=1/4 MA=1/4"
+teacher = { noise = "ridge-integrated:1/4" }
+learner = { agent_noise = "ridge-integrated:1/4" }
+"#;
+
+fn plan(text: &str) -> Plan {
+    Plan::parse(text, "small.toml", PathBuf::from("."), &[]).expect("valid plan")
+}
+
+fn opts(out: &Path, shard: Option<Shard>, threads: usize) -> SweepOptions {
+    SweepOptions {
+        out: out.to_path_buf(),
+        shard,
+        threads: Some(threads),
+        timing: false,
+        progress: false,
+        command: "sweep",
+    }
+}
+
+fn run(text: &str, out: &Path, threads: usize) -> String {
+    sweep(&plan(text), &opts(out, None, threads)).expect("sweep runs");
+    std::fs::read_to_string(out).expect("results written")
+}
+
+#[test]
+fn same_seed_reproduces_a_sweep_whatever_the_thread_count() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let one = run(SMALL, &dir.path().join("one.jsonl"), 1);
+    let two = run(SMALL, &dir.path().join("two.jsonl"), 2);
+    assert_eq!(one, two, "1 and 2 threads must give the same file");
+    assert_eq!(one.lines().count(), 1 + 2 * 3 * 8);
+    let other = run(
+        &SMALL.replace("seed = 7", "seed = 8"),
+        &dir.path().join("other.jsonl"),
+        2,
+    );
+    assert_ne!(one, other, "another seed gives other results");
+}
+
+#[test]
+fn resume_after_a_kill_gives_the_uninterrupted_results() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let full = run(SMALL, &dir.path().join("full.jsonl"), 2);
+    // A kill mid-write: some complete runs, a partial run, and half a line at the end.
+    for cut in [
+        full.len() * 2 / 3 + 17,
+        full.find('\n').expect("header") + 40,
+    ] {
+        let killed = dir.path().join(format!("killed-{cut}.jsonl"));
+        std::fs::write(&killed, &full[..cut]).expect("write");
+        let summary = sweep(&plan(SMALL), &opts(&killed, None, 2)).expect("resume");
+        assert_eq!(summary.jobs, 6);
+        assert_eq!(summary.skipped + summary.ran, 6);
+        assert_eq!(
+            std::fs::read_to_string(&killed).expect("read"),
+            full,
+            "resumed at byte {cut}"
+        );
+    }
+    // Re-running a finished sweep runs nothing and changes nothing.
+    let again = dir.path().join("full.jsonl");
+    let s = sweep(&plan(SMALL), &opts(&again, None, 2)).expect("rerun");
+    assert_eq!((s.ran, s.skipped), (0, 6));
+    assert_eq!(std::fs::read_to_string(&again).expect("read"), full);
+}
+
+#[test]
+fn shards_merged_equal_the_unsharded_sweep() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let full = run(SMALL, &dir.path().join("full.jsonl"), 2);
+    let shards: Vec<PathBuf> = (1..=4)
+        .map(|i| {
+            let p = dir.path().join(format!("shard-{i}.jsonl"));
+            let s = Shard { index: i, count: 4 };
+            sweep(&plan(SMALL), &opts(&p, Some(s), 1)).expect("shard runs");
+            p
+        })
+        .collect();
+    let merged = dir.path().join("merged.jsonl");
+    // Inputs in any order, one given twice: duplicates are dropped.
+    let mut inputs = shards.clone();
+    inputs.reverse();
+    inputs.push(shards[0].clone());
+    let m = merge(&inputs, &merged).expect("merge");
+    assert_eq!((m.runs, m.missing), (6, 0));
+    assert_eq!(std::fs::read_to_string(&merged).expect("read"), full);
+}
+
+#[test]
+fn a_different_sweep_never_overwrites_a_results_file() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("r.jsonl");
+    let before = run(SMALL, &out, 2);
+    let other = SMALL.replace("restarts = 5", "restarts = 4");
+    let e = sweep(&plan(&other), &opts(&out, None, 2)).expect_err("refused");
+    assert!(format!("{e:#}").contains("different sweep"), "{e:#}");
+    assert_eq!(std::fs::read_to_string(&out).expect("read"), before);
+    // Shards of different sweeps do not merge.
+    let b = dir.path().join("b.jsonl");
+    run(&other, &b, 2);
+    assert!(merge(&[out, b], &dir.path().join("m.jsonl")).is_err());
+}

@@ -2,6 +2,7 @@
 //! plot and tabulate their results, and print Lemma 1's bound.
 
 mod learn_args;
+mod report;
 mod run;
 mod sweep;
 
@@ -26,6 +27,10 @@ enum Command {
     Sweep(Box<sweep::SweepArgs>),
     /// Join the results files of a sharded sweep into one canonical file.
     Merge(sweep::MergeArgs),
+    /// Draw the paper's figures (PNG and SVG) from a results file.
+    Plot(report::PlotArgs),
+    /// Print the comparison table (markdown): interactions to reach 90% of the optimum, with CIs.
+    Table(report::TableArgs),
     /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
     Bound {
         /// The noise parameter M (a number or a fraction like 1/4).
@@ -47,6 +52,8 @@ fn main() -> ExitCode {
         Command::Run(args) => run::run(*args),
         Command::Sweep(args) => sweep::run(*args),
         Command::Merge(args) => sweep::run_merge(args),
+        Command::Plot(args) => report::plot(args),
+        Command::Table(args) => report::table(args),
         Command::Bound { m } => {
             println!("{}", ibps::lemma1_constant(m));
             Ok(())

@@ -22,8 +22,11 @@
 
 pub mod config;
 pub mod merge;
+pub mod plot;
 pub mod records;
+pub mod stats;
 pub mod sweep;
+pub mod table;
 
 pub use config::{EnvSpec, Plan};
 pub use records::{Header, ResultsFile, Row};

@@ -208,8 +208,11 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
         write_atomically(out, &header, std::iter::empty())?;
     }
 
-    let jobs: Vec<(usize, usize)> = (0..plan.settings.len())
-        .flat_map(|s| (0..plan.runs).map(move |r| (s, r)))
+    // Run-major order, taken roughly in order by the workers (`par_bridge`): a sweep stopped
+    // early has its first runs of every setting, not every run of its first settings.
+    let n_settings = plan.settings.len();
+    let jobs: Vec<(usize, usize)> = (0..plan.runs)
+        .flat_map(|r| (0..n_settings).map(move |s| (s, r)))
         .filter(|&(s, r)| opts.shard.is_none_or(|sh| sh.holds(s * plan.runs + r)))
         .collect();
     let todo: Vec<(usize, usize)> = jobs.iter().copied().filter(|j| !done.contains(j)).collect();
@@ -256,7 +259,7 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
     let work = || {
-        todo.par_iter().for_each(|&(s, r)| {
+        todo.iter().par_bridge().for_each(|&(s, r)| {
             let setting = &plan.settings[s];
             let bar = &bars[s];
             let tick = |_: &InteractionRecord| {

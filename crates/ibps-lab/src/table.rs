@@ -1,0 +1,176 @@
+//! The comparison table (markdown): interactions needed to reach 90% of the optimal true utility,
+//! per setting, with 95% confidence intervals over runs, plus the numbers the paper's claims rest
+//! on, and paired differences between chosen settings.
+
+// `Teacher` is `Copy` today but new variants may change that: keep borrowing it.
+#![allow(clippy::needless_borrows_for_generic_args)]
+
+use std::fmt::Write;
+
+use anyhow::{Context, Result};
+
+use crate::stats::{Interval, RunSeries, Study, bootstrap_mean, t_interval};
+
+/// The level of "reaching" the optimum.
+pub const LEVEL: f64 = 0.9;
+
+/// Per-run summaries of one setting.
+struct Summary {
+    /// Interactions to reach the level (`T + 1` for a run that never does).
+    reach: Vec<f64>,
+    /// How many runs reached it.
+    reached: usize,
+    /// Fraction of optimal at the last interaction.
+    last: Vec<f64>,
+    /// Mean fraction of optimal over all interactions (area under the curve / T).
+    auc: Vec<f64>,
+    /// Expert error rate over all interactions.
+    errors: Vec<f64>,
+}
+
+fn summarise(runs: &[&RunSeries], t: usize) -> Summary {
+    let reach_of = |r: &RunSeries| r.first_reaching(LEVEL);
+    Summary {
+        reach: runs
+            .iter()
+            .map(|r| reach_of(r).unwrap_or(t + 1) as f64)
+            .collect(),
+        reached: runs.iter().filter(|r| reach_of(r).is_some()).count(),
+        last: runs
+            .iter()
+            .map(|r| r.fraction().last().copied().unwrap_or(f64::NAN))
+            .collect(),
+        auc: runs
+            .iter()
+            .map(|r| r.fraction().iter().sum::<f64>() / t as f64)
+            .collect(),
+        errors: runs
+            .iter()
+            .map(|r| r.errors.iter().filter(|&&e| e).count() as f64 / t as f64)
+            .collect(),
+    }
+}
+
+fn fmt(i: Interval, digits: usize) -> String {
+    format!("{:.d$} [{:.d$}, {:.d$}]", i.mean, i.lo, i.hi, d = digits)
+}
+
+/// The markdown table of `study`; `pairs` adds paired differences `A - B` between settings.
+///
+/// # Errors
+/// A label in `pairs` that is not in the results.
+pub fn markdown(study: &Study, pairs: &[(String, String)]) -> Result<String> {
+    let h = &study.header;
+    let t = h.interactions;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "| setting | teacher | agent noise | strategy | runs | reached 90% | interactions to 90% of optimal | fraction of optimal at t = {t} | mean fraction of optimal, t = 1..{t} | expert error rate, t = 1..{t} |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    for (s, set) in h.settings.iter().enumerate() {
+        let runs = study.runs_of(s);
+        if runs.is_empty() {
+            continue;
+        }
+        let m = summarise(&runs, t);
+        let teacher = serde_json::to_value(&set.teacher)
+            .map(|v| compact(&v))
+            .unwrap_or_default();
+        let censored = if m.reached < runs.len() { "≥ " } else { "" };
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} | {}/{} | {censored}{} | {} | {} | {} |",
+            set.label,
+            teacher,
+            set.learner.agent_noise,
+            serde_json::to_value(set.learner.strategy)
+                .map(|v| compact(&v))
+                .unwrap_or_default(),
+            runs.len(),
+            m.reached,
+            runs.len(),
+            fmt(bootstrap_mean(&m.reach), 1),
+            fmt(t_interval(&m.last), 3),
+            fmt(t_interval(&m.auc), 3),
+            fmt(t_interval(&m.errors), 3),
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nMeans over runs with 95% confidence intervals: interactions to 90% by percentile bootstrap over runs \
+         (10,000 resamples; a run that never reaches 90% within {t} interactions counts as {}, marked ≥), \
+         the other columns by Student's t-interval. Fraction of optimal = <w*, u(pi_EU)> / <w*, u(pi*)>.",
+        t + 1
+    );
+    if !pairs.is_empty() {
+        let _ = writeln!(
+            out,
+            "\n| A − B (paired by run) | runs | interactions to 90% | mean fraction of optimal | expert error rate |\n|---|---|---|---|---|"
+        );
+        for (a, b) in pairs {
+            let ia = h
+                .setting_index(a)
+                .with_context(|| format!("no setting `{a}` in the results"))?;
+            let ib = h
+                .setting_index(b)
+                .with_context(|| format!("no setting `{b}` in the results"))?;
+            let ra = study.runs_of(ia);
+            let rb = study.runs_of(ib);
+            let both: Vec<(&RunSeries, &RunSeries)> = ra
+                .iter()
+                .filter_map(|x| rb.iter().find(|y| y.run == x.run).map(|y| (*x, *y)))
+                .collect();
+            let (sa, sb) = (
+                summarise(&both.iter().map(|p| p.0).collect::<Vec<_>>(), t),
+                summarise(&both.iter().map(|p| p.1).collect::<Vec<_>>(), t),
+            );
+            let diff = |x: &[f64], y: &[f64]| -> Vec<f64> {
+                x.iter().zip(y).map(|(p, q)| p - q).collect()
+            };
+            let _ = writeln!(
+                out,
+                "| {a} − {b} | {} | {} | {} | {} |",
+                both.len(),
+                fmt(bootstrap_mean(&diff(&sa.reach, &sb.reach)), 1),
+                fmt(bootstrap_mean(&diff(&sa.auc, &sb.auc)), 3),
+                fmt(bootstrap_mean(&diff(&sa.errors, &sb.errors)), 3),
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\nPaired differences: run r of A against run r of B (same seed), mean with a 95% percentile-bootstrap interval over runs."
+        );
+    }
+    Ok(out)
+}
+
+/// A JSON value as a short string: `noisy ridge-integrated:1` for `{"kind":"noisy","noise":{...}}`.
+fn compact(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Object(m) => {
+            if let Ok(noise) = serde_json::from_value::<ibps::Noise>(v.clone()) {
+                return noise.to_string();
+            }
+            if let (Some(model), param) = (m.get("model"), m.get("param")) {
+                let model = compact(model);
+                return match param {
+                    Some(p) => format!("{model}:{p}"),
+                    None => model,
+                };
+            }
+            m.iter()
+                .map(|(k, x)| {
+                    if k == "kind" {
+                        compact(x)
+                    } else {
+                        format!("{k}={}", compact(x))
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(" ")
+        }
+        other => other.to_string(),
+    }
+}

@@ -1,7 +1,7 @@
 //! # ibps-lab — experiments for ibps
 //!
 //! A sweep file ([`config`]) names a grid of settings (environment, simulated teacher, learner
-//! settings); [`sweep`] runs every setting x run in parallel with derived seeds, resumably and
+//! settings); [`sweep`](mod@sweep) runs every setting x run in parallel with derived seeds, resumably and
 //! shardably, into a JSON Lines results file ([`records`]); [`merge`] joins shards; [`stats`]
 //! turns results into curves with confidence intervals, [`plot`] into the paper's figures and
 //! [`table`] into a markdown comparison table.

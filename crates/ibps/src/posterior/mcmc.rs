@@ -97,6 +97,19 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     cfg: &PosteriorConfig,
     rng_for_chain: F,
 ) -> Vec<f64> {
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    rejuvenate_with_threads(start, diffs, noise, cfg, rng_for_chain, threads)
+}
+
+/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    rng_for_chain: F,
+    threads: usize,
+) -> Vec<f64> {
     let n = cfg.particles;
     let c = cfg.chains.clamp(1, n);
     let keep = |i: usize| n / c + usize::from(i < n % c);
@@ -115,9 +128,7 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     if c == 1 {
         return run(0);
     }
-    let threads = std::thread::available_parallelism()
-        .map_or(1, usize::from)
-        .min(c);
+    let threads = threads.clamp(1, c);
     let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
     std::thread::scope(|scope| {
         let run = &run;
@@ -138,6 +149,39 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         }
     });
     parts.concat()
+}
+
+/// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
+/// state. It draws random numbers exactly as [`rejuvenate`] does, so the two chains must agree.
+pub fn reference_chain<R: Rng + ?Sized>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    steps: usize,
+    rng: &mut R,
+) -> Vec<f64> {
+    let dim = start.len();
+    let mut w = start.to_vec();
+    let mut lp = diffs.ln_likelihood(noise, &w, 0);
+    for _ in 0..steps {
+        let d = cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>();
+        let g: Vec<f64> = (0..dim).map(|_| StandardNormal.sample(rng)).collect();
+        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sphere::norm(&g);
+        let mut p: Vec<f64> = w.iter().zip(&g).map(|(a, b)| a + radius * b).collect();
+        let n = sphere::norm(&p);
+        if n == 0.0 {
+            continue;
+        }
+        p.iter_mut().for_each(|x| *x /= n);
+        let threshold = lp + rng.random::<f64>().ln();
+        let lq = diffs.ln_likelihood(noise, &p, 0);
+        if lq >= threshold {
+            w = p;
+            lp = lq;
+        }
+    }
+    w
 }
 
 /// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic).

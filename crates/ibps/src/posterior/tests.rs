@@ -1,1 +1,263 @@
-//! placeholder
+use super::*;
+use crate::rng::stream;
+
+fn diffs_of(dim: usize, rows: &[&[f64]]) -> Diffs {
+    let mut d = Diffs::new(dim);
+    for r in rows {
+        d.data.extend_from_slice(r);
+    }
+    d
+}
+
+fn config(n: usize) -> PosteriorConfig {
+    PosteriorConfig {
+        particles: n,
+        thin: 20,
+        ..PosteriorConfig::default()
+    }
+}
+
+/// Posterior expectation of `f(w)` on the circle by the trapezoid rule in the angle.
+fn circle_expectation(diffs: &Diffs, noise: &Noise, f: impl Fn(&[f64]) -> f64) -> f64 {
+    let k = 200_000;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..k {
+        let t = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
+        let w = [t.cos(), t.sin()];
+        let p = diffs.ln_likelihood(noise, &w, 0).exp();
+        num += p * f(&w);
+        den += p;
+    }
+    num / den
+}
+
+/// The same on the 2-sphere, by a midpoint rule in (cos theta, phi) (uniform area element).
+fn sphere_expectation(diffs: &Diffs, noise: &Noise, f: impl Fn(&[f64]) -> f64) -> f64 {
+    let (kz, kp) = (600, 1200);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..kz {
+        let z = -1.0 + 2.0 * (i as f64 + 0.5) / kz as f64;
+        let r = (1.0 - z * z).sqrt();
+        for j in 0..kp {
+            let phi = 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / kp as f64;
+            let w = [r * phi.cos(), r * phi.sin(), z];
+            let p = diffs.ln_likelihood(noise, &w, 0).exp();
+            num += p * f(&w);
+            den += p;
+        }
+    }
+    num / den
+}
+
+#[test]
+fn importance_weights_match_quadrature_on_the_circle() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5], &[-0.3, 0.35]]);
+    let cfg = PosteriorConfig {
+        rejuvenate: false,
+        ..config(40_000)
+    };
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(1, &[])).unwrap();
+    post.observe(&diffs, |c| stream(2, &[c as u64])).unwrap();
+    let mean = post.mean();
+    for (j, &m) in mean.iter().enumerate() {
+        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+        assert!(
+            (m - exact).abs() < 0.01,
+            "coordinate {j}: particles {m} vs quadrature {exact}"
+        );
+    }
+    let ess = post.ess();
+    assert!(ess >= 1.0 && ess <= post.n() as f64);
+    assert!((post.weights().iter().sum::<f64>() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn metropolis_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
+    // Rejuvenate at every update (n / r just below n) so the particles are pure MCMC output.
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+    let cfg = PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 4,
+        ..config(20_000)
+    };
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    assert!((post.ess() - post.n() as f64).abs() < 1e-6);
+    let mean = post.mean();
+    for (j, &m) in mean.iter().enumerate() {
+        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+        assert!(
+            (m - exact).abs() < 0.03,
+            "circle coordinate {j}: chain {m} vs quadrature {exact}"
+        );
+    }
+    let noise = Noise::Gaussian(0.2);
+    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4], &[0.2, 0.2, 0.2]]);
+    let mut post = Posterior::prior(3, cfg, noise, &mut stream(5, &[])).unwrap();
+    post.observe(&diffs, |c| stream(6, &[c as u64])).unwrap();
+    let mean = post.mean();
+    for (j, &m) in mean.iter().enumerate() {
+        let exact = sphere_expectation(&diffs, &noise, |w| w[j]);
+        assert!(
+            (m - exact).abs() < 0.03,
+            "sphere coordinate {j}: chain {m} vs quadrature {exact}"
+        );
+    }
+    // second moments too
+    let m00: f64 = (0..post.n())
+        .map(|i| post.weights()[i] * post.point(i)[0].powi(2))
+        .sum();
+    let exact = sphere_expectation(&diffs, &noise, |w| w[0] * w[0]);
+    assert!(
+        (m00 - exact).abs() < 0.03,
+        "E[w0^2]: chain {m00} vs quadrature {exact}"
+    );
+}
+
+#[test]
+fn later_updates_only_add_judgments_made_after_rejuvenation() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let mut diffs = diffs_of(2, &[&[0.6, -0.2]]);
+    let cfg = PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        ..config(200)
+    };
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
+    post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
+    assert_eq!((post.since(), post.n_seen()), (1, 1));
+    assert!(post.ln_weights().iter().all(|&l| l == 0.0));
+    let before = post.points().to_vec();
+    diffs.data.extend_from_slice(&[0.1, 0.5]);
+    let post2 = {
+        let mut p = post.clone();
+        p.config.ess_ratio = 1e12; // n / r ~ 0: keep the particles
+        p.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
+        p
+    };
+    assert_eq!(post2.points(), &before[..]);
+    for i in 0..post2.n() {
+        let want = noise.ln_p(crate::sphere::dot(post2.point(i), &[0.1, 0.5]));
+        let got = post2.ln_weights()[i];
+        assert!(got == want || (got - want).abs() < 1e-12, "{got} vs {want}");
+    }
+}
+
+#[test]
+fn degenerate_weights_are_recovered_from_a_feasible_point() {
+    let noise = Noise::RidgeIntegrated(0.25);
+    // every particle points away from the judged direction
+    let points = vec![-1.0, 0.0, 0.0, -0.8, 0.6, 0.0, -0.8, 0.0, 0.6];
+    let mut post = Posterior::from_points(3, points, vec![0.0; 3], noise).unwrap();
+    post.config.thin = 50;
+    let diffs = diffs_of(3, &[&[1.0, 0.0, 0.0]]);
+    let report = post.observe(&diffs, |c| stream(9, &[c as u64])).unwrap();
+    assert!(report.degenerate && report.rejuvenated);
+    assert!(post.weights().iter().all(|w| w.is_finite()));
+    for i in 0..post.n() {
+        assert!(
+            crate::sphere::dot(post.point(i), &[1.0, 0.0, 0.0]) > -0.25,
+            "particle {i} violates the judgment"
+        );
+    }
+}
+
+#[test]
+fn contradictory_judgments_are_reported_not_nan() {
+    let noise = Noise::RidgeIntegrated(0.25);
+    let mut post = Posterior::prior(1, config(10), noise, &mut stream(1, &[])).unwrap();
+    let diffs = diffs_of(1, &[&[1.0], &[-1.0]]);
+    let e = post
+        .observe(&diffs, |c| stream(9, &[c as u64]))
+        .unwrap_err();
+    assert!(
+        matches!(e, Error::Inconsistent { n_judgments: 2, .. }),
+        "{e}"
+    );
+}
+
+#[test]
+fn parallel_chains_do_not_depend_on_the_thread_count() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4]]);
+    let cfg = PosteriorConfig {
+        chains: 3,
+        thin: 7,
+        ..config(100)
+    };
+    let start = [0.0, 0.0, 1.0];
+    let f = |c: usize| stream(11, &[c as u64]);
+    let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+    let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+    let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+    assert_eq!(one.len(), 300);
+    assert_eq!(one, two);
+    assert_eq!(one, three);
+}
+
+#[test]
+fn early_rejection_gives_the_same_chain_as_the_full_sum() {
+    // The chain with early rejection must accept exactly the proposals a full evaluation accepts:
+    // compare acceptance counts of a long run with a reference Metropolis written plainly.
+    let noise = Noise::RidgeIntegrated(0.3);
+    let diffs = diffs_of(
+        3,
+        &[
+            &[0.5, -0.2, 0.1],
+            &[0.0, 0.3, -0.4],
+            &[0.2, 0.2, 0.2],
+            &[-0.1, 0.4, 0.0],
+        ],
+    );
+    let cfg = config(1);
+    let start = [0.6, 0.0, 0.8];
+    let fast = mcmc::rejuvenate_with_threads(
+        &start,
+        &diffs,
+        &noise,
+        &PosteriorConfig { thin: 5000, ..cfg },
+        |_| stream(1, &[]),
+        1,
+    );
+    let slow = mcmc::reference_chain(&start, &diffs, &noise, &cfg, 5000, &mut stream(1, &[]));
+    for (a, b) in fast.iter().zip(&slow) {
+        assert!((a - b).abs() < 1e-12, "{fast:?} vs {slow:?}");
+    }
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn weights_stay_normalised_and_ess_in_range(
+            seed in 0u64..1000,
+            raw in proptest::collection::vec(-1.0f64..1.0, 3..15),
+            m in 0.05f64..2.0,
+        ) {
+            let dim = 3;
+            let rows: Vec<&[f64]> = raw.chunks_exact(dim).collect();
+            let diffs = diffs_of(dim, &rows);
+            let noise = Noise::RidgeIntegrated(m);
+            let cfg = PosteriorConfig { thin: 3, ..config(300) };
+            let mut post = Posterior::prior(dim, cfg, noise, &mut stream(seed, &[])).unwrap();
+            match post.observe(&diffs, |c| stream(seed, &[1, c as u64])) {
+                Ok(r) => {
+                    let sum: f64 = post.weights().iter().sum();
+                    prop_assert!((sum - 1.0).abs() < 1e-9);
+                    prop_assert!(r.ess >= 1.0 - 1e-9 && r.ess <= post.n() as f64 + 1e-9);
+                    prop_assert!(post.mean().iter().all(|x| x.is_finite()));
+                    for i in 0..post.n() {
+                        prop_assert!((crate::sphere::norm(post.point(i)) - 1.0).abs() < 1e-9);
+                    }
+                }
+                Err(e) => prop_assert!(matches!(e, Error::Inconsistent { .. }), "{}", e),
+            }
+        }
+    }
+}

@@ -1,0 +1,4 @@
+//! Integration tests of the engine: the paper's statements, determinism and learning.
+
+mod paper;
+mod session;

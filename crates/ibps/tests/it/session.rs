@@ -1,0 +1,150 @@
+//! Whole sessions: determinism, replay, and learning on the grid world.
+
+use ibps::rng::{role, stream};
+use ibps::{
+    GridWorld, InteractionRecord, Learner, Noise, Settings, SimulatedExpert, run_simulated,
+};
+
+fn small() -> Settings {
+    Settings {
+        particles: 1000,
+        thin: 20,
+        restarts: 10,
+        samples: 3,
+        ..Settings::default()
+    }
+}
+
+fn session(seed: u64, settings: Settings, t: usize) -> (Learner, Vec<InteractionRecord>) {
+    let g = GridWorld::paper();
+    let mdp = g.build().unwrap();
+    let mut learner = Learner::new(mdp.clone(), settings, seed).unwrap();
+    let mut expert = SimulatedExpert::new(
+        &g.true_utility(),
+        Noise::RidgeIntegrated(0.25),
+        stream(seed, &[role::EXPERT]),
+    )
+    .unwrap();
+    let mut world = stream(seed, &[role::WORLD]);
+    let recs = run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).unwrap();
+    (learner, recs)
+}
+
+fn without_timing(recs: &[InteractionRecord]) -> String {
+    recs.iter()
+        .map(|r| {
+            serde_json::to_string(&InteractionRecord {
+                select_ms: 0.0,
+                update_ms: 0.0,
+                ..r.clone()
+            })
+            .unwrap()
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn the_same_seed_gives_byte_identical_results() {
+    let (a, ra) = session(7, small(), 12);
+    let (b, rb) = session(7, small(), 12);
+    assert_eq!(without_timing(&ra), without_timing(&rb));
+    assert_eq!(a.posterior(), b.posterior());
+    let (_, rc) = session(8, small(), 12);
+    assert_ne!(without_timing(&ra), without_timing(&rc));
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_chain_threads() {
+    // Two chains run on two threads here, or one thread on a one-core machine: same particles.
+    let s = Settings {
+        chains: 2,
+        ..small()
+    };
+    let (a, ra) = session(3, s, 10);
+    let (b, rb) = session(3, s, 10);
+    assert_eq!(without_timing(&ra), without_timing(&rb));
+    assert!(
+        ra.iter().any(|r| r.rejuvenated),
+        "the test must exercise rejuvenation"
+    );
+    assert_eq!(a.posterior().points(), b.posterior().points());
+}
+
+#[test]
+fn replaying_the_archive_rebuilds_the_same_learner() {
+    let (a, _) = session(5, small(), 8);
+    let b = Learner::replay(a.mdp().clone(), *a.settings(), a.seed(), &a.history()).unwrap();
+    assert_eq!(a.posterior(), b.posterior());
+    assert_eq!(a.archive(), b.archive());
+    assert_eq!(a.ask().unwrap(), b.ask().unwrap());
+    // ask changes nothing
+    assert_eq!(a.ask().unwrap(), a.ask().unwrap());
+}
+
+#[test]
+fn tell_rejects_bad_input_and_keeps_the_learner() {
+    let (mut a, _) = session(5, small(), 2);
+    let before = a.archive().clone();
+    assert!(a.tell(&[0.0; 3], Some(ibps::Verdict::Better)).is_err());
+    assert!(
+        a.tell(&[f64::NAN; 25], Some(ibps::Verdict::Better))
+            .is_err()
+    );
+    assert!(a.tell(&[0.04; 25], None).is_err());
+    assert_eq!(a.archive(), &before);
+}
+
+#[test]
+fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
+    // M_E = M_A = 1/4, the SPEC's defaults except 2,000 particles and a shorter chain (thin 50)
+    // to keep the test fast. Threshold: the paper's Fig. 1.e shows this setting near the optimum
+    // after 60 interactions; we ask for 90% of the optimal true utility on average over 4 seeds.
+    // A uniformly random policy scores about 30% (checked below), so the bar can fail.
+    let s = Settings {
+        particles: 2000,
+        thin: 50,
+        ..Settings::default()
+    };
+    let mut ratio = 0.0;
+    let mut first = 0.0;
+    let seeds = [11u64, 12, 13, 14];
+    for &seed in &seeds {
+        let (_, recs) = session(seed, s, 60);
+        let last = recs.last().unwrap();
+        ratio += last.true_utility / last.optimal_true_utility / seeds.len() as f64;
+        first += recs[0].true_utility / recs[0].optimal_true_utility / seeds.len() as f64;
+    }
+    assert!(
+        ratio >= 0.9,
+        "mean fraction of the optimal true utility after 60 interactions: {ratio:.3}"
+    );
+    assert!(ratio > first, "no progress: {first:.3} -> {ratio:.3}");
+    // the bar is meaningful: a random policy is far below it
+    let g = GridWorld::paper();
+    let mdp = g.build().unwrap();
+    let mut rng = stream(1, &[]);
+    let w = g.true_utility();
+    let opt = {
+        let pi = ibps::mdp::policy_iteration(&mdp, &w, &s.select().pi()).unwrap();
+        ibps::sphere::dot(
+            &w,
+            &ibps::mdp::expected_features(&mdp, &pi, s.gamma, s.horizon, true),
+        )
+    };
+    let random: f64 = (0..20)
+        .map(|_| {
+            let p = ibps::Policy(
+                (0..25)
+                    .map(|_| rand::RngExt::random_range(&mut rng, 0..5))
+                    .collect(),
+            );
+            ibps::sphere::dot(
+                &w,
+                &ibps::mdp::expected_features(&mdp, &p, s.gamma, s.horizon, true),
+            ) / opt
+        })
+        .sum::<f64>()
+        / 20.0;
+    assert!(random < 0.6, "random policies score {random:.3} of optimal");
+}

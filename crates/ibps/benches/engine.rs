@@ -1,2 +1,117 @@
-//! Engine benchmarks (written below).
-fn main() {}
+//! Engine benchmarks at the paper's scale (grid world, n = 10,000 particles).
+//!
+//! `cargo bench -p ibps --bench engine`; figures and their reading are in `BENCHMARKS.md`.
+
+use std::hint::black_box;
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, mcmc};
+use ibps::rng::{role, stream};
+use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
+
+/// A learner after `t` interactions of a simulated session, at `particles` particles.
+fn learner_after(t: usize, particles: usize) -> Learner {
+    let g = GridWorld::paper();
+    let mdp = g.build().expect("paper grid");
+    let settings = Settings {
+        particles,
+        ..Settings::default()
+    };
+    let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
+    let mut expert = SimulatedExpert::new(
+        &g.true_utility(),
+        Noise::RidgeIntegrated(0.25),
+        stream(1, &[role::EXPERT]),
+    )
+    .expect("expert");
+    let mut world = stream(1, &[role::WORLD]);
+    run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).expect("session");
+    learner
+}
+
+/// The judgments of a 60-interaction session as difference vectors.
+fn archive_diffs(learner: &Learner) -> Diffs {
+    let a = learner.archive();
+    let mut d = Diffs::new(learner.mdp().dim());
+    for j in &a.judgments {
+        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
+    }
+    d
+}
+
+fn benches(c: &mut Criterion) {
+    let mut group = c.benchmark_group("paper_scale");
+    group.sample_size(20);
+
+    let learner = learner_after(10, 10_000);
+    group.bench_function("select_step_n10000_r50", |b| {
+        b.iter(|| black_box(learner.selection().expect("select")))
+    });
+
+    let small = learner_after(60, 10_000);
+    let diffs = archive_diffs(&small);
+    let noise = Noise::RidgeIntegrated(0.25);
+    let post = small.posterior().clone();
+    let start = post.point(post.best_index()).to_vec();
+    let cfg = PosteriorConfig {
+        particles: 10_000,
+        thin: 500,
+        ..PosteriorConfig::default()
+    };
+    group.sample_size(10);
+    group.bench_function(
+        format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
+        |b| {
+            b.iter(|| {
+                black_box(mcmc::rejuvenate_with_threads(
+                    &start,
+                    &diffs,
+                    &noise,
+                    &cfg,
+                    |c| stream(9, &[c as u64]),
+                    1,
+                ))
+            })
+        },
+    );
+    group.bench_function("metropolis_full_sum_100k_steps", |b| {
+        b.iter(|| {
+            black_box(mcmc::reference_chain(
+                &start,
+                &diffs,
+                &noise,
+                &cfg,
+                100_000,
+                &mut stream(9, &[]),
+            ))
+        })
+    });
+
+    group.sample_size(50);
+    let fresh = Posterior::prior(
+        25,
+        PosteriorConfig {
+            rejuvenate: false,
+            ..cfg
+        },
+        noise,
+        &mut stream(2, &[]),
+    )
+    .expect("prior");
+    let one = {
+        let mut d = Diffs::new(25);
+        d.data.extend_from_slice(diffs.get(0));
+        d
+    };
+    group.bench_function("importance_update_n10000", |b| {
+        b.iter_batched(
+            || fresh.clone(),
+            |mut p| black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update")),
+            BatchSize::LargeInput,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(engine, benches);
+criterion_main!(engine);

@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::mdp::{
-    Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, sample_trajectory,
+    Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, policy_iteration_from,
+    sample_trajectory,
 };
 use crate::posterior::Posterior;
 use crate::sphere::dot;
@@ -164,10 +165,15 @@ pub struct Selection {
 }
 
 /// Scores feature vectors against the posterior with `<w_i, u_best>` precomputed, skipping
-/// particles of zero weight.
+/// particles of zero weight. The live particles are stored column by column (`D` columns of
+/// `n` numbers), so `<w_i, u>` for every particle is a sum of `nnz(u)` vectorisable AXPYs.
 pub struct Scorer<'a> {
     post: &'a Posterior,
-    alive: Vec<usize>,
+    /// Normalised weights of the live particles.
+    weights: Vec<f64>,
+    /// `columns[j * n_alive + k]` = coordinate `j` of the `k`-th live particle.
+    columns: Vec<f64>,
+    n_alive: usize,
     best: Vec<f64>,
 }
 
@@ -175,53 +181,69 @@ impl<'a> Scorer<'a> {
     /// Prepares scoring against `u_best`.
     pub fn new(post: &'a Posterior, u_best: &[f64]) -> Self {
         let alive: Vec<usize> = (0..post.n()).filter(|&i| post.weights()[i] > 0.0).collect();
-        let best = alive.iter().map(|&i| dot(post.point(i), u_best)).collect();
-        Scorer { post, alive, best }
+        let n_alive = alive.len();
+        let dim = post.dim();
+        let mut columns = vec![0.0; dim * n_alive];
+        for (k, &i) in alive.iter().enumerate() {
+            for (j, &x) in post.point(i).iter().enumerate() {
+                columns[j * n_alive + k] = x;
+            }
+        }
+        let weights = alive.iter().map(|&i| post.weights()[i]).collect();
+        let mut scorer = Scorer {
+            post,
+            weights,
+            columns,
+            n_alive,
+            best: Vec::new(),
+        };
+        scorer.best = scorer.utilities(u_best);
+        scorer
     }
 
-    /// `<w_i, u>` for the live particles, using the sparsity of `u` when it pays.
-    fn utilities(&self, u: &[f64]) -> Vec<f64> {
-        let nz: Vec<usize> = (0..u.len()).filter(|&j| u[j] != 0.0).collect();
-        if nz.len() * 2 < u.len() {
-            self.alive
-                .iter()
-                .map(|&i| {
-                    let p = self.post.point(i);
-                    nz.iter().map(|&j| p[j] * u[j]).sum()
-                })
-                .collect()
-        } else {
-            self.alive
-                .iter()
-                .map(|&i| dot(self.post.point(i), u))
-                .collect()
+    /// `<w_i, u>` for the live particles.
+    pub fn utilities(&self, u: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.n_alive];
+        for (j, &uj) in u.iter().enumerate() {
+            if uj != 0.0 {
+                let col = &self.columns[j * self.n_alive..(j + 1) * self.n_alive];
+                out.iter_mut().zip(col).for_each(|(o, &x)| *o += uj * x);
+            }
         }
+        out
     }
 
     /// `EUS_NL(u; u_best)`.
     pub fn eus_nl(&self, u: &[f64]) -> f64 {
-        let w = self.post.weights();
         self.utilities(u)
             .iter()
             .zip(&self.best)
-            .zip(&self.alive)
-            .map(|((&b, &a), &i)| w[i] * b.max(a))
+            .zip(&self.weights)
+            .map(|((&b, &a), &w)| w * b.max(a))
             .sum()
     }
 
     /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
     pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
-        let w = self.post.weights();
-        let mut next = vec![0.0; self.post.dim()];
         let mut eus = 0.0;
-        for ((&b, &a), &i) in self.utilities(u).iter().zip(&self.best).zip(&self.alive) {
-            eus += w[i] * b.max(a);
-            if b > a {
-                next.iter_mut()
-                    .zip(self.post.point(i))
-                    .for_each(|(n, x)| *n += w[i] * x);
-            }
-        }
+        let mask: Vec<f64> = self
+            .utilities(u)
+            .iter()
+            .zip(&self.best)
+            .zip(&self.weights)
+            .map(|((&b, &a), &w)| {
+                eus += w * b.max(a);
+                if b > a { w } else { 0.0 }
+            })
+            .collect();
+        let next = (0..self.post.dim())
+            .map(|j| {
+                dot(
+                    &mask,
+                    &self.columns[j * self.n_alive..(j + 1) * self.n_alive],
+                )
+            })
+            .collect();
         (eus, next)
     }
 }
@@ -231,7 +253,6 @@ impl<'a> Scorer<'a> {
 struct Node {
     u_bar: Vec<f64>,
     eus: f64,
-    w_next: Vec<f64>,
 }
 
 /// Caches Policy Iteration solves and policy evaluations within one selection step.
@@ -271,8 +292,8 @@ impl<'a> QueryCache<'a> {
                 self.opts.horizon,
                 self.opts.normalize,
             );
-            let (eus, w_next) = self.scorer.eus_nl_and_next(&u_bar);
-            self.nodes.insert(pi.clone(), Node { u_bar, eus, w_next });
+            let eus = self.scorer.eus_nl(&u_bar);
+            self.nodes.insert(pi.clone(), Node { u_bar, eus });
         }
         &self.nodes[pi]
     }
@@ -282,11 +303,19 @@ impl<'a> QueryCache<'a> {
         if let Some(n) = self.next.get(pi) {
             return Ok(n.clone());
         }
-        let w = self.node(pi).w_next.clone();
+        // w_{k+1} is only needed for policies the iteration moves on from.
+        let u_bar = self.node(pi).u_bar.clone();
+        let (_, w) = self.scorer.eus_nl_and_next(&u_bar);
         let n = if w.iter().all(|&x| x == 0.0) {
             None
         } else {
-            Some(self.solve(&w)?)
+            self.solves += 1;
+            Some(policy_iteration_from(
+                self.mdp,
+                &self.mdp.reward(&w)?,
+                &self.opts.pi(),
+                pi.clone(),
+            )?)
         };
         self.next.insert(pi.clone(), n.clone());
         Ok(n)

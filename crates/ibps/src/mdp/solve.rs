@@ -112,12 +112,13 @@ pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions
 
 /// The greedy policy for `V` with the SPEC's tie-break.
 fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
+    let mut q = vec![0.0; mdp.n_actions()];
     Policy(
         (0..mdp.n_states())
             .map(|s| {
-                let q: Vec<f64> = (0..mdp.n_actions())
-                    .map(|a| gamma * expect_next(mdp, s, a, v))
-                    .collect();
+                q.iter_mut()
+                    .enumerate()
+                    .for_each(|(a, x)| *x = gamma * expect_next(mdp, s, a, v));
                 let best = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE);
                 q.iter()
@@ -146,7 +147,35 @@ pub fn policy_iteration(mdp: &Mdp, reward: &[f64], opts: &PiOptions) -> Result<P
             message: format!("must lie in (0, 1], got {}", opts.gamma),
         });
     }
-    let mut policy = Policy(vec![0; mdp.n_states()]);
+    policy_iteration_from(mdp, reward, opts, Policy(vec![0; mdp.n_states()]))
+}
+
+/// [`policy_iteration`] started from `init` (a warm start: the answer is the same optimal policy,
+/// reached in fewer improvement steps when `init` is close to it).
+///
+/// # Errors
+/// As [`policy_iteration`], and [`Error::Dimension`] / [`Error::Invalid`] for an `init` that does not fit.
+pub fn policy_iteration_from(
+    mdp: &Mdp,
+    reward: &[f64],
+    opts: &PiOptions,
+    init: Policy,
+) -> Result<Policy> {
+    if reward.len() != mdp.n_states() {
+        return Err(Error::Dimension {
+            what: "reward",
+            got: reward.len(),
+            expected: mdp.n_states(),
+        });
+    }
+    if !(opts.gamma > 0.0 && opts.gamma <= 1.0) {
+        return Err(Error::Config {
+            name: "gamma",
+            message: format!("must lie in (0, 1], got {}", opts.gamma),
+        });
+    }
+    init.check(mdp)?;
+    let mut policy = init;
     for _ in 0..opts.max_iterations.max(1) {
         let v = policy_value(mdp, &policy, reward, opts);
         let next = greedy(mdp, &v, opts.gamma);

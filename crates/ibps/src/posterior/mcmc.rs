@@ -42,6 +42,13 @@ impl<'a> Chain<'a> {
         }
     }
 
+    /// Transpose heuristic: the judgment that caused a rejection moves one place to the front.
+    fn demote(&mut self, k: usize) {
+        if k > 0 {
+            self.order.swap(k, k - 1);
+        }
+    }
+
     /// One Metropolis step; returns whether the proposal was accepted.
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
         let dim = self.w.len();
@@ -66,19 +73,36 @@ impl<'a> Chain<'a> {
         self.proposal.iter_mut().for_each(|p| *p *= inv);
         // Accept when ln p(w') >= ln p(w) + ln U, summing with early rejection.
         let threshold = self.ln_p + rng.random::<f64>().ln();
-        let mut total = 0.0;
-        for k in 0..self.order.len() {
-            let j = self.order[k];
-            total += self
-                .noise
-                .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
-            if total < threshold {
-                if k > 0 {
-                    // transpose heuristic: rejecting judgments drift to the front
-                    self.order.swap(k, k - 1);
+        let total = if threshold > -700.0 {
+            // In probability space while the threshold is representable: one logarithm per
+            // proposal instead of one per judgment.
+            let bound = threshold.exp();
+            let mut prod = 1.0;
+            for k in 0..self.order.len() {
+                let j = self.order[k];
+                prod *= self.noise.p(sphere::dot(&self.proposal, self.diffs.get(j)));
+                if prod < bound {
+                    self.demote(k);
+                    return false;
                 }
-                return false;
             }
+            prod.ln()
+        } else {
+            let mut total = 0.0;
+            for k in 0..self.order.len() {
+                let j = self.order[k];
+                total += self
+                    .noise
+                    .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
+                if total < threshold {
+                    self.demote(k);
+                    return false;
+                }
+            }
+            total
+        };
+        if total < threshold {
+            return false;
         }
         std::mem::swap(&mut self.w, &mut self.proposal);
         self.ln_p = total;

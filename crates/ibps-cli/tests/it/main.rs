@@ -1,0 +1,221 @@
+//! The `ibps` binary, run as a user runs it.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const SMALL: &[&str] = &[
+    "--particles",
+    "300",
+    "--thin",
+    "5",
+    "--restarts",
+    "5",
+    "--samples",
+    "2",
+    "--horizon",
+    "60",
+    "-q",
+];
+
+fn ibps(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("run ibps")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Rows of a results file with the wall-time fields removed.
+fn rows_without_timing(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let o = v.as_object_mut().unwrap();
+            o.remove("select_ms");
+            o.remove("update_ms");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn run_writes_a_header_and_one_row_per_interaction() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec![
+        "run",
+        "--interactions",
+        "6",
+        "--runs",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        "r.jsonl",
+    ];
+    args.extend_from_slice(SMALL);
+    let o = ibps(dir.path(), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("r.jsonl")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + 2 * 6);
+    let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    assert_eq!(header["header"]["seed"], 5);
+    assert_eq!(header["header"]["settings"]["particles"], 300);
+    for l in &lines[1..] {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        for key in [
+            "setting",
+            "run",
+            "seed",
+            "interaction",
+            "true_utility",
+            "optimal_true_utility",
+            "expert_error",
+            "ess",
+            "rejuvenated",
+            "select_ms",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key} in {l}");
+        }
+    }
+    assert!(
+        stderr(&o).contains("true utility"),
+        "a summary for the user: {}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn runs_are_reproducible_and_independent_of_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut base = vec!["run", "--interactions", "5", "--runs", "3", "--seed", "9"];
+    base.extend_from_slice(SMALL);
+    let run = |out: &str, threads: &str| {
+        let mut a = base.clone();
+        a.extend_from_slice(&["--out", out]);
+        let o = Command::new(env!("CARGO_BIN_EXE_ibps"))
+            .current_dir(dir.path())
+            .env("RAYON_NUM_THREADS", threads)
+            .args(&a)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        rows_without_timing(&dir.path().join(out))
+    };
+    let a = run("a.jsonl", "1");
+    let b = run("b.jsonl", "2");
+    let c = run("c.jsonl", "2");
+    assert_eq!(a, b);
+    assert_eq!(b, c);
+}
+
+#[test]
+fn bound_prints_lemma1_constant() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = ibps(dir.path(), &["bound", "--m", "0.5"]);
+    assert!(o.status.success());
+    let v: f64 = String::from_utf8_lossy(&o.stdout).trim().parse().unwrap();
+    assert!((v - 0.5 / 19.6433).abs() < 1e-6, "{v}");
+    let o = ibps(dir.path(), &["bound", "--m", "-1"]);
+    assert!(!o.status.success());
+}
+
+#[test]
+fn bad_arguments_and_files_give_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["run", "--gamma", "1.5"], "gamma"),
+        (vec!["run", "--particles", "0"], "particles"),
+        (vec!["run", "--agent-noise", "ridge:-1"], "noise"),
+        (vec!["run", "--expert-noise", "wobbly:1"], "wobbly"),
+        (
+            vec!["run", "--mdp", "missing.json", "--utility", "u.json"],
+            "missing.json",
+        ),
+        (
+            vec!["run", "--mdp", "bad.json", "--utility", "u.json"],
+            "transitions[0][0]",
+        ),
+        (
+            vec!["run", "--mdp", "good.json", "--utility", "short.json"],
+            "short.json",
+        ),
+        (vec!["run", "--utility", "u.json"], "--mdp"),
+    ];
+    std::fs::write(
+        p.join("bad.json"),
+        r#"{"format": "ibps-mdp/1", "num_states": 2, "num_actions": 1, "start": [[0, 1]],
+            "transitions": [[[[0, 0.5]]], [[[1, 1.0]]]]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        p.join("good.json"),
+        r#"{"format": "ibps-mdp/1", "num_states": 2, "num_actions": 2, "start": [[0, 1]],
+            "transitions": [[[[0, 1.0]], [[1, 1.0]]], [[[1, 1.0]], [[0, 1.0]]]]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        p.join("short.json"),
+        r#"{"format": "ibps-utility/1", "weights": [1]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        p.join("u.json"),
+        r#"{"format": "ibps-utility/1", "weights": [0, 1]}"#,
+    )
+    .unwrap();
+    for (args, needle) in cases {
+        let o = ibps(p, &args);
+        assert!(!o.status.success(), "{args:?} should fail");
+        let e = stderr(&o);
+        assert!(e.contains(needle), "{args:?}: expected `{needle}` in: {e}");
+        assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
+    }
+}
+
+#[test]
+fn run_learns_on_a_user_mdp_file() {
+    // A 2-state chain where action 1 moves to the rewarding state 1 and stays there.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path();
+    std::fs::write(
+        p.join("chain.json"),
+        r#"{"format": "ibps-mdp/1", "name": "chain", "num_states": 2, "num_actions": 2, "start": [[0, 1]],
+            "transitions": [[[[0, 1.0]], [[1, 1.0]]], [[[0, 1.0]], [[1, 1.0]]]]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        p.join("u.json"),
+        r#"{"format": "ibps-utility/1", "weights": [0, 1]}"#,
+    )
+    .unwrap();
+    let mut args = vec![
+        "run",
+        "--mdp",
+        "chain.json",
+        "--utility",
+        "u.json",
+        "--interactions",
+        "8",
+        "--out",
+        "r.jsonl",
+    ];
+    args.extend_from_slice(SMALL);
+    let o = ibps(p, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = rows_without_timing(&p.join("r.jsonl"));
+    let last = rows.last().unwrap();
+    let (t, opt) = (
+        last["true_utility"].as_f64().unwrap(),
+        last["optimal_true_utility"].as_f64().unwrap(),
+    );
+    assert!(t >= 0.99 * opt, "true utility {t} of {opt}");
+}

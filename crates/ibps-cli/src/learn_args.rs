@@ -7,7 +7,7 @@ use ibps::{Noise, Settings, Strategy};
 /// Settings of the learner (defaults: the paper's grid-world study).
 #[derive(Args, Debug, Clone)]
 pub struct LearnArgs {
-    /// The agent's noise model, MODEL[:PARAM] (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless).
+    /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless).
     #[arg(long, default_value = "ridge-integrated:0.25")]
     pub agent_noise: Noise,
     /// How the next policy is chosen.

@@ -36,7 +36,7 @@ pub struct RunArgs {
     /// Write JSON Lines here (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The simulated expert's noise model, MODEL[:PARAM].
+    /// The simulated expert's noise model, MODEL or MODEL:PARAM.
     #[arg(long, default_value = "ridge-integrated:0.25")]
     pub expert_noise: Noise,
     /// A label for this setting in the records.

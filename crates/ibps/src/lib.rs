@@ -4,7 +4,7 @@
 //! best one so far; the robot keeps a Bayesian posterior over the human's utility on the unit
 //! sphere ([`posterior`]), models the human's mistakes with a noise model ([`noise`]), and picks
 //! the next behaviour by maximising the Expected Utility of Selection ([`criteria`]), found by
-//! query iteration around Policy Iteration ([`select`], [`mdp`]). This crate implements the paper
+//! query iteration around Policy Iteration ([`mod@select`], [`mdp`]). This crate implements the paper
 //! *Interactive Robot Education* (Akrour, Schoenauer, Sebag, Souplet).
 //!
 //! The [`Learner`] owns no loop: [`Learner::ask`] says what to demonstrate, [`Learner::tell`]

@@ -5,6 +5,15 @@
 //! - `EUS_N(u; u_best) = sum omega_i [<w_i, u> P(z_i) + <w_i, u_best> (1 - P(z_i))]`, `z_i = <w_i, u - u_best>`;
 //! - `EPU_N({u, u'})` (eq. 2): the expected best expected utility after the expert's answer.
 //!
+//! Two acquisition functions of APReL (Biyik et al.), for the pairwise query "is `u` better than
+//! `u_best`?" with `p_i = P_A(z_i)` and `p_bar = sum omega_i p_i`, used as baselines:
+//! - mutual information `I(answer; w) = H(p_bar) - sum omega_i H(p_i)` in bits, `H` the binary
+//!   entropy (APReL's `mutual_information`, with weighted particles);
+//! - expected volume removal `E[1 - P(answer)] = 1 - p_bar^2 - (1 - p_bar)^2 = 2 p_bar (1 - p_bar)`
+//!   (APReL's `volume_removal` returns `sum_q P(q)^2`, which its optimiser minimises; this is one
+//!   minus that, maximised). Both are non-negative; volume removal is largest for an
+//!   uninformative query (`u = u_best`), the ill-posedness APReL's docs warn about.
+//!
 //! Lemma 1: `EUS_NL - L_N <= EUS_N <= EUS_NL` for the `ridge-integrated` model. Theorem 1:
 //! `max EUS_N >= max EPU_N - L_N`.
 
@@ -55,6 +64,57 @@ pub fn eus_n(post: &Posterior, noise: &Noise, u: &[f64], u_best: &[f64]) -> f64 
             w * (a * pz + b * (1.0 - pz))
         })
         .sum()
+}
+
+/// Binary entropy in bits, `0 ln 0 = 0`.
+pub fn binary_entropy(p: f64) -> f64 {
+    let h = |x: f64| if x > 0.0 { -x * x.log2() } else { 0.0 };
+    h(p) + h(1.0 - p)
+}
+
+/// Mutual information (bits) between the answer to "`u` better than `u2`?" and `w`, from
+/// `(omega_i, p_i)` pairs with weights summing to 1.
+pub fn mutual_information_of(pairs: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    let (mut p_bar, mut h_cond) = (0.0, 0.0);
+    for (w, p) in pairs {
+        p_bar += w * p;
+        h_cond += w * binary_entropy(p);
+    }
+    (binary_entropy(p_bar.clamp(0.0, 1.0)) - h_cond).max(0.0)
+}
+
+/// Expected volume removed by the answer, `2 p_bar (1 - p_bar)`, from `(omega_i, p_i)` pairs.
+pub fn volume_removal_of(pairs: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    let p_bar: f64 = pairs
+        .into_iter()
+        .map(|(w, p)| w * p)
+        .sum::<f64>()
+        .clamp(0.0, 1.0);
+    2.0 * p_bar * (1.0 - p_bar)
+}
+
+/// The `(omega_i, P(<w_i, u - u2>))` pairs of the particles of positive weight.
+fn answer_probabilities<'a>(
+    post: &'a Posterior,
+    noise: &'a Noise,
+    u: &'a [f64],
+    u2: &'a [f64],
+) -> impl Iterator<Item = (f64, f64)> + 'a {
+    post.points()
+        .chunks_exact(post.dim())
+        .zip(post.weights())
+        .filter(|(_, w)| **w > 0.0)
+        .map(move |(p, &w)| (w, noise.p(dot(p, u) - dot(p, u2))))
+}
+
+/// APReL's mutual information for the query "`u` better than `u2`?" under `noise`, in bits.
+pub fn mutual_information(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) -> f64 {
+    mutual_information_of(answer_probabilities(post, noise, u, u2))
+}
+
+/// APReL's expected volume removal for the query "`u` better than `u2`?" under `noise`.
+pub fn volume_removal(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) -> f64 {
+    volume_removal_of(answer_probabilities(post, noise, u, u2))
 }
 
 /// `P_N(u > u' | U_t) = sum omega_i P(<w_i, u - u'>)`.

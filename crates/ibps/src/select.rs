@@ -16,13 +16,14 @@
 
 use std::collections::HashMap;
 
-use rand::Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::mdp::{
     Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, sample_trajectory,
 };
+use crate::noise::NoiseModel;
 use crate::posterior::Posterior;
 use crate::sphere::dot;
 
@@ -90,32 +91,102 @@ impl SelectOptions {
 }
 
 /// How the learner chooses the next policy to demonstrate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+///
+/// [`Strategy::Eus`] is the paper's; the others are the baselines a reviewer asks for. Two more
+/// baselines need no strategy, only settings: a *noiseless agent* (`agent_noise = noiseless`)
+/// and a *mis-specified agent* (for example `agent_noise = logistic` facing a `ridge-integrated`
+/// expert). Every strategy is deterministic given the random stream it is handed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Strategy {
     /// The paper's: query iteration on `EUS_NL`, candidates scored by sampled `EUS_NL` (SPEC 5).
     #[default]
     Eus,
+    /// The same query iteration, candidates scored by sampled `EUS_N` under the agent's noise model.
+    EusN,
+    /// The same candidates, scored by APReL's mutual information between the verdict and `w`.
+    MutualInformation,
+    /// The same candidates, scored by APReL's expected volume removal.
+    VolumeRemoval,
+    /// Thompson-style: the optimal policy for one utility sampled from the posterior.
+    Thompson,
+    /// Always the current EU-optimal policy (the learner's answer, [`crate::Learner::best_policy`]).
+    EuOptimal,
+    /// A uniformly random deterministic policy (one uniform action per state).
+    Random,
+}
+
+impl Strategy {
+    /// Every strategy, the paper's first.
+    pub const ALL: [Strategy; 7] = [
+        Strategy::Eus,
+        Strategy::EusN,
+        Strategy::MutualInformation,
+        Strategy::VolumeRemoval,
+        Strategy::Thompson,
+        Strategy::EuOptimal,
+        Strategy::Random,
+    ];
+
+    /// The kebab-case name used in files and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Strategy::Eus => "eus",
+            Strategy::EusN => "eus-n",
+            Strategy::MutualInformation => "mutual-information",
+            Strategy::VolumeRemoval => "volume-removal",
+            Strategy::Thompson => "thompson",
+            Strategy::EuOptimal => "eu-optimal",
+            Strategy::Random => "random",
+        }
+    }
+
+    /// The criterion that scores query iteration's candidates, for the strategies that use them.
+    pub fn criterion(&self) -> Option<Criterion> {
+        match self {
+            Strategy::Eus => Some(Criterion::EusNl),
+            Strategy::EusN => Some(Criterion::EusN),
+            Strategy::MutualInformation => Some(Criterion::MutualInformation),
+            Strategy::VolumeRemoval => Some(Criterion::VolumeRemoval),
+            Strategy::Thompson | Strategy::EuOptimal | Strategy::Random => None,
+        }
+    }
 }
 
 impl std::fmt::Display for Strategy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Strategy::Eus => "eus",
-        })
+        f.write_str(self.name())
     }
 }
 
 impl std::str::FromStr for Strategy {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-            Error::Config {
+        Strategy::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| Error::Config {
                 name: "strategy",
-                message: format!("unknown strategy `{s}`"),
-            }
-        })
+                message: format!(
+                    "unknown strategy `{s}`; expected one of {}",
+                    Strategy::ALL.map(|k| k.name()).join(", ")
+                ),
+            })
     }
+}
+
+/// What scores the candidates of query iteration for the final choice (averaged over the `m`
+/// sampled trajectories, or taken at `u_bar` when `m = 0`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Criterion {
+    /// `EUS_NL(u; u_best)` (the paper's).
+    EusNl,
+    /// `EUS_N(u; u_best)` under the agent's noise model.
+    EusN,
+    /// Mutual information (bits) between the verdict on `(u, u_best)` and `w`.
+    MutualInformation,
+    /// Expected volume removal `2 p_bar (1 - p_bar)`.
+    VolumeRemoval,
 }
 
 /// Chooses the next policy with `strategy`.
@@ -130,9 +201,40 @@ pub fn select_with<R: Rng + ?Sized>(
     opts: &SelectOptions,
     rng: &mut R,
 ) -> Result<Selection> {
-    match strategy {
-        Strategy::Eus => select(mdp, post, u_best, opts, rng),
+    if let Some(criterion) = strategy.criterion() {
+        return select_scored(mdp, post, u_best, opts, criterion, rng);
     }
+    check(mdp, post, u_best, opts)?;
+    let policy = match strategy {
+        Strategy::Random => Policy(
+            (0..mdp.n_states())
+                .map(|_| rng.random_range(0..mdp.n_actions()))
+                .collect(),
+        ),
+        Strategy::Thompson => {
+            let w = post.point(post.sample_index(rng));
+            policy_iteration(mdp, &mdp.reward(w)?, &opts.pi())?
+        }
+        Strategy::EuOptimal => policy_iteration(mdp, &mdp.reward(&post.mean())?, &opts.pi())?,
+        Strategy::Eus | Strategy::EusN | Strategy::MutualInformation | Strategy::VolumeRemoval => {
+            unreachable!("handled by select_scored")
+        }
+    };
+    let solves = usize::from(strategy != Strategy::Random);
+    let u_bar = expected_features(mdp, &policy, opts.gamma, opts.horizon, opts.normalize);
+    let eus_nl = Scorer::new(post, u_best).eus_nl(&u_bar);
+    Ok(Selection {
+        policy: policy.clone(),
+        score: eus_nl,
+        candidates: vec![Candidate {
+            policy,
+            u_bar,
+            eus_nl,
+            score: eus_nl,
+            restarts: 1,
+        }],
+        solves,
+    })
 }
 
 /// One candidate policy found by query iteration.
@@ -144,7 +246,8 @@ pub struct Candidate {
     pub u_bar: Vec<f64>,
     /// `EUS_NL(u_bar; u_best)`.
     pub eus_nl: f64,
-    /// The average `EUS_NL` over the sampled trajectories (the selection score).
+    /// The selection score: the strategy's criterion averaged over the sampled trajectories
+    /// (the paper's: the average `EUS_NL`).
     pub score: f64,
     /// How many restarts ended on it.
     pub restarts: usize,
@@ -207,6 +310,44 @@ impl<'a> Scorer<'a> {
             .zip(&self.alive)
             .map(|((&b, &a), &i)| w[i] * b.max(a))
             .sum()
+    }
+
+    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise model.
+    fn answer_probabilities(&self, u: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (w, noise) = (self.post.weights(), self.post.noise());
+        self.utilities(u)
+            .into_iter()
+            .zip(&self.best)
+            .zip(&self.alive)
+            .map(move |((a, &b), &i)| (w[i], noise.p(a - b)))
+    }
+
+    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model.
+    pub fn eus_n(&self, u: &[f64]) -> f64 {
+        let (w, noise) = (self.post.weights(), self.post.noise());
+        self.utilities(u)
+            .iter()
+            .zip(&self.best)
+            .zip(&self.alive)
+            .map(|((&a, &b), &i)| {
+                let p = noise.p(a - b);
+                w[i] * (a * p + b * (1.0 - p))
+            })
+            .sum()
+    }
+
+    /// `criterion` at `u`.
+    pub fn score(&self, criterion: Criterion, u: &[f64]) -> f64 {
+        match criterion {
+            Criterion::EusNl => self.eus_nl(u),
+            Criterion::EusN => self.eus_n(u),
+            Criterion::MutualInformation => {
+                crate::criteria::mutual_information_of(self.answer_probabilities(u))
+            }
+            Criterion::VolumeRemoval => {
+                crate::criteria::volume_removal_of(self.answer_probabilities(u))
+            }
+        }
     }
 
     /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
@@ -322,6 +463,19 @@ impl<'a> QueryCache<'a> {
     }
 }
 
+/// Checks the options and that `u_best` and the posterior fit the MDP.
+fn check(mdp: &Mdp, post: &Posterior, u_best: &[f64], opts: &SelectOptions) -> Result<()> {
+    opts.validate()?;
+    if u_best.len() != mdp.dim() || post.dim() != mdp.dim() {
+        return Err(Error::Dimension {
+            what: "u_best",
+            got: u_best.len(),
+            expected: mdp.dim(),
+        });
+    }
+    Ok(())
+}
+
 /// Chooses the next policy to demonstrate (SPEC 5).
 ///
 /// # Errors
@@ -333,14 +487,23 @@ pub fn select<R: Rng + ?Sized>(
     opts: &SelectOptions,
     rng: &mut R,
 ) -> Result<Selection> {
-    opts.validate()?;
-    if u_best.len() != mdp.dim() || post.dim() != mdp.dim() {
-        return Err(Error::Dimension {
-            what: "u_best",
-            got: u_best.len(),
-            expected: mdp.dim(),
-        });
-    }
+    select_scored(mdp, post, u_best, opts, Criterion::EusNl, rng)
+}
+
+/// Query iteration with restarts, the candidates scored by `criterion` ([`select`] is
+/// `Criterion::EusNl`).
+///
+/// # Errors
+/// As [`select`].
+pub fn select_scored<R: Rng + ?Sized>(
+    mdp: &Mdp,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    criterion: Criterion,
+    rng: &mut R,
+) -> Result<Selection> {
+    check(mdp, post, u_best, opts)?;
     let mut cache = QueryCache::new(mdp, post, u_best, *opts);
     let mut candidates: Vec<Candidate> = Vec::new();
     for _ in 0..opts.restarts {
@@ -354,16 +517,22 @@ pub fn select<R: Rng + ?Sized>(
         let u_bar = cache.node(&pi).u_bar.clone();
         match candidates.iter_mut().find(|c| c.u_bar == u_bar) {
             Some(c) => c.restarts += 1,
-            None => candidates.push(Candidate {
-                policy: pi,
-                u_bar,
-                eus_nl: eus,
-                score: eus,
-                restarts: 1,
-            }),
+            None => {
+                let score = match criterion {
+                    Criterion::EusNl => eus,
+                    other => cache.scorer.score(other, &u_bar),
+                };
+                candidates.push(Candidate {
+                    policy: pi,
+                    u_bar,
+                    eus_nl: eus,
+                    score,
+                    restarts: 1,
+                });
+            }
         }
     }
-    // Final choice: the best empirical average EUS_NL over m sampled trajectories.
+    // Final choice: the best empirical average criterion over m sampled trajectories.
     if opts.samples > 0 {
         for c in &mut candidates {
             let behaviour = Behaviour::Policy(c.policy.clone());
@@ -371,7 +540,7 @@ pub fn select<R: Rng + ?Sized>(
             for _ in 0..opts.samples {
                 let states = sample_trajectory(mdp, &behaviour, opts.horizon, rng);
                 let u = mdp.trajectory_features(&states, opts.gamma, opts.normalize)?;
-                total += cache.scorer.eus_nl(&u);
+                total += cache.scorer.score(criterion, &u);
             }
             c.score = total / opts.samples as f64;
         }
@@ -388,4 +557,182 @@ pub fn select<R: Rng + ?Sized>(
         candidates,
         solves: cache.solves,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::criteria;
+    use crate::env::GridWorld;
+    use crate::expert::SimulatedExpert;
+    use crate::learner::{Learner, Settings, run_simulated};
+    use crate::noise::Noise;
+    use crate::rng::{role, stream};
+
+    fn small() -> Settings {
+        Settings {
+            particles: 400,
+            thin: 5,
+            restarts: 5,
+            samples: 2,
+            horizon: 60,
+            ..Settings::default()
+        }
+    }
+
+    /// A learner on the paper's grid world after `n` simulated interactions.
+    fn trained(strategy: Strategy, seed: u64, n: usize) -> (Mdp, Learner, Vec<f64>) {
+        let world = GridWorld::paper();
+        let mdp = world.build().unwrap();
+        let settings = Settings {
+            strategy,
+            ..small()
+        };
+        let mut learner = Learner::new(mdp.clone(), settings, seed).unwrap();
+        let w_star = world.true_utility();
+        let mut expert = SimulatedExpert::new(
+            &w_star,
+            Noise::RidgeIntegrated(0.25),
+            stream(seed, &[role::EXPERT]),
+        )
+        .unwrap();
+        let mut world_rng = stream(seed, &[role::WORLD]);
+        run_simulated(&mdp, &mut learner, &mut expert, n, &mut world_rng, &mut ()).unwrap();
+        (mdp, learner, w_star)
+    }
+
+    #[test]
+    fn strategy_names_round_trip_through_display_fromstr_and_serde() {
+        for s in Strategy::ALL {
+            assert_eq!(s.to_string().parse::<Strategy>().unwrap(), s);
+            assert_eq!(
+                serde_json::to_value(s).unwrap(),
+                serde_json::Value::String(s.to_string())
+            );
+        }
+        assert_eq!("eus-n".parse::<Strategy>().unwrap(), Strategy::EusN);
+        assert!("nope".parse::<Strategy>().is_err());
+        assert_eq!(Strategy::default(), Strategy::Eus);
+    }
+
+    #[test]
+    fn every_strategy_returns_a_valid_policy_deterministically() {
+        let (mdp, learner, _) = trained(Strategy::Eus, 3, 3);
+        let opts = learner.settings().select();
+        let u_best = learner.u_best().unwrap();
+        for s in Strategy::ALL {
+            let a = select_with(
+                s,
+                &mdp,
+                learner.posterior(),
+                u_best,
+                &opts,
+                &mut stream(9, &[1]),
+            )
+            .unwrap();
+            let b = select_with(
+                s,
+                &mdp,
+                learner.posterior(),
+                u_best,
+                &opts,
+                &mut stream(9, &[1]),
+            )
+            .unwrap();
+            a.policy.check(&mdp).unwrap();
+            assert_eq!(a, b, "{s} is not deterministic");
+            assert!(a.score.is_finite() && !a.candidates.is_empty(), "{s}");
+        }
+    }
+
+    #[test]
+    fn eu_optimal_strategy_is_the_learners_best_policy() {
+        let (mdp, learner, _) = trained(Strategy::EuOptimal, 5, 4);
+        let opts = learner.settings().select();
+        let sel = select_with(
+            Strategy::EuOptimal,
+            &mdp,
+            learner.posterior(),
+            learner.u_best().unwrap(),
+            &opts,
+            &mut stream(1, &[]),
+        )
+        .unwrap();
+        let best = learner.best_policy();
+        assert_eq!(
+            learner.expected_features(&sel.policy),
+            learner.expected_features(&best)
+        );
+    }
+
+    #[test]
+    fn mutual_information_and_volume_removal_are_non_negative() {
+        let (mdp, learner, _) = trained(Strategy::Eus, 7, 3);
+        let post = learner.posterior();
+        let u_best = learner.u_best().unwrap();
+        let noise = *post.noise();
+        let scorer = Scorer::new(post, u_best);
+        let mut rng = stream(2, &[]);
+        for _ in 0..20 {
+            let pi = select_with(
+                Strategy::Random,
+                &mdp,
+                post,
+                u_best,
+                &learner.settings().select(),
+                &mut rng,
+            )
+            .unwrap()
+            .policy;
+            let u = learner.expected_features(&pi);
+            let mi = criteria::mutual_information(post, &noise, &u, u_best);
+            let vr = criteria::volume_removal(post, &noise, &u, u_best);
+            assert!((0.0..=1.0 + 1e-12).contains(&mi), "{mi}");
+            assert!((0.0..=0.5).contains(&vr), "{vr}");
+            // the fast path agrees with the reference
+            assert!((scorer.score(Criterion::MutualInformation, &u) - mi).abs() < 1e-9);
+            assert!((scorer.score(Criterion::VolumeRemoval, &u) - vr).abs() < 1e-9);
+            let eus_n = criteria::eus_n(post, &noise, &u, u_best);
+            assert!((scorer.score(Criterion::EusN, &u) - eus_n).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn mutual_information_is_zero_for_a_point_mass() {
+        let w = vec![0.6, 0.8, 0.0];
+        let post = Posterior::from_points(3, w, vec![0.0], Noise::RidgeIntegrated(0.5)).unwrap();
+        let (u, u2) = ([0.2, 0.3, 0.5], [0.5, 0.1, 0.4]);
+        let mi = criteria::mutual_information(&post, post.noise(), &u, &u2);
+        assert!(mi.abs() < 1e-12, "{mi}");
+        // two particles that disagree for sure carry one bit
+        let pts = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let post = Posterior::from_points(3, pts, vec![0.0, 0.0], Noise::Noiseless).unwrap();
+        let (u, u2) = ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+        let mi = criteria::mutual_information(&post, post.noise(), &u, &u2);
+        assert!((mi - 1.0).abs() < 1e-12, "{mi}");
+        assert!((criteria::volume_removal(&post, post.noise(), &u, &u2) - 0.5).abs() < 1e-12);
+    }
+
+    /// EUS must beat random demonstrations on the grid world: over 4 seeds and 8 interactions,
+    /// the mean true utility of the learner's answer is higher. Eight well-chosen comparisons
+    /// already point the posterior mean at the goal corner, while random deterministic policies
+    /// mostly sit in place or wander, so their comparisons say little about the goal. Measured
+    /// when writing this test: 0.329 (eus) vs 0.170 (random); the threshold asks for a margin of
+    /// 0.05, a third of that gap, so it fails only if EUS loses most of its advantage.
+    #[test]
+    fn eus_beats_random_demonstrations_on_the_grid_world() {
+        let mean_final = |s: Strategy| {
+            let seeds = 0..4u64;
+            let n = seeds.clone().count() as f64;
+            seeds
+                .map(|seed| {
+                    let (_, learner, w_star) = trained(s, seed, 8);
+                    crate::sphere::dot(&w_star, &learner.expected_features(&learner.best_policy()))
+                })
+                .sum::<f64>()
+                / n
+        };
+        let (eus, random) = (mean_final(Strategy::Eus), mean_final(Strategy::Random));
+        assert!(eus > random + 0.05, "eus {eus} vs random {random}");
+    }
 }

@@ -50,4 +50,4 @@ pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{Noise, NoiseModel, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
-pub use teacher::Teacher;
+pub use teacher::{FallibleExpert, Teacher};

@@ -40,7 +40,7 @@ pub mod select;
 pub mod sphere;
 pub mod teacher;
 
-pub use env::GridWorld;
+pub use env::{GridWorld, ReachingRobot, ReachingWorld};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{

@@ -40,7 +40,7 @@ pub mod select;
 pub mod sphere;
 pub mod teacher;
 
-pub use env::GridWorld;
+pub use env::{GridWorld, ReachingRobot, ReachingWorld};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{
@@ -50,7 +50,7 @@ pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{Noise, NoiseModel, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
-pub use teacher::Teacher;
+pub use teacher::{FallibleExpert, Teacher};
 
 /// The README's examples, compiled and run as doc tests.
 #[cfg(doctest)]

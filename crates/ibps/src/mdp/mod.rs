@@ -12,7 +12,8 @@ mod solve;
 pub use file::{MdpFile, load_mdp, load_utility, parse_mdp, parse_utility};
 pub use rollout::{Behaviour, Environment, sample_start, sample_step, sample_trajectory};
 pub use solve::{
-    PiOptions, expected_features, occupancy, policy_iteration, policy_iteration_from, policy_value,
+    PiOptions, all_policies, expected_features, occupancy, policy_iteration, policy_iteration_from,
+    policy_value,
 };
 
 use serde::{Deserialize, Serialize};

@@ -134,20 +134,24 @@ fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
 /// # Errors
 /// [`Error::Dimension`] for a reward of the wrong length; [`Error::Config`] for `gamma` outside `(0, 1]`.
 pub fn policy_iteration(mdp: &Mdp, reward: &[f64], opts: &PiOptions) -> Result<Policy> {
-    if reward.len() != mdp.n_states() {
-        return Err(Error::Dimension {
-            what: "reward",
-            got: reward.len(),
-            expected: mdp.n_states(),
-        });
-    }
-    if !(opts.gamma > 0.0 && opts.gamma <= 1.0) {
-        return Err(Error::Config {
-            name: "gamma",
-            message: format!("must lie in (0, 1], got {}", opts.gamma),
-        });
-    }
     policy_iteration_from(mdp, reward, opts, Policy(vec![0; mdp.n_states()]))
+}
+
+/// Every deterministic policy of an MDP with `n_states` states and `n_actions` actions
+/// (`A^S` of them: for brute-force checks on small MDPs).
+pub fn all_policies(n_states: usize, n_actions: usize) -> impl Iterator<Item = Policy> {
+    let total = n_actions.pow(n_states as u32);
+    (0..total).map(move |mut k| {
+        Policy(
+            (0..n_states)
+                .map(|_| {
+                    let x = k % n_actions;
+                    k /= n_actions;
+                    x
+                })
+                .collect(),
+        )
+    })
 }
 
 /// [`policy_iteration`] started from `init` (a warm start: the answer is the same optimal policy,
@@ -258,22 +262,6 @@ mod tests {
         Mdp::new(s, a, &transitions, &[(0, 0.5), (s - 1, 0.5)]).unwrap()
     }
 
-    fn all_policies(s: usize, a: usize) -> Vec<Policy> {
-        (0..a.pow(s as u32))
-            .map(|mut k| {
-                Policy(
-                    (0..s)
-                        .map(|_| {
-                            let x = k % a;
-                            k /= a;
-                            x
-                        })
-                        .collect(),
-                )
-            })
-            .collect()
-    }
-
     #[test]
     fn policy_iteration_matches_brute_force_on_small_random_mdps() {
         let opts = PiOptions {
@@ -287,9 +275,12 @@ mod tests {
             let reward: Vec<f64> = (0..s).map(|_| rng.random::<f64>() - 0.5).collect();
             let pi = policy_iteration(&mdp, &reward, &opts).unwrap();
             let v = policy_value(&mdp, &pi, &reward, &opts);
+            let warm = policy_iteration_from(&mdp, &reward, &opts, Policy(vec![a - 1; s])).unwrap();
+            let vw = policy_value(&mdp, &warm, &reward, &opts);
             for other in all_policies(s, a) {
                 let vo = policy_value(&mdp, &other, &reward, &opts);
                 for st in 0..s {
+                    assert!((vw[st] - v[st]).abs() < 1e-9, "warm start differs");
                     assert!(
                         v[st] >= vo[st] - 1e-9,
                         "seed {seed}: PI policy {pi:?} beaten at state {st} by {other:?}"

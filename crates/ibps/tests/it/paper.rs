@@ -1,7 +1,7 @@
 //! Tests from the paper's own statements: Lemma 1, Claim 1, Theorem 1.
 
 use ibps::criteria::{epu_n, eu_star_over, eus_n, eus_nl};
-use ibps::mdp::{Mdp, Policy, expected_features};
+use ibps::mdp::{Mdp, Policy, all_policies, expected_features};
 use ibps::posterior::{Diffs, Posterior, PosteriorConfig};
 use ibps::rng::stream;
 use ibps::select::{QueryCache, SelectOptions};
@@ -144,23 +144,6 @@ fn eus_nl_never_decreases_along_query_iteration() {
     );
 }
 
-/// Every deterministic policy of a small MDP.
-fn all_policies(s: usize, a: usize) -> Vec<Policy> {
-    (0..a.pow(s as u32))
-        .map(|mut k| {
-            Policy(
-                (0..s)
-                    .map(|_| {
-                        let x = k % a;
-                        k /= a;
-                        x
-                    })
-                    .collect(),
-            )
-        })
-        .collect()
-}
-
 #[test]
 fn theorem1_eus_n_star_is_within_l_n_of_epu_n_star() {
     // A 4-state, 2-action MDP: EPU_N is exact with EU* over every deterministic policy's u_bar.
@@ -172,8 +155,7 @@ fn theorem1_eus_n_star_is_within_l_n_of_epu_n_star() {
     ];
     let mdp = Mdp::new(4, 2, &t, &[(0, 1.0)]).unwrap();
     let cands: Vec<Vec<f64>> = all_policies(4, 2)
-        .iter()
-        .map(|p| expected_features(&mdp, p, 0.9, 200, true))
+        .map(|p| expected_features(&mdp, &p, 0.9, 200, true))
         .collect();
     for (seed, m) in [(1u64, 0.1), (2, 0.25), (3, 0.5), (4, 1.0)] {
         let noise = Noise::RidgeIntegrated(m);

@@ -148,3 +148,33 @@ fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
         / 20.0;
     assert!(random < 0.6, "random policies score {random:.3} of optimal");
 }
+
+#[test]
+fn contradictory_verdicts_under_a_noiseless_agent_are_reported_and_lose_nothing() {
+    let g = GridWorld::paper();
+    let mdp = g.build().unwrap();
+    let s = Settings {
+        agent_noise: Noise::Noiseless,
+        particles: 300,
+        thin: 5,
+        restarts: 3,
+        samples: 1,
+        ..Settings::default()
+    };
+    let mut l = Learner::new(mdp, s, 1).unwrap();
+    let mut a = vec![0.0; 25];
+    a[12] = 1.0;
+    let mut b = vec![0.0; 25];
+    b[4] = 1.0;
+    l.tell(&a, None).unwrap();
+    l.tell(&b, Some(ibps::Verdict::Better)).unwrap(); // b > a
+    let before = (l.archive().clone(), l.posterior().clone());
+    // a again, now said to beat b: no utility explains both under a noiseless model
+    let e = l.tell(&a, Some(ibps::Verdict::Better)).unwrap_err();
+    assert!(matches!(e, ibps::Error::Inconsistent { .. }), "{e}");
+    assert!(e.to_string().contains("noiseless"), "{e}");
+    assert_eq!((l.archive().clone(), l.posterior().clone()), before);
+    // the session goes on
+    l.tell(&a, Some(ibps::Verdict::Worse)).unwrap();
+    assert_eq!(l.archive().judgments.len(), 2);
+}

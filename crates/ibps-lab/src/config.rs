@@ -32,8 +32,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
+use ibps::env::ReachingRobot;
 use ibps::mdp::Layout;
-use ibps::{Environment, GridWorld, Noise, Settings, Teacher};
+use ibps::rng::stream;
+use ibps::{Behaviour, Environment, GridWorld, Noise, Settings, Teacher};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
@@ -65,10 +67,35 @@ pub enum EnvSpec {
         /// The true-utility file.
         utility: PathBuf,
     },
-    // REACHING: the reaching robot (`ibps::env::reaching`, SPEC 8) goes here as a variant, with
-    // its arm in `EnvSpec::build` returning the simulator as the environment (the learner plans
-    // with its `model()`) and its goal-visits metric in `World::goal_visits`.
+    /// The reaching robot of section 3.1 (`ibps::env::reaching`): demonstrations run in the
+    /// simulator, the learner plans in a tabular model estimated from it once per setting, and
+    /// every row carries `goal_visits` (Fig. 1.b). The teacher's `w*` is
+    /// `ReachingRobot::true_utility()`.
+    Reaching {
+        /// The simulator's geometry and noise (default: the project's reproduction).
+        #[serde(default)]
+        robot: ReachingRobot,
+        /// Simulated transitions the model is estimated from.
+        #[serde(default = "default_model_samples")]
+        model_samples: usize,
+        /// Seed of the model estimation.
+        #[serde(default)]
+        model_seed: u64,
+        /// Simulated demonstrations of the current answer that `goal_visits` averages.
+        #[serde(default = "default_goal_rollouts")]
+        goal_rollouts: usize,
+    },
 }
+
+fn default_model_samples() -> usize {
+    ibps::env::reaching::MODEL_SAMPLES
+}
+fn default_goal_rollouts() -> usize {
+    20
+}
+
+/// Stream label of the goal-visits metric's rollouts (apart from the core's roles).
+pub const GOAL_VISITS_ROLE: u64 = 100;
 
 impl Default for EnvSpec {
     fn default() -> Self {
@@ -115,6 +142,31 @@ impl EnvSpec {
                     w_star,
                     name: format!("gridworld 5x5, {what}"),
                     goal_visits: None,
+                })
+            }
+            EnvSpec::Reaching {
+                robot,
+                model_samples,
+                model_seed,
+                goal_rollouts,
+            } => {
+                let world = robot
+                    .world(*model_samples, &mut stream(*model_seed, &[]))
+                    .context("cannot estimate the reaching robot's model")?;
+                let (robot, rollouts) = (*robot, *goal_rollouts);
+                let metric = move |l: &ibps::Learner| {
+                    // Seeded by the run and the interaction: reproducible, thread-independent.
+                    let mut rng =
+                        stream(l.seed(), &[GOAL_VISITS_ROLE, l.n_demonstrations() as u64]);
+                    let behaviour = Behaviour::Policy(l.best_policy());
+                    robot.goal_visits(&behaviour, l.settings().horizon, rollouts, &mut rng)
+                };
+                Ok(World {
+                    layout: world.model.layout().cloned(),
+                    env: Box::new(world),
+                    w_star: ReachingRobot::true_utility(),
+                    name: format!("reaching robot, model from {model_samples} transitions"),
+                    goal_visits: Some(Box::new(metric)),
                 })
             }
             EnvSpec::File { mdp, utility } => {

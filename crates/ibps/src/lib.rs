@@ -4,7 +4,7 @@
 //! best one so far; the robot keeps a Bayesian posterior over the human's utility on the unit
 //! sphere ([`posterior`]), models the human's mistakes with a noise model ([`noise`]), and picks
 //! the next behaviour by maximising the Expected Utility of Selection ([`criteria`]), found by
-//! query iteration around Policy Iteration ([`select`], [`mdp`]). This crate implements the paper
+//! query iteration around Policy Iteration ([`mod@select`], [`mdp`]). This crate implements the paper
 //! *Interactive Robot Education* (Akrour, Schoenauer, Sebag, Souplet).
 //!
 //! The [`Learner`] owns no loop: [`Learner::ask`] says what to demonstrate, [`Learner::tell`]
@@ -40,7 +40,7 @@ pub mod select;
 pub mod sphere;
 pub mod teacher;
 
-pub use env::GridWorld;
+pub use env::{GridWorld, ReachingRobot, ReachingWorld};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{
@@ -50,4 +50,9 @@ pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{Noise, NoiseModel, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
-pub use teacher::Teacher;
+pub use teacher::{FallibleExpert, Teacher};
+
+/// The README's examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeDoctests;

@@ -130,3 +130,44 @@ fn a_different_sweep_never_overwrites_a_results_file() {
     run(&other, &b, 2);
     assert!(merge(&[out, b], &dir.path().join("m.jsonl")).is_err());
 }
+
+#[test]
+fn reaching_rows_carry_goal_visits_and_plot_them() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let text = r#"
+runs = 2
+interactions = 3
+
+[environment]
+kind = "reaching"
+model_samples = 3000
+goal_rollouts = 2
+
+[learner]
+particles = 200
+rejuvenate = false
+restarts = 3
+horizon = 30
+samples = 2
+
+[[setting]]
+label = "reaching"
+"#;
+    let out = dir.path().join("r.jsonl");
+    run(text, &out, 2);
+    let study = ibps_lab::stats::Study::read(&out).expect("readable");
+    assert_eq!(study.runs.len(), 2);
+    assert!(study.runs.iter().all(|r| {
+        r.goal_visits
+            .as_ref()
+            .is_some_and(|g| g.len() == 3 && g.iter().all(|x| (0.0..=1.0).contains(x)))
+    }));
+    let figs = dir.path().join("figs");
+    let written = ibps_lab::plot::plot_all(&study, &figs, &Default::default()).expect("plots");
+    assert!(written.contains(&figs.join("goal-visits.png")));
+    assert!(
+        std::fs::read_to_string(figs.join("goal-visits.svg"))
+            .expect("svg")
+            .contains("reaching (2 runs)")
+    );
+}

@@ -49,6 +49,9 @@ pub struct TableArgs {
     /// Add the paired difference A - B, as "A,B" (labels of two settings). Repeatable.
     #[arg(long, value_name = "A,B")]
     pub compare: Vec<String>,
+    /// Add columns of the expert's error rate during the first K interactions. Repeatable.
+    #[arg(long, value_name = "K")]
+    pub error_at: Vec<usize>,
     /// Write the markdown here (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -66,7 +69,7 @@ pub fn table(args: TableArgs) -> Result<()> {
                 .with_context(|| format!("--compare `{c}` is not A,B"))
         })
         .collect::<Result<Vec<_>>>()?;
-    let md = ibps_lab::table::markdown(&study, &pairs)?;
+    let md = ibps_lab::table::markdown(&study, &pairs, &args.error_at)?;
     match &args.out {
         Some(p) => {
             std::fs::write(p, &md).with_context(|| format!("cannot write {}", p.display()))?

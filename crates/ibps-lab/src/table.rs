@@ -26,9 +26,11 @@ struct Summary {
     auc: Vec<f64>,
     /// Expert error rate over all interactions.
     errors: Vec<f64>,
+    /// Expert error rate during the first `k` interactions, for each requested `k`.
+    errors_at: Vec<Vec<f64>>,
 }
 
-fn summarise(runs: &[&RunSeries], t: usize) -> Summary {
+fn summarise(runs: &[&RunSeries], t: usize, error_at: &[usize]) -> Summary {
     let reach_of = |r: &RunSeries| r.first_reaching(LEVEL);
     Summary {
         reach: runs
@@ -48,39 +50,67 @@ fn summarise(runs: &[&RunSeries], t: usize) -> Summary {
             .iter()
             .map(|r| r.errors.iter().filter(|&&e| e).count() as f64 / t as f64)
             .collect(),
+        errors_at: error_at
+            .iter()
+            .map(|&k| {
+                runs.iter()
+                    .map(|r| r.cumulative_error_rate()[k.clamp(1, t) - 1])
+                    .collect()
+            })
+            .collect(),
     }
 }
 
 fn fmt(i: Interval, digits: usize) -> String {
-    format!("{:.d$} [{:.d$}, {:.d$}]", i.mean, i.lo, i.hi, d = digits)
+    let num = |x: f64| {
+        let s = format!("{x:.digits$}");
+        // Never "-0.0": a tiny negative rounds to zero.
+        match s.strip_prefix('-') {
+            Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+            _ => s,
+        }
+    };
+    format!("{} [{}, {}]", num(i.mean), num(i.lo), num(i.hi))
 }
 
-/// The markdown table of `study`; `pairs` adds paired differences `A - B` between settings.
+/// The markdown table of `study`; `pairs` adds paired differences `A - B` between settings;
+/// `error_at` adds columns of the expert's error rate during the first `k` interactions.
 ///
 /// # Errors
 /// A label in `pairs` that is not in the results.
-pub fn markdown(study: &Study, pairs: &[(String, String)]) -> Result<String> {
+pub fn markdown(study: &Study, pairs: &[(String, String)], error_at: &[usize]) -> Result<String> {
     let h = &study.header;
     let t = h.interactions;
     let mut out = String::new();
+    let extra: String = error_at
+        .iter()
+        .map(|k| format!(" expert error rate, t = 1..{k} |"))
+        .collect();
+    let extra_rule = "---|".repeat(error_at.len());
+    let cells = |m: &Summary| -> String {
+        m.errors_at
+            .iter()
+            .map(|e| format!(" {} |", fmt(t_interval(e), 3)))
+            .collect()
+    };
     let _ = writeln!(
         out,
-        "| setting | teacher | agent noise | strategy | runs | reached 90% | interactions to 90% of optimal | fraction of optimal at t = {t} | mean fraction of optimal, t = 1..{t} | expert error rate, t = 1..{t} |"
+        "| setting | teacher | agent noise | strategy | runs | reached 90% | interactions to 90% of optimal | fraction of optimal at t = {t} | mean fraction of optimal, t = 1..{t} | expert error rate, t = 1..{t} |{extra}"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|{extra_rule}");
     for (s, set) in h.settings.iter().enumerate() {
         let runs = study.runs_of(s);
         if runs.is_empty() {
             continue;
         }
-        let m = summarise(&runs, t);
+        let m = summarise(&runs, t, error_at);
         let teacher = serde_json::to_value(&set.teacher)
             .map(|v| compact(&v))
             .unwrap_or_default();
         let censored = if m.reached < runs.len() { "≥ " } else { "" };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {}/{} | {censored}{} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {}/{} | {censored}{} | {} | {} | {} |{}",
             set.label,
             teacher,
             set.learner.agent_noise,
@@ -94,6 +124,7 @@ pub fn markdown(study: &Study, pairs: &[(String, String)]) -> Result<String> {
             fmt(t_interval(&m.last), 3),
             fmt(t_interval(&m.auc), 3),
             fmt(t_interval(&m.errors), 3),
+            cells(&m),
         );
     }
     let _ = writeln!(
@@ -106,7 +137,7 @@ pub fn markdown(study: &Study, pairs: &[(String, String)]) -> Result<String> {
     if !pairs.is_empty() {
         let _ = writeln!(
             out,
-            "\n| A − B (paired by run) | runs | interactions to 90% | mean fraction of optimal | expert error rate |\n|---|---|---|---|---|"
+            "\n| A − B (paired by run) | runs | interactions to 90% | mean fraction of optimal | expert error rate, t = 1..{t} |{extra}\n|---|---|---|---|---|{extra_rule}"
         );
         for (a, b) in pairs {
             let ia = h
@@ -122,15 +153,21 @@ pub fn markdown(study: &Study, pairs: &[(String, String)]) -> Result<String> {
                 .filter_map(|x| rb.iter().find(|y| y.run == x.run).map(|y| (*x, *y)))
                 .collect();
             let (sa, sb) = (
-                summarise(&both.iter().map(|p| p.0).collect::<Vec<_>>(), t),
-                summarise(&both.iter().map(|p| p.1).collect::<Vec<_>>(), t),
+                summarise(&both.iter().map(|p| p.0).collect::<Vec<_>>(), t, error_at),
+                summarise(&both.iter().map(|p| p.1).collect::<Vec<_>>(), t, error_at),
             );
             let diff = |x: &[f64], y: &[f64]| -> Vec<f64> {
                 x.iter().zip(y).map(|(p, q)| p - q).collect()
             };
+            let at: String = sa
+                .errors_at
+                .iter()
+                .zip(&sb.errors_at)
+                .map(|(x, y)| format!(" {} |", fmt(bootstrap_mean(&diff(x, y)), 3)))
+                .collect();
             let _ = writeln!(
                 out,
-                "| {a} − {b} | {} | {} | {} | {} |",
+                "| {a} − {b} | {} | {} | {} | {} |{at}",
                 both.len(),
                 fmt(bootstrap_mean(&diff(&sa.reach, &sb.reach)), 1),
                 fmt(bootstrap_mean(&diff(&sa.auc, &sb.auc)), 3),

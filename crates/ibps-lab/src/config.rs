@@ -118,6 +118,8 @@ pub struct World {
     pub name: String,
     /// The model's layout, if any.
     pub layout: Option<Layout>,
+    /// The model's state names, when features are one per state and the model names them.
+    pub state_names: Option<Vec<String>>,
     /// The goal-visits metric, for environments that have one.
     pub goal_visits: Option<GoalVisits>,
 }
@@ -138,6 +140,7 @@ impl EnvSpec {
                 };
                 Ok(World {
                     layout: mdp.layout().cloned(),
+                    state_names: None,
                     env: Box::new(mdp),
                     w_star,
                     name: format!("gridworld 5x5, {what}"),
@@ -163,6 +166,7 @@ impl EnvSpec {
                 };
                 Ok(World {
                     layout: world.model.layout().cloned(),
+                    state_names: world.model.state_names().map(<[String]>::to_vec),
                     env: Box::new(world),
                     w_star: ReachingRobot::true_utility(),
                     name: format!("reaching robot, model from {model_samples} transitions"),
@@ -177,6 +181,9 @@ impl EnvSpec {
                     .with_context(|| format!("cannot load the utility {}", u.display()))?;
                 Ok(World {
                     layout: model.layout().cloned(),
+                    state_names: (model.dim() == model.n_states())
+                        .then(|| model.state_names().map(<[String]>::to_vec))
+                        .flatten(),
                     env: Box::new(model),
                     w_star,
                     name: mdp.display().to_string(),

@@ -162,11 +162,11 @@ pub fn plot_all(study: &Study, dir: &Path, opts: &PlotOptions) -> Result<Vec<Pat
                 a,
                 &CurveChart {
                     title: "Goal visits of the EU-optimal policy (mean, 95% CI over runs)",
-                    y_desc: "goal visits",
+                    y_desc: "fraction of time steps in the goal state",
                     t,
                     curves: &curves,
                     reference: None,
-                    y_range: None,
+                    y_range: Some((0.0, 1.0)),
                     nonnegative: true,
                     max: None,
                     legend: SeriesLabelPosition::LowerRight,
@@ -203,8 +203,11 @@ pub fn plot_all(study: &Study, dir: &Path, opts: &PlotOptions) -> Result<Vec<Pat
                 h.label, run.run
             );
             let names: Vec<String> = (0..h.true_utility.len())
-                .map(|i| match &h.layout {
-                    Some(l) if l.cells.len() == h.true_utility.len() => {
+                .map(|i| match (&h.state_names, &h.layout) {
+                    (Some(n), _) if n.len() == h.true_utility.len() => {
+                        format!("state {i}: {}", n[i])
+                    }
+                    (_, Some(l)) if l.cells.len() == h.true_utility.len() => {
                         format!("state {i} (row {}, col {})", l.cells[i].0, l.cells[i].1)
                     }
                     _ => format!("feature {i}"),
@@ -297,7 +300,8 @@ where
         if !(lo.is_finite() && hi.is_finite()) {
             (0.0, 1.0)
         } else {
-            let pad = ((hi - lo) * 0.05).max(1e-3);
+            // A flat curve still gets a readable axis.
+            let pad = ((hi - lo) * 0.05).max(0.02 * hi.abs().max(lo.abs()).max(1.0));
             (
                 if c.nonnegative { 0.0 } else { lo.min(0.0) },
                 c.max.map_or(hi + pad, |m| (hi + pad).min(m)),

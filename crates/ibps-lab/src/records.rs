@@ -43,6 +43,9 @@ pub struct SettingHeader {
     /// How to draw the states, when the environment has a layout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layout: Option<Layout>,
+    /// The model's state names, when it has them (features are one per state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_names: Option<Vec<String>>,
 }
 
 /// The first line of a results file: everything needed to reproduce any row.

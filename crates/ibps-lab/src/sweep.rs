@@ -93,6 +93,7 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 learner: s.learner.clone(),
                 true_utility: w.w_star.clone(),
                 layout: w.layout.clone(),
+                state_names: w.state_names.clone(),
             })
             .collect(),
     }

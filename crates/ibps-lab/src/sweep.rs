@@ -175,7 +175,11 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
 
     // Resume: keep the complete runs of an existing file written by this very sweep.
     let mut done = std::collections::BTreeSet::new();
-    let existing = out.exists() && std::fs::metadata(out)?.len() > 0;
+    // A file without one whole line (killed while the header was written) counts as absent.
+    let existing = out.exists()
+        && std::fs::read(out)
+            .with_context(|| format!("cannot read {}", out.display()))?
+            .contains(&b'\n');
     if existing {
         let old = ResultsFile::read(out)?;
         if old.header.to_line()? != header_line {

@@ -87,6 +87,11 @@ fn resume_after_a_kill_gives_the_uninterrupted_results() {
             "resumed at byte {cut}"
         );
     }
+    // Killed while writing the header: starts afresh.
+    let killed = dir.path().join("killed-header.jsonl");
+    std::fs::write(&killed, &full[..20]).expect("write");
+    sweep(&plan(SMALL), &opts(&killed, None, 2)).expect("restart");
+    assert_eq!(std::fs::read_to_string(&killed).expect("read"), full);
     // Re-running a finished sweep runs nothing and changes nothing.
     let again = dir.path().join("full.jsonl");
     let s = sweep(&plan(SMALL), &opts(&again, None, 2)).expect("rerun");

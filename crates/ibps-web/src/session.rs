@@ -1,0 +1,477 @@
+//! One teaching session: its environment, its learner, its archive, and the turn rules.
+//!
+//! A session is a [`Learner`] plus the rows it was told. The next demonstration is a pure
+//! function of the session's seed and step: the learner's [`Learner::ask`] draws from
+//! `(seed, SELECT, step)`, and the server's own rendition of that behaviour in the environment
+//! draws from `(seed, WORLD, step)`. So a session rebuilt from its rows ([`Session::restore`])
+//! shows exactly the demonstration it would have shown before a crash, and undo ([`Session::undo`])
+//! returns to exactly the state before the undone judgment.
+
+use std::time::Instant;
+
+use ibps::mdp::{Layout, sample_trajectory};
+use ibps::posterior::UpdateReport;
+use ibps::rng::{role, stream};
+use ibps::{Behaviour, GridWorld, Learner, Mdp, Settings, Verdict};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{AppError, AppResult};
+use crate::store::{DemoRow, SessionRow};
+
+/// The world a session teaches in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EnvironmentSpec {
+    /// The paper's 5 x 5 grid world (section 3.2).
+    Gridworld,
+    /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
+    Mdp {
+        /// The MDP document itself.
+        mdp: serde_json::Value,
+    },
+}
+
+impl EnvironmentSpec {
+    /// The environment's kind, as in the JSON.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            EnvironmentSpec::Gridworld => "gridworld",
+            EnvironmentSpec::Mdp { .. } => "mdp",
+        }
+    }
+
+    /// Builds the tabular model.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
+    pub fn build(&self) -> AppResult<Mdp> {
+        match self {
+            EnvironmentSpec::Gridworld => GridWorld::paper().build().map_err(AppError::internal),
+            EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
+                .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
+        }
+    }
+}
+
+/// Upper bounds on what one session may ask of the server.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Most particles.
+    pub max_particles: usize,
+    /// Most MCMC steps of one rejuvenation (`thin * particles`).
+    pub max_chain_steps: usize,
+    /// Most restarts.
+    pub max_restarts: usize,
+    /// Longest horizon.
+    pub max_horizon: usize,
+    /// Most trajectories scoring a candidate.
+    pub max_samples: usize,
+    /// Most states of an uploaded MDP.
+    pub max_states: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_particles: 100_000,
+            max_chain_steps: 50_000_000,
+            max_restarts: 500,
+            max_horizon: 10_000,
+            max_samples: 100,
+            max_states: 5_000,
+        }
+    }
+}
+
+impl Limits {
+    /// Checks settings and a model against the limits, and the settings themselves.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the first setting out of range.
+    pub fn check(&self, settings: &Settings, mdp: &Mdp) -> AppResult<()> {
+        settings
+            .validate()
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
+        let over = |name: &str, got: usize, max: usize| {
+            Err(AppError::Invalid(format!(
+                "setting `{name}` is {got}, above this server's limit of {max}"
+            )))
+        };
+        if settings.particles > self.max_particles {
+            return over("particles", settings.particles, self.max_particles);
+        }
+        let steps = settings.thin.saturating_mul(settings.particles);
+        if steps > self.max_chain_steps {
+            return over("thin * particles", steps, self.max_chain_steps);
+        }
+        if settings.restarts > self.max_restarts {
+            return over("restarts", settings.restarts, self.max_restarts);
+        }
+        if settings.horizon > self.max_horizon {
+            return over("horizon", settings.horizon, self.max_horizon);
+        }
+        if settings.samples > self.max_samples {
+            return over("samples", settings.samples, self.max_samples);
+        }
+        if mdp.n_states() > self.max_states {
+            return over("num_states", mdp.n_states(), self.max_states);
+        }
+        Ok(())
+    }
+}
+
+/// The demonstration the session waits a verdict on, as the server renders it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Next {
+    /// Its index in the session (the `step` to post with the verdict).
+    pub step: usize,
+    /// What the robot is asked to demonstrate: `uniform_random` first, then a `policy` (an action per state).
+    pub behaviour: Behaviour,
+    /// The server's own rendition in the environment: the visited states.
+    pub states: Vec<usize>,
+    /// Their feature vector `u`.
+    pub features: Vec<f64>,
+    /// Whether a verdict is expected (false for the first demonstration).
+    pub needs_verdict: bool,
+    /// When it was first computed, milliseconds since the Unix epoch.
+    pub shown_ms: i64,
+    /// Time the learner spent choosing it, in milliseconds.
+    pub select_ms: f64,
+}
+
+/// A demonstration posted by a client.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Posted {
+    /// The demonstration's index in the session; must be the one the session expects.
+    pub step: usize,
+    /// The verdict against the best so far; absent (or null) for the first demonstration.
+    #[serde(default)]
+    pub verdict: Option<Verdict>,
+    /// The visited model states (the robot's demonstration).
+    #[serde(default)]
+    pub states: Option<Vec<usize>>,
+    /// Or its feature vector `u`.
+    #[serde(default)]
+    pub features: Option<Vec<f64>>,
+    /// A key that makes posting twice record once.
+    #[serde(default)]
+    pub idempotency_key: Option<String>,
+}
+
+/// What posting a demonstration did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Recorded {
+    /// The demonstration's step.
+    pub step: usize,
+    /// Its verdict.
+    pub verdict: Option<Verdict>,
+    /// Whether this idempotency key had already been recorded (nothing was recorded now).
+    pub duplicate: bool,
+}
+
+/// A live session.
+#[derive(Debug)]
+pub struct Session {
+    row: SessionRow,
+    spec: EnvironmentSpec,
+    learner: Learner,
+    demos: Vec<DemoRow>,
+    next: Option<Next>,
+    update_ms: Option<f64>,
+    last_update: Option<UpdateReport>,
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
+    let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
+        .iter()
+        .map(|d| (d.features.clone(), d.verdict))
+        .collect();
+    Learner::replay(mdp, settings, row.seed, &history).map_err(|e| {
+        AppError::Internal(format!(
+            "session {}: replaying its archive failed: {e}",
+            row.id
+        ))
+    })
+}
+
+impl Session {
+    /// A new session (not yet stored).
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] for an invalid MDP or settings.
+    pub fn create(
+        row: SessionRow,
+        spec: EnvironmentSpec,
+        settings: Settings,
+        limits: &Limits,
+    ) -> AppResult<Self> {
+        let mdp = spec.build()?;
+        limits.check(&settings, &mdp)?;
+        let learner =
+            Learner::new(mdp, settings, row.seed).map_err(|e| AppError::Invalid(e.to_string()))?;
+        Ok(Session {
+            row,
+            spec,
+            learner,
+            demos: Vec::new(),
+            next: None,
+            update_ms: None,
+            last_update: None,
+        })
+    }
+
+    /// Rebuilds a stored session by replaying its demonstrations with its seed.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] when the stored rows do not replay.
+    pub fn restore(row: SessionRow, demos: Vec<DemoRow>) -> AppResult<Self> {
+        let bad = |what: &str, e: serde_json::Error| {
+            AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
+        };
+        let spec: EnvironmentSpec =
+            serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
+        let settings: Settings =
+            serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
+        let mdp = spec.build()?;
+        let learner = replay(&row, mdp, settings, &demos)?;
+        let last_update = learner.last_update();
+        Ok(Session {
+            row,
+            spec,
+            learner,
+            demos,
+            next: None,
+            update_ms: None,
+            last_update,
+        })
+    }
+
+    /// The stored row.
+    pub fn row(&self) -> &SessionRow {
+        &self.row
+    }
+    /// The environment.
+    pub fn spec(&self) -> &EnvironmentSpec {
+        &self.spec
+    }
+    /// The learner.
+    pub fn learner(&self) -> &Learner {
+        &self.learner
+    }
+    /// The demonstrations told so far.
+    pub fn demos(&self) -> &[DemoRow] {
+        &self.demos
+    }
+    /// The index of the demonstration the session waits for.
+    pub fn step(&self) -> usize {
+        self.demos.len()
+    }
+    /// What the last judgment's posterior update did.
+    pub fn last_update(&self) -> Option<UpdateReport> {
+        self.last_update
+    }
+    /// Time the last posterior update took, in milliseconds (since the server started).
+    pub fn update_ms(&self) -> Option<f64> {
+        self.update_ms
+    }
+
+    /// The demonstration the session waits for, computed once per step.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the learner fails to choose.
+    pub fn next(&mut self) -> AppResult<&Next> {
+        let step = self.step();
+        if self.next.as_ref().is_none_or(|n| n.step != step) {
+            let clock = Instant::now();
+            let behaviour = self.learner.ask().map_err(AppError::internal)?;
+            let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+            let mdp = self.learner.mdp();
+            let mut rng = stream(self.row.seed, &[role::WORLD, step as u64]);
+            let states =
+                sample_trajectory(mdp, &behaviour, self.learner.settings().horizon, &mut rng);
+            let features = self.learner.features(&states).map_err(AppError::internal)?;
+            self.next = Some(Next {
+                step,
+                behaviour,
+                states,
+                features,
+                needs_verdict: step > 0,
+                shown_ms: now_ms(),
+                select_ms,
+            });
+        }
+        Ok(self.next.as_ref().expect("just computed"))
+    }
+
+    /// The step an idempotency key was recorded at, if it was.
+    pub fn step_of_key(&self, key: &str) -> Option<&DemoRow> {
+        self.demos
+            .iter()
+            .find(|d| d.idempotency_key.as_deref() == Some(key))
+    }
+
+    /// Checks a posted demonstration and tells it to the learner; returns the row to store.
+    /// On error the session is unchanged. Call [`Session::commit`] once the row is stored, or
+    /// [`Session::rollback`] if storing failed.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] out of turn (wrong step, a verdict on the first demonstration, none on
+    /// a later one, judgments no utility explains); [`AppError::BadRequest`] / [`AppError::Invalid`]
+    /// for a malformed trajectory.
+    pub fn tell(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        if posted.step != step {
+            return Err(AppError::Conflict(format!(
+                "judgment out of turn: this session expects demonstration {step}, got step {}",
+                posted.step
+            )));
+        }
+        if let Some(k) = &posted.idempotency_key
+            && (k.is_empty() || k.len() > 200)
+        {
+            return Err(AppError::BadRequest(
+                "`idempotency_key` must have 1 to 200 characters".into(),
+            ));
+        }
+        match (step, posted.verdict) {
+            (0, Some(_)) => {
+                return Err(AppError::Conflict(
+                    "judgment out of turn: the first demonstration (step 0) is the baseline and takes no verdict".into(),
+                ));
+            }
+            (s, None) if s > 0 => {
+                return Err(AppError::Conflict(format!(
+                    "judgment out of turn: demonstration {s} needs a verdict (better, worse or cant_tell)"
+                )));
+            }
+            _ => {}
+        }
+        let n_states = self.learner.mdp().n_states();
+        let (states, features, shown_ms) = match (posted.states, posted.features) {
+            (Some(_), Some(_)) => {
+                return Err(AppError::BadRequest(
+                    "give either `states` or `features`, not both".into(),
+                ));
+            }
+            (Some(states), None) => {
+                if states.is_empty() {
+                    return Err(AppError::Invalid(
+                        "`states` is empty: a trajectory visits at least one state".into(),
+                    ));
+                }
+                if let Some(i) = states.iter().position(|&s| s >= n_states) {
+                    return Err(AppError::Invalid(format!(
+                        "states[{i}] = {} is out of range: the MDP has {n_states} states",
+                        states[i]
+                    )));
+                }
+                let u = self.learner.features(&states)?;
+                (Some(states), u, None)
+            }
+            (None, Some(u)) => {
+                let dim = self.learner.mdp().dim();
+                if u.len() != dim {
+                    return Err(AppError::Invalid(format!(
+                        "`features` has {} numbers, the MDP's features have {dim}",
+                        u.len()
+                    )));
+                }
+                (None, u, None)
+            }
+            (None, None) => {
+                let next = self.next()?;
+                (
+                    Some(next.states.clone()),
+                    next.features.clone(),
+                    Some(next.shown_ms),
+                )
+            }
+        };
+        let clock = Instant::now();
+        let report = self.learner.tell(&features, posted.verdict)?;
+        self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
+        self.last_update = report;
+        let row = DemoRow {
+            step,
+            states,
+            features,
+            verdict: posted.verdict,
+            idempotency_key: posted.idempotency_key,
+            shown_ms,
+            recorded_ms: now_ms(),
+        };
+        self.demos.push(row.clone());
+        Ok(row)
+    }
+
+    /// Undoes a [`Session::tell`] whose row could not be stored: rebuilds the learner without it.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the replay fails.
+    pub fn rollback(&mut self) -> AppResult<()> {
+        self.demos.pop();
+        self.rebuild()
+    }
+
+    /// Removes the last judged demonstration and rebuilds the learner exactly as it was before it.
+    /// Returns the removed step. The caller deletes the row from the store first.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] when there is no judgment to undo.
+    pub fn undo(&mut self) -> AppResult<usize> {
+        if self.demos.len() < 2 {
+            return Err(AppError::Conflict(
+                "nothing to undo: this session has no judgment yet".into(),
+            ));
+        }
+        self.rollback()?;
+        Ok(self.demos.len())
+    }
+
+    fn rebuild(&mut self) -> AppResult<()> {
+        let learner = replay(
+            &self.row,
+            self.learner.mdp().clone(),
+            *self.learner.settings(),
+            &self.demos,
+        )?;
+        self.last_update = learner.last_update();
+        self.learner = learner;
+        self.update_ms = None;
+        Ok(())
+    }
+
+    /// The states of the best-so-far demonstration, with its step (when its states are known).
+    pub fn best(&self) -> Option<(usize, Option<&[usize]>)> {
+        if self.demos.is_empty() {
+            return None;
+        }
+        let best = self.learner.archive().best;
+        Some((best, self.demos.get(best).and_then(|d| d.states.as_deref())))
+    }
+
+    /// Counts of verdicts: (better or worse, can't tell).
+    pub fn n_judgments(&self) -> (usize, usize) {
+        let v = &self.learner.archive().verdicts;
+        let cant = v.iter().filter(|&&v| v == Verdict::CantTell).count();
+        (v.len() - cant, cant)
+    }
+
+    /// The layout to draw the states on: the MDP's, or one row.
+    pub fn layout(&self) -> Layout {
+        let mdp = self.learner.mdp();
+        mdp.layout().cloned().unwrap_or_else(|| Layout {
+            rows: 1,
+            cols: mdp.n_states(),
+            cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),
+        })
+    }
+}

@@ -1,0 +1,342 @@
+//! The SQLite archive: sessions (settings, seed, secret) and their demonstrations with verdicts.
+//!
+//! The database runs in WAL mode with `synchronous = FULL`: when [`Store::insert_demo`] returns,
+//! the demonstration and its verdict survive a crash of the process or of the machine. Nothing
+//! else is stored: a session's learner is rebuilt by replaying its demonstrations with its seed
+//! ([`ibps::Learner::replay`]), which gives the identical posterior and the identical next
+//! demonstration. Feature vectors are stored as little-endian `f64` bytes, so they come back bit
+//! for bit.
+
+use std::path::Path;
+
+use ibps::Verdict;
+use rusqlite::{Connection, OptionalExtension, params};
+
+use crate::error::{AppError, AppResult};
+
+/// The schema; `user_version` 1.
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS sessions (
+    id          TEXT PRIMARY KEY,
+    secret      TEXT NOT NULL,
+    name        TEXT NOT NULL,
+    created_ms  INTEGER NOT NULL,
+    seed        INTEGER NOT NULL,
+    environment TEXT NOT NULL,
+    settings    TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS demonstrations (
+    session_id      TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    step            INTEGER NOT NULL,
+    states          TEXT,
+    features        BLOB NOT NULL,
+    verdict         TEXT,
+    idempotency_key TEXT,
+    shown_ms        INTEGER,
+    recorded_ms     INTEGER NOT NULL,
+    PRIMARY KEY (session_id, step),
+    UNIQUE (session_id, idempotency_key)
+);
+PRAGMA user_version = 1;
+";
+
+/// A session as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionRow {
+    /// Public identifier.
+    pub id: String,
+    /// The session's secret.
+    pub secret: String,
+    /// A label chosen by the user.
+    pub name: String,
+    /// Creation time, milliseconds since the Unix epoch.
+    pub created_ms: i64,
+    /// The learner's seed.
+    pub seed: u64,
+    /// The environment, as JSON ([`crate::session::EnvironmentSpec`]).
+    pub environment: String,
+    /// The learner's settings, as JSON ([`ibps::Settings`]).
+    pub settings: String,
+}
+
+/// One demonstration and the verdict on it (none for the first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoRow {
+    /// 0-based index of the demonstration in the session.
+    pub step: usize,
+    /// Visited model states, when known.
+    pub states: Option<Vec<usize>>,
+    /// The trajectory's feature vector `u`.
+    pub features: Vec<f64>,
+    /// The verdict against the best so far (`None` for the first demonstration).
+    pub verdict: Option<Verdict>,
+    /// The client's idempotency key, if it sent one.
+    pub idempotency_key: Option<String>,
+    /// When the demonstration was first shown, milliseconds since the Unix epoch, when known.
+    pub shown_ms: Option<i64>,
+    /// When the verdict was recorded, milliseconds since the Unix epoch.
+    pub recorded_ms: i64,
+}
+
+/// The database connection.
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+}
+
+fn verdict_str(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Better => "better",
+        Verdict::Worse => "worse",
+        Verdict::CantTell => "cant_tell",
+    }
+}
+
+fn to_blob(u: &[f64]) -> Vec<u8> {
+    u.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn from_blob(b: &[u8]) -> AppResult<Vec<f64>> {
+    if b.len() % 8 != 0 {
+        return Err(AppError::Internal(format!(
+            "stored feature vector has {} bytes, not a multiple of 8",
+            b.len()
+        )));
+    }
+    Ok(b.chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("chunks of 8 bytes")))
+        .collect())
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path`.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] when the file cannot be opened or is not an ibps database.
+    pub fn open(path: impl AsRef<Path>) -> AppResult<Self> {
+        let conn = Connection::open(path.as_ref()).map_err(|e| {
+            AppError::Internal(format!(
+                "cannot open database {}: {e}",
+                path.as_ref().display()
+            ))
+        })?;
+        Self::init(conn)
+    }
+
+    /// A private in-memory database (for tests).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn open_in_memory() -> AppResult<Self> {
+        Self::init(Connection::open_in_memory()?)
+    }
+
+    fn init(conn: Connection) -> AppResult<Self> {
+        conn.pragma_update(None, "journal_mode", "WAL")?;
+        conn.pragma_update(None, "synchronous", "FULL")?;
+        conn.pragma_update(None, "foreign_keys", "ON")?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        conn.execute_batch(SCHEMA)?;
+        Ok(Store { conn })
+    }
+
+    /// Stores a new session.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn insert_session(&self, s: &SessionRow) -> AppResult<()> {
+        self.conn.execute(
+            "INSERT INTO sessions (id, secret, name, created_ms, seed, environment, settings) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+            params![s.id, s.secret, s.name, s.created_ms, s.seed as i64, s.environment, s.settings],
+        )?;
+        Ok(())
+    }
+
+    /// Durably records a demonstration and its verdict.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails (including a duplicate step).
+    pub fn insert_demo(&self, session: &str, d: &DemoRow) -> AppResult<()> {
+        let states = d
+            .states
+            .as_ref()
+            .map(|s| serde_json::to_string(s).expect("a list of integers serialises"));
+        self.conn.execute(
+            "INSERT INTO demonstrations (session_id, step, states, features, verdict, idempotency_key, shown_ms, recorded_ms)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            params![
+                session,
+                d.step as i64,
+                states,
+                to_blob(&d.features),
+                d.verdict.map(verdict_str),
+                d.idempotency_key,
+                d.shown_ms,
+                d.recorded_ms
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes demonstration `step` of a session (undo).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn delete_demo(&self, session: &str, step: usize) -> AppResult<()> {
+        self.conn.execute(
+            "DELETE FROM demonstrations WHERE session_id = ?1 AND step = ?2",
+            params![session, step as i64],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes a session and its demonstrations; whether it existed.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn delete_session(&self, id: &str) -> AppResult<bool> {
+        Ok(self
+            .conn
+            .execute("DELETE FROM sessions WHERE id = ?1", params![id])?
+            > 0)
+    }
+
+    /// One session's row, if it exists.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn session(&self, id: &str) -> AppResult<Option<SessionRow>> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT id, secret, name, created_ms, seed, environment, settings FROM sessions WHERE id = ?1",
+                params![id],
+                |r| {
+                    Ok(SessionRow {
+                        id: r.get(0)?,
+                        secret: r.get(1)?,
+                        name: r.get(2)?,
+                        created_ms: r.get(3)?,
+                        seed: r.get::<_, i64>(4)? as u64,
+                        environment: r.get(5)?,
+                        settings: r.get(6)?,
+                    })
+                },
+            )
+            .optional()?)
+    }
+
+    /// Every session id, oldest first.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn session_ids(&self) -> AppResult<Vec<String>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT id FROM sessions ORDER BY created_ms, id")?;
+        let ids = st
+            .query_map([], |r| r.get(0))?
+            .collect::<Result<Vec<String>, _>>()?;
+        Ok(ids)
+    }
+
+    /// A session's demonstrations, in order.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails or a row is corrupt.
+    pub fn demos(&self, session: &str) -> AppResult<Vec<DemoRow>> {
+        let mut st = self.conn.prepare(
+            "SELECT step, states, features, verdict, idempotency_key, shown_ms, recorded_ms
+             FROM demonstrations WHERE session_id = ?1 ORDER BY step",
+        )?;
+        type Raw = (
+            i64,
+            Option<String>,
+            Vec<u8>,
+            Option<String>,
+            Option<String>,
+            Option<i64>,
+            i64,
+        );
+        let raw = st
+            .query_map(params![session], |r| {
+                Ok((
+                    r.get(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                    r.get(6)?,
+                ))
+            })?
+            .collect::<Result<Vec<Raw>, _>>()?;
+        raw.into_iter()
+            .map(
+                |(step, states, features, verdict, idempotency_key, shown_ms, recorded_ms)| {
+                    let states = states
+                        .map(|s| serde_json::from_str(&s))
+                        .transpose()
+                        .map_err(|e| {
+                            AppError::Internal(format!(
+                                "session {session} step {step}: bad stored states: {e}"
+                            ))
+                        })?;
+                    let verdict =
+                        verdict
+                            .map(|v| v.parse::<Verdict>())
+                            .transpose()
+                            .map_err(|e| {
+                                AppError::Internal(format!("session {session} step {step}: {e}"))
+                            })?;
+                    Ok(DemoRow {
+                        step: step as usize,
+                        states,
+                        features: from_blob(&features)?,
+                        verdict,
+                        idempotency_key,
+                        shown_ms,
+                        recorded_ms,
+                    })
+                },
+            )
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demonstrations_round_trip_bit_for_bit() {
+        let store = Store::open_in_memory().unwrap();
+        let row = SessionRow {
+            id: "a".into(),
+            secret: "s".into(),
+            name: "n".into(),
+            created_ms: 1,
+            seed: u64::MAX - 3,
+            environment: "{}".into(),
+            settings: "{}".into(),
+        };
+        store.insert_session(&row).unwrap();
+        assert_eq!(store.session("a").unwrap(), Some(row));
+        let d = DemoRow {
+            step: 0,
+            states: Some(vec![1, 2, 3]),
+            features: vec![0.1 + 0.2, 1.0 / 3.0, f64::MIN_POSITIVE],
+            verdict: Some(Verdict::CantTell),
+            idempotency_key: Some("k".into()),
+            shown_ms: None,
+            recorded_ms: 5,
+        };
+        store.insert_demo("a", &d).unwrap();
+        assert_eq!(store.demos("a").unwrap(), vec![d]);
+        assert!(store.delete_session("a").unwrap());
+        assert!(
+            store.demos("a").unwrap().is_empty(),
+            "demonstrations go with their session"
+        );
+    }
+}

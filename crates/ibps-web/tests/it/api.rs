@@ -1,0 +1,624 @@
+//! The API through tower's `oneshot`: the loop, every bad request, the token and the secrets.
+
+use axum::http::StatusCode;
+use ibps_web::Config;
+use serde_json::{Value, json};
+
+use crate::common::*;
+
+async fn started(seed: u64) -> (axum::Router, String, String) {
+    let app = test_app(Config::default());
+    let (id, secret, _) = create(&app, seed, None).await;
+    let (status, v) = post_demo(&app, &id, &secret, json!({ "step": 0 })).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    (app, id, secret)
+}
+
+async fn session(app: &axum::Router, id: &str, secret: &str) -> Value {
+    let (status, v) = send(
+        app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    v
+}
+
+fn assert_error(status: StatusCode, v: &Value, want: StatusCode, needle: &str) {
+    assert_eq!(status, want, "{v}");
+    let msg = v["error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no error message in {v}"));
+    assert!(msg.contains(needle), "message `{msg}` lacks `{needle}`");
+}
+
+#[tokio::test]
+async fn a_session_runs_the_loop_and_counts_judgments() {
+    let (app, id, secret) = started(1).await;
+    let v = session(&app, &id, &secret).await;
+    assert_eq!(v["step"], 1);
+    assert_eq!(v["next"]["behaviour"]["kind"], "policy");
+    assert_eq!(
+        v["next"]["behaviour"]["actions"].as_array().unwrap().len(),
+        25
+    );
+    assert_eq!(v["best"]["step"], 0);
+    for (step, verdict) in [(1, "better"), (2, "worse"), (3, "better")] {
+        let (status, r) = post_demo(
+            &app,
+            &id,
+            &secret,
+            json!({ "step": step, "verdict": verdict }),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{r}");
+        assert_eq!(r["recorded"]["step"], step);
+        assert_eq!(r["session"]["step"], step + 1);
+    }
+    let v = session(&app, &id, &secret).await;
+    assert_eq!(v["belief"]["n_judgments"], 3);
+    assert_eq!(v["best"]["step"], 3);
+    assert_eq!(v["belief"]["state_utility"].as_array().unwrap().len(), 25);
+    let (status, p) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}/policy"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(p["best_policy"], v["belief"]["best_policy"]);
+    assert_eq!(p["posterior_mean"], v["belief"]["posterior_mean"]);
+}
+
+#[tokio::test]
+async fn cant_tell_is_recorded_and_adds_no_preference() {
+    let (app, id, secret) = started(2).await;
+    let before = session(&app, &id, &secret).await;
+    let (status, r) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 1, "verdict": "cant_tell" }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{r}");
+    let after = &r["session"];
+    assert_eq!(after["belief"]["n_judgments"], 0);
+    assert_eq!(after["belief"]["n_cant_tell"], 1);
+    assert_eq!(
+        after["belief"]["posterior_mean"],
+        before["belief"]["posterior_mean"]
+    );
+    assert_eq!(after["step"], 2, "the learner shows another demonstration");
+    assert_ne!(after["next"]["states"], before["next"]["states"]);
+}
+
+#[tokio::test]
+async fn undo_restores_the_learner_exactly() {
+    let (app, id, secret) = started(3).await;
+    post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 1, "verdict": "better" }),
+    )
+    .await;
+    let before = session(&app, &id, &secret).await;
+    let (status, _) = post_demo(&app, &id, &secret, json!({ "step": 2, "verdict": "worse" })).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, u) = send(
+        &app,
+        request(
+            "POST",
+            &format!("/api/sessions/{id}/undo"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{u}");
+    assert_eq!(u["undone"], 2);
+    let mut after = u["session"].clone();
+    let mut before = before;
+    for v in [&mut after, &mut before] {
+        v["next"]["shown_ms"] = json!(0);
+        v["next"]["select_ms"] = json!(0);
+        v["belief"]["update_ms"] = json!(0);
+    }
+    assert_eq!(after, before);
+    // undo down to the baseline, then nothing is left to undo
+    send(
+        &app,
+        request(
+            "POST",
+            &format!("/api/sessions/{id}/undo"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    let (status, v) = send(
+        &app,
+        request(
+            "POST",
+            &format!("/api/sessions/{id}/undo"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
+}
+
+#[tokio::test]
+async fn the_same_idempotency_key_records_once() {
+    let (app, id, secret) = started(4).await;
+    let body = json!({ "step": 1, "verdict": "better", "idempotency_key": "robot-7-1" });
+    let (s1, r1) = post_demo(&app, &id, &secret, body.clone()).await;
+    let (s2, r2) = post_demo(&app, &id, &secret, body).await;
+    assert_eq!((s1, s2), (StatusCode::OK, StatusCode::OK));
+    assert_eq!(r1["recorded"]["duplicate"], false);
+    assert_eq!(r2["recorded"]["duplicate"], true);
+    assert_eq!(r2["recorded"]["step"], 1);
+    assert_eq!(r2["session"]["step"], 2);
+    assert_eq!(r2["session"]["belief"]["n_judgments"], 1);
+}
+
+#[tokio::test]
+async fn a_robot_posts_its_own_states_or_features() {
+    let (app, id, secret) = started(5).await;
+    let (status, r) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 1, "verdict": "better", "states": [12, 7, 2, 3, 4, 4] }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{r}");
+    assert_eq!(r["session"]["best"]["states"], json!([12, 7, 2, 3, 4, 4]));
+    let mut u = vec![0.0; 25];
+    u[4] = 1.0;
+    let (status, r) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 2, "verdict": "better", "features": u }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{r}");
+    assert_eq!(
+        r["session"]["best"]["states"],
+        Value::Null,
+        "features only: states unknown"
+    );
+}
+
+#[tokio::test]
+async fn bad_bodies_get_4xx_with_clear_messages() {
+    let (app, id, secret) = started(6).await;
+    let uri = format!("/api/sessions/{id}/demonstrations");
+    let cases: Vec<(&str, StatusCode, &str)> = vec![
+        ("{\"step\": 1, ", StatusCode::BAD_REQUEST, "malformed JSON"),
+        (
+            "{\"step\": \"one\", \"verdict\": \"better\"}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "wrong JSON shape",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"maybe\"}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unknown variant",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"colour\": 3}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "unknown field",
+        ),
+        (
+            "{\"step\": -1, \"verdict\": \"better\"}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "wrong JSON shape",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"states\": [12, 99]}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "states[1] = 99",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"states\": []}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "empty",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"features\": [1, 2]}",
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "2 numbers",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"features\": [1], \"states\": [1]}",
+            StatusCode::BAD_REQUEST,
+            "not both",
+        ),
+        (
+            "{\"step\": 1, \"verdict\": \"better\", \"idempotency_key\": \"\"}",
+            StatusCode::BAD_REQUEST,
+            "idempotency_key",
+        ),
+        (
+            "{\"step\": 5, \"verdict\": \"better\"}",
+            StatusCode::CONFLICT,
+            "expects demonstration 1",
+        ),
+        ("{\"step\": 1}", StatusCode::CONFLICT, "needs a verdict"),
+    ];
+    for (body, want, needle) in cases {
+        let (status, v) = send(&app, request("POST", &uri, Some(body), Some(&secret), None)).await;
+        assert_error(status, &v, want, needle);
+    }
+    // no content type
+    let req = axum::http::Request::builder()
+        .method("POST")
+        .uri(&uri)
+        .header("x-session-secret", &secret)
+        .body(axum::body::Body::from("{\"step\": 1}"))
+        .unwrap();
+    let (status, v) = send(&app, req).await;
+    assert_error(status, &v, StatusCode::BAD_REQUEST, "Content-Type");
+    // nothing was recorded by the bad requests
+    assert_eq!(session(&app, &id, &secret).await["step"], 1);
+}
+
+#[tokio::test]
+async fn a_verdict_on_the_baseline_is_out_of_turn() {
+    let app = test_app(Config::default());
+    let (id, secret, _) = create(&app, 7, None).await;
+    let (status, v) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 0, "verdict": "better" }),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::CONFLICT, "takes no verdict");
+    let (status, v) = send(
+        &app,
+        request(
+            "POST",
+            &format!("/api/sessions/{id}/undo"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
+}
+
+#[tokio::test]
+async fn bad_sessions_and_settings_are_rejected() {
+    let app = test_app(Config::default());
+    let post = |body: Value| request("POST", "/api/sessions", Some(&body.to_string()), None, None);
+    let bad_mdp = json!({ "environment": { "kind": "mdp", "mdp": {
+        "format": "ibps-mdp/1", "num_states": 2, "num_actions": 1, "start": [[0, 1.0]],
+        "transitions": [[[[0, 0.5], [1, 0.4]]], [[[1, 1.0]]]] } } });
+    let (status, v) = send(&app, post(bad_mdp)).await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "transitions[0][0]",
+    );
+    let (status, v) = send(
+        &app,
+        post(json!({ "environment": { "kind": "mdp", "mdp": { "format": "other" } } })),
+    )
+    .await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "the MDP is invalid",
+    );
+    let (status, v) = send(&app, post(json!({ "environment": { "kind": "moon" } }))).await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "unknown variant",
+    );
+    let (status, v) = send(&app, post(json!({ "settings": { "particles": 0 } }))).await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "particles");
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "particles": 10_000_000 } })),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "limit");
+    let (status, v) = send(&app, post(json!({ "settings": { "gamma": "high" } }))).await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "gamma");
+    let (status, v) = send(&app, post(json!({ "seed": -1 }))).await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "seed");
+}
+
+#[tokio::test]
+async fn an_uploaded_mdp_with_a_layout_is_taught() {
+    let app = test_app(Config::default());
+    let mdp = json!({
+        "format": "ibps-mdp/1", "name": "corridor", "num_states": 3, "num_actions": 2,
+        "action_names": ["left", "right"], "start": [[1, 1.0]],
+        "transitions": [
+            [[[0, 1.0]], [[1, 1.0]]],
+            [[[0, 1.0]], [[2, 1.0]]],
+            [[[1, 1.0]], [[2, 1.0]]]
+        ],
+        "layout": { "rows": 1, "cols": 3, "cells": [[0, 0], [0, 1], [0, 2]] }
+    });
+    let body = json!({ "environment": { "kind": "mdp", "mdp": mdp }, "settings": small_settings(), "seed": 9 });
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body.to_string()), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert_eq!(v["session"]["mdp_name"], "corridor");
+    assert_eq!(v["session"]["layout"]["cols"], 3);
+    assert_eq!(v["session"]["action_names"], json!(["left", "right"]));
+}
+
+#[tokio::test]
+async fn unknown_sessions_and_routes_are_404() {
+    let app = test_app(Config::default());
+    let (status, v) = send(
+        &app,
+        request("GET", "/api/sessions/nope", None, Some("x"), None),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::NOT_FOUND, "no session `nope`");
+    let (status, v) = post_demo(&app, "nope", "x", json!({ "step": 0 })).await;
+    assert_error(status, &v, StatusCode::NOT_FOUND, "no session");
+    let (status, v) = send(&app, request("GET", "/api/what", None, None, None)).await;
+    assert_error(status, &v, StatusCode::NOT_FOUND, "openapi");
+}
+
+#[tokio::test]
+async fn each_session_has_its_own_secret() {
+    let app = test_app(Config::default());
+    let (a, secret_a, _) = create(&app, 10, None).await;
+    let (_b, secret_b, _) = create(&app, 11, None).await;
+    assert_ne!(secret_a, secret_b);
+    for path in ["", "/next", "/policy", "/export"] {
+        let uri = format!("/api/sessions/{a}{path}");
+        let (status, v) = send(&app, request("GET", &uri, None, None, None)).await;
+        assert_error(status, &v, StatusCode::FORBIDDEN, "x-session-secret");
+        let (status, v) = send(&app, request("GET", &uri, None, Some(&secret_b), None)).await;
+        assert_error(status, &v, StatusCode::FORBIDDEN, "wrong session secret");
+    }
+    let (status, v) = post_demo(&app, &a, &secret_b, json!({ "step": 0 })).await;
+    assert_error(status, &v, StatusCode::FORBIDDEN, "wrong session secret");
+    let (status, v) = send(
+        &app,
+        request(
+            "DELETE",
+            &format!("/api/sessions/{a}"),
+            None,
+            Some(&secret_b),
+            None,
+        ),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::FORBIDDEN, "wrong session secret");
+    // the listing shows ids and counts, never secrets
+    let (status, list) = send(&app, request("GET", "/api/sessions", None, None, None)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(list.as_array().unwrap().len(), 2);
+    assert!(!list.to_string().contains(&secret_a));
+}
+
+#[tokio::test]
+async fn the_server_token_guards_the_api_but_not_the_page() {
+    let token = "s3cret-token";
+    let app = test_app(Config {
+        token: Some(token.into()),
+        ..Config::default()
+    });
+    let (status, v) = send(&app, request("GET", "/api/sessions", None, None, None)).await;
+    assert_error(status, &v, StatusCode::UNAUTHORIZED, "Bearer");
+    let (status, v) = send(
+        &app,
+        request("GET", "/api/sessions", None, None, Some("guess")),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::UNAUTHORIZED, "wrong access token");
+    let body = json!({ "settings": small_settings() }).to_string();
+    let (status, _) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let (id, secret, _) = create(&app, 12, Some(token)).await;
+    let (status, _) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(
+        status,
+        StatusCode::UNAUTHORIZED,
+        "the session secret alone is not enough"
+    );
+    let (status, _) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            Some(token),
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, page) = send(&app, request("GET", "/", None, None, None)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(page.as_str().unwrap().contains("<html"));
+    let (status, spec) = send(&app, request("GET", "/api/openapi.json", None, None, None)).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(spec["openapi"], "3.1.0");
+}
+
+#[test]
+fn binding_beyond_loopback_needs_a_token() {
+    let open = Config {
+        bind: "0.0.0.0".parse().unwrap(),
+        ..Config::default()
+    };
+    let err = open.check().unwrap_err().to_string();
+    assert!(err.contains("--token"), "{err}");
+    assert!(
+        Config {
+            token: Some("long-enough".into()),
+            ..open.clone()
+        }
+        .check()
+        .is_ok()
+    );
+    assert!(
+        Config {
+            token: Some("short".into()),
+            ..open
+        }
+        .check()
+        .is_err()
+    );
+    assert!(
+        Config {
+            bind: "::1".parse().unwrap(),
+            ..Config::default()
+        }
+        .check()
+        .is_ok()
+    );
+}
+
+#[tokio::test]
+async fn large_bodies_are_refused() {
+    let app = test_app(Config {
+        max_body: 1024,
+        ..Config::default()
+    });
+    let body = json!({ "name": "x".repeat(4000) }).to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::PAYLOAD_TOO_LARGE, "too large");
+}
+
+#[tokio::test]
+async fn export_lists_every_demonstration_and_delete_removes_the_session() {
+    let (app, id, secret) = started(13).await;
+    post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 1, "verdict": "better", "idempotency_key": "k1" }),
+    )
+    .await;
+    post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 2, "verdict": "cant_tell" }),
+    )
+    .await;
+    let (status, v) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}/export"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let demos = v["demonstrations"].as_array().unwrap();
+    assert_eq!(demos.len(), 3);
+    assert_eq!(demos[1]["verdict"], "better");
+    assert_eq!(demos[1]["idempotency_key"], "k1");
+    assert!(demos[2]["recorded_ms"].as_i64().unwrap() > 0);
+    let (status, csv) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}/export?format=csv"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let csv = csv.as_str().unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(csv.lines().nth(3).unwrap().starts_with("2,cant_tell,"));
+    let (status, v) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}/export?format=xml"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::BAD_REQUEST, "unknown export format");
+    let (status, _) = send(
+        &app,
+        request(
+            "DELETE",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NO_CONTENT);
+    let (status, _) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+}

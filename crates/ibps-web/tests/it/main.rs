@@ -1,0 +1,5 @@
+//! Integration tests of the web server: the API through tower's `oneshot`, a crash of the real
+//! binary, a loopback load test, and the page in a real headless Chromium.
+
+mod api;
+mod common;

@@ -59,7 +59,7 @@ impl<'a> Chain<'a> {
             *p = w + radius * *p;
             norm2 += *p * *p;
         }
-        if !(norm2 > 0.0) {
+        if norm2.is_nan() || norm2 <= 0.0 {
             return false;
         }
         let inv = 1.0 / norm2.sqrt();
@@ -69,7 +69,9 @@ impl<'a> Chain<'a> {
         let mut total = 0.0;
         for k in 0..self.order.len() {
             let j = self.order[k];
-            total += self.noise.ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
+            total += self
+                .noise
+                .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
             if total < threshold {
                 if k > 0 {
                     // transpose heuristic: rejecting judgments drift to the front
@@ -95,6 +97,19 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     cfg: &PosteriorConfig,
     rng_for_chain: F,
 ) -> Vec<f64> {
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    rejuvenate_with_threads(start, diffs, noise, cfg, rng_for_chain, threads)
+}
+
+/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    rng_for_chain: F,
+    threads: usize,
+) -> Vec<f64> {
     let n = cfg.particles;
     let c = cfg.chains.clamp(1, n);
     let keep = |i: usize| n / c + usize::from(i < n % c);
@@ -113,12 +128,19 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     if c == 1 {
         return run(0);
     }
-    let threads = std::thread::available_parallelism().map_or(1, usize::from).min(c);
+    let threads = threads.clamp(1, c);
     let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
     std::thread::scope(|scope| {
         let run = &run;
         let handles: Vec<_> = (0..threads)
-            .map(|t| scope.spawn(move || (t..c).step_by(threads).map(|i| (i, run(i))).collect::<Vec<_>>()))
+            .map(|t| {
+                scope.spawn(move || {
+                    (t..c)
+                        .step_by(threads)
+                        .map(|i| (i, run(i)))
+                        .collect::<Vec<_>>()
+                })
+            })
             .collect();
         for h in handles {
             for (i, part) in h.join().expect("a chain thread panicked") {
@@ -127,6 +149,39 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         }
     });
     parts.concat()
+}
+
+/// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
+/// state. It draws random numbers exactly as [`rejuvenate`] does, so the two chains must agree.
+pub fn reference_chain<R: Rng + ?Sized>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    steps: usize,
+    rng: &mut R,
+) -> Vec<f64> {
+    let dim = start.len();
+    let mut w = start.to_vec();
+    let mut lp = diffs.ln_likelihood(noise, &w, 0);
+    for _ in 0..steps {
+        let d = cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>();
+        let g: Vec<f64> = (0..dim).map(|_| StandardNormal.sample(rng)).collect();
+        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sphere::norm(&g);
+        let mut p: Vec<f64> = w.iter().zip(&g).map(|(a, b)| a + radius * b).collect();
+        let n = sphere::norm(&p);
+        if n == 0.0 {
+            continue;
+        }
+        p.iter_mut().for_each(|x| *x /= n);
+        let threshold = lp + rng.random::<f64>().ln();
+        let lq = diffs.ln_likelihood(noise, &p, 0);
+        if lq >= threshold {
+            w = p;
+            lp = lq;
+        }
+    }
+    w
 }
 
 /// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic).
@@ -158,11 +213,17 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
     // Aim a little inside the feasible set.
     let target = -margin + 1e-9_f64.max(margin * 1e-6);
     let violation = |w: &[f64]| -> f64 {
-        (0..diffs.len()).map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0)).sum()
+        (0..diffs.len())
+            .map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0))
+            .sum()
     };
-    let mut ranked: Vec<(f64, usize)> = (0..post.n()).map(|i| (violation(post.point(i)), i)).collect();
+    let mut ranked: Vec<(f64, usize)> = (0..post.n())
+        .map(|i| (violation(post.point(i)), i))
+        .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let norms: Vec<f64> = (0..diffs.len()).map(|i| sphere::norm(diffs.get(i)).max(1e-300)).collect();
+    let norms: Vec<f64> = (0..diffs.len())
+        .map(|i| sphere::norm(diffs.get(i)).max(1e-300))
+        .collect();
     for &(_, i) in ranked.iter().take(16) {
         let mut w = post.point(i).to_vec();
         for it in 0..20_000 {
@@ -186,7 +247,9 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
             if sn == 0.0 {
                 break;
             }
-            w.iter_mut().zip(&step).for_each(|(a, s)| *a += eta * s / sn);
+            w.iter_mut()
+                .zip(&step)
+                .for_each(|(a, s)| *a += eta * s / sn);
             let wn = sphere::norm(&w);
             if wn == 0.0 {
                 break;
@@ -194,5 +257,8 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
             w.iter_mut().for_each(|a| *a /= wn);
         }
     }
-    Err(Error::Inconsistent { n_judgments: diffs.len(), noise: noise.to_string() })
+    Err(Error::Inconsistent {
+        n_judgments: diffs.len(),
+        noise: noise.to_string(),
+    })
 }

@@ -1,7 +1,9 @@
-//! The `ibps` command: run IBPS sessions against a simulated expert, and print Lemma 1's bound.
+//! The `ibps` command: run IBPS sessions against a simulated expert, teach one in the browser
+//! (`ibps teach`), and print Lemma 1's bound.
 
 mod learn_args;
 mod run;
+mod teach;
 
 use std::process::ExitCode;
 
@@ -20,6 +22,8 @@ enum Command {
     /// Run seeded IBPS sessions against a simulated expert (built-in grid world by default);
     /// writes one JSON line per interaction.
     Run(Box<run::RunArgs>),
+    /// Teach a robot in the browser, or serve the robot HTTP API: prints the URL.
+    Teach(teach::TeachArgs),
     /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
     Bound {
         /// The noise parameter M (a number or a fraction like 1/4).
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(*args),
+        Command::Teach(args) => teach::run(args),
         Command::Bound { m } => {
             println!("{}", ibps::lemma1_constant(m));
             Ok(())

@@ -172,7 +172,7 @@ pub struct SessionView {
 
 /// Builds the view (computes the next demonstration if needed).
 pub fn view(s: &mut Session) -> AppResult<SessionView> {
-    let next = s.next()?.clone();
+    let next = s.pending()?.clone();
     let learner = s.learner();
     let mdp = learner.mdp();
     let mean = learner.posterior_mean();
@@ -322,7 +322,7 @@ pub async fn next(
     blocking(move || {
         let s = authorised(&state, &id, &headers)?;
         let mut s = lock(&s)?;
-        Ok(Json(s.next()?.clone()))
+        Ok(Json(s.pending()?.clone()))
     })
     .await
 }

@@ -320,12 +320,17 @@ pub async fn bind(config: &Config) -> AppResult<(tokio::net::TcpListener, String
     Ok((listener, url))
 }
 
-/// Serves the app on a bound listener until the process ends.
+/// Serves the app on a bound listener until `shutdown` completes (for example on Ctrl-C).
 ///
 /// # Errors
 /// [`AppError::Internal`] if serving fails.
-pub async fn serve(listener: tokio::net::TcpListener, state: AppState) -> AppResult<()> {
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> AppResult<()> {
     axum::serve(listener, app(state))
+        .with_graceful_shutdown(shutdown)
         .await
         .map_err(|e| AppError::Internal(format!("server: {e}")))
 }

@@ -287,7 +287,7 @@ impl Session {
     ///
     /// # Errors
     /// [`AppError::Internal`] if the learner fails to choose.
-    pub fn next(&mut self) -> AppResult<&Next> {
+    pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
             let clock = Instant::now();
@@ -387,7 +387,7 @@ impl Session {
                 (None, u, None)
             }
             (None, None) => {
-                let next = self.next()?;
+                let next = self.pending()?;
                 (
                     Some(next.states.clone()),
                     next.features.clone(),

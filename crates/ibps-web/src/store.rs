@@ -97,7 +97,7 @@ fn to_blob(u: &[f64]) -> Vec<u8> {
 }
 
 fn from_blob(b: &[u8]) -> AppResult<Vec<f64>> {
-    if b.len() % 8 != 0 {
+    if !b.len().is_multiple_of(8) {
         return Err(AppError::Internal(format!(
             "stored feature vector has {} bytes, not a multiple of 8",
             b.len()

@@ -2,4 +2,5 @@
 //! binary, a loopback load test, and the page in a real headless Chromium.
 
 mod api;
+mod browser;
 mod common;

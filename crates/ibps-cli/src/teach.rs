@@ -50,17 +50,19 @@ pub fn run(args: TeachArgs) -> Result<()> {
             .with_context(|| format!("restoring the sessions stored in {}", args.db.display()))?;
         let n = state.sessions()?.len();
         let (listener, url) = ibps_web::bind(&config).await.context("--bind / --port")?;
-        println!("ibps teach: serving {url}");
-        println!(
+        // A closed stdout must not stop the server: write errors are ignored.
+        let mut out = std::io::stdout().lock();
+        let api = url.split('#').next().unwrap_or(&url);
+        let _ = writeln!(out, "ibps teach: serving {url}");
+        let _ = writeln!(
+            out,
             "  database {} ({n} session{} restored)",
             args.db.display(),
             if n == 1 { "" } else { "s" }
         );
-        println!(
-            "  robot API: {}api/openapi.json; stop with Ctrl-C",
-            url.split('#').next().unwrap_or(&url)
-        );
-        std::io::stdout().flush().context("writing to stdout")?;
+        let _ = writeln!(out, "  robot API: {api}api/openapi.json; stop with Ctrl-C");
+        let _ = out.flush();
+        drop(out);
         let shutdown = async {
             let _ = tokio::signal::ctrl_c().await;
         };

@@ -4,3 +4,5 @@
 mod api;
 mod browser;
 mod common;
+mod http;
+mod load;

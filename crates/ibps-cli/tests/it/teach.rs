@@ -145,3 +145,30 @@ fn binding_a_public_address_needs_a_token() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--token"), "{err}");
 }
+
+#[test]
+fn the_example_robot_client_plays_a_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, http) = start(&dir.path().join("robot.db"));
+    let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/robot_client.py");
+    let out = Command::new("python3")
+        .arg(client)
+        .args([
+            "--url",
+            &format!("http://{}", http.addr),
+            "--judgments",
+            "4",
+            "--particles",
+            "300",
+        ])
+        .output()
+        .expect("python3 runs (the example client needs only its standard library)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("judgments   4"), "{stdout}");
+    assert!(stdout.contains("learned policy"), "{stdout}");
+}

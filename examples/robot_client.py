@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Plays the robot's side of `ibps teach` over its HTTP API (Python standard library only).
+
+The robot creates a session for its model (the paper's grid world), then loops: ask the server
+which policy to demonstrate, run it in its own simulator (here a small grid-world simulation
+standing in for the real robot), post the visited states with the expert's verdict against the
+best demonstration so far, and finally fetch the learned policy.
+
+The expert is either you at the terminal (--ask: answer b, w or c) or, by default, a scripted
+expert who prefers demonstrations that end nearer the upper-right corner.
+
+    ibps teach --port 8080 &
+    python3 examples/robot_client.py --url http://127.0.0.1:8080 --judgments 10
+"""
+
+import argparse
+import json
+import random
+import sys
+import urllib.error
+import urllib.request
+
+ROWS = COLS = 5
+GOAL = 4  # upper-right cell, unknown to the learner
+
+
+def call(base, method, path, body=None, secret=None, token=None):
+    """One JSON request; raises SystemExit with the server's message on an error status."""
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(base + path, data=data, method=method)
+    if data is not None:
+        req.add_header("Content-Type", "application/json")
+    if secret:
+        req.add_header("X-Session-Secret", secret)
+    if token:
+        req.add_header("Authorization", "Bearer " + token)
+    try:
+        with urllib.request.urlopen(req, timeout=60) as r:
+            return json.loads(r.read() or b"null")
+    except urllib.error.HTTPError as e:
+        raise SystemExit(f"{method} {path}: HTTP {e.code}: {json.loads(e.read()).get('error')}")
+
+
+def step(s, a, rng):
+    """The grid world's dynamics: a move succeeds with probability 1/2; walls stop it."""
+    r, c = divmod(s, COLS)
+    target = {0: (r - 1, c), 1: (r + 1, c), 2: (r, c - 1), 3: (r, c + 1)}.get(a)
+    if target is None or not (0 <= target[0] < ROWS and 0 <= target[1] < COLS):
+        return s
+    return target[0] * COLS + target[1] if rng.random() < 0.5 else s
+
+
+def demonstrate(behaviour, horizon, rng):
+    """Runs the behaviour on the "robot" and returns the visited states."""
+    s, states = 12, [12]
+    for _ in range(horizon - 1):
+        a = rng.randrange(5) if behaviour["kind"] == "uniform_random" else behaviour["actions"][s]
+        s = step(s, a, rng)
+        states.append(s)
+    return states
+
+
+def score(states):
+    """The scripted expert's taste: time spent near the goal."""
+    return sum(0.5 ** (abs(s // COLS - GOAL // COLS) + abs(s % COLS - GOAL % COLS)) for s in states)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--url", default="http://127.0.0.1:8080")
+    p.add_argument("--token", help="the server's access token, if it has one")
+    p.add_argument("--judgments", type=int, default=10)
+    p.add_argument("--particles", type=int, default=2000)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--ask", action="store_true", help="ask a person at the terminal for each verdict")
+    a = p.parse_args()
+    base, rng = a.url.rstrip("/") + "/api", random.Random(a.seed)
+
+    settings = {"particles": a.particles, "thin": 20, "restarts": 20, "horizon": 60}
+    created = call(base, "POST", "/sessions", {"name": "robot_client.py", "settings": settings, "seed": a.seed}, token=a.token)
+    sid, secret = created["id"], created["secret"]
+    horizon = created["session"]["settings"]["horizon"]
+    print(f"session {sid} created (keep its secret to resume it)")
+
+    best = None
+    for t in range(a.judgments + 1):
+        nxt = call(base, "GET", f"/sessions/{sid}/next", secret=secret, token=a.token)
+        states = demonstrate(nxt["behaviour"], horizon, rng)
+        verdict = None
+        if best is not None:
+            if a.ask:
+                ans = input(f"demonstration {t}: ends at {states[-1]}, best ends at {best[-1]}: [b]etter, [w]orse, [c]an't tell? ")
+                verdict = {"b": "better", "w": "worse"}.get(ans.strip()[:1].lower(), "cant_tell")
+            else:
+                verdict = "better" if score(states) > score(best) else "worse"
+        body = {"step": nxt["step"], "verdict": verdict, "states": states, "idempotency_key": f"{sid}-{nxt['step']}"}
+        r = call(base, "POST", f"/sessions/{sid}/demonstrations", body, secret=secret, token=a.token)
+        if verdict in (None, "better"):
+            best = states
+        b = r["session"]["belief"]
+        print(f"step {t:3d}: {verdict or 'baseline':9s} judgments {b['n_judgments']:3d}  ESS {b['ess']:8.1f}  certainty {b['certainty']:.2f}")
+
+    pol = call(base, "GET", f"/sessions/{sid}/policy", secret=secret, token=a.token)
+    names = "^v<>."
+    print("learned policy (^ v < > . per cell):")
+    for r in range(ROWS):
+        print("  " + " ".join(names[pol["best_policy"][r * COLS + c]] for c in range(COLS)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

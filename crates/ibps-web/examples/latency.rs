@@ -1,8 +1,12 @@
 //! Measures how long the next demonstration takes to appear after a judgment, at paper scale.
 //!
 //! ```text
-//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts]
+//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts] [think_ms]
 //! ```
+//!
+//! With `think_ms > 0` the server speculates (as `ibps teach` does): the expert takes `think_ms`
+//! to watch each demonstration before answering, while the server precomputes the learner after
+//! each possible verdict.
 //!
 //! Runs the real app in-process (tower `oneshot`, a SQLite file with `synchronous = FULL`), with a
 //! simulated expert (the grid world's true utility, ridge-integrated noise M = 1/4) answering in
@@ -71,11 +75,16 @@ async fn main() {
     let judgments = args.first().copied().unwrap_or(30);
     let particles = args.get(1).copied().unwrap_or(10_000);
     let restarts = args.get(2).copied().unwrap_or(50);
+    let think_ms = args.get(3).copied().unwrap_or(0) as u64;
+    let config = Config {
+        speculate: think_ms > 0,
+        ..Config::default()
+    };
     let dir = std::env::temp_dir().join(format!("ibps-latency-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a temp dir");
     let router = app(AppState::new(
         Store::open(dir.join("latency.db")).expect("a store"),
-        Config::default(),
+        config,
     )
     .expect("state"));
 
@@ -137,6 +146,7 @@ async fn main() {
             },
         );
         let body = json!({ "step": t, "verdict": verdict });
+        tokio::time::sleep(std::time::Duration::from_millis(think_ms)).await;
         let clock = Instant::now();
         let r = call(&router, "POST", &path, Some(&secret), body).await;
         let ms = clock.elapsed().as_secs_f64() * 1e3;

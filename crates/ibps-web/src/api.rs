@@ -170,9 +170,13 @@ pub struct SessionView {
     pub belief: Belief,
 }
 
-/// Builds the view (computes the next demonstration if needed).
-pub fn view(s: &mut Session) -> AppResult<SessionView> {
+/// Builds the view (computes the next demonstration if needed). With `speculate`, starts
+/// precomputing the learner after each possible verdict ([`Session::speculate`]).
+pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
     let next = s.pending()?.clone();
+    if speculate {
+        s.speculate()?;
+    }
     let learner = s.learner();
     let mdp = learner.mdp();
     let mean = learner.posterior_mean();
@@ -270,7 +274,7 @@ pub async fn create(
         };
         let mut session =
             Session::create(row.clone(), req.environment, req.settings, &state.limits())?;
-        let v = view(&mut session)?;
+        let v = view(&mut session, false)?;
         state.insert(session)?;
         let body = json!({ "id": row.id, "secret": row.secret, "session": v });
         Ok((StatusCode::CREATED, Json(body)).into_response())
@@ -308,7 +312,7 @@ pub async fn get(
     blocking(move || {
         let s = authorised(&state, &id, &headers)?;
         let mut s = lock(&s)?;
-        Ok(Json(view(&mut s)?))
+        Ok(Json(view(&mut s, state.config().speculate)?))
     })
     .await
 }
@@ -369,7 +373,7 @@ pub async fn post_demo(
                 duplicate: true,
             };
             return Ok(Json(
-                json!({ "recorded": recorded, "session": view(&mut s)? }),
+                json!({ "recorded": recorded, "session": view(&mut s, state.config().speculate)? }),
             ));
         }
         let row = s.tell(posted)?;
@@ -384,7 +388,7 @@ pub async fn post_demo(
             duplicate: false,
         };
         Ok(Json(
-            json!({ "recorded": recorded, "session": view(&mut s)? }),
+            json!({ "recorded": recorded, "session": view(&mut s, state.config().speculate)? }),
         ))
     })
     .await
@@ -406,7 +410,9 @@ pub async fn undo(
         }
         state.store()?.delete_demo(&id, s.step() - 1)?;
         let removed = s.undo()?;
-        Ok(Json(json!({ "undone": removed, "session": view(&mut s)? })))
+        Ok(Json(
+            json!({ "undone": removed, "session": view(&mut s, state.config().speculate)? }),
+        ))
     })
     .await
 }

@@ -70,6 +70,10 @@ pub struct Config {
     pub max_body: usize,
     /// Limits on what a session may ask.
     pub limits: Limits,
+    /// Precompute, while the expert watches, the learner after each possible verdict on the
+    /// server's own rendition of a demonstration, so the next one appears at once
+    /// ([`session::Session::speculate`]). Costs CPU; off by default, on in `ibps teach`.
+    pub speculate: bool,
 }
 
 impl Default for Config {
@@ -80,6 +84,7 @@ impl Default for Config {
             token: None,
             max_body: 2 * 1024 * 1024,
             limits: Limits::default(),
+            speculate: false,
         }
     }
 }

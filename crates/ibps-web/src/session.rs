@@ -180,6 +180,50 @@ pub struct Session {
     next: Option<Next>,
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
+    speculation: Option<Speculation>,
+}
+
+/// The learner after one possible verdict, and what it would show next.
+#[derive(Debug)]
+struct Ready {
+    learner: Learner,
+    next: Next,
+    update_ms: f64,
+    report: Option<UpdateReport>,
+}
+
+/// Background computations of the learner after each possible verdict at one step.
+#[derive(Debug)]
+struct Speculation {
+    step: usize,
+    features: Vec<f64>,
+    handles: Vec<(Verdict, std::thread::JoinHandle<AppResult<Ready>>)>,
+}
+
+/// The demonstration `learner` asks for next, rendered in its model with the world stream of
+/// `(seed, step)`.
+fn render_next(learner: &Learner, seed: u64) -> AppResult<Next> {
+    let step = learner.n_demonstrations();
+    let clock = Instant::now();
+    let behaviour = learner.ask().map_err(AppError::internal)?;
+    let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+    let mut rng = stream(seed, &[role::WORLD, step as u64]);
+    let states = sample_trajectory(
+        learner.mdp(),
+        &behaviour,
+        learner.settings().horizon,
+        &mut rng,
+    );
+    let features = learner.features(&states).map_err(AppError::internal)?;
+    Ok(Next {
+        step,
+        behaviour,
+        states,
+        features,
+        needs_verdict: step > 0,
+        shown_ms: now_ms(),
+        select_ms,
+    })
 }
 
 /// Milliseconds since the Unix epoch.
@@ -225,6 +269,7 @@ impl Session {
             next: None,
             update_ms: None,
             last_update: None,
+            speculation: None,
         })
     }
 
@@ -251,6 +296,7 @@ impl Session {
             next: None,
             update_ms: None,
             last_update,
+            speculation: None,
         })
     }
 
@@ -290,25 +336,69 @@ impl Session {
     pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
-            let clock = Instant::now();
-            let behaviour = self.learner.ask().map_err(AppError::internal)?;
-            let select_ms = clock.elapsed().as_secs_f64() * 1e3;
-            let mdp = self.learner.mdp();
-            let mut rng = stream(self.row.seed, &[role::WORLD, step as u64]);
-            let states =
-                sample_trajectory(mdp, &behaviour, self.learner.settings().horizon, &mut rng);
-            let features = self.learner.features(&states).map_err(AppError::internal)?;
-            self.next = Some(Next {
-                step,
-                behaviour,
-                states,
-                features,
-                needs_verdict: step > 0,
-                shown_ms: now_ms(),
-                select_ms,
-            });
+            self.next = Some(render_next(&self.learner, self.row.seed)?);
         }
         Ok(self.next.as_ref().expect("just computed"))
+    }
+
+    /// Starts computing, in background threads, the learner after each possible verdict on the
+    /// pending demonstration, and the demonstration that would follow. While the person watches
+    /// the animation the expensive part (a rejuvenation, the next selection) is done; the verdict
+    /// then only installs the result. The result is identical to computing it after the verdict:
+    /// [`Learner::tell`] and [`Learner::ask`] are pure functions of the learner and the seed.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the pending demonstration cannot be computed.
+    pub fn speculate(&mut self) -> AppResult<()> {
+        let step = self.step();
+        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step == step) {
+            return Ok(());
+        }
+        let features = self.pending()?.features.clone();
+        let seed = self.row.seed;
+        let handles = [Verdict::Better, Verdict::Worse, Verdict::CantTell]
+            .into_iter()
+            .map(|verdict| {
+                let mut learner = self.learner.clone();
+                let u = features.clone();
+                let handle = std::thread::Builder::new()
+                    .name(format!("ibps-speculate-{}-{step}", self.row.id))
+                    .spawn(move || -> AppResult<Ready> {
+                        let clock = Instant::now();
+                        let report = learner.tell(&u, Some(verdict))?;
+                        let update_ms = clock.elapsed().as_secs_f64() * 1e3;
+                        let next = render_next(&learner, seed)?;
+                        Ok(Ready {
+                            learner,
+                            next,
+                            update_ms,
+                            report,
+                        })
+                    })
+                    .map_err(|e| {
+                        AppError::Internal(format!("cannot start a worker thread: {e}"))
+                    })?;
+                Ok((verdict, handle))
+            })
+            .collect::<AppResult<Vec<_>>>()?;
+        self.speculation = Some(Speculation {
+            step,
+            features,
+            handles,
+        });
+        Ok(())
+    }
+
+    /// The speculated result for `verdict` on `features` at the current step, if there is one
+    /// (waits for its thread, which started before the verdict came).
+    fn take_speculation(&mut self, features: &[f64], verdict: Option<Verdict>) -> Option<Ready> {
+        let spec = self.speculation.take()?;
+        let verdict = verdict?;
+        if spec.step != self.step() || spec.features != features {
+            return None;
+        }
+        let (_, handle) = spec.handles.into_iter().find(|(v, _)| *v == verdict)?;
+        handle.join().ok()?.ok()
     }
 
     /// The step an idempotency key was recorded at, if it was.
@@ -395,10 +485,20 @@ impl Session {
                 )
             }
         };
-        let clock = Instant::now();
-        let report = self.learner.tell(&features, posted.verdict)?;
-        self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
-        self.last_update = report;
+        if let Some(ready) = self.take_speculation(&features, posted.verdict) {
+            self.learner = ready.learner;
+            self.next = Some(Next {
+                shown_ms: now_ms(),
+                ..ready.next
+            });
+            self.update_ms = Some(ready.update_ms);
+            self.last_update = ready.report;
+        } else {
+            let clock = Instant::now();
+            let report = self.learner.tell(&features, posted.verdict)?;
+            self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
+            self.last_update = report;
+        }
         let row = DemoRow {
             step,
             states,
@@ -437,6 +537,7 @@ impl Session {
     }
 
     fn rebuild(&mut self) -> AppResult<()> {
+        self.speculation = None;
         let learner = replay(
             &self.row,
             self.learner.mdp().clone(),

@@ -622,3 +622,71 @@ async fn export_lists_every_demonstration_and_delete_removes_the_session() {
     .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
 }
+
+#[tokio::test]
+async fn speculating_servers_show_exactly_what_plain_servers_show() {
+    let plain = test_app(Config::default());
+    let fast = test_app(Config {
+        speculate: true,
+        ..Config::default()
+    });
+    let mut views = Vec::new();
+    for app in [&plain, &fast] {
+        let (id, secret, _) = create(app, 21, None).await;
+        post_demo(app, &id, &secret, json!({ "step": 0 })).await;
+        let mut seen = Vec::new();
+        for (step, verdict) in [
+            (1, "better"),
+            (2, "worse"),
+            (3, "cant_tell"),
+            (4, "better"),
+            (5, "worse"),
+        ] {
+            if step == 3 {
+                // a robot's own demonstration on a speculating server: computed directly
+                let (status, r) = post_demo(
+                    app,
+                    &id,
+                    &secret,
+                    json!({ "step": step, "verdict": verdict, "states": [12, 13, 8] }),
+                )
+                .await;
+                assert_eq!(status, StatusCode::OK, "{r}");
+                seen.push(r["session"]["next"]["states"].clone());
+                continue;
+            }
+            let (status, r) = post_demo(
+                app,
+                &id,
+                &secret,
+                json!({ "step": step, "verdict": verdict }),
+            )
+            .await;
+            assert_eq!(status, StatusCode::OK, "{r}");
+            let s = &r["session"];
+            seen.push(json!([
+                s["next"]["behaviour"],
+                s["next"]["states"],
+                s["belief"]["posterior_mean"],
+                s["belief"]["ess"]
+            ]));
+        }
+        let (_, u) = send(
+            app,
+            request(
+                "POST",
+                &format!("/api/sessions/{id}/undo"),
+                None,
+                Some(&secret),
+                None,
+            ),
+        )
+        .await;
+        seen.push(json!([
+            u["session"]["next"]["states"],
+            u["session"]["belief"]["posterior_mean"]
+        ]));
+        views.push(seen);
+    }
+    assert_eq!(views[0], views[1]);
+}

@@ -123,7 +123,9 @@ async fn main() {
         .await["demonstrations"][0]["features"],
     ));
     println!(
-        "particles {particles}, restarts {restarts}, horizon 300, thin 500; {judgments} judgments"
+        "particles {particles}, restarts {restarts}, horizon 300, thin 500; {judgments} judgments; \
+         think {think_ms} ms{}",
+        if think_ms > 0 { ", speculating" } else { "" }
     );
     println!(
         "{:>4} {:>8} {:>10} {:>10} {:>9} {:>7}",

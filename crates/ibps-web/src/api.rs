@@ -106,6 +106,9 @@ pub struct BestView {
     pub step: usize,
     /// Its visited states, when known.
     pub states: Option<Vec<usize>>,
+    /// The reaching robot's poses and camera images, when the server rendered it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frames: Option<Vec<crate::session::Frame>>,
 }
 
 /// What the learner believes now.
@@ -215,9 +218,10 @@ pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
             step: d.step,
             verdict: d.verdict,
         }),
-        best: s.best().map(|(step, states)| BestView {
-            step,
-            states: states.map(<[usize]>::to_vec),
+        best: s.best().map(|d| BestView {
+            step: d.step,
+            states: d.states.clone(),
+            frames: d.poses.as_deref().and_then(|p| s.world().frames(p)),
         }),
         next,
         belief,
@@ -437,6 +441,7 @@ fn demo_json(d: &DemoRow) -> serde_json::Value {
         "verdict": d.verdict,
         "states": d.states,
         "features": d.features,
+        "poses": d.poses,
         "idempotency_key": d.idempotency_key,
         "shown_ms": d.shown_ms,
         "recorded_ms": d.recorded_ms,

@@ -7,8 +7,11 @@
 //! shows exactly the demonstration it would have shown before a crash, and undo ([`Session::undo`])
 //! returns to exactly the state before the undone judgment.
 
+use std::sync::Arc;
 use std::time::Instant;
 
+use ibps::env::reaching::{self, Pose};
+use ibps::env::{ReachingRobot, ReachingWorld};
 use ibps::mdp::{Layout, sample_trajectory};
 use ibps::posterior::UpdateReport;
 use ibps::rng::{role, stream};
@@ -29,6 +32,68 @@ pub enum EnvironmentSpec {
         /// The MDP document itself.
         mdp: serde_json::Value,
     },
+    /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
+    /// learner plans in a model estimated from it with the session's seed.
+    Reaching,
+}
+
+/// A built environment: the learner's model, and the world the demonstrations run in.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The learner's tabular model.
+    model: Mdp,
+    /// The reaching-robot simulator the demonstrations run in; `None`: they are sampled in the
+    /// model itself.
+    robot: Option<ReachingRobot>,
+}
+
+impl World {
+    /// The learner's tabular model.
+    pub fn model(&self) -> &Mdp {
+        &self.model
+    }
+
+    /// The camera frames of a run of poses (reaching robot only).
+    pub fn frames(&self, poses: &[Pose]) -> Option<Vec<Frame>> {
+        let robot = self.robot.as_ref()?;
+        Some(
+            poses
+                .iter()
+                .map(|p| Frame {
+                    pose: *p,
+                    pixels: robot.led_pixels(p),
+                })
+                .collect(),
+        )
+    }
+}
+
+/// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Frame {
+    /// Position and heading on the floor.
+    pub pose: Pose,
+    /// The lit pixels `(column, row)` of the target's LEDs in the 52 x 39 image.
+    pub pixels: Vec<(usize, usize)>,
+}
+
+/// The reaching robot's states on a grid: distance bins as rows (closest at the top), the
+/// orientation bins as columns, "no target in sight" below.
+fn reaching_layout() -> Layout {
+    let cells = (0..reaching::N_STATES)
+        .map(|s| {
+            if s == reaching::NO_TARGET {
+                (5, 1)
+            } else {
+                (4 - s / 3, s % 3)
+            }
+        })
+        .collect();
+    Layout {
+        rows: 6,
+        cols: 3,
+        cells,
+    }
 }
 
 impl EnvironmentSpec {
@@ -37,18 +102,38 @@ impl EnvironmentSpec {
         match self {
             EnvironmentSpec::Gridworld => "gridworld",
             EnvironmentSpec::Mdp { .. } => "mdp",
+            EnvironmentSpec::Reaching => "reaching",
         }
     }
 
-    /// Builds the tabular model.
+    /// Builds the world; the reaching robot's model is estimated from the stream
+    /// `(seed, WORLD, u64::MAX)`, so a restored session gets the identical model.
     ///
     /// # Errors
     /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
-    pub fn build(&self) -> AppResult<Mdp> {
+    pub fn build(&self, seed: u64) -> AppResult<World> {
+        let tabular = |model| World { model, robot: None };
         match self {
-            EnvironmentSpec::Gridworld => GridWorld::paper().build().map_err(AppError::internal),
+            EnvironmentSpec::Gridworld => GridWorld::paper()
+                .build()
+                .map(tabular)
+                .map_err(AppError::internal),
             EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
+                .map(tabular)
                 .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
+            EnvironmentSpec::Reaching => {
+                let mut rng = stream(seed, &[role::WORLD, u64::MAX]);
+                let ReachingWorld { robot, model } = ReachingRobot::paper()
+                    .world(reaching::MODEL_SAMPLES, &mut rng)
+                    .map_err(AppError::internal)?;
+                let model = model
+                    .with_layout(reaching_layout())
+                    .map_err(AppError::internal)?;
+                Ok(World {
+                    model,
+                    robot: Some(robot),
+                })
+            }
         }
     }
 }
@@ -131,6 +216,9 @@ pub struct Next {
     pub states: Vec<usize>,
     /// Their feature vector `u`.
     pub features: Vec<f64>,
+    /// The reaching robot's poses and camera images, step by step (reaching robot only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frames: Option<Vec<Frame>>,
     /// Whether a verdict is expected (false for the first demonstration).
     pub needs_verdict: bool,
     /// When it was first computed, milliseconds since the Unix epoch.
@@ -175,6 +263,7 @@ pub struct Recorded {
 pub struct Session {
     row: SessionRow,
     spec: EnvironmentSpec,
+    world: Arc<World>,
     learner: Learner,
     demos: Vec<DemoRow>,
     next: Option<Next>,
@@ -200,26 +289,35 @@ struct Speculation {
     handles: Vec<(Verdict, std::thread::JoinHandle<AppResult<Ready>>)>,
 }
 
-/// The demonstration `learner` asks for next, rendered in its model with the world stream of
+/// The demonstration `learner` asks for next, rendered in the world with the world stream of
 /// `(seed, step)`.
-fn render_next(learner: &Learner, seed: u64) -> AppResult<Next> {
+fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
     let step = learner.n_demonstrations();
     let clock = Instant::now();
     let behaviour = learner.ask().map_err(AppError::internal)?;
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
     let mut rng = stream(seed, &[role::WORLD, step as u64]);
-    let states = sample_trajectory(
-        learner.mdp(),
-        &behaviour,
-        learner.settings().horizon,
-        &mut rng,
-    );
+    let horizon = learner.settings().horizon;
+    let (states, frames) = match &world.robot {
+        None => (
+            sample_trajectory(learner.mdp(), &behaviour, horizon, &mut rng),
+            None,
+        ),
+        Some(robot) => {
+            let poses = robot.demonstrate_poses(&behaviour, horizon, &mut rng);
+            (
+                poses.iter().map(|p| robot.state(p)).collect(),
+                world.frames(&poses),
+            )
+        }
+    };
     let features = learner.features(&states).map_err(AppError::internal)?;
     Ok(Next {
         step,
         behaviour,
         states,
         features,
+        frames,
         needs_verdict: step > 0,
         shown_ms: now_ms(),
         select_ms,
@@ -257,13 +355,14 @@ impl Session {
         settings: Settings,
         limits: &Limits,
     ) -> AppResult<Self> {
-        let mdp = spec.build()?;
-        limits.check(&settings, &mdp)?;
-        let learner =
-            Learner::new(mdp, settings, row.seed).map_err(|e| AppError::Invalid(e.to_string()))?;
+        let world = spec.build(row.seed)?;
+        limits.check(&settings, world.model())?;
+        let learner = Learner::new(world.model().clone(), settings, row.seed)
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
         Ok(Session {
             row,
             spec,
+            world: Arc::new(world),
             learner,
             demos: Vec::new(),
             next: None,
@@ -285,12 +384,13 @@ impl Session {
             serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
         let settings: Settings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
-        let mdp = spec.build()?;
-        let learner = replay(&row, mdp, settings, &demos)?;
+        let world = spec.build(row.seed)?;
+        let learner = replay(&row, world.model().clone(), settings, &demos)?;
         let last_update = learner.last_update();
         Ok(Session {
             row,
             spec,
+            world: Arc::new(world),
             learner,
             demos,
             next: None,
@@ -336,7 +436,7 @@ impl Session {
     pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
-            self.next = Some(render_next(&self.learner, self.row.seed)?);
+            self.next = Some(render_next(&self.learner, self.row.seed, &self.world)?);
         }
         Ok(self.next.as_ref().expect("just computed"))
     }
@@ -361,13 +461,14 @@ impl Session {
             .map(|verdict| {
                 let mut learner = self.learner.clone();
                 let u = features.clone();
+                let world = Arc::clone(&self.world);
                 let handle = std::thread::Builder::new()
                     .name(format!("ibps-speculate-{}-{step}", self.row.id))
                     .spawn(move || -> AppResult<Ready> {
                         let clock = Instant::now();
                         let report = learner.tell(&u, Some(verdict))?;
                         let update_ms = clock.elapsed().as_secs_f64() * 1e3;
-                        let next = render_next(&learner, seed)?;
+                        let next = render_next(&learner, seed, &world)?;
                         Ok(Ready {
                             learner,
                             next,
@@ -445,6 +546,7 @@ impl Session {
             _ => {}
         }
         let n_states = self.learner.mdp().n_states();
+        let mut poses = None;
         let (states, features, shown_ms) = match (posted.states, posted.features) {
             (Some(_), Some(_)) => {
                 return Err(AppError::BadRequest(
@@ -478,6 +580,10 @@ impl Session {
             }
             (None, None) => {
                 let next = self.pending()?;
+                poses = next
+                    .frames
+                    .as_ref()
+                    .map(|f| f.iter().map(|f| f.pose).collect());
                 (
                     Some(next.states.clone()),
                     next.features.clone(),
@@ -502,6 +608,7 @@ impl Session {
         let row = DemoRow {
             step,
             states,
+            poses,
             features,
             verdict: posted.verdict,
             idempotency_key: posted.idempotency_key,
@@ -550,13 +657,17 @@ impl Session {
         Ok(())
     }
 
-    /// The states of the best-so-far demonstration, with its step (when its states are known).
-    pub fn best(&self) -> Option<(usize, Option<&[usize]>)> {
+    /// The best-so-far demonstration, when there is one.
+    pub fn best(&self) -> Option<&DemoRow> {
         if self.demos.is_empty() {
             return None;
         }
-        let best = self.learner.archive().best;
-        Some((best, self.demos.get(best).and_then(|d| d.states.as_deref())))
+        self.demos.get(self.learner.archive().best)
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
     }
 
     /// Counts of verdicts: (better or worse, can't tell).

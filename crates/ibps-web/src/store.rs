@@ -10,6 +10,7 @@
 use std::path::Path;
 
 use ibps::Verdict;
+use ibps::env::reaching::Pose;
 use rusqlite::{Connection, OptionalExtension, params};
 
 use crate::error::{AppError, AppResult};
@@ -29,6 +30,7 @@ CREATE TABLE IF NOT EXISTS demonstrations (
     session_id      TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
     step            INTEGER NOT NULL,
     states          TEXT,
+    poses           TEXT,
     features        BLOB NOT NULL,
     verdict         TEXT,
     idempotency_key TEXT,
@@ -66,6 +68,8 @@ pub struct DemoRow {
     pub step: usize,
     /// Visited model states, when known.
     pub states: Option<Vec<usize>>,
+    /// The reaching robot's poses, when the server rendered the demonstration in its simulator.
+    pub poses: Option<Vec<Pose>>,
     /// The trajectory's feature vector `u`.
     pub features: Vec<f64>,
     /// The verdict against the best so far (`None` for the first demonstration).
@@ -157,17 +161,26 @@ impl Store {
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails (including a duplicate step).
     pub fn insert_demo(&self, session: &str, d: &DemoRow) -> AppResult<()> {
-        let states = d
-            .states
-            .as_ref()
-            .map(|s| serde_json::to_string(s).expect("a list of integers serialises"));
+        let json = |v: Option<String>| v;
+        let states = json(
+            d.states
+                .as_ref()
+                .map(|s| serde_json::to_string(s).expect("integers serialise")),
+        );
+        let poses = json(
+            d.poses
+                .as_ref()
+                .map(|p| serde_json::to_string(p).expect("finite poses serialise")),
+        );
         self.conn.execute(
-            "INSERT INTO demonstrations (session_id, step, states, features, verdict, idempotency_key, shown_ms, recorded_ms)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            "INSERT INTO demonstrations
+                 (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
             params![
                 session,
                 d.step as i64,
                 states,
+                poses,
                 to_blob(&d.features),
                 d.verdict.map(verdict_str),
                 d.idempotency_key,
@@ -246,61 +259,42 @@ impl Store {
     /// [`AppError::Internal`] if SQLite fails or a row is corrupt.
     pub fn demos(&self, session: &str) -> AppResult<Vec<DemoRow>> {
         let mut st = self.conn.prepare(
-            "SELECT step, states, features, verdict, idempotency_key, shown_ms, recorded_ms
+            "SELECT step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms
              FROM demonstrations WHERE session_id = ?1 ORDER BY step",
         )?;
-        type Raw = (
-            i64,
-            Option<String>,
-            Vec<u8>,
-            Option<String>,
-            Option<String>,
-            Option<i64>,
-            i64,
-        );
-        let raw = st
-            .query_map(params![session], |r| {
-                Ok((
-                    r.get(0)?,
-                    r.get(1)?,
-                    r.get(2)?,
-                    r.get(3)?,
-                    r.get(4)?,
-                    r.get(5)?,
-                    r.get(6)?,
+        let mut rows = st.query(params![session])?;
+        let mut out = Vec::new();
+        while let Some(r) = rows.next()? {
+            let step: i64 = r.get(0)?;
+            let corrupt = |what: &str, e: &dyn std::fmt::Display| {
+                AppError::Internal(format!(
+                    "session {session} step {step}: bad stored {what}: {e}"
                 ))
-            })?
-            .collect::<Result<Vec<Raw>, _>>()?;
-        raw.into_iter()
-            .map(
-                |(step, states, features, verdict, idempotency_key, shown_ms, recorded_ms)| {
-                    let states = states
-                        .map(|s| serde_json::from_str(&s))
-                        .transpose()
-                        .map_err(|e| {
-                            AppError::Internal(format!(
-                                "session {session} step {step}: bad stored states: {e}"
-                            ))
-                        })?;
-                    let verdict =
-                        verdict
-                            .map(|v| v.parse::<Verdict>())
-                            .transpose()
-                            .map_err(|e| {
-                                AppError::Internal(format!("session {session} step {step}: {e}"))
-                            })?;
-                    Ok(DemoRow {
-                        step: step as usize,
-                        states,
-                        features: from_blob(&features)?,
-                        verdict,
-                        idempotency_key,
-                        shown_ms,
-                        recorded_ms,
-                    })
-                },
-            )
-            .collect()
+            };
+            let states: Option<String> = r.get(1)?;
+            let poses: Option<String> = r.get(2)?;
+            let verdict: Option<String> = r.get(4)?;
+            out.push(DemoRow {
+                step: step as usize,
+                states: states
+                    .map(|s| serde_json::from_str(&s))
+                    .transpose()
+                    .map_err(|e| corrupt("states", &e))?,
+                poses: poses
+                    .map(|s| serde_json::from_str(&s))
+                    .transpose()
+                    .map_err(|e| corrupt("poses", &e))?,
+                features: from_blob(&r.get::<_, Vec<u8>>(3)?)?,
+                verdict: verdict
+                    .map(|v| v.parse::<Verdict>())
+                    .transpose()
+                    .map_err(|e| corrupt("verdict", &e))?,
+                idempotency_key: r.get(5)?,
+                shown_ms: r.get(6)?,
+                recorded_ms: r.get(7)?,
+            });
+        }
+        Ok(out)
     }
 }
 
@@ -325,6 +319,11 @@ mod tests {
         let d = DemoRow {
             step: 0,
             states: Some(vec![1, 2, 3]),
+            poses: Some(vec![Pose {
+                x: 0.1,
+                y: -0.2,
+                heading: 1.5,
+            }]),
             features: vec![0.1 + 0.2, 1.0 / 3.0, f64::MIN_POSITIVE],
             verdict: Some(Verdict::CantTell),
             idempotency_key: Some("k".into()),

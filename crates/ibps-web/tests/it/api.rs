@@ -690,3 +690,75 @@ async fn speculating_servers_show_exactly_what_plain_servers_show() {
     }
     assert_eq!(views[0], views[1]);
 }
+
+#[tokio::test]
+async fn the_reaching_robot_demonstrates_in_its_simulator_and_restores_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("reach.db");
+    let state = || {
+        ibps_web::AppState::new(
+            ibps_web::store::Store::open(&db).unwrap(),
+            Config::default(),
+        )
+        .unwrap()
+    };
+    let app = ibps_web::app(state());
+    let mut settings = small_settings();
+    settings["horizon"] = json!(20);
+    let body = json!({ "environment": { "kind": "reaching" }, "settings": settings, "seed": 31 });
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body.to_string()), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let (id, secret) = (
+        v["id"].as_str().unwrap().to_string(),
+        v["secret"].as_str().unwrap().to_string(),
+    );
+    assert_eq!(v["session"]["n_states"], 16);
+    assert_eq!(v["session"]["layout"]["rows"], 6);
+    let frames = v["session"]["next"]["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 20);
+    assert!(
+        frames[0]["pixels"]
+            .as_array()
+            .is_some_and(|p| !p.is_empty()),
+        "the target is in sight at the start"
+    );
+    post_demo(&app, &id, &secret, json!({ "step": 0 })).await;
+    let (status, r) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 1, "verdict": "better" }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{r}");
+    assert_eq!(
+        r["session"]["best"]["frames"].as_array().unwrap().len(),
+        20,
+        "the best keeps its poses"
+    );
+    drop(app);
+    let (status, again) = send(
+        &ibps_web::app(state()),
+        request(
+            "GET",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    for key in ["states", "frames", "behaviour"] {
+        assert_eq!(again["next"][key], r["session"]["next"][key], "{key}");
+    }
+    assert_eq!(
+        again["belief"]["posterior_mean"],
+        r["session"]["belief"]["posterior_mean"]
+    );
+    assert_eq!(again["best"], r["session"]["best"]);
+}

@@ -175,7 +175,7 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
         .unwrap();
     let better = c.wait().for_element(Locator::Id("better")).await.unwrap();
     wait_until("the first comparison", async || {
-        better.is_enabled().await.unwrap_or(false)
+        better.is_displayed().await.unwrap_or(false) && better.is_enabled().await.unwrap_or(false)
     })
     .await;
     assert_eq!(text(&c, "#n-judgments").await, "0");
@@ -222,6 +222,42 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     std::fs::write(
         screenshot_path("teach-setup.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
+
+    // the reaching robot: top-down animation with the camera image
+    let env = c.find(Locator::Id("env")).await.unwrap();
+    env.select_by_value("reaching").await.unwrap();
+    for (id, v) in [
+        ("particles", "300"),
+        ("restarts", "5"),
+        ("thin", "5"),
+        ("horizon", "40"),
+        ("seed", "3"),
+    ] {
+        set(&c, id, v).await;
+    }
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let better = c.wait().for_element(Locator::Id("better")).await.unwrap();
+    wait_until("the reaching session", async || {
+        better.is_displayed().await.unwrap_or(false) && better.is_enabled().await.unwrap_or(false)
+    })
+    .await;
+    better.click().await.unwrap();
+    wait_until("a reaching judgment", async || {
+        text(&c, "#status").await.starts_with("recorded")
+    })
+    .await;
+    assert_eq!(text(&c, "#n-judgments").await, "1");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    std::fs::write(
+        screenshot_path("teach-reaching.png"),
         c.screenshot().await.unwrap(),
     )
     .unwrap();

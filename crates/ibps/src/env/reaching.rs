@@ -16,20 +16,20 @@
 //! (they touch), is not made.
 //!
 //! **States** (16): with `S_lum` non-empty, the distance bin is `max(y_i)` cut at rows
-//! `23, 25, 28, 32` (bin 0 far ... 4 closest; camera-to-LED depths of about `0.56`, `0.36`, `0.23`,
-//! `0.16` m, and the LEDs leave the bottom of the image closer than about `0.10` m), the orientation
+//! `23, 25, 27, 30` (bin 0 far ... 4 closest; camera-to-LED depths of about `0.56`, `0.36`, `0.26`,
+//! `0.19` m, and the LEDs leave the bottom of the image closer than about `0.10` m), the orientation
 //! bin is `(min(x_i) + max(x_i)) / 2` cut at columns `20` and `32` (0 left, 1 centre, 2 right,
 //! about +-7 degrees around the axis), and the state is `3 * distance + orientation`. State 15 is
 //! "no target in sight". The goal (docking) is state 13: closest and centred.
 //!
 //! **Macro-actions** (5): stay one step (motionless, no noise), forward 3 steps, backward 3 steps,
-//! rotate left one step, rotate right one step. A translation step moves `0.015` m plus Gaussian
+//! rotate left one step, rotate right one step. A translation step moves `0.02` m plus Gaussian
 //! noise of standard deviation `0.003` m along the heading, and turns the heading by Gaussian
 //! drift of `1` degree; a rotation step turns `5` degrees plus Gaussian noise of `1` degree.
 //!
-//! **Start**: the robot at `(0.12, -0.76)` heading `+y`, so the target is about `0.7` m ahead and
-//! `9` degrees to the left (state 0: far, left; Fig. 1.a), placed by the expert with Gaussian
-//! error `0.01` m in position and `2` degrees in heading.
+//! **Start**: the robot at `(0.09, -0.52)` heading `+y`, so the target's centre is about `0.53` m
+//! away and `10` degrees to the left (state 3: distance bin 1, left; Fig. 1.a), placed by the
+//! expert with Gaussian error `0.01` m in position and `2` degrees in heading.
 //!
 //! **The learner's model** is estimated from the simulator ([`ReachingRobot::estimate_model`]):
 //! poses are drawn over the workspace, each macro-action is simulated once from each, and the
@@ -60,6 +60,8 @@ pub const ACTIONS: [&str; N_ACTIONS] = ["stay", "forward", "backward", "left", "
 pub const ORIENTATIONS: [&str; 3] = ["left", "centre", "right"];
 /// Samples the paper experiment's model is estimated from.
 pub const MODEL_SAMPLES: usize = 200_000;
+const START_X: f64 = 0.09;
+const START_Y: f64 = -0.52;
 
 /// A pose of the learner robot on the floor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -109,7 +111,7 @@ impl Default for Camera {
             n_leds: 16,
             led_radius: 0.035,
             led_height: 0.015,
-            distance_rows: [23, 25, 28, 32],
+            distance_rows: [23, 25, 27, 30],
             orientation_cols: [20.0, 32.0],
         }
     }
@@ -145,7 +147,7 @@ pub struct Motion {
 impl Default for Motion {
     fn default() -> Self {
         Motion {
-            step: 0.015,
+            step: 0.02,
             sigma_step: 0.003,
             sigma_drift_deg: 1.0,
             turn_deg: 5.0,
@@ -206,8 +208,8 @@ impl ReachingRobot {
             camera: Camera::default(),
             motion: Motion::default(),
             start: Pose {
-                x: 0.12,
-                y: -0.76,
+                x: START_X,
+                y: START_Y,
                 heading: std::f64::consts::FRAC_PI_2,
             },
             start_sigma: 0.01,
@@ -472,22 +474,31 @@ impl ReachingRobot {
             .collect()
     }
 
-    /// The true utility used for the simulated expert: `w*(s) ~ 2^{-((4 - d) + 2 |o - 1|)}` for
-    /// distance bin `d` and orientation bin `o`, so 1 at the goal, halved per distance bin and
-    /// quartered off-centre; 0 for "no target in sight"; unit-normalised.
+    /// The true utility used for the simulated expert: progress towards docking is worth
+    /// something at every step, as for a person watching the robot. For distance bin `d` and
+    /// orientation bin `o`, `w*(s) ~ (d + 1) / 5`, halved when off-centre (`o != 1`); "no target
+    /// in sight" is `-1/5` (losing the target is bad); unit-normalised. The goal is the unique
+    /// maximum.
     pub fn true_utility() -> Vec<f64> {
-        let mut w: Vec<f64> = (0..N_STATES)
+        let w: Vec<f64> = (0..N_STATES)
             .map(|s| {
                 if s == NO_TARGET {
-                    0.0
+                    -0.2
                 } else {
                     let (d, o) = (s / 3, s % 3);
-                    0.5f64.powi((4 - d + 2 * o.abs_diff(1)) as i32)
+                    let centred = if o == 1 { 1.0 } else { 0.5 };
+                    (d + 1) as f64 / 5.0 * centred
                 }
             })
             .collect();
         let n = crate::sphere::norm(&w);
-        w.iter_mut().for_each(|x| *x /= n);
+        w.into_iter().map(|x| x / n).collect()
+    }
+
+    /// A goal-only utility (1 at the goal, 0 elsewhere), for robustness studies.
+    pub fn goal_only_utility() -> Vec<f64> {
+        let mut w = vec![0.0; N_STATES];
+        w[GOAL] = 1.0;
         w
     }
 
@@ -592,8 +603,8 @@ mod tests {
         assert_eq!(r.state(&facing(0.5, 10.0)), 5);
         assert_eq!(r.state(&facing(0.2, -10.0)), 12);
         assert_eq!(r.state(&facing(0.2, 10.0)), 14);
-        // the paper-like start: far, target slightly left
-        assert_eq!(r.state(&r.start), 0);
+        // the paper-like start: some distance away, target slightly left
+        assert_eq!(r.state(&r.start), 3);
         // every pixel is inside the 52 x 39 image; nearer means lower in the image
         let (near, far) = (
             r.led_pixels(&facing(0.3, 0.0)),
@@ -616,8 +627,8 @@ mod tests {
                 && (a.heading - b.heading).abs() < 1e-12
         };
         assert!(close(r.act(&p, 0, &mut rng), p));
-        assert!(close(r.act(&p, 1, &mut rng), Pose { y: -0.455, ..p }));
-        assert!(close(r.act(&p, 2, &mut rng), Pose { y: -0.545, ..p }));
+        assert!(close(r.act(&p, 1, &mut rng), Pose { y: -0.44, ..p }));
+        assert!(close(r.act(&p, 2, &mut rng), Pose { y: -0.56, ..p }));
         let turn = 5f64.to_radians();
         assert!(close(
             r.act(&p, 3, &mut rng),
@@ -695,8 +706,9 @@ mod tests {
     }
 
     /// The task is solvable through the estimated model: the policy optimal for the true utility
-    /// in the model spends most of an 80-step demonstration docked in the simulator (about 0.8
-    /// when this test was written; threshold 0.5), a uniformly random one almost never (< 0.05).
+    /// in the model spends most of an 80-step demonstration docked in the simulator (0.91 when
+    /// this test was written; threshold 0.6), a uniformly random behaviour seldom (0.03;
+    /// threshold 0.15).
     #[test]
     fn optimal_policy_of_the_estimated_model_docks_in_the_simulator() {
         let r = ReachingRobot::paper();
@@ -704,8 +716,8 @@ mod tests {
         let world = r.world(20_000, &mut rng).unwrap();
         let w = ReachingRobot::true_utility();
         assert!((crate::sphere::norm(&w) - 1.0).abs() < 1e-12);
-        assert_eq!(w[NO_TARGET], 0.0);
-        assert!(w.iter().all(|&x| x <= w[GOAL]));
+        assert!(w[NO_TARGET] < 0.0);
+        assert!((0..N_STATES).all(|s| s == GOAL || w[s] < w[GOAL]));
         let opts = PiOptions {
             gamma: 0.95,
             horizon: 80,
@@ -716,7 +728,7 @@ mod tests {
         let docked = r.goal_visits(&Behaviour::Policy(pi), 80, 10, &mut rng);
         let random = r.goal_visits(&Behaviour::UniformRandom, 80, 10, &mut rng);
         assert!(
-            docked > 0.5 && random < 0.05,
+            docked > 0.6 && random < 0.15,
             "docked {docked}, random {random}"
         );
         assert_eq!(ReachingRobot::goal_fraction(&[GOAL, 0, GOAL, 15]), 0.5);

@@ -1,6 +1,8 @@
 //! The reaching robot at the paper's settings (section 3.1): a simulated expert with
 //! `M_E = 1/2` (or the `M_E` environment variable), printing the goal visits of the learner's
 //! answer after each interaction (Fig. 1.b) for each run, and their mean over runs.
+//! `UTILITY=goal-only` uses [`ReachingRobot::goal_only_utility`] for the expert; `STRATEGY=name`
+//! picks a baseline strategy.
 //!
 //! `cargo run --release -p ibps --example reaching [runs=5] [interactions=15] [particles=50000]`
 
@@ -30,12 +32,25 @@ fn main() -> ibps::Result<()> {
     let teacher = Teacher::Noisy {
         noise: Noise::RidgeIntegrated(m_e),
     };
+    if let Ok(s) = std::env::var("STRATEGY") {
+        settings.strategy = s.parse()?;
+    }
     let seed = 2014;
-    println!("seed {seed}, M_E = {m_e}, {} particles", settings.particles);
+    let goal_only = std::env::var("UTILITY").is_ok_and(|u| u == "goal-only");
+    println!(
+        "seed {seed}, M_E = {m_e}, {} particles, strategy {}, utility {}",
+        settings.particles,
+        settings.strategy,
+        if goal_only { "goal-only" } else { "shaped" }
+    );
     let robot = ReachingRobot::paper();
     // one model for all runs, estimated from the simulator on its own stream
     let world = robot.world(MODEL_SAMPLES, &mut stream(seed, &[role::WORLD, u64::MAX]))?;
-    let w_star = ReachingRobot::true_utility();
+    let w_star = if goal_only {
+        ReachingRobot::goal_only_utility()
+    } else {
+        ReachingRobot::true_utility()
+    };
     let clock = std::time::Instant::now();
     let mut table = vec![vec![0.0; interactions]; runs];
     for (run, row) in table.iter_mut().enumerate() {

@@ -42,6 +42,13 @@ impl<'a> Chain<'a> {
         }
     }
 
+    /// Transpose heuristic: the judgment that caused a rejection moves one place to the front.
+    fn demote(&mut self, k: usize) {
+        if k > 0 {
+            self.order.swap(k, k - 1);
+        }
+    }
+
     /// One Metropolis step; returns whether the proposal was accepted.
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
         let dim = self.w.len();
@@ -66,19 +73,36 @@ impl<'a> Chain<'a> {
         self.proposal.iter_mut().for_each(|p| *p *= inv);
         // Accept when ln p(w') >= ln p(w) + ln U, summing with early rejection.
         let threshold = self.ln_p + rng.random::<f64>().ln();
-        let mut total = 0.0;
-        for k in 0..self.order.len() {
-            let j = self.order[k];
-            total += self
-                .noise
-                .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
-            if total < threshold {
-                if k > 0 {
-                    // transpose heuristic: rejecting judgments drift to the front
-                    self.order.swap(k, k - 1);
+        let total = if threshold > -700.0 {
+            // In probability space while the threshold is representable: one logarithm per
+            // proposal instead of one per judgment.
+            let bound = threshold.exp();
+            let mut prod = 1.0;
+            for k in 0..self.order.len() {
+                let j = self.order[k];
+                prod *= self.noise.p(sphere::dot(&self.proposal, self.diffs.get(j)));
+                if prod < bound {
+                    self.demote(k);
+                    return false;
                 }
-                return false;
             }
+            prod.ln()
+        } else {
+            let mut total = 0.0;
+            for k in 0..self.order.len() {
+                let j = self.order[k];
+                total += self
+                    .noise
+                    .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
+                if total < threshold {
+                    self.demote(k);
+                    return false;
+                }
+            }
+            total
+        };
+        if total < threshold {
+            return false;
         }
         std::mem::swap(&mut self.w, &mut self.proposal);
         self.ln_p = total;
@@ -96,6 +120,19 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     noise: &Noise,
     cfg: &PosteriorConfig,
     rng_for_chain: F,
+) -> Vec<f64> {
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    rejuvenate_with_threads(start, diffs, noise, cfg, rng_for_chain, threads)
+}
+
+/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    rng_for_chain: F,
+    threads: usize,
 ) -> Vec<f64> {
     let n = cfg.particles;
     let c = cfg.chains.clamp(1, n);
@@ -115,9 +152,7 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     if c == 1 {
         return run(0);
     }
-    let threads = std::thread::available_parallelism()
-        .map_or(1, usize::from)
-        .min(c);
+    let threads = threads.clamp(1, c);
     let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
     std::thread::scope(|scope| {
         let run = &run;
@@ -138,6 +173,39 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         }
     });
     parts.concat()
+}
+
+/// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
+/// state. It draws random numbers exactly as [`rejuvenate`] does, so the two chains must agree.
+pub fn reference_chain<R: Rng + ?Sized>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    steps: usize,
+    rng: &mut R,
+) -> Vec<f64> {
+    let dim = start.len();
+    let mut w = start.to_vec();
+    let mut lp = diffs.ln_likelihood(noise, &w, 0);
+    for _ in 0..steps {
+        let d = cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>();
+        let g: Vec<f64> = (0..dim).map(|_| StandardNormal.sample(rng)).collect();
+        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sphere::norm(&g);
+        let mut p: Vec<f64> = w.iter().zip(&g).map(|(a, b)| a + radius * b).collect();
+        let n = sphere::norm(&p);
+        if n == 0.0 {
+            continue;
+        }
+        p.iter_mut().for_each(|x| *x /= n);
+        let threshold = lp + rng.random::<f64>().ln();
+        let lq = diffs.ln_likelihood(noise, &p, 0);
+        if lq >= threshold {
+            w = p;
+            lp = lq;
+        }
+    }
+    w
 }
 
 /// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic).

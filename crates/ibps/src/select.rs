@@ -202,29 +202,47 @@ pub fn select_with<R: Rng + ?Sized>(
     opts: &SelectOptions,
     rng: &mut R,
 ) -> Result<Selection> {
-    if let Some(criterion) = strategy.criterion() {
-        return select_scored(mdp, post, u_best, opts, criterion, rng);
-    }
-    check(mdp, post, u_best, opts)?;
-    let policy = match strategy {
-        Strategy::Random => Policy(
-            (0..mdp.n_states())
-                .map(|_| rng.random_range(0..mdp.n_actions()))
-                .collect(),
-        ),
+    let scored = |criterion, rng: &mut R| select_scored(mdp, post, u_best, opts, criterion, rng);
+    match strategy {
+        Strategy::Eus => scored(Criterion::EusNl, rng),
+        Strategy::EusN => scored(Criterion::EusN, rng),
+        Strategy::MutualInformation => scored(Criterion::MutualInformation, rng),
+        Strategy::VolumeRemoval => scored(Criterion::VolumeRemoval, rng),
+        Strategy::Random => {
+            check(mdp, post, u_best, opts)?;
+            let policy = Policy(
+                (0..mdp.n_states())
+                    .map(|_| rng.random_range(0..mdp.n_actions()))
+                    .collect(),
+            );
+            Ok(single(mdp, post, u_best, opts, policy, 0))
+        }
         Strategy::Thompson => {
+            check(mdp, post, u_best, opts)?;
             let w = post.point(post.sample_index(rng));
-            policy_iteration(mdp, &mdp.reward(w)?, &opts.pi())?
+            let policy = policy_iteration(mdp, &mdp.reward(w)?, &opts.pi())?;
+            Ok(single(mdp, post, u_best, opts, policy, 1))
         }
-        Strategy::EuOptimal => policy_iteration(mdp, &mdp.reward(&post.mean())?, &opts.pi())?,
-        Strategy::Eus | Strategy::EusN | Strategy::MutualInformation | Strategy::VolumeRemoval => {
-            unreachable!("handled by select_scored")
+        Strategy::EuOptimal => {
+            check(mdp, post, u_best, opts)?;
+            let policy = policy_iteration(mdp, &mdp.reward(&post.mean())?, &opts.pi())?;
+            Ok(single(mdp, post, u_best, opts, policy, 1))
         }
-    };
-    let solves = usize::from(strategy != Strategy::Random);
+    }
+}
+
+/// The selection of one policy chosen without query iteration, scored by its `EUS_NL`.
+fn single(
+    mdp: &Mdp,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    policy: Policy,
+    solves: usize,
+) -> Selection {
     let u_bar = expected_features(mdp, &policy, opts.gamma, opts.horizon, opts.normalize);
     let eus_nl = Scorer::new(post, u_best).eus_nl(&u_bar);
-    Ok(Selection {
+    Selection {
         policy: policy.clone(),
         score: eus_nl,
         candidates: vec![Candidate {
@@ -235,7 +253,7 @@ pub fn select_with<R: Rng + ?Sized>(
             restarts: 1,
         }],
         solves,
-    })
+    }
 }
 
 /// One candidate policy found by query iteration.

@@ -734,4 +734,49 @@ mod tests {
         assert_eq!(ReachingRobot::goal_fraction(&[GOAL, 0, GOAL, 15]), 0.5);
         ReachingRobot::paper_settings().validate().unwrap();
     }
+
+    #[test]
+    fn a_short_ibps_run_in_the_simulator_records_goal_visits() {
+        use crate::learner::{Learner, run_simulated};
+        use crate::rng::role;
+        use crate::teacher::Teacher;
+        let r = ReachingRobot::paper();
+        let world = r.world(5_000, &mut stream(3, &[role::WORLD])).unwrap();
+        let settings = Settings {
+            particles: 500,
+            restarts: 5,
+            samples: 2,
+            ..ReachingRobot::paper_settings()
+        };
+        let mut learner = Learner::new(world.model().clone(), settings, 3).unwrap();
+        let teacher = Teacher::Noisy {
+            noise: Noise::RidgeIntegrated(0.5),
+        };
+        let mut expert = teacher
+            .build(&ReachingRobot::true_utility(), stream(3, &[role::EXPERT]))
+            .unwrap();
+        let mut visits = Vec::new();
+        let mut metric_rng = stream(3, &[role::WORLD, 1]);
+        let mut observe = |l: &Learner, _: &crate::learner::InteractionRecord| {
+            let answer = Behaviour::Policy(l.best_policy());
+            visits.push(r.goal_visits(&answer, 80, 2, &mut metric_rng));
+        };
+        let records = run_simulated(
+            &world,
+            &mut learner,
+            expert.as_mut(),
+            4,
+            &mut stream(3, &[role::WORLD]),
+            &mut observe,
+        )
+        .unwrap();
+        assert_eq!(records.len(), 4);
+        assert_eq!(visits.len(), 4);
+        assert!(visits.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert!(
+            records
+                .iter()
+                .all(|x| x.true_utility <= x.optimal_true_utility + 1e-9)
+        );
+    }
 }

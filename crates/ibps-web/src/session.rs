@@ -446,12 +446,18 @@ impl Session {
     /// the animation the expensive part (a rejuvenation, the next selection) is done; the verdict
     /// then only installs the result. The result is identical to computing it after the verdict:
     /// [`Learner::tell`] and [`Learner::ask`] are pure functions of the learner and the seed.
+    /// Nothing is started while the client posts its own demonstrations.
     ///
     /// # Errors
     /// [`AppError::Internal`] if the pending demonstration cannot be computed.
     pub fn speculate(&mut self) -> AppResult<()> {
         let step = self.step();
         if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step == step) {
+            return Ok(());
+        }
+        // A client that demonstrates on its own (a robot posting its states or features) will not
+        // post the server's rendition: computing verdicts on it would only waste CPU.
+        if self.demos.last().is_some_and(|d| d.shown_ms.is_none()) {
             return Ok(());
         }
         let features = self.pending()?.features.clone();

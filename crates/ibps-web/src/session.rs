@@ -508,7 +508,7 @@ impl Session {
         handle.join().ok()?.ok()
     }
 
-    /// The step an idempotency key was recorded at, if it was.
+    /// The demonstration an idempotency key was recorded with, if it was.
     pub fn step_of_key(&self, key: &str) -> Option<&DemoRow> {
         self.demos
             .iter()
@@ -516,7 +516,7 @@ impl Session {
     }
 
     /// Checks a posted demonstration and tells it to the learner; returns the row to store.
-    /// On error the session is unchanged. Call [`Session::commit`] once the row is stored, or
+    /// On error the session is unchanged. The caller stores the row, and calls
     /// [`Session::rollback`] if storing failed.
     ///
     /// # Errors

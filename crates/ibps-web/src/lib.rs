@@ -281,6 +281,10 @@ async fn not_found() -> AppError {
     AppError::NotFound("no such route; the API is described at /api/openapi.json".into())
 }
 
+async fn method_not_allowed() -> AppError {
+    AppError::MethodNotAllowed("this route does not take this method; see /api/openapi.json".into())
+}
+
 async fn health() -> Json<serde_json::Value> {
     Json(serde_json::json!({ "ok": true, "version": env!("CARGO_PKG_VERSION") }))
 }
@@ -302,6 +306,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/openapi.json", get(openapi))
         .nest("/api", api)
         .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(state.config().max_body))
         .with_state(state)
 }

@@ -392,6 +392,8 @@ async fn unknown_sessions_and_routes_are_404() {
     assert_error(status, &v, StatusCode::NOT_FOUND, "no session");
     let (status, v) = send(&app, request("GET", "/api/what", None, None, None)).await;
     assert_error(status, &v, StatusCode::NOT_FOUND, "openapi");
+    let (status, v) = send(&app, request("PUT", "/api/sessions", None, None, None)).await;
+    assert_error(status, &v, StatusCode::METHOD_NOT_ALLOWED, "openapi");
 }
 
 #[tokio::test]

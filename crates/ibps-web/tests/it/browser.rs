@@ -142,6 +142,7 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
         Store::open_in_memory().unwrap(),
         Config {
             port: 0,
+            speculate: true, // as `ibps teach` runs
             ..Config::default()
         },
     )
@@ -182,10 +183,17 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
     let initial = heatmap(&c).await;
     assert_eq!(initial.len(), 25);
 
-    for (k, id) in ["better", "worse", "better", "worse", "better"]
-        .into_iter()
-        .enumerate()
-    {
+    // A scripted person who prefers demonstrations that spend their time near the goal (cell 4).
+    for k in 0..5 {
+        let closeness = "const near = (xs) => xs.reduce((a, s) => a + Math.pow(0.5, Math.floor(s / 5) + Math.abs(4 - s % 5)), 0); \
+                         return near(S.view.next.states) > near(S.view.best.states);";
+        let better = c
+            .execute(closeness, vec![])
+            .await
+            .unwrap()
+            .as_bool()
+            .unwrap();
+        let id = if better { "better" } else { "worse" };
         c.find(Locator::Id(id))
             .await
             .unwrap()

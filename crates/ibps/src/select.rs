@@ -26,7 +26,6 @@ use crate::mdp::{
 };
 use crate::noise::NoiseModel;
 use crate::posterior::Posterior;
-use crate::sphere::dot;
 
 /// Settings of the selection step; `Default` is the paper's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -295,6 +294,8 @@ pub struct Scorer<'a> {
     /// `columns[j * n_alive + k]` = coordinate `j` of the `k`-th live particle.
     columns: Vec<f64>,
     n_alive: usize,
+    /// Indices of the live particles in the posterior.
+    alive: Vec<usize>,
     best: Vec<f64>,
 }
 
@@ -316,6 +317,7 @@ impl<'a> Scorer<'a> {
             weights,
             columns,
             n_alive,
+            alive,
             best: Vec::new(),
         };
         scorer.best = scorer.utilities(u_best);
@@ -382,28 +384,33 @@ impl<'a> Scorer<'a> {
         }
     }
 
-    /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
-    pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
-        let mut eus = 0.0;
-        let mask: Vec<f64> = self
-            .utilities(u)
-            .iter()
+    /// `EUS_NL` from the live particles' utilities `b_i = <w_i, u>`.
+    fn eus_nl_of(&self, b: &[f64]) -> f64 {
+        b.iter()
             .zip(&self.best)
             .zip(&self.weights)
-            .map(|((&b, &a), &w)| {
-                eus += w * b.max(a);
-                if b > a { w } else { 0.0 }
-            })
-            .collect();
-        let next = (0..self.post.dim())
-            .map(|j| {
-                dot(
-                    &mask,
-                    &self.columns[j * self.n_alive..(j + 1) * self.n_alive],
-                )
-            })
-            .collect();
-        (eus, next)
+            .map(|((&b, &a), &w)| w * b.max(a))
+            .sum()
+    }
+
+    /// `w_next = sum omega_i w_i 1{b_i > <w_i, u_best>}` from the utilities `b_i = <w_i, u>`,
+    /// summing only the rows that count.
+    fn next_of(&self, b: &[f64]) -> Vec<f64> {
+        let mut next = vec![0.0; self.post.dim()];
+        for (((&b, &a), &w), &i) in b.iter().zip(&self.best).zip(&self.weights).zip(&self.alive) {
+            if b > a {
+                next.iter_mut()
+                    .zip(self.post.point(i))
+                    .for_each(|(n, &x)| *n += w * x);
+            }
+        }
+        next
+    }
+
+    /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
+    pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
+        let b = self.utilities(u);
+        (self.eus_nl_of(&b), self.next_of(&b))
     }
 }
 
@@ -412,6 +419,8 @@ impl<'a> Scorer<'a> {
 struct Node {
     u_bar: Vec<f64>,
     eus: f64,
+    /// `<w_i, u_bar>` for the live particles, kept for `w_next`.
+    utilities: Vec<f64>,
 }
 
 /// Caches Policy Iteration solves and policy evaluations within one selection step.
@@ -451,8 +460,16 @@ impl<'a> QueryCache<'a> {
                 self.opts.horizon,
                 self.opts.normalize,
             );
-            let eus = self.scorer.eus_nl(&u_bar);
-            self.nodes.insert(pi.clone(), Node { u_bar, eus });
+            let utilities = self.scorer.utilities(&u_bar);
+            let eus = self.scorer.eus_nl_of(&utilities);
+            self.nodes.insert(
+                pi.clone(),
+                Node {
+                    u_bar,
+                    eus,
+                    utilities,
+                },
+            );
         }
         &self.nodes[pi]
     }
@@ -463,8 +480,8 @@ impl<'a> QueryCache<'a> {
             return Ok(n.clone());
         }
         // w_{k+1} is only needed for policies the iteration moves on from.
-        let u_bar = self.node(pi).u_bar.clone();
-        let (_, w) = self.scorer.eus_nl_and_next(&u_bar);
+        self.node(pi);
+        let w = self.scorer.next_of(&self.nodes[pi].utilities);
         let n = if w.iter().all(|&x| x == 0.0) {
             None
         } else {

@@ -1,10 +1,11 @@
-//! The `ibps` command: run IBPS sessions and sweeps against a simulated expert, merge,
-//! plot and tabulate their results, and print Lemma 1's bound.
+//! The `ibps` command: run IBPS sessions and sweeps against a simulated expert, merge, plot and
+//! tabulate their results, teach one in the browser (`ibps teach`), and print Lemma 1's bound.
 
 mod learn_args;
 mod report;
 mod run;
 mod sweep;
+mod teach;
 
 use std::process::ExitCode;
 
@@ -31,6 +32,8 @@ enum Command {
     Plot(report::PlotArgs),
     /// Print the comparison table (markdown): interactions to reach 90% of the optimum, with CIs.
     Table(report::TableArgs),
+    /// Teach a robot in the browser, or serve the robot HTTP API: prints the URL.
+    Teach(teach::TeachArgs),
     /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
     Bound {
         /// The noise parameter M (a number or a fraction like 1/4).
@@ -54,6 +57,7 @@ fn main() -> ExitCode {
         Command::Merge(args) => sweep::run_merge(args),
         Command::Plot(args) => report::plot(args),
         Command::Table(args) => report::table(args),
+        Command::Teach(args) => teach::run(args),
         Command::Bound { m } => {
             println!("{}", ibps::lemma1_constant(m));
             Ok(())

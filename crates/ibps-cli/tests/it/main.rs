@@ -2,3 +2,4 @@
 
 mod lab;
 mod run_cmd;
+mod teach;

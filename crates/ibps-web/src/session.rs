@@ -1,0 +1,695 @@
+//! One teaching session: its environment, its learner, its archive, and the turn rules.
+//!
+//! A session is a [`Learner`] plus the rows it was told. The next demonstration is a pure
+//! function of the session's seed and step: the learner's [`Learner::ask`] draws from
+//! `(seed, SELECT, step)`, and the server's own rendition of that behaviour in the environment
+//! draws from `(seed, WORLD, step)`. So a session rebuilt from its rows ([`Session::restore`])
+//! shows exactly the demonstration it would have shown before a crash, and undo ([`Session::undo`])
+//! returns to exactly the state before the undone judgment.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use ibps::env::reaching::{self, Pose};
+use ibps::env::{ReachingRobot, ReachingWorld};
+use ibps::mdp::{Layout, sample_trajectory};
+use ibps::posterior::UpdateReport;
+use ibps::rng::{role, stream};
+use ibps::{Behaviour, GridWorld, Learner, Mdp, Settings, Verdict};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{AppError, AppResult};
+use crate::store::{DemoRow, SessionRow};
+
+/// The world a session teaches in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EnvironmentSpec {
+    /// The paper's 5 x 5 grid world (section 3.2).
+    Gridworld,
+    /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
+    Mdp {
+        /// The MDP document itself.
+        mdp: serde_json::Value,
+    },
+    /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
+    /// learner plans in a model estimated from it with the session's seed.
+    Reaching,
+}
+
+/// A built environment: the learner's model, and the world the demonstrations run in.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The learner's tabular model.
+    model: Mdp,
+    /// The reaching-robot simulator the demonstrations run in; `None`: they are sampled in the
+    /// model itself.
+    robot: Option<ReachingRobot>,
+}
+
+impl World {
+    /// The learner's tabular model.
+    pub fn model(&self) -> &Mdp {
+        &self.model
+    }
+
+    /// The camera frames of a run of poses (reaching robot only).
+    pub fn frames(&self, poses: &[Pose]) -> Option<Vec<Frame>> {
+        let robot = self.robot.as_ref()?;
+        Some(
+            poses
+                .iter()
+                .map(|p| Frame {
+                    pose: *p,
+                    pixels: robot.led_pixels(p),
+                })
+                .collect(),
+        )
+    }
+}
+
+/// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Frame {
+    /// Position and heading on the floor.
+    pub pose: Pose,
+    /// The lit pixels `(column, row)` of the target's LEDs in the 52 x 39 image.
+    pub pixels: Vec<(usize, usize)>,
+}
+
+/// The reaching robot's states on a grid: distance bins as rows (closest at the top), the
+/// orientation bins as columns, "no target in sight" below.
+fn reaching_layout() -> Layout {
+    let cells = (0..reaching::N_STATES)
+        .map(|s| {
+            if s == reaching::NO_TARGET {
+                (5, 1)
+            } else {
+                (4 - s / 3, s % 3)
+            }
+        })
+        .collect();
+    Layout {
+        rows: 6,
+        cols: 3,
+        cells,
+    }
+}
+
+impl EnvironmentSpec {
+    /// The environment's kind, as in the JSON.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            EnvironmentSpec::Gridworld => "gridworld",
+            EnvironmentSpec::Mdp { .. } => "mdp",
+            EnvironmentSpec::Reaching => "reaching",
+        }
+    }
+
+    /// Builds the world; the reaching robot's model is estimated from the stream
+    /// `(seed, WORLD, u64::MAX)`, so a restored session gets the identical model.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
+    pub fn build(&self, seed: u64) -> AppResult<World> {
+        let tabular = |model| World { model, robot: None };
+        match self {
+            EnvironmentSpec::Gridworld => GridWorld::paper()
+                .build()
+                .map(tabular)
+                .map_err(AppError::internal),
+            EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
+                .map(tabular)
+                .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
+            EnvironmentSpec::Reaching => {
+                let mut rng = stream(seed, &[role::WORLD, u64::MAX]);
+                let ReachingWorld { robot, model } = ReachingRobot::paper()
+                    .world(reaching::MODEL_SAMPLES, &mut rng)
+                    .map_err(AppError::internal)?;
+                let model = model
+                    .with_layout(reaching_layout())
+                    .map_err(AppError::internal)?;
+                Ok(World {
+                    model,
+                    robot: Some(robot),
+                })
+            }
+        }
+    }
+}
+
+/// Upper bounds on what one session may ask of the server.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Most particles.
+    pub max_particles: usize,
+    /// Most MCMC steps of one rejuvenation (`thin * particles`).
+    pub max_chain_steps: usize,
+    /// Most restarts.
+    pub max_restarts: usize,
+    /// Longest horizon.
+    pub max_horizon: usize,
+    /// Most trajectories scoring a candidate.
+    pub max_samples: usize,
+    /// Most states of an uploaded MDP.
+    pub max_states: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_particles: 100_000,
+            max_chain_steps: 50_000_000,
+            max_restarts: 500,
+            max_horizon: 10_000,
+            max_samples: 100,
+            max_states: 5_000,
+        }
+    }
+}
+
+impl Limits {
+    /// Checks settings and a model against the limits, and the settings themselves.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the first setting out of range.
+    pub fn check(&self, settings: &Settings, mdp: &Mdp) -> AppResult<()> {
+        settings
+            .validate()
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
+        let over = |name: &str, got: usize, max: usize| {
+            Err(AppError::Invalid(format!(
+                "setting `{name}` is {got}, above this server's limit of {max}"
+            )))
+        };
+        if settings.particles > self.max_particles {
+            return over("particles", settings.particles, self.max_particles);
+        }
+        let steps = settings.thin.saturating_mul(settings.particles);
+        if steps > self.max_chain_steps {
+            return over("thin * particles", steps, self.max_chain_steps);
+        }
+        if settings.restarts > self.max_restarts {
+            return over("restarts", settings.restarts, self.max_restarts);
+        }
+        if settings.horizon > self.max_horizon {
+            return over("horizon", settings.horizon, self.max_horizon);
+        }
+        if settings.samples > self.max_samples {
+            return over("samples", settings.samples, self.max_samples);
+        }
+        if mdp.n_states() > self.max_states {
+            return over("num_states", mdp.n_states(), self.max_states);
+        }
+        Ok(())
+    }
+}
+
+/// The demonstration the session waits a verdict on, as the server renders it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Next {
+    /// Its index in the session (the `step` to post with the verdict).
+    pub step: usize,
+    /// What the robot is asked to demonstrate: `uniform_random` first, then a `policy` (an action per state).
+    pub behaviour: Behaviour,
+    /// The server's own rendition in the environment: the visited states.
+    pub states: Vec<usize>,
+    /// Their feature vector `u`.
+    pub features: Vec<f64>,
+    /// The reaching robot's poses and camera images, step by step (reaching robot only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frames: Option<Vec<Frame>>,
+    /// Whether a verdict is expected (false for the first demonstration).
+    pub needs_verdict: bool,
+    /// When it was first computed, milliseconds since the Unix epoch.
+    pub shown_ms: i64,
+    /// Time the learner spent choosing it, in milliseconds.
+    pub select_ms: f64,
+}
+
+/// A demonstration posted by a client.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Posted {
+    /// The demonstration's index in the session; must be the one the session expects.
+    pub step: usize,
+    /// The verdict against the best so far; absent (or null) for the first demonstration.
+    #[serde(default)]
+    pub verdict: Option<Verdict>,
+    /// The visited model states (the robot's demonstration).
+    #[serde(default)]
+    pub states: Option<Vec<usize>>,
+    /// Or its feature vector `u`.
+    #[serde(default)]
+    pub features: Option<Vec<f64>>,
+    /// A key that makes posting twice record once.
+    #[serde(default)]
+    pub idempotency_key: Option<String>,
+}
+
+/// What posting a demonstration did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Recorded {
+    /// The demonstration's step.
+    pub step: usize,
+    /// Its verdict.
+    pub verdict: Option<Verdict>,
+    /// Whether this idempotency key had already been recorded (nothing was recorded now).
+    pub duplicate: bool,
+}
+
+/// A live session.
+#[derive(Debug)]
+pub struct Session {
+    row: SessionRow,
+    spec: EnvironmentSpec,
+    world: Arc<World>,
+    learner: Learner,
+    demos: Vec<DemoRow>,
+    next: Option<Next>,
+    update_ms: Option<f64>,
+    last_update: Option<UpdateReport>,
+    speculation: Option<Speculation>,
+}
+
+/// The learner after one possible verdict, and what it would show next.
+#[derive(Debug)]
+struct Ready {
+    learner: Learner,
+    next: Next,
+    update_ms: f64,
+    report: Option<UpdateReport>,
+}
+
+/// Background computations of the learner after each possible verdict at one step.
+#[derive(Debug)]
+struct Speculation {
+    step: usize,
+    features: Vec<f64>,
+    handles: Vec<(Verdict, std::thread::JoinHandle<AppResult<Ready>>)>,
+}
+
+/// The demonstration `learner` asks for next, rendered in the world with the world stream of
+/// `(seed, step)`.
+fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
+    let step = learner.n_demonstrations();
+    let clock = Instant::now();
+    let behaviour = learner.ask().map_err(AppError::internal)?;
+    let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+    let mut rng = stream(seed, &[role::WORLD, step as u64]);
+    let horizon = learner.settings().horizon;
+    let (states, frames) = match &world.robot {
+        None => (
+            sample_trajectory(learner.mdp(), &behaviour, horizon, &mut rng),
+            None,
+        ),
+        Some(robot) => {
+            let poses = robot.demonstrate_poses(&behaviour, horizon, &mut rng);
+            (
+                poses.iter().map(|p| robot.state(p)).collect(),
+                world.frames(&poses),
+            )
+        }
+    };
+    let features = learner.features(&states).map_err(AppError::internal)?;
+    Ok(Next {
+        step,
+        behaviour,
+        states,
+        features,
+        frames,
+        needs_verdict: step > 0,
+        shown_ms: now_ms(),
+        select_ms,
+    })
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
+    let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
+        .iter()
+        .map(|d| (d.features.clone(), d.verdict))
+        .collect();
+    Learner::replay(mdp, settings, row.seed, &history).map_err(|e| {
+        AppError::Internal(format!(
+            "session {}: replaying its archive failed: {e}",
+            row.id
+        ))
+    })
+}
+
+impl Session {
+    /// A new session (not yet stored).
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] for an invalid MDP or settings.
+    pub fn create(
+        row: SessionRow,
+        spec: EnvironmentSpec,
+        settings: Settings,
+        limits: &Limits,
+    ) -> AppResult<Self> {
+        let world = spec.build(row.seed)?;
+        limits.check(&settings, world.model())?;
+        let learner = Learner::new(world.model().clone(), settings, row.seed)
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
+        Ok(Session {
+            row,
+            spec,
+            world: Arc::new(world),
+            learner,
+            demos: Vec::new(),
+            next: None,
+            update_ms: None,
+            last_update: None,
+            speculation: None,
+        })
+    }
+
+    /// Rebuilds a stored session by replaying its demonstrations with its seed.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] when the stored rows do not replay.
+    pub fn restore(row: SessionRow, demos: Vec<DemoRow>) -> AppResult<Self> {
+        let bad = |what: &str, e: serde_json::Error| {
+            AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
+        };
+        let spec: EnvironmentSpec =
+            serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
+        let settings: Settings =
+            serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
+        let world = spec.build(row.seed)?;
+        let learner = replay(&row, world.model().clone(), settings, &demos)?;
+        let last_update = learner.last_update();
+        Ok(Session {
+            row,
+            spec,
+            world: Arc::new(world),
+            learner,
+            demos,
+            next: None,
+            update_ms: None,
+            last_update,
+            speculation: None,
+        })
+    }
+
+    /// The stored row.
+    pub fn row(&self) -> &SessionRow {
+        &self.row
+    }
+    /// The environment.
+    pub fn spec(&self) -> &EnvironmentSpec {
+        &self.spec
+    }
+    /// The learner.
+    pub fn learner(&self) -> &Learner {
+        &self.learner
+    }
+    /// The demonstrations told so far.
+    pub fn demos(&self) -> &[DemoRow] {
+        &self.demos
+    }
+    /// The index of the demonstration the session waits for.
+    pub fn step(&self) -> usize {
+        self.demos.len()
+    }
+    /// What the last judgment's posterior update did.
+    pub fn last_update(&self) -> Option<UpdateReport> {
+        self.last_update
+    }
+    /// Time the last posterior update took, in milliseconds (since the server started).
+    pub fn update_ms(&self) -> Option<f64> {
+        self.update_ms
+    }
+
+    /// The demonstration the session waits for, computed once per step.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the learner fails to choose.
+    pub fn pending(&mut self) -> AppResult<&Next> {
+        let step = self.step();
+        if self.next.as_ref().is_none_or(|n| n.step != step) {
+            self.next = Some(render_next(&self.learner, self.row.seed, &self.world)?);
+        }
+        Ok(self.next.as_ref().expect("just computed"))
+    }
+
+    /// Starts computing, in background threads, the learner after each possible verdict on the
+    /// pending demonstration, and the demonstration that would follow. While the person watches
+    /// the animation the expensive part (a rejuvenation, the next selection) is done; the verdict
+    /// then only installs the result. The result is identical to computing it after the verdict:
+    /// [`Learner::tell`] and [`Learner::ask`] are pure functions of the learner and the seed.
+    /// Nothing is started while the client posts its own demonstrations.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the pending demonstration cannot be computed.
+    pub fn speculate(&mut self) -> AppResult<()> {
+        let step = self.step();
+        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step == step) {
+            return Ok(());
+        }
+        // A client that demonstrates on its own (a robot posting its states or features) will not
+        // post the server's rendition: computing verdicts on it would only waste CPU.
+        if self.demos.last().is_some_and(|d| d.shown_ms.is_none()) {
+            return Ok(());
+        }
+        let features = self.pending()?.features.clone();
+        let seed = self.row.seed;
+        let handles = [Verdict::Better, Verdict::Worse, Verdict::CantTell]
+            .into_iter()
+            .map(|verdict| {
+                let mut learner = self.learner.clone();
+                let u = features.clone();
+                let world = Arc::clone(&self.world);
+                let handle = std::thread::Builder::new()
+                    .name(format!("ibps-speculate-{}-{step}", self.row.id))
+                    .spawn(move || -> AppResult<Ready> {
+                        let clock = Instant::now();
+                        let report = learner.tell(&u, Some(verdict))?;
+                        let update_ms = clock.elapsed().as_secs_f64() * 1e3;
+                        let next = render_next(&learner, seed, &world)?;
+                        Ok(Ready {
+                            learner,
+                            next,
+                            update_ms,
+                            report,
+                        })
+                    })
+                    .map_err(|e| {
+                        AppError::Internal(format!("cannot start a worker thread: {e}"))
+                    })?;
+                Ok((verdict, handle))
+            })
+            .collect::<AppResult<Vec<_>>>()?;
+        self.speculation = Some(Speculation {
+            step,
+            features,
+            handles,
+        });
+        Ok(())
+    }
+
+    /// The speculated result for `verdict` on `features` at the current step, if there is one
+    /// (waits for its thread, which started before the verdict came).
+    fn take_speculation(&mut self, features: &[f64], verdict: Option<Verdict>) -> Option<Ready> {
+        let spec = self.speculation.take()?;
+        let verdict = verdict?;
+        if spec.step != self.step() || spec.features != features {
+            return None;
+        }
+        let (_, handle) = spec.handles.into_iter().find(|(v, _)| *v == verdict)?;
+        handle.join().ok()?.ok()
+    }
+
+    /// The demonstration an idempotency key was recorded with, if it was.
+    pub fn step_of_key(&self, key: &str) -> Option<&DemoRow> {
+        self.demos
+            .iter()
+            .find(|d| d.idempotency_key.as_deref() == Some(key))
+    }
+
+    /// Checks a posted demonstration and tells it to the learner; returns the row to store.
+    /// On error the session is unchanged. The caller stores the row, and calls
+    /// [`Session::rollback`] if storing failed.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] out of turn (wrong step, a verdict on the first demonstration, none on
+    /// a later one, judgments no utility explains); [`AppError::BadRequest`] / [`AppError::Invalid`]
+    /// for a malformed trajectory.
+    pub fn tell(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        if posted.step != step {
+            return Err(AppError::Conflict(format!(
+                "judgment out of turn: this session expects demonstration {step}, got step {}",
+                posted.step
+            )));
+        }
+        if let Some(k) = &posted.idempotency_key
+            && (k.is_empty() || k.len() > 200)
+        {
+            return Err(AppError::BadRequest(
+                "`idempotency_key` must have 1 to 200 characters".into(),
+            ));
+        }
+        match (step, posted.verdict) {
+            (0, Some(_)) => {
+                return Err(AppError::Conflict(
+                    "judgment out of turn: the first demonstration (step 0) is the baseline and takes no verdict".into(),
+                ));
+            }
+            (s, None) if s > 0 => {
+                return Err(AppError::Conflict(format!(
+                    "judgment out of turn: demonstration {s} needs a verdict (better, worse or cant_tell)"
+                )));
+            }
+            _ => {}
+        }
+        let n_states = self.learner.mdp().n_states();
+        let mut poses = None;
+        let (states, features, shown_ms) = match (posted.states, posted.features) {
+            (Some(_), Some(_)) => {
+                return Err(AppError::BadRequest(
+                    "give either `states` or `features`, not both".into(),
+                ));
+            }
+            (Some(states), None) => {
+                if states.is_empty() {
+                    return Err(AppError::Invalid(
+                        "`states` is empty: a trajectory visits at least one state".into(),
+                    ));
+                }
+                if let Some(i) = states.iter().position(|&s| s >= n_states) {
+                    return Err(AppError::Invalid(format!(
+                        "states[{i}] = {} is out of range: the MDP has {n_states} states",
+                        states[i]
+                    )));
+                }
+                let u = self.learner.features(&states)?;
+                (Some(states), u, None)
+            }
+            (None, Some(u)) => {
+                let dim = self.learner.mdp().dim();
+                if u.len() != dim {
+                    return Err(AppError::Invalid(format!(
+                        "`features` has {} numbers, the MDP's features have {dim}",
+                        u.len()
+                    )));
+                }
+                (None, u, None)
+            }
+            (None, None) => {
+                let next = self.pending()?;
+                poses = next
+                    .frames
+                    .as_ref()
+                    .map(|f| f.iter().map(|f| f.pose).collect());
+                (
+                    Some(next.states.clone()),
+                    next.features.clone(),
+                    Some(next.shown_ms),
+                )
+            }
+        };
+        if let Some(ready) = self.take_speculation(&features, posted.verdict) {
+            self.learner = ready.learner;
+            self.next = Some(Next {
+                shown_ms: now_ms(),
+                ..ready.next
+            });
+            self.update_ms = Some(ready.update_ms);
+            self.last_update = ready.report;
+        } else {
+            let clock = Instant::now();
+            let report = self.learner.tell(&features, posted.verdict)?;
+            self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
+            self.last_update = report;
+        }
+        let row = DemoRow {
+            step,
+            states,
+            poses,
+            features,
+            verdict: posted.verdict,
+            idempotency_key: posted.idempotency_key,
+            shown_ms,
+            recorded_ms: now_ms(),
+        };
+        self.demos.push(row.clone());
+        Ok(row)
+    }
+
+    /// Undoes a [`Session::tell`] whose row could not be stored: rebuilds the learner without it.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the replay fails.
+    pub fn rollback(&mut self) -> AppResult<()> {
+        self.demos.pop();
+        self.rebuild()
+    }
+
+    /// Removes the last judged demonstration and rebuilds the learner exactly as it was before it.
+    /// Returns the removed step. The caller deletes the row from the store first.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] when there is no judgment to undo.
+    pub fn undo(&mut self) -> AppResult<usize> {
+        if self.demos.len() < 2 {
+            return Err(AppError::Conflict(
+                "nothing to undo: this session has no judgment yet".into(),
+            ));
+        }
+        self.rollback()?;
+        Ok(self.demos.len())
+    }
+
+    fn rebuild(&mut self) -> AppResult<()> {
+        self.speculation = None;
+        let learner = replay(
+            &self.row,
+            self.learner.mdp().clone(),
+            *self.learner.settings(),
+            &self.demos,
+        )?;
+        self.last_update = learner.last_update();
+        self.learner = learner;
+        self.update_ms = None;
+        Ok(())
+    }
+
+    /// The best-so-far demonstration, when there is one.
+    pub fn best(&self) -> Option<&DemoRow> {
+        if self.demos.is_empty() {
+            return None;
+        }
+        self.demos.get(self.learner.archive().best)
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Counts of verdicts: (better or worse, can't tell).
+    pub fn n_judgments(&self) -> (usize, usize) {
+        let v = &self.learner.archive().verdicts;
+        let cant = v.iter().filter(|&&v| v == Verdict::CantTell).count();
+        (v.len() - cant, cant)
+    }
+
+    /// The layout to draw the states on: the MDP's, or one row.
+    pub fn layout(&self) -> Layout {
+        let mdp = self.learner.mdp();
+        mdp.layout().cloned().unwrap_or_else(|| Layout {
+            rows: 1,
+            cols: mdp.n_states(),
+            cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),
+        })
+    }
+}

@@ -176,3 +176,27 @@ label = "reaching"
             .contains("reaching (2 runs)")
     );
 }
+
+#[test]
+fn every_shipped_experiment_file_is_valid() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let plan =
+                Plan::load(&path, &[]).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            assert!(
+                !plan.settings.is_empty() && plan.runs > 0,
+                "{}",
+                path.display()
+            );
+            n += 1;
+        }
+    }
+    assert!(
+        n >= 6,
+        "found only {n} experiment files in {}",
+        dir.display()
+    );
+}

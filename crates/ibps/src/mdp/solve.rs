@@ -314,7 +314,17 @@ mod tests {
         let from_occ: f64 = occ.iter().zip(&reward).map(|(x, r)| x * r).sum();
         let from_v: f64 = mdp.start().iter().map(|&(s, p)| p * dense[s]).sum();
         assert!((from_occ - from_v).abs() < 1e-9);
-        let _ = opts;
+        // above DENSE_LIMIT states, policy_value iterates: it must agree with the dense solve
+        let big = random_mdp(4, DENSE_LIMIT + 20, 2);
+        let reward: Vec<f64> = (0..big.n_states())
+            .map(|s| (s as f64 * 0.37).sin())
+            .collect();
+        let pi = Policy((0..big.n_states()).map(|s| s % 2).collect());
+        let iterative = policy_value(&big, &pi, &reward, &opts);
+        let dense = solve_dense(&big, &pi, &reward, opts.gamma);
+        for s in 0..big.n_states() {
+            assert!((iterative[s] - dense[s]).abs() < 1e-9, "state {s}");
+        }
     }
 
     #[test]

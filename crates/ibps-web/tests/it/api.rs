@@ -117,17 +117,7 @@ async fn undo_restores_the_learner_exactly() {
     let before = session(&app, &id, &secret).await;
     let (status, _) = post_demo(&app, &id, &secret, json!({ "step": 2, "verdict": "worse" })).await;
     assert_eq!(status, StatusCode::OK);
-    let (status, u) = send(
-        &app,
-        request(
-            "POST",
-            &format!("/api/sessions/{id}/undo"),
-            None,
-            Some(&secret),
-            None,
-        ),
-    )
-    .await;
+    let (status, u) = undo(&app, &id, &secret).await;
     assert_eq!(status, StatusCode::OK, "{u}");
     assert_eq!(u["undone"], 2);
     let mut after = u["session"].clone();
@@ -139,28 +129,8 @@ async fn undo_restores_the_learner_exactly() {
     }
     assert_eq!(after, before);
     // undo down to the baseline, then nothing is left to undo
-    send(
-        &app,
-        request(
-            "POST",
-            &format!("/api/sessions/{id}/undo"),
-            None,
-            Some(&secret),
-            None,
-        ),
-    )
-    .await;
-    let (status, v) = send(
-        &app,
-        request(
-            "POST",
-            &format!("/api/sessions/{id}/undo"),
-            None,
-            Some(&secret),
-            None,
-        ),
-    )
-    .await;
+    undo(&app, &id, &secret).await;
+    let (status, v) = undo(&app, &id, &secret).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -294,17 +264,7 @@ async fn a_verdict_on_the_baseline_is_out_of_turn() {
     )
     .await;
     assert_error(status, &v, StatusCode::CONFLICT, "takes no verdict");
-    let (status, v) = send(
-        &app,
-        request(
-            "POST",
-            &format!("/api/sessions/{id}/undo"),
-            None,
-            Some(&secret),
-            None,
-        ),
-    )
-    .await;
+    let (status, v) = undo(&app, &id, &secret).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -673,17 +633,7 @@ async fn speculating_servers_show_exactly_what_plain_servers_show() {
                 s["belief"]["ess"]
             ]));
         }
-        let (_, u) = send(
-            app,
-            request(
-                "POST",
-                &format!("/api/sessions/{id}/undo"),
-                None,
-                Some(&secret),
-                None,
-            ),
-        )
-        .await;
+        let (_, u) = undo(app, &id, &secret).await;
         seen.push(json!([
             u["session"]["next"]["states"],
             u["session"]["belief"]["posterior_mean"]

@@ -80,3 +80,18 @@ pub async fn post_demo(app: &Router, id: &str, secret: &str, body: Value) -> (St
     )
     .await
 }
+
+/// Undoes the last judgment of a session; returns status and body.
+pub async fn undo(app: &Router, id: &str, secret: &str) -> (StatusCode, Value) {
+    send(
+        app,
+        request(
+            "POST",
+            &format!("/api/sessions/{id}/undo"),
+            None,
+            Some(secret),
+            None,
+        ),
+    )
+    .await
+}

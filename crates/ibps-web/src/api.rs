@@ -18,10 +18,11 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::auth::{SESSION_SECRET_HEADER, constant_time_eq, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
+use crate::state::{AppState, SharedSession};
 use crate::store::{DemoRow, SessionRow};
-use crate::{AppState, SESSION_SECRET_HEADER, SharedSession};
 
 /// `Json` whose rejections are [`AppError`]s with clear messages.
 #[derive(Debug, Clone, Copy, Default)]
@@ -242,7 +243,7 @@ fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<Shar
             "this session's secret is required in the `{SESSION_SECRET_HEADER}` header"
         ))
     })?;
-    let ok = crate::constant_time_eq(lock(&session)?.row().secret.as_bytes(), given.as_bytes());
+    let ok = constant_time_eq(lock(&session)?.row().secret.as_bytes(), given.as_bytes());
     if ok {
         Ok(session)
     } else {
@@ -263,15 +264,13 @@ pub async fn create(
             ));
         }
         let row = SessionRow {
-            id: crate::random_hex(8)?,
-            secret: crate::random_hex(16)?,
+            id: random_hex(8)?,
+            secret: random_hex(16)?,
             name,
             created_ms: now_ms(),
             seed: match req.seed {
                 Some(s) => s,
-                None => {
-                    u64::from_str_radix(&crate::random_hex(8)?, 16).map_err(AppError::internal)?
-                }
+                None => u64::from_str_radix(&random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
             settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,

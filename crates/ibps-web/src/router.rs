@@ -1,0 +1,131 @@
+//! The axum [`Router`]: the page, the OpenAPI file, the API routes and the server token's guard;
+//! binding and serving.
+
+use std::net::SocketAddr;
+
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::{HeaderValue, header};
+use axum::middleware::{self, Next};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+
+use crate::api;
+use crate::auth::constant_time_eq;
+use crate::config::Config;
+use crate::error::{AppError, AppResult};
+use crate::state::AppState;
+
+/// The page: one self-contained HTML file (no external resources).
+pub const PAGE: &str = include_str!("page.html");
+
+/// The OpenAPI 3.1 description of the API.
+pub const OPENAPI: &str = include_str!("openapi.json");
+
+/// Rejects `/api` requests without the server's token, when it has one.
+async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    if let Some(token) = &state.config().token {
+        let given = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        match given {
+            Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => {}
+            Some(_) => return AppError::Unauthorized("wrong access token".into()).into_response(),
+            None => {
+                return AppError::Unauthorized(
+                    "this server requires its access token: send `Authorization: Bearer <token>`"
+                        .into(),
+                )
+                .into_response();
+            }
+        }
+    }
+    next.run(req).await
+}
+
+async fn page() -> impl IntoResponse {
+    (
+        [
+            (
+                header::CONTENT_SECURITY_POLICY,
+                HeaderValue::from_static("default-src 'self' 'unsafe-inline' data: blob:"),
+            ),
+            (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
+        ],
+        Html(PAGE),
+    )
+}
+
+async fn openapi() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
+}
+
+async fn not_found() -> AppError {
+    AppError::NotFound("no such route; the API is described at /api/openapi.json".into())
+}
+
+async fn method_not_allowed() -> AppError {
+    AppError::MethodNotAllowed("this route does not take this method; see /api/openapi.json".into())
+}
+
+async fn health() -> Json<serde_json::Value> {
+    Json(serde_json::json!({ "ok": true, "version": env!("CARGO_PKG_VERSION") }))
+}
+
+/// The application: the page, the OpenAPI file and the API.
+pub fn app(state: AppState) -> Router {
+    let api = Router::new()
+        .route("/sessions", get(api::list).post(api::create))
+        .route("/sessions/{id}", get(api::get).delete(api::delete))
+        .route("/sessions/{id}/next", get(api::next))
+        .route("/sessions/{id}/policy", get(api::policy))
+        .route("/sessions/{id}/demonstrations", post(api::post_demo))
+        .route("/sessions/{id}/undo", post(api::undo))
+        .route("/sessions/{id}/export", get(api::export))
+        .route("/health", get(health))
+        .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
+    Router::new()
+        .route("/", get(page))
+        .route("/api/openapi.json", get(openapi))
+        .nest("/api", api)
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(state.config().max_body))
+        .with_state(state)
+}
+
+/// Binds the configured address and returns the listener and the URL to print.
+///
+/// # Errors
+/// [`AppError::BadRequest`] for a configuration that breaks the security rules;
+/// [`AppError::Internal`] if the address cannot be bound.
+pub async fn bind(config: &Config) -> AppResult<(tokio::net::TcpListener, String)> {
+    config.check()?;
+    let addr = SocketAddr::new(config.bind, config.port);
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| AppError::Internal(format!("cannot bind {addr}: {e}")))?;
+    let local = listener.local_addr().map_err(AppError::internal)?;
+    let mut url = format!("http://{local}/");
+    if let Some(t) = &config.token {
+        url.push_str(&format!("#token={t}"));
+    }
+    Ok((listener, url))
+}
+
+/// Serves the app on a bound listener until `shutdown` completes (for example on Ctrl-C).
+///
+/// # Errors
+/// [`AppError::Internal`] if serving fails.
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    state: AppState,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> AppResult<()> {
+    axum::serve(listener, app(state))
+        .with_graceful_shutdown(shutdown)
+        .await
+        .map_err(|e| AppError::Internal(format!("server: {e}")))
+}

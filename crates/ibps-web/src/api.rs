@@ -21,7 +21,23 @@ use serde_json::json;
 use crate::auth::{SESSION_SECRET_HEADER, constant_time_eq, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
-use crate::state::{AppState, SharedSession};
+use crate::state::{AppState, SharedSession, lock_session, peek_session};
+
+/// The longest session name, in characters (Unicode scalar values, as JSON Schema counts).
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// `GET /api/sessions/{id}/policy`: the learner's current answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyView {
+    /// The step the session waits for.
+    pub step: usize,
+    /// The EU-optimal policy: an action per state.
+    pub best_policy: Vec<usize>,
+    /// The posterior mean utility `w_bar`.
+    pub posterior_mean: Vec<f64>,
+    /// `<w_bar, phi(s)>` for each state.
+    pub state_utility: Vec<f64>,
+}
 use crate::store::{DemoRow, SessionRow};
 
 /// `Json` whose rejections are [`AppError`]s with clear messages.
@@ -36,20 +52,70 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     }
 }
 
-/// Runs `f` on the blocking pool.
+/// Runs `f` on the blocking pool. A panic inside it (a bug in the engine) ends only this
+/// request, as a [`AppError::SessionFailed`]; the session it held is rebuilt by the next
+/// request on it ([`lock_session`]).
 async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> AppResult<T> + Send + 'static,
 ) -> AppResult<T> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| AppError::Internal(format!("worker task failed: {e}")))?
+    match tokio::task::spawn_blocking(f).await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => {
+            let payload = e.into_panic();
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic without a message".into());
+            Err(AppError::SessionFailed(format!("panic: {message}")))
+        }
+        Err(e) => Err(AppError::Internal(format!("worker task failed: {e}"))),
+    }
 }
 
-/// Locks a session's mutex (a poisoned lock means a bug: report it, keep serving).
-fn lock(s: &SharedSession) -> AppResult<std::sync::MutexGuard<'_, Session>> {
-    s.lock().map_err(|_| {
-        AppError::Internal("a session's lock was poisoned by an earlier failure".into())
-    })
+/// Checks that `value` holds no NaN or infinity before it goes into a response: JSON has no
+/// such numbers (serde_json would write `null`, which a client takes for a missing value).
+///
+/// # Errors
+/// [`AppError::SessionFailed`] naming the first non-finite number's place.
+pub fn finite<T: Serialize>(value: T) -> AppResult<T> {
+    fn walk(v: &serde_value::Value, path: &mut String) -> Result<(), String> {
+        use serde_value::Value as V;
+        let bad = |x: f64, path: &str| {
+            Err(format!(
+                "`{}` is {x}",
+                if path.is_empty() { "." } else { path }
+            ))
+        };
+        match v {
+            V::F64(x) if !x.is_finite() => bad(*x, path),
+            V::F32(x) if !x.is_finite() => bad(f64::from(*x), path),
+            V::Option(Some(v)) | V::Newtype(v) => walk(v, path),
+            V::Seq(items) => items.iter().enumerate().try_for_each(|(i, v)| {
+                let len = path.len();
+                path.push_str(&format!("[{i}]"));
+                walk(v, path)?;
+                path.truncate(len);
+                Ok(())
+            }),
+            V::Map(entries) => entries.iter().try_for_each(|(k, v)| {
+                let len = path.len();
+                match k {
+                    V::String(k) => path.push_str(&format!(".{k}")),
+                    other => path.push_str(&format!(".{other:?}")),
+                }
+                walk(v, path)?;
+                path.truncate(len);
+                Ok(())
+            }),
+            _ => Ok(()),
+        }
+    }
+    let tree = serde_value::to_value(&value).map_err(AppError::internal)?;
+    walk(&tree, &mut String::new()).map_err(|place| {
+        AppError::SessionFailed(format!("a non-finite number in a response: {place}"))
+    })?;
+    Ok(value)
 }
 
 /// A request to create a session.
@@ -203,7 +269,7 @@ pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
         || (0..mdp.n_actions()).map(|a| format!("a{a}")).collect(),
         <[String]>::to_vec,
     );
-    Ok(SessionView {
+    finite(SessionView {
         id: s.row().id.clone(),
         name: s.row().name.clone(),
         environment: s.spec().kind(),
@@ -243,7 +309,10 @@ fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<Shar
             "this session's secret is required in the `{SESSION_SECRET_HEADER}` header"
         ))
     })?;
-    let ok = constant_time_eq(lock(&session)?.row().secret.as_bytes(), given.as_bytes());
+    let ok = constant_time_eq(
+        peek_session(&session).row().secret.as_bytes(),
+        given.as_bytes(),
+    );
     if ok {
         Ok(session)
     } else {
@@ -258,10 +327,10 @@ pub async fn create(
 ) -> AppResult<Response> {
     blocking(move || {
         let name = req.name.unwrap_or_default();
-        if name.len() > 200 {
-            return Err(AppError::BadRequest(
-                "`name` is longer than 200 characters".into(),
-            ));
+        if name.chars().count() > MAX_NAME_CHARS {
+            return Err(AppError::BadRequest(format!(
+                "`name` is longer than {MAX_NAME_CHARS} characters (Unicode scalar values)"
+            )));
         }
         let row = SessionRow {
             id: random_hex(8)?,
@@ -290,14 +359,16 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<SessionSu
     blocking(move || {
         let mut out = Vec::new();
         for s in state.sessions()? {
-            let s = lock(&s)?;
+            // Only the rows: a session whose engine failed is still listed.
+            let s = peek_session(&s);
+            let judged = |d: &&DemoRow| matches!(d.verdict, Some(Verdict::Better | Verdict::Worse));
             out.push(SessionSummary {
                 id: s.row().id.clone(),
                 name: s.row().name.clone(),
                 environment: s.spec().kind(),
                 created_ms: s.row().created_ms,
                 n_demonstrations: s.step(),
-                n_judgments: s.n_judgments().0,
+                n_judgments: s.demos().iter().filter(judged).count(),
             });
         }
         out.sort_by(|a, b| (a.created_ms, &a.id).cmp(&(b.created_ms, &b.id)));
@@ -314,7 +385,7 @@ pub async fn get(
 ) -> AppResult<Json<SessionView>> {
     blocking(move || {
         let s = authorised(&state, &id, &headers)?;
-        let mut s = lock(&s)?;
+        let mut s = lock_session(&s)?;
         Ok(Json(view(&mut s, state.config().speculate)?))
     })
     .await
@@ -328,8 +399,8 @@ pub async fn next(
 ) -> AppResult<Json<Next>> {
     blocking(move || {
         let s = authorised(&state, &id, &headers)?;
-        let mut s = lock(&s)?;
-        Ok(Json(s.pending()?.clone()))
+        let mut s = lock_session(&s)?;
+        Ok(Json(finite(s.pending()?.clone())?))
     })
     .await
 }
@@ -339,18 +410,18 @@ pub async fn policy(
     State(state): State<AppState>,
     Path(id): Path<String>,
     headers: HeaderMap,
-) -> AppResult<Json<serde_json::Value>> {
+) -> AppResult<Json<PolicyView>> {
     blocking(move || {
         let s = authorised(&state, &id, &headers)?;
-        let s = lock(&s)?;
+        let s = lock_session(&s)?;
         let l = s.learner();
         let mean = l.posterior_mean();
-        Ok(Json(json!({
-            "step": s.step(),
-            "best_policy": l.best_policy().0,
-            "posterior_mean": mean,
-            "state_utility": l.mdp().reward(&mean).map_err(AppError::internal)?,
-        })))
+        Ok(Json(finite(PolicyView {
+            step: s.step(),
+            best_policy: l.best_policy().0,
+            state_utility: l.mdp().reward(&mean).map_err(AppError::internal)?,
+            posterior_mean: mean,
+        })?))
     })
     .await
 }
@@ -364,7 +435,7 @@ pub async fn post_demo(
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
         let shared = authorised(&state, &id, &headers)?;
-        let mut s = lock(&shared)?;
+        let mut s = lock_session(&shared)?;
         if let Some(prev) = posted
             .idempotency_key
             .as_deref()
@@ -405,7 +476,7 @@ pub async fn undo(
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
         let shared = authorised(&state, &id, &headers)?;
-        let mut s = lock(&shared)?;
+        let mut s = lock_session(&shared)?;
         if s.step() < 2 {
             return Err(AppError::Conflict(
                 "nothing to undo: this session has no judgment yet".into(),
@@ -496,8 +567,11 @@ pub async fn export(
     }
     blocking(move || {
         let shared = authorised(&state, &id, &headers)?;
-        let s = lock(&shared)?;
+        let s = peek_session(&shared);
         let demos = s.demos();
+        for d in demos {
+            finite(&d.features)?;
+        }
         let file = format!("ibps-session-{id}.{format}");
         let disposition = format!("attachment; filename=\"{file}\"");
         if format == "csv" {

@@ -3,7 +3,7 @@
 use std::net::IpAddr;
 
 use crate::error::{AppError, AppResult};
-use crate::session::Limits;
+use crate::session::{Fault, Limits};
 
 /// How the server runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,6 +22,9 @@ pub struct Config {
     /// server's own rendition of a demonstration, so the next one appears at once
     /// ([`crate::session::Session::speculate`]). Costs CPU; off by default, on in `ibps teach`.
     pub speculate: bool,
+    /// Test hook: sessions named after a [`Fault`] fail with it inside their engine, to show
+    /// that a failure stays inside its session. Off by default; no flag of `ibps teach` sets it.
+    pub inject_faults: bool,
 }
 
 impl Default for Config {
@@ -33,11 +36,17 @@ impl Default for Config {
             max_body: 2 * 1024 * 1024,
             limits: Limits::default(),
             speculate: false,
+            inject_faults: false,
         }
     }
 }
 
 impl Config {
+    /// The fault injected into a session of this name, if this server injects faults.
+    pub fn fault_for(&self, name: &str) -> Option<Fault> {
+        self.inject_faults.then(|| Fault::for_name(name)).flatten()
+    }
+
     /// Checks the security rules: a non-loopback address needs a token; a token is not empty.
     ///
     /// # Errors

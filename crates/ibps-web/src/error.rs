@@ -38,6 +38,11 @@ pub enum AppError {
     /// The body is larger than the limit (413).
     #[error("{0}")]
     TooLarge(String),
+    /// A request on one session failed inside the learner (a panic, a non-finite number): a bug
+    /// of ours, contained to that session (500). The details are logged; the client is told
+    /// that the other sessions are unaffected.
+    #[error("{0}")]
+    SessionFailed(String),
     /// A failure on our side (500); the message is logged, the client gets a generic one.
     #[error("internal error: {0}")]
     Internal(String),
@@ -55,7 +60,7 @@ impl AppError {
             AppError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             AppError::Conflict(_) => StatusCode::CONFLICT,
             AppError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            AppError::SessionFailed(_) | AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 
@@ -72,6 +77,13 @@ impl IntoResponse for AppError {
             AppError::Internal(m) => {
                 eprintln!("ibps-web: internal error: {m}");
                 "internal server error (details are in the server's log)".to_string()
+            }
+            AppError::SessionFailed(m) => {
+                eprintln!("ibps-web: a session failed: {m}");
+                "this request failed inside the learner, a bug of the server (details are in its log); \
+                 it touched only this session: the others go on, and this one can still be listed, \
+                 exported or deleted"
+                    .to_string()
             }
             other => other.to_string(),
         };

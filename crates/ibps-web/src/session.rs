@@ -205,6 +205,31 @@ impl Limits {
     }
 }
 
+/// A failure injected into one session's engine, to show that it stays inside that session.
+///
+/// Only a server whose [`crate::Config::inject_faults`] is set (tests; no flag of `ibps teach`
+/// sets it) injects them, into the sessions named after them: `inject-panic` panics while the
+/// learner chooses demonstration 1 or later (as Policy Iteration once did on an MDP with
+/// overflowing features), `inject-nan` renders those demonstrations with a NaN feature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The learner panics.
+    Panic,
+    /// The learner's rendition holds a NaN.
+    NonFinite,
+}
+
+impl Fault {
+    /// The fault a session of this name gets, on a server that injects faults.
+    pub fn for_name(name: &str) -> Option<Fault> {
+        match name {
+            "inject-panic" => Some(Fault::Panic),
+            "inject-nan" => Some(Fault::NonFinite),
+            _ => None,
+        }
+    }
+}
+
 /// The demonstration the session waits a verdict on, as the server renders it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Next {
@@ -270,6 +295,7 @@ pub struct Session {
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
+    fault: Option<Fault>,
 }
 
 /// The learner after one possible verdict, and what it would show next.
@@ -291,9 +317,17 @@ struct Speculation {
 
 /// The demonstration `learner` asks for next, rendered in the world with the world stream of
 /// `(seed, step)`.
-fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
+fn render_next(
+    learner: &Learner,
+    seed: u64,
+    world: &World,
+    fault: Option<Fault>,
+) -> AppResult<Next> {
     let step = learner.n_demonstrations();
     let clock = Instant::now();
+    if step > 0 && fault == Some(Fault::Panic) {
+        panic!("injected fault: the learner panics choosing demonstration {step}");
+    }
     let behaviour = learner.ask().map_err(AppError::internal)?;
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
     let mut rng = stream(seed, &[role::WORLD, step as u64]);
@@ -311,7 +345,10 @@ fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
             )
         }
     };
-    let features = learner.features(&states).map_err(AppError::internal)?;
+    let mut features = learner.features(&states).map_err(AppError::internal)?;
+    if step > 0 && fault == Some(Fault::NonFinite) {
+        features[0] = f64::NAN;
+    }
     Ok(Next {
         step,
         behaviour,
@@ -369,6 +406,7 @@ impl Session {
             update_ms: None,
             last_update: None,
             speculation: None,
+            fault: None,
         })
     }
 
@@ -397,7 +435,17 @@ impl Session {
             update_ms: None,
             last_update,
             speculation: None,
+            fault: None,
         })
+    }
+
+    /// Injects a fault into this session's engine (tests only, see [`Fault`]).
+    pub fn inject(&mut self, fault: Option<Fault>) {
+        self.fault = fault;
+    }
+    /// The injected fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.fault
     }
 
     /// The stored row.
@@ -436,7 +484,12 @@ impl Session {
     pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
-            self.next = Some(render_next(&self.learner, self.row.seed, &self.world)?);
+            self.next = Some(render_next(
+                &self.learner,
+                self.row.seed,
+                &self.world,
+                self.fault,
+            )?);
         }
         Ok(self.next.as_ref().expect("just computed"))
     }
@@ -462,6 +515,7 @@ impl Session {
         }
         let features = self.pending()?.features.clone();
         let seed = self.row.seed;
+        let fault = self.fault;
         let handles = [Verdict::Better, Verdict::Worse, Verdict::CantTell]
             .into_iter()
             .map(|verdict| {
@@ -474,7 +528,7 @@ impl Session {
                         let clock = Instant::now();
                         let report = learner.tell(&u, Some(verdict))?;
                         let update_ms = clock.elapsed().as_secs_f64() * 1e3;
-                        let next = render_next(&learner, seed, &world)?;
+                        let next = render_next(&learner, seed, &world, fault)?;
                         Ok(Ready {
                             learner,
                             next,
@@ -597,6 +651,18 @@ impl Session {
                 )
             }
         };
+        if let Some(i) = features.iter().position(|x| !x.is_finite()) {
+            let message = format!(
+                "feature {i} of demonstration {step} is {}: the MDP's features overflow along this trajectory",
+                features[i]
+            );
+            // The server's own rendition is ours to get right; the client's states are its input.
+            return Err(if shown_ms.is_some() {
+                AppError::SessionFailed(message)
+            } else {
+                AppError::Invalid(message)
+            });
+        }
         if let Some(ready) = self.take_speculation(&features, posted.verdict) {
             self.learner = ready.learner;
             self.next = Some(Next {

@@ -714,3 +714,26 @@ async fn the_reaching_robot_demonstrates_in_its_simulator_and_restores_identical
     );
     assert_eq!(again["best"], r["session"]["best"]);
 }
+
+#[tokio::test]
+async fn the_name_limit_counts_characters() {
+    let app = test_app(Config::default());
+    for (n, want) in [(200, StatusCode::CREATED), (201, StatusCode::BAD_REQUEST)] {
+        let name = "é".repeat(n);
+        let body = json!({ "name": name, "settings": small_settings(), "seed": 1 }).to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_eq!(status, want, "{n} characters ({} bytes): {v}", name.len());
+        if want == StatusCode::CREATED {
+            assert_eq!(v["session"]["name"], name);
+        } else {
+            assert!(
+                v["error"].as_str().unwrap().contains("200 characters"),
+                "{v}"
+            );
+        }
+    }
+}

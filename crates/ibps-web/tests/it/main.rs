@@ -4,5 +4,6 @@
 mod api;
 mod browser;
 mod common;
+mod containment;
 mod http;
 mod load;

@@ -311,6 +311,13 @@ mod tests {
                 "features",
             ),
             (
+                with(
+                    "\"start\"",
+                    "\"features\": [[1.0, 0.0], [1e308, 1.0]], \"start\"",
+                ),
+                "features[1][0]",
+            ),
+            (
                 with("\"start\"", "\"state_names\": [\"a\"], \"start\""),
                 "state_names",
             ),

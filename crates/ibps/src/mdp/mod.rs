@@ -23,6 +23,12 @@ use crate::error::{Error, Result};
 /// Tolerance on the sum of a probability row.
 pub const SUM_TOLERANCE: f64 = 1e-6;
 
+/// Largest magnitude of a feature. A trajectory's features are sums of up to `H` (or
+/// `1 / (1 - gamma)`) discounted feature rows, utilities are inner products of them, and some noise
+/// models square their differences: with every number at most `1e100` all of these stay finite
+/// for any horizon and dimension the engine can represent, so no NaN or infinity reaches the learner.
+pub const MAX_FEATURE: f64 = 1e100;
+
 /// A deterministic stationary policy: `actions[s]` is the action taken in state `s`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(transparent)]
@@ -246,6 +252,15 @@ impl Mdp {
                 return Err(Error::invalid(
                     format!("features[{s}][{j}]"),
                     format!("{} is not finite", row[j]),
+                ));
+            }
+            if let Some(j) = row.iter().position(|x| x.abs() > MAX_FEATURE) {
+                return Err(Error::invalid(
+                    format!("features[{s}][{j}]"),
+                    format!(
+                        "{:e} is too large: features must be at most {MAX_FEATURE:e} in magnitude, so that their sums over a trajectory stay finite",
+                        row[j]
+                    ),
                 ));
             }
             data.extend_from_slice(row);
@@ -503,6 +518,25 @@ mod tests {
             two_state()
                 .with_features(&[vec![f64::NAN], vec![1.0]])
                 .is_err()
+        );
+    }
+
+    #[test]
+    fn features_whose_sums_would_overflow_are_refused_with_their_place() {
+        for big in [1e307, 1e308, -1e200] {
+            let e = two_state()
+                .with_features(&[vec![1.0, 0.0], vec![0.0, big]])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("features[1][1]") && e.contains("too large"),
+                "{e}"
+            );
+        }
+        assert!(
+            two_state()
+                .with_features(&[vec![MAX_FEATURE], vec![-MAX_FEATURE]])
+                .is_ok()
         );
     }
 }

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use ibps_web::registry::Budget;
 use ibps_web::{AppState, Config, store::Store};
 
 /// Flags of `ibps teach`.
@@ -23,6 +24,20 @@ pub struct TeachArgs {
     /// Access token required on every API request (`Authorization: Bearer <token>`), at least 8 characters.
     #[arg(long)]
     pub token: Option<String>,
+    /// A host name the server answers to (repeatable), besides its IP addresses and `localhost`:
+    /// requests naming any other host are refused (this defeats DNS rebinding).
+    #[arg(long = "allow-host", value_name = "NAME")]
+    pub allow_host: Vec<String>,
+    /// Most sessions kept in memory at once (idle ones are evicted and rebuilt on demand).
+    #[arg(long, default_value_t = Budget::default().max_live)]
+    pub max_live_sessions: usize,
+    /// Most memory the live sessions may take together, in MiB (estimated from their states,
+    /// features and particles); a session that needs more is refused.
+    #[arg(long, value_name = "MIB", default_value_t = Budget::default().max_bytes >> 20)]
+    pub memory_budget: usize,
+    /// Do not precompute the learner after each possible verdict while the person watches.
+    #[arg(long)]
+    pub no_speculation: bool,
 }
 
 impl TryFrom<&TeachArgs> for Config {
@@ -32,6 +47,12 @@ impl TryFrom<&TeachArgs> for Config {
             bind: a.bind,
             port: a.port,
             token: a.token.clone(),
+            allowed_hosts: a.allow_host.clone(),
+            budget: Budget {
+                max_live: a.max_live_sessions,
+                max_bytes: a.memory_budget.saturating_mul(1 << 20),
+            },
+            speculate: !a.no_speculation,
             ..Config::default()
         };
         config.check().context("--bind / --token")?;
@@ -44,22 +65,30 @@ pub fn run(args: TeachArgs) -> Result<()> {
     let config = Config::try_from(&args)?;
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async move {
+        // Bind first: a server that cannot listen creates no database file.
+        let (listener, url) = ibps_web::bind(&config).await.context("--bind / --port")?;
         let store = Store::open(&args.db)
             .with_context(|| format!("opening the database {}", args.db.display()))?;
         let state = AppState::new(store, config.clone())
-            .with_context(|| format!("restoring the sessions stored in {}", args.db.display()))?;
-        let n = state.sessions()?.len();
-        let (listener, url) = ibps_web::bind(&config).await.context("--bind / --port")?;
+            .with_context(|| format!("reading the sessions stored in {}", args.db.display()))?;
+        let (n, _) = state.registry().counts()?;
+        let damaged = state.damaged()?;
         // A closed stdout must not stop the server: write errors are ignored.
         let mut out = std::io::stdout().lock();
         let api = url.split('#').next().unwrap_or(&url);
         let _ = writeln!(out, "ibps teach: serving {url}");
         let _ = writeln!(
             out,
-            "  database {} ({n} session{} restored)",
+            "  database {} ({n} session{} stored, each rebuilt when first used)",
             args.db.display(),
             if n == 1 { "" } else { "s" }
         );
+        for (id, problem) in &damaged {
+            let _ = writeln!(
+                out,
+                "  session {id} is damaged and answers with an error: {problem}"
+            );
+        }
         let _ = writeln!(out, "  robot API: {api}api/openapi.json; stop with Ctrl-C");
         let _ = out.flush();
         drop(out);

@@ -9,7 +9,8 @@ use std::collections::HashMap;
 
 use axum::Json;
 use axum::body::Body;
-use axum::extract::{FromRequest, Path, Query, Request, State};
+use axum::extract::{FromRequest, FromRequestParts, Path, Query, Request, State};
+use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use ibps::posterior::UpdateReport;
@@ -19,9 +20,11 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::error::{AppError, AppResult};
+use crate::registry::Cell;
 use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
+use crate::speculate::Speculator;
 use crate::store::{DemoRow, SessionRow};
-use crate::{AppState, SESSION_SECRET_HEADER, SharedSession};
+use crate::{AppState, SESSION_SECRET_HEADER};
 
 /// `Json` whose rejections are [`AppError`]s with clear messages.
 #[derive(Debug, Clone, Copy, Default)]
@@ -44,11 +47,28 @@ async fn blocking<T: Send + 'static>(
         .map_err(|e| AppError::Internal(format!("worker task failed: {e}")))?
 }
 
-/// Locks a session's mutex (a poisoned lock means a bug: report it, keep serving).
-fn lock(s: &SharedSession) -> AppResult<std::sync::MutexGuard<'_, Session>> {
-    s.lock().map_err(|_| {
-        AppError::Internal("a session's lock was poisoned by an earlier failure".into())
-    })
+/// `Path` whose rejections (a path that is not UTF-8, for example) are [`AppError`]s, as JSON.
+#[derive(Debug, Clone)]
+pub struct ApiPath<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiPath<T> {
+    type Rejection = AppError;
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, AppError> {
+        let Path(v) = Path::<T>::from_request_parts(parts, state).await?;
+        Ok(ApiPath(v))
+    }
+}
+
+/// `Query` whose rejections are [`AppError`]s, as JSON.
+#[derive(Debug, Clone)]
+pub struct ApiQuery<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for ApiQuery<T> {
+    type Rejection = AppError;
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, AppError> {
+        let Query(v) = Query::<T>::from_request_parts(parts, state).await?;
+        Ok(ApiQuery(v))
+    }
 }
 
 /// A request to create a session.
@@ -64,9 +84,25 @@ pub struct CreateSession {
     /// The learner's settings; omitted fields take the paper's values.
     #[serde(default)]
     pub settings: Settings,
-    /// The learner's seed (default: drawn from the operating system, and returned).
+    /// The learner's seed, a number or a decimal string from 0 to 2^64 - 1 (default: drawn from
+    /// the operating system, and returned, as a string: JavaScript's numbers are exact only below
+    /// 2^53).
     #[serde(default)]
-    pub seed: Option<u64>,
+    pub seed: Option<serde_json::Value>,
+}
+
+/// A seed given as a JSON number or a decimal string.
+fn parse_seed(v: &serde_json::Value) -> AppResult<u64> {
+    let bad = || {
+        AppError::Invalid(format!(
+            "`seed` must be an integer from 0 to 18446744073709551615, as a number or a string (got {v})"
+        ))
+    };
+    match v {
+        serde_json::Value::Number(n) => n.as_u64().ok_or_else(bad),
+        serde_json::Value::String(s) => s.trim().parse().map_err(|_| bad()),
+        _ => Err(bad()),
+    }
 }
 
 fn default_env() -> EnvironmentSpec {
@@ -80,14 +116,16 @@ pub struct SessionSummary {
     pub id: String,
     /// Label.
     pub name: String,
-    /// Environment kind.
-    pub environment: &'static str,
+    /// Environment kind (empty when its stored row is damaged).
+    pub environment: String,
     /// Creation time, ms since the Unix epoch.
     pub created_ms: i64,
     /// Demonstrations told.
     pub n_demonstrations: usize,
     /// Better/worse judgments.
     pub n_judgments: usize,
+    /// Whether its stored rows cannot be restored (it answers with an error).
+    pub damaged: bool,
 }
 
 /// The demonstration last judged.
@@ -149,8 +187,8 @@ pub struct SessionView {
     pub environment: &'static str,
     /// The MDP's name.
     pub mdp_name: String,
-    /// The learner's seed.
-    pub seed: u64,
+    /// The learner's seed, as a decimal string (exact in JavaScript).
+    pub seed: String,
     /// The settings.
     pub settings: Settings,
     /// States.
@@ -175,10 +213,10 @@ pub struct SessionView {
 
 /// Builds the view (computes the next demonstration if needed). With `speculate`, starts
 /// precomputing the learner after each possible verdict ([`Session::speculate`]).
-pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
+pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<SessionView> {
     let next = s.pending()?.clone();
-    if speculate {
-        s.speculate()?;
+    if let Some(pool) = speculate {
+        s.speculate(pool)?;
     }
     let learner = s.learner();
     let mdp = learner.mdp();
@@ -207,7 +245,7 @@ pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
         name: s.row().name.clone(),
         environment: s.spec().kind(),
         mdp_name: mdp.name().to_string(),
-        seed: s.row().seed,
+        seed: s.row().seed.to_string(),
         settings: *learner.settings(),
         n_states: mdp.n_states(),
         n_actions: mdp.n_actions(),
@@ -234,20 +272,9 @@ fn secret_of(headers: &HeaderMap) -> Option<&str> {
         .and_then(|v| v.to_str().ok())
 }
 
-/// Finds a session and checks the caller's secret.
-fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<SharedSession> {
-    let session = state.session(id)?;
-    let given = secret_of(headers).ok_or_else(|| {
-        AppError::Forbidden(format!(
-            "this session's secret is required in the `{SESSION_SECRET_HEADER}` header"
-        ))
-    })?;
-    let ok = crate::constant_time_eq(lock(&session)?.row().secret.as_bytes(), given.as_bytes());
-    if ok {
-        Ok(session)
-    } else {
-        Err(AppError::Forbidden("wrong session secret".into()))
-    }
+/// Finds a session and checks the caller's secret (without waiting for the session's work).
+fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<Cell> {
+    state.registry().authorise(id, secret_of(headers))
 }
 
 /// `POST /api/sessions`.
@@ -267,18 +294,25 @@ pub async fn create(
             secret: crate::random_hex(16)?,
             name,
             created_ms: now_ms(),
-            seed: match req.seed {
-                Some(s) => s,
-                None => {
-                    u64::from_str_radix(&crate::random_hex(8)?, 16).map_err(AppError::internal)?
-                }
+            seed: match &req.seed {
+                Some(s) if !s.is_null() => parse_seed(s)?,
+                _ => u64::from_str_radix(&crate::random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
             settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,
         };
-        let mut session =
-            Session::create(row.clone(), req.environment, req.settings, &state.limits())?;
-        let v = view(&mut session, false)?;
+        let speculate = state.config().speculate;
+        let registry = state.registry();
+        let mut session = Session::create(
+            row.clone(),
+            req.environment,
+            req.settings,
+            &state.limits(),
+            |settings, mdp| {
+                registry.check_size(crate::registry::estimate_bytes(settings, mdp, 0, speculate))
+            },
+        )?;
+        let v = view(&mut session, None)?;
         state.insert(session)?;
         let body = json!({ "id": row.id, "secret": row.secret, "session": v });
         Ok((StatusCode::CREATED, Json(body)).into_response())
@@ -289,19 +323,22 @@ pub async fn create(
 /// `GET /api/sessions`.
 pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<SessionSummary>>> {
     blocking(move || {
-        let mut out = Vec::new();
-        for s in state.sessions()? {
-            let s = lock(&s)?;
-            out.push(SessionSummary {
-                id: s.row().id.clone(),
-                name: s.row().name.clone(),
-                environment: s.spec().kind(),
-                created_ms: s.row().created_ms,
-                n_demonstrations: s.step(),
-                n_judgments: s.n_judgments().0,
-            });
-        }
-        out.sort_by(|a, b| (a.created_ms, &a.id).cmp(&(b.created_ms, &b.id)));
+        // From the store alone: listing never waits for a session's computation.
+        let damaged = state.registry().damaged_ids()?;
+        let out = state
+            .store()?
+            .summaries()?
+            .into_iter()
+            .map(|s| SessionSummary {
+                damaged: damaged.contains_key(&s.id),
+                id: s.id,
+                name: s.name,
+                environment: s.environment,
+                created_ms: s.created_ms,
+                n_demonstrations: s.n_demonstrations,
+                n_judgments: s.n_judgments,
+            })
+            .collect();
         Ok(Json(out))
     })
     .await
@@ -310,13 +347,13 @@ pub async fn list(State(state): State<AppState>) -> AppResult<Json<Vec<SessionSu
 /// `GET /api/sessions/{id}`.
 pub async fn get(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
 ) -> AppResult<Json<SessionView>> {
     blocking(move || {
-        let s = authorised(&state, &id, &headers)?;
-        let mut s = lock(&s)?;
-        Ok(Json(view(&mut s, state.config().speculate)?))
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        Ok(Json(view(&mut s, state.speculator())?))
     })
     .await
 }
@@ -324,12 +361,12 @@ pub async fn get(
 /// `GET /api/sessions/{id}/next`.
 pub async fn next(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
 ) -> AppResult<Json<Next>> {
     blocking(move || {
-        let s = authorised(&state, &id, &headers)?;
-        let mut s = lock(&s)?;
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
         Ok(Json(s.pending()?.clone()))
     })
     .await
@@ -338,12 +375,12 @@ pub async fn next(
 /// `GET /api/sessions/{id}/policy`.
 pub async fn policy(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
-        let s = authorised(&state, &id, &headers)?;
-        let s = lock(&s)?;
+        let cell = authorised(&state, &id, &headers)?;
+        let s = state.lock(&id, &cell)?;
         let l = s.learner();
         let mean = l.posterior_mean();
         Ok(Json(json!({
@@ -359,25 +396,16 @@ pub async fn policy(
 /// `POST /api/sessions/{id}/demonstrations`: a demonstration and its verdict.
 pub async fn post_demo(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
     ApiJson(posted): ApiJson<Posted>,
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
-        let shared = authorised(&state, &id, &headers)?;
-        let mut s = lock(&shared)?;
-        if let Some(prev) = posted
-            .idempotency_key
-            .as_deref()
-            .and_then(|k| s.step_of_key(k))
-        {
-            let recorded = Recorded {
-                step: prev.step,
-                verdict: prev.verdict,
-                duplicate: true,
-            };
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        if let Some(recorded) = s.repeated(&posted)? {
             return Ok(Json(
-                json!({ "recorded": recorded, "session": view(&mut s, state.config().speculate)? }),
+                json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
             ));
         }
         let row = s.tell(posted)?;
@@ -392,30 +420,36 @@ pub async fn post_demo(
             duplicate: false,
         };
         Ok(Json(
-            json!({ "recorded": recorded, "session": view(&mut s, state.config().speculate)? }),
+            json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
         ))
     })
     .await
 }
 
+/// The body of an undo: the judgment the client means to remove.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UndoRequest {
+    /// The step of the last judgment; anything else is refused (409), so that two clicks on undo
+    /// remove one judgment.
+    pub step: usize,
+}
+
 /// `POST /api/sessions/{id}/undo`: removes the last judgment.
 pub async fn undo(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
+    ApiJson(req): ApiJson<UndoRequest>,
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
-        let shared = authorised(&state, &id, &headers)?;
-        let mut s = lock(&shared)?;
-        if s.step() < 2 {
-            return Err(AppError::Conflict(
-                "nothing to undo: this session has no judgment yet".into(),
-            ));
-        }
-        state.store()?.delete_demo(&id, s.step() - 1)?;
-        let removed = s.undo()?;
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        s.check_undo(req.step)?;
+        state.store()?.delete_demo(&id, req.step)?;
+        let removed = s.undo(req.step)?;
         Ok(Json(
-            json!({ "undone": removed, "session": view(&mut s, state.config().speculate)? }),
+            json!({ "undone": removed, "session": view(&mut s, state.speculator())? }),
         ))
     })
     .await
@@ -424,11 +458,11 @@ pub async fn undo(
 /// `DELETE /api/sessions/{id}`.
 pub async fn delete(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
 ) -> AppResult<StatusCode> {
     blocking(move || {
-        authorised(&state, &id, &headers)?;
+        state.registry().check_secret(&id, secret_of(&headers))?;
         state.remove(&id)?;
         Ok(StatusCode::NO_CONTENT)
     })
@@ -452,6 +486,19 @@ fn join<T: ToString>(xs: &[T]) -> String {
     xs.iter().map(T::to_string).collect::<Vec<_>>().join(" ")
 }
 
+/// One CSV cell, quoted. A cell a spreadsheet would read as a formula (starting with `=`, `+`,
+/// `-`, `@`, a tab or a carriage return) and that is not a plain number gets a leading `'`, so
+/// opening the export never runs what a client put in it.
+fn cell(s: &str) -> String {
+    let formula = s.starts_with(['=', '+', '-', '@', '\t', '\r']) && s.parse::<f64>().is_err();
+    let s = s.replace('"', "\"\"");
+    if formula {
+        format!("\"'{s}\"")
+    } else {
+        format!("\"{s}\"")
+    }
+}
+
 /// The CSV export: one row per demonstration.
 fn csv(demos: &[DemoRow]) -> String {
     let mut out =
@@ -463,20 +510,15 @@ fn csv(demos: &[DemoRow]) -> String {
                 .and_then(|v| v.as_str().map(str::to_string))
                 .unwrap_or_default()
         });
-        let key = d
-            .idempotency_key
-            .as_deref()
-            .unwrap_or("")
-            .replace('"', "\"\"");
         out.push_str(&format!(
-            "{},{},{},{},\"{}\",{},{}\n",
+            "{},{},{},{},{},{},{}\n",
             d.step,
             verdict,
             d.shown_ms.map_or(String::new(), |t| t.to_string()),
             d.recorded_ms,
-            key,
+            cell(d.idempotency_key.as_deref().unwrap_or("")),
             d.states.as_deref().map_or(String::new(), join),
-            join(&d.features),
+            cell(&join(&d.features)),
         ));
     }
     out
@@ -485,8 +527,8 @@ fn csv(demos: &[DemoRow]) -> String {
 /// `GET /api/sessions/{id}/export?format=json|csv`.
 pub async fn export(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<HashMap<String, String>>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<HashMap<String, String>>,
     headers: HeaderMap,
 ) -> AppResult<Response> {
     let format = q.get("format").map_or("json", String::as_str).to_string();
@@ -496,8 +538,8 @@ pub async fn export(
         )));
     }
     blocking(move || {
-        let shared = authorised(&state, &id, &headers)?;
-        let s = lock(&shared)?;
+        let cell = authorised(&state, &id, &headers)?;
+        let s = state.lock(&id, &cell)?;
         let demos = s.demos();
         let file = format!("ibps-session-{id}.{format}");
         let disposition = format!("attachment; filename=\"{file}\"");
@@ -517,7 +559,7 @@ pub async fn export(
             "id": row.id,
             "name": row.name,
             "created_ms": row.created_ms,
-            "seed": row.seed,
+            "seed": row.seed.to_string(),
             "environment": s.spec(),
             "settings": s.learner().settings(),
             "demonstrations": demos.iter().map(demo_json).collect::<Vec<_>>(),

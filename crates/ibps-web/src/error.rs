@@ -38,6 +38,15 @@ pub enum AppError {
     /// The body is larger than the limit (413).
     #[error("{0}")]
     TooLarge(String),
+    /// The server is at its budget of live sessions, all of them busy (429): try again shortly.
+    #[error("{0}")]
+    Busy(String),
+    /// The server's disk is full: nothing was recorded (507).
+    #[error("{0}")]
+    StorageFull(String),
+    /// A stored session cannot be restored (500); the message names it, the details are logged.
+    #[error("{0}")]
+    Damaged(String),
     /// A failure on our side (500); the message is logged, the client gets a generic one.
     #[error("internal error: {0}")]
     Internal(String),
@@ -55,7 +64,9 @@ impl AppError {
             AppError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             AppError::Conflict(_) => StatusCode::CONFLICT,
             AppError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            AppError::Busy(_) => StatusCode::TOO_MANY_REQUESTS,
+            AppError::StorageFull(_) => StatusCode::INSUFFICIENT_STORAGE,
+            AppError::Damaged(_) | AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 
@@ -98,6 +109,12 @@ impl From<ibps::Error> for AppError {
 
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> Self {
+        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull) {
+            eprintln!("ibps-web: database: {e}");
+            return AppError::StorageFull(
+                "the server's disk is full: nothing was recorded; free some space on the server and send the request again".into(),
+            );
+        }
         AppError::Internal(format!("database: {e}"))
     }
 }

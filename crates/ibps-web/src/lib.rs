@@ -27,11 +27,13 @@
 
 pub mod api;
 pub mod error;
+pub mod registry;
 pub mod session;
+pub mod speculate;
 pub mod store;
 
-use std::collections::HashMap;
 use std::net::{IpAddr, SocketAddr};
+use std::ops::{Deref, DerefMut};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use axum::extract::{DefaultBodyLimit, Request, State};
@@ -42,7 +44,9 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 
 pub use error::{AppError, AppResult};
+use registry::{Budget, Cell, Registry};
 use session::{Limits, Session};
+use speculate::Speculator;
 use store::Store;
 
 /// The header that carries a session's secret.
@@ -53,9 +57,6 @@ pub const PAGE: &str = include_str!("page.html");
 
 /// The OpenAPI 3.1 description of the API.
 pub const OPENAPI: &str = include_str!("openapi.json");
-
-/// A live session behind its own lock.
-pub type SharedSession = Arc<Mutex<Session>>;
 
 /// How the server runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -72,8 +73,16 @@ pub struct Config {
     pub limits: Limits,
     /// Precompute, while the expert watches, the learner after each possible verdict on the
     /// server's own rendition of a demonstration, so the next one appears at once
-    /// ([`session::Session::speculate`]). Costs CPU; off by default, on in `ibps teach`.
+    /// ([`speculate`]). Costs CPU; off by default, on in `ibps teach`.
     pub speculate: bool,
+    /// Worker threads for speculation (0: one per core).
+    pub speculation_threads: usize,
+    /// Host names (besides IP addresses, and `localhost` on a loopback address) the server answers
+    /// to: a request naming another host in its `Host` header is refused, which defeats DNS
+    /// rebinding (a page elsewhere whose name resolves to this server).
+    pub allowed_hosts: Vec<String>,
+    /// How many sessions, and how much memory, the live sessions may take.
+    pub budget: Budget,
 }
 
 impl Default for Config {
@@ -85,22 +94,31 @@ impl Default for Config {
             max_body: 2 * 1024 * 1024,
             limits: Limits::default(),
             speculate: false,
+            speculation_threads: 0,
+            allowed_hosts: Vec::new(),
+            budget: Budget::default(),
         }
     }
 }
 
 impl Config {
-    /// Checks the security rules: a non-loopback address needs a token; a token is not empty.
+    /// Checks the security rules: a non-loopback address needs a token; a token has at least 8
+    /// characters and no white space.
     ///
     /// # Errors
     /// [`AppError::BadRequest`] explaining the rule.
     pub fn check(&self) -> AppResult<()> {
-        if let Some(t) = &self.token
-            && t.len() < 8
-        {
-            return Err(AppError::BadRequest(
-                "the access token must have at least 8 characters".into(),
-            ));
+        if let Some(t) = &self.token {
+            if t.chars().any(|c| c.is_whitespace() || c.is_control()) {
+                return Err(AppError::BadRequest(
+                    "the access token must not contain spaces or control characters".into(),
+                ));
+            }
+            if t.chars().count() < 8 {
+                return Err(AppError::BadRequest(
+                    "the access token must have at least 8 characters".into(),
+                ));
+            }
         }
         if !self.bind.is_loopback() && self.token.is_none() {
             return Err(AppError::BadRequest(format!(
@@ -108,41 +126,102 @@ impl Config {
                 self.bind
             )));
         }
+        if self.budget.max_live == 0 {
+            return Err(AppError::BadRequest(
+                "the budget must allow at least one live session".into(),
+            ));
+        }
         Ok(())
+    }
+
+    /// Whether a request's `Host` header names this server: any IP address, `localhost` (and
+    /// `*.localhost`) on a loopback address, or one of [`Config::allowed_hosts`].
+    pub fn host_allowed(&self, host: &str) -> bool {
+        let name = if let Some(rest) = host.strip_prefix('[') {
+            rest.split(']').next().unwrap_or("")
+        } else {
+            host.rsplit_once(':').map_or(host, |(h, port)| {
+                if port.bytes().all(|b| b.is_ascii_digit()) {
+                    h
+                } else {
+                    host
+                }
+            })
+        };
+        let name = name.trim_end_matches('.').to_ascii_lowercase();
+        if name.parse::<IpAddr>().is_ok() {
+            return true;
+        }
+        if self.bind.is_loopback() && (name == "localhost" || name.ends_with(".localhost")) {
+            return true;
+        }
+        self.allowed_hosts
+            .iter()
+            .any(|h| h.trim_end_matches('.').eq_ignore_ascii_case(&name))
     }
 }
 
 #[derive(Debug)]
 struct Inner {
     store: Mutex<Store>,
-    sessions: Mutex<HashMap<String, SharedSession>>,
+    registry: Registry,
+    speculator: Option<Speculator>,
     config: Config,
 }
 
-/// The server's state: the store and the live sessions. Cheap to clone.
+/// The server's state: the store, the sessions and the speculation pool. Cheap to clone.
 #[derive(Debug, Clone)]
 pub struct AppState {
     inner: Arc<Inner>,
 }
 
+/// A live session, locked.
+#[derive(Debug)]
+pub struct SessionGuard<'a>(MutexGuard<'a, Option<Session>>);
+
+impl Deref for SessionGuard<'_> {
+    type Target = Session;
+    fn deref(&self) -> &Session {
+        self.0
+            .as_ref()
+            .expect("a guard is only made for a live session")
+    }
+}
+
+impl DerefMut for SessionGuard<'_> {
+    fn deref_mut(&mut self) -> &mut Session {
+        self.0
+            .as_mut()
+            .expect("a guard is only made for a live session")
+    }
+}
+
 impl AppState {
-    /// Opens the state on a store, rebuilding every stored session by replaying its archive.
+    /// Opens the state on a store. No session is rebuilt now: each is rebuilt by replaying its
+    /// archive the first time a request needs it, so the server answers at once. Sessions whose
+    /// rows cannot be read are logged by id ([`AppState::damaged`]) and answer with an error.
     ///
     /// # Errors
-    /// [`AppError::Internal`] if the store cannot be read or a session does not replay.
+    /// [`AppError::Internal`] if the store cannot be read or the speculation pool cannot start.
     pub fn new(store: Store, config: Config) -> AppResult<Self> {
-        let mut sessions = HashMap::new();
-        for id in store.session_ids()? {
-            let row = store
-                .session(&id)?
-                .ok_or_else(|| AppError::Internal(format!("session {id} vanished")))?;
-            let demos = store.demos(&id)?;
-            sessions.insert(id, Arc::new(Mutex::new(Session::restore(row, demos)?)));
+        let (registry, damaged) = Registry::open(&store, config.budget)?;
+        for (id, problem) in &damaged {
+            eprintln!("ibps-web: session {id} cannot be restored: {problem}");
         }
+        let speculator = if config.speculate {
+            let threads = match config.speculation_threads {
+                0 => std::thread::available_parallelism().map_or(1, usize::from),
+                n => n,
+            };
+            Some(Speculator::new(threads)?)
+        } else {
+            None
+        };
         Ok(AppState {
             inner: Arc::new(Inner {
                 store: Mutex::new(store),
-                sessions: Mutex::new(sessions),
+                registry,
+                speculator,
                 config,
             }),
         })
@@ -158,6 +237,26 @@ impl AppState {
         self.inner.config.limits
     }
 
+    /// The speculation pool, when the server speculates.
+    pub fn speculator(&self) -> Option<&Speculator> {
+        self.inner.speculator.as_ref()
+    }
+
+    /// The sessions.
+    pub fn registry(&self) -> &Registry {
+        &self.inner.registry
+    }
+
+    /// The damaged sessions: id and what is wrong.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if a lock is poisoned.
+    pub fn damaged(&self) -> AppResult<Vec<(String, String)>> {
+        let mut d: Vec<_> = self.inner.registry.damaged_ids()?.into_iter().collect();
+        d.sort();
+        Ok(d)
+    }
+
     /// The store, locked.
     ///
     /// # Errors
@@ -169,40 +268,66 @@ impl AppState {
             .map_err(|_| AppError::Internal("the store's lock is poisoned".into()))
     }
 
-    fn map(&self) -> AppResult<MutexGuard<'_, HashMap<String, SharedSession>>> {
-        self.inner
-            .sessions
-            .lock()
-            .map_err(|_| AppError::Internal("the sessions' lock is poisoned".into()))
-    }
-
-    /// A live session.
+    /// A session's cell.
     ///
     /// # Errors
-    /// [`AppError::NotFound`] for an unknown id.
-    pub fn session(&self, id: &str) -> AppResult<SharedSession> {
-        self.map()?
-            .get(id)
-            .cloned()
-            .ok_or_else(|| AppError::NotFound(format!("no session `{id}` on this server")))
+    /// [`AppError::NotFound`] for an unknown id, [`AppError::Damaged`] for a damaged one.
+    pub fn session(&self, id: &str) -> AppResult<Cell> {
+        self.inner.registry.cell(id)
     }
 
-    /// Every live session.
+    /// Locks a session, rebuilding it from the store if it is not live (waits only for this
+    /// session's own work).
     ///
     /// # Errors
-    /// [`AppError::Internal`] if a lock is poisoned.
-    pub fn sessions(&self) -> AppResult<Vec<SharedSession>> {
-        Ok(self.map()?.values().cloned().collect())
+    /// [`AppError::Damaged`] if it does not rebuild; [`AppError::Busy`] / [`AppError::Invalid`]
+    /// when the budget has no room for it.
+    pub fn lock<'a>(&self, id: &str, cell: &'a Cell) -> AppResult<SessionGuard<'a>> {
+        let mut guard = cell.lock().map_err(|_| {
+            AppError::Internal("a session's lock was poisoned by an earlier failure".into())
+        })?;
+        if guard.is_none() {
+            let (row, demos) = {
+                let store = self.store()?;
+                let row = store.session(id)?;
+                (row, store.demos(id))
+            };
+            let rebuilt = match (row, demos) {
+                (Some(row), Ok(demos)) => Session::restore(row, demos),
+                (None, _) => {
+                    return Err(AppError::NotFound(format!(
+                        "no session `{id}` on this server"
+                    )));
+                }
+                (_, Err(e)) => Err(e),
+            };
+            let session = match rebuilt {
+                Ok(s) => s,
+                Err(e) => {
+                    self.inner.registry.mark_damaged(id, e.to_string())?;
+                    return Err(self.inner.registry.cell(id).err().unwrap_or(e));
+                }
+            };
+            self.inner
+                .registry
+                .reserve(id, session.bytes(self.config().speculate))?;
+            *guard = Some(session);
+        }
+        Ok(SessionGuard(guard))
     }
 
     /// Stores a new session and makes it live.
     ///
     /// # Errors
-    /// [`AppError::Internal`] if the store fails.
+    /// [`AppError::Busy`] when the budget has no room; [`AppError::Internal`] if the store fails.
     pub fn insert(&self, session: Session) -> AppResult<()> {
-        self.store()?.insert_session(session.row())?;
-        let id = session.row().id.clone();
-        self.map()?.insert(id, Arc::new(Mutex::new(session)));
+        let row = session.row().clone();
+        let bytes = session.bytes(self.config().speculate);
+        self.inner.registry.insert_live(session, bytes)?;
+        if let Err(e) = self.store()?.insert_session(&row) {
+            self.inner.registry.forget(&row.id)?;
+            return Err(e);
+        }
         Ok(())
     }
 
@@ -212,10 +337,13 @@ impl AppState {
     /// [`AppError::NotFound`] for an unknown id.
     pub fn remove(&self, id: &str) -> AppResult<()> {
         self.store()?.delete_session(id)?;
-        self.map()?
-            .remove(id)
-            .map(|_| ())
-            .ok_or_else(|| AppError::NotFound(format!("no session `{id}` on this server")))
+        if self.inner.registry.forget(id)? {
+            Ok(())
+        } else {
+            Err(AppError::NotFound(format!(
+                "no session `{id}` on this server"
+            )))
+        }
     }
 }
 
@@ -240,11 +368,14 @@ pub fn random_hex(n: usize) -> AppResult<String> {
 /// Rejects `/api` requests without the server's token, when it has one.
 async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
     if let Some(token) = &state.config().token {
+        // The scheme name is case-insensitive (RFC 9110, section 11.1).
         let given = req
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(|v| v.trim().split_once(' '))
+            .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+            .map(|(_, t)| t.trim());
         match given {
             Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => {}
             Some(_) => return AppError::Unauthorized("wrong access token".into()).into_response(),
@@ -260,12 +391,39 @@ async fn require_token(State(state): State<AppState>, req: Request, next: Next) 
     next.run(req).await
 }
 
+/// Refuses requests whose `Host` this server does not answer to ([`Config::host_allowed`]), and
+/// forbids framing every response (clickjacking).
+async fn guard_host(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    if let Some(host) = req.headers().get(header::HOST) {
+        let host = host.to_str().unwrap_or("");
+        if !state.config().host_allowed(host) {
+            return AppError::Forbidden(format!(
+                "this server does not answer to the host name `{}`: open it by its address, or start it with `--allow-host NAME`",
+                host.chars().take(100).collect::<String>()
+            ))
+            .into_response();
+        }
+    }
+    let mut resp = next.run(req).await;
+    let h = resp.headers_mut();
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    h.entry(header::CONTENT_SECURITY_POLICY)
+        .or_insert(HeaderValue::from_static("frame-ancestors 'none'"));
+    resp
+}
+
 async fn page() -> impl IntoResponse {
     (
         [
             (
                 header::CONTENT_SECURITY_POLICY,
-                HeaderValue::from_static("default-src 'self' 'unsafe-inline' data: blob:"),
+                HeaderValue::from_static(
+                    "default-src 'self' 'unsafe-inline' data: blob:; frame-ancestors 'none'",
+                ),
             ),
             (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
         ],
@@ -308,6 +466,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(state.config().max_body))
+        .layer(middleware::from_fn_with_state(state.clone(), guard_host))
         .with_state(state)
 }
 

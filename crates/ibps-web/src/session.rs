@@ -19,6 +19,7 @@ use ibps::{Behaviour, GridWorld, Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
+use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
 
 /// The world a session teaches in.
@@ -270,28 +271,12 @@ pub struct Session {
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
-}
-
-/// The learner after one possible verdict, and what it would show next.
-#[derive(Debug)]
-struct Ready {
-    learner: Learner,
-    next: Next,
-    update_ms: f64,
-    report: Option<UpdateReport>,
-}
-
-/// Background computations of the learner after each possible verdict at one step.
-#[derive(Debug)]
-struct Speculation {
-    step: usize,
-    features: Vec<f64>,
-    handles: Vec<(Verdict, std::thread::JoinHandle<AppResult<Ready>>)>,
+    used_speculation: bool,
 }
 
 /// The demonstration `learner` asks for next, rendered in the world with the world stream of
 /// `(seed, step)`.
-fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
+pub(crate) fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
     let step = learner.n_demonstrations();
     let clock = Instant::now();
     let behaviour = learner.ask().map_err(AppError::internal)?;
@@ -345,18 +330,21 @@ fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> 
 }
 
 impl Session {
-    /// A new session (not yet stored).
+    /// A new session (not yet stored). `fits` is asked, before the learner's particles are
+    /// drawn, whether the settings and the model fit the server's memory budget.
     ///
     /// # Errors
-    /// [`AppError::Invalid`] for an invalid MDP or settings.
+    /// [`AppError::Invalid`] for an invalid MDP or settings; what `fits` returns.
     pub fn create(
         row: SessionRow,
         spec: EnvironmentSpec,
         settings: Settings,
         limits: &Limits,
+        fits: impl FnOnce(&Settings, &Mdp) -> AppResult<()>,
     ) -> AppResult<Self> {
         let world = spec.build(row.seed)?;
         limits.check(&settings, world.model())?;
+        fits(&settings, world.model())?;
         let learner = Learner::new(world.model().clone(), settings, row.seed)
             .map_err(|e| AppError::Invalid(e.to_string()))?;
         Ok(Session {
@@ -369,7 +357,35 @@ impl Session {
             update_ms: None,
             last_update: None,
             speculation: None,
+            used_speculation: false,
         })
+    }
+
+    /// Checks that a stored row's environment and settings can be read (without building anything).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] naming what cannot be read.
+    pub fn check_row(row: &SessionRow) -> AppResult<()> {
+        let bad = |what: &str, e: serde_json::Error| {
+            AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
+        };
+        serde_json::from_str::<EnvironmentSpec>(&row.environment)
+            .map_err(|e| bad("environment", e))?;
+        let settings: Settings =
+            serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
+        settings
+            .validate()
+            .map_err(|e| AppError::Internal(format!("session {}: stored settings: {e}", row.id)))
+    }
+
+    /// The estimated memory this session takes ([`crate::registry::estimate_bytes`]).
+    pub fn bytes(&self, speculate: bool) -> usize {
+        crate::registry::estimate_bytes(
+            self.learner.settings(),
+            self.learner.mdp(),
+            self.demos.len(),
+            speculate,
+        )
     }
 
     /// Rebuilds a stored session by replaying its demonstrations with its seed.
@@ -397,6 +413,7 @@ impl Session {
             update_ms: None,
             last_update,
             speculation: None,
+            used_speculation: false,
         })
     }
 
@@ -441,18 +458,17 @@ impl Session {
         Ok(self.next.as_ref().expect("just computed"))
     }
 
-    /// Starts computing, in background threads, the learner after each possible verdict on the
-    /// pending demonstration, and the demonstration that would follow. While the person watches
-    /// the animation the expensive part (a rejuvenation, the next selection) is done; the verdict
-    /// then only installs the result. The result is identical to computing it after the verdict:
-    /// [`Learner::tell`] and [`Learner::ask`] are pure functions of the learner and the seed.
-    /// Nothing is started while the client posts its own demonstrations.
+    /// Queues on `pool` the learner after each possible verdict on the pending demonstration, and
+    /// the demonstration that would follow ([`crate::speculate`]). While the person watches the
+    /// animation the expensive part (a rejuvenation, the next selection) is done; the verdict then
+    /// only installs the result, which is identical to computing it after the verdict. Nothing is
+    /// started while the client posts its own demonstrations.
     ///
     /// # Errors
     /// [`AppError::Internal`] if the pending demonstration cannot be computed.
-    pub fn speculate(&mut self) -> AppResult<()> {
+    pub fn speculate(&mut self, pool: &Speculator) -> AppResult<()> {
         let step = self.step();
-        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step == step) {
+        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step() == step) {
             return Ok(());
         }
         // A client that demonstrates on its own (a robot posting its states or features) will not
@@ -461,51 +477,23 @@ impl Session {
             return Ok(());
         }
         let features = self.pending()?.features.clone();
-        let seed = self.row.seed;
-        let handles = [Verdict::Better, Verdict::Worse, Verdict::CantTell]
-            .into_iter()
-            .map(|verdict| {
-                let mut learner = self.learner.clone();
-                let u = features.clone();
-                let world = Arc::clone(&self.world);
-                let handle = std::thread::Builder::new()
-                    .name(format!("ibps-speculate-{}-{step}", self.row.id))
-                    .spawn(move || -> AppResult<Ready> {
-                        let clock = Instant::now();
-                        let report = learner.tell(&u, Some(verdict))?;
-                        let update_ms = clock.elapsed().as_secs_f64() * 1e3;
-                        let next = render_next(&learner, seed, &world)?;
-                        Ok(Ready {
-                            learner,
-                            next,
-                            update_ms,
-                            report,
-                        })
-                    })
-                    .map_err(|e| {
-                        AppError::Internal(format!("cannot start a worker thread: {e}"))
-                    })?;
-                Ok((verdict, handle))
-            })
-            .collect::<AppResult<Vec<_>>>()?;
-        self.speculation = Some(Speculation {
-            step,
-            features,
-            handles,
-        });
+        self.speculation =
+            Some(pool.start(step, &self.learner, features, self.row.seed, &self.world));
         Ok(())
     }
 
-    /// The speculated result for `verdict` on `features` at the current step, if there is one
-    /// (waits for its thread, which started before the verdict came).
+    /// Whether the last judgment installed a result computed in the background.
+    pub fn used_speculation(&self) -> bool {
+        self.used_speculation
+    }
+
+    /// The speculated result for `verdict` on `features` at the current step, if there is one.
     fn take_speculation(&mut self, features: &[f64], verdict: Option<Verdict>) -> Option<Ready> {
         let spec = self.speculation.take()?;
-        let verdict = verdict?;
-        if spec.step != self.step() || spec.features != features {
-            return None;
+        match spec.take(self.step(), features, verdict?) {
+            Outcome::Ready(ready) => Some(*ready),
+            Outcome::Missing => None,
         }
-        let (_, handle) = spec.handles.into_iter().find(|(v, _)| *v == verdict)?;
-        handle.join().ok()?.ok()
     }
 
     /// The demonstration an idempotency key was recorded with, if it was.
@@ -513,6 +501,41 @@ impl Session {
         self.demos
             .iter()
             .find(|d| d.idempotency_key.as_deref() == Some(key))
+    }
+
+    /// Whether `posted` repeats a judgment already recorded under its idempotency key: then
+    /// nothing is to be recorded, and the answer is the earlier record.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] when the key was recorded with another step, verdict or
+    /// demonstration: a key names one judgment.
+    pub fn repeated(&self, posted: &Posted) -> AppResult<Option<Recorded>> {
+        let Some(key) = posted.idempotency_key.as_deref() else {
+            return Ok(None);
+        };
+        let Some(prev) = self.step_of_key(key) else {
+            return Ok(None);
+        };
+        let same = prev.step == posted.step
+            && prev.verdict == posted.verdict
+            && posted
+                .states
+                .as_ref()
+                .is_none_or(|s| Some(s) == prev.states.as_ref())
+            && posted.features.as_ref().is_none_or(|u| *u == prev.features);
+        if !same {
+            let verdict = prev.verdict.map_or("none", crate::store::verdict_str);
+            return Err(AppError::Conflict(format!(
+                "idempotency key `{key}` was already used for another judgment (demonstration {}, verdict {verdict}): \
+                 a key names one judgment, send a new key for a new one",
+                prev.step
+            )));
+        }
+        Ok(Some(Recorded {
+            step: prev.step,
+            verdict: prev.verdict,
+            duplicate: true,
+        }))
     }
 
     /// Checks a posted demonstration and tells it to the learner; returns the row to store.
@@ -605,7 +628,9 @@ impl Session {
             });
             self.update_ms = Some(ready.update_ms);
             self.last_update = ready.report;
+            self.used_speculation = true;
         } else {
+            self.used_speculation = false;
             let clock = Instant::now();
             let report = self.learner.tell(&features, posted.verdict)?;
             self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
@@ -634,17 +659,33 @@ impl Session {
         self.rebuild()
     }
 
-    /// Removes the last judged demonstration and rebuilds the learner exactly as it was before it.
-    /// Returns the removed step. The caller deletes the row from the store first.
+    /// Checks that `step` is the last judgment, the only one undo may remove.
     ///
     /// # Errors
-    /// [`AppError::Conflict`] when there is no judgment to undo.
-    pub fn undo(&mut self) -> AppResult<usize> {
+    /// [`AppError::Conflict`] when there is no judgment to undo, or `step` is not the last one
+    /// (for example a second click on undo that another undo already served).
+    pub fn check_undo(&self, step: usize) -> AppResult<()> {
         if self.demos.len() < 2 {
             return Err(AppError::Conflict(
                 "nothing to undo: this session has no judgment yet".into(),
             ));
         }
+        let last = self.demos.len() - 1;
+        if step != last {
+            return Err(AppError::Conflict(format!(
+                "undo out of turn: the last judgment is on demonstration {last}, not {step}; only the last judgment can be undone"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Removes the last judged demonstration, `step`, and rebuilds the learner exactly as it was
+    /// before it. Returns the removed step. The caller deletes the row from the store first.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] as [`Session::check_undo`].
+    pub fn undo(&mut self, step: usize) -> AppResult<usize> {
+        self.check_undo(step)?;
         self.rollback()?;
         Ok(self.demos.len())
     }

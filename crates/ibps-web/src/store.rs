@@ -82,13 +82,31 @@ pub struct DemoRow {
     pub recorded_ms: i64,
 }
 
+/// A session as listed: its row's public part and counts of its demonstrations.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Summary {
+    /// Identifier.
+    pub id: String,
+    /// Label.
+    pub name: String,
+    /// Creation time, ms since the Unix epoch.
+    pub created_ms: i64,
+    /// The environment's kind (empty if its JSON cannot be read).
+    pub environment: String,
+    /// Demonstrations recorded.
+    pub n_demonstrations: usize,
+    /// Better or worse verdicts among them.
+    pub n_judgments: usize,
+}
+
 /// The database connection.
 #[derive(Debug)]
 pub struct Store {
     conn: Connection,
 }
 
-fn verdict_str(v: Verdict) -> &'static str {
+/// A verdict as stored and as in the JSON.
+pub fn verdict_str(v: Verdict) -> &'static str {
     match v {
         Verdict::Better => "better",
         Verdict::Worse => "worse",
@@ -118,13 +136,46 @@ impl Store {
     /// # Errors
     /// [`AppError::Internal`] when the file cannot be opened or is not an ibps database.
     pub fn open(path: impl AsRef<Path>) -> AppResult<Self> {
-        let conn = Connection::open(path.as_ref()).map_err(|e| {
-            AppError::Internal(format!(
-                "cannot open database {}: {e}",
-                path.as_ref().display()
-            ))
+        let path = path.as_ref();
+        let conn = Connection::open(path).map_err(|e| {
+            AppError::Internal(format!("cannot open database {}: {e}", path.display()))
+        })?;
+        Self::check_ours(&conn).map_err(|e| match e {
+            AppError::Internal(m) => AppError::Internal(format!("{}: {m}", path.display())),
+            other => other,
         })?;
         Self::init(conn)
+    }
+
+    /// Refuses a database that is not ibps's: one with tables of its own, or another
+    /// `user_version`. An empty file (or a new one) is fine.
+    fn check_ours(conn: &Connection) -> AppResult<()> {
+        let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+        let mut st = conn.prepare(
+            "SELECT name FROM sqlite_master WHERE type IN ('table', 'view') AND name NOT LIKE 'sqlite_%' ORDER BY name",
+        )?;
+        let tables = st
+            .query_map([], |r| r.get::<_, String>(0))?
+            .collect::<Result<Vec<_>, _>>()?;
+        if tables.is_empty() && version == 0 {
+            return Ok(());
+        }
+        let ours = version == 1
+            && tables
+                .iter()
+                .all(|t| t == "sessions" || t == "demonstrations");
+        if ours {
+            return Ok(());
+        }
+        let shown: Vec<&str> = tables.iter().take(5).map(String::as_str).collect();
+        Err(AppError::Internal(format!(
+            "not an ibps teach database (user_version {version}, tables: {}); it is left untouched: give another --db",
+            if shown.is_empty() {
+                "none".to_string()
+            } else {
+                shown.join(", ")
+            }
+        )))
     }
 
     /// A private in-memory database (for tests).
@@ -251,6 +302,37 @@ impl Store {
             .query_map([], |r| r.get(0))?
             .collect::<Result<Vec<String>, _>>()?;
         Ok(ids)
+    }
+
+    /// Every session's summary, oldest first, read from the tables alone.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn summaries(&self) -> AppResult<Vec<Summary>> {
+        let mut st = self.conn.prepare(
+            "SELECT s.id, s.name, s.created_ms,
+                    CASE WHEN json_valid(s.environment) THEN json_extract(s.environment, '$.kind') END,
+                    COUNT(d.step),
+                    COALESCE(SUM(d.verdict IN ('better', 'worse')), 0)
+             FROM sessions s LEFT JOIN demonstrations d ON d.session_id = s.id
+             GROUP BY s.id ORDER BY s.created_ms, s.id",
+        )?;
+        let rows = st
+            .query_map([], |r| {
+                Ok(Summary {
+                    id: r.get(0)?,
+                    name: r.get(1)?,
+                    created_ms: r.get(2)?,
+                    environment: r
+                        .get::<_, Option<String>>(3)
+                        .unwrap_or(None)
+                        .unwrap_or_default(),
+                    n_demonstrations: r.get::<_, i64>(4)? as usize,
+                    n_judgments: r.get::<_, i64>(5)? as usize,
+                })
+            })?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(rows)
     }
 
     /// A session's demonstrations, in order.

@@ -117,7 +117,7 @@ async fn undo_restores_the_learner_exactly() {
     let before = session(&app, &id, &secret).await;
     let (status, _) = post_demo(&app, &id, &secret, json!({ "step": 2, "verdict": "worse" })).await;
     assert_eq!(status, StatusCode::OK);
-    let (status, u) = undo(&app, &id, &secret).await;
+    let (status, u) = undo(&app, &id, &secret, 2).await;
     assert_eq!(status, StatusCode::OK, "{u}");
     assert_eq!(u["undone"], 2);
     let mut after = u["session"].clone();
@@ -129,8 +129,8 @@ async fn undo_restores_the_learner_exactly() {
     }
     assert_eq!(after, before);
     // undo down to the baseline, then nothing is left to undo
-    undo(&app, &id, &secret).await;
-    let (status, v) = undo(&app, &id, &secret).await;
+    undo(&app, &id, &secret, 1).await;
+    let (status, v) = undo(&app, &id, &secret, 0).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -264,7 +264,7 @@ async fn a_verdict_on_the_baseline_is_out_of_turn() {
     )
     .await;
     assert_error(status, &v, StatusCode::CONFLICT, "takes no verdict");
-    let (status, v) = undo(&app, &id, &secret).await;
+    let (status, v) = undo(&app, &id, &secret, 0).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -633,7 +633,7 @@ async fn speculating_servers_show_exactly_what_plain_servers_show() {
                 s["belief"]["ess"]
             ]));
         }
-        let (_, u) = undo(app, &id, &secret).await;
+        let (_, u) = undo(app, &id, &secret, 3).await;
         seen.push(json!([
             u["session"]["next"]["states"],
             u["session"]["belief"]["posterior_mean"]

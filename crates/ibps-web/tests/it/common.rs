@@ -81,14 +81,14 @@ pub async fn post_demo(app: &Router, id: &str, secret: &str, body: Value) -> (St
     .await
 }
 
-/// Undoes the last judgment of a session; returns status and body.
-pub async fn undo(app: &Router, id: &str, secret: &str) -> (StatusCode, Value) {
+/// Undoes judgment `step` (which must be the last) of a session; returns status and body.
+pub async fn undo(app: &Router, id: &str, secret: &str, step: usize) -> (StatusCode, Value) {
     send(
         app,
         request(
             "POST",
             &format!("/api/sessions/{id}/undo"),
-            None,
+            Some(&json!({ "step": step }).to_string()),
             Some(secret),
             None,
         ),

@@ -94,7 +94,7 @@ async fn concurrent_robot_sessions_lose_no_judgment() {
     }
     // and they are all in the file: a fresh state on the same database sees them
     let reopened = AppState::new(Store::open(&db).unwrap(), Config::default()).unwrap();
-    assert_eq!(reopened.sessions().unwrap().len(), SESSIONS);
+    assert_eq!(reopened.registry().counts().unwrap().0, SESSIONS);
     all.sort_by(f64::total_cmp);
     println!(
         "load: {SESSIONS} sessions x {} posts in {:.2} s: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",

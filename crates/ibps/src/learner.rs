@@ -120,6 +120,59 @@ impl Settings {
     }
 }
 
+/// The most particle coordinates (`particles x D`) a learner holds: 10^8 numbers, 800 MB, held
+/// about twice (the particles and the selection's column copy).
+pub const MAX_PARTICLE_NUMBERS: usize = 100_000_000;
+
+/// Refuses a particle cloud that would not fit in memory, before allocating it.
+///
+/// # Errors
+/// [`Error::Config`] naming `particles` when `particles x dim` exceeds [`MAX_PARTICLE_NUMBERS`].
+pub fn check_memory(dim: usize, particles: usize) -> Result<()> {
+    match dim.checked_mul(particles) {
+        Some(k) if k <= MAX_PARTICLE_NUMBERS => Ok(()),
+        _ => Err(Error::Config {
+            name: "particles",
+            message: format!(
+                "{particles} particles x D = {dim} is more than the {MAX_PARTICLE_NUMBERS} \
+                 numbers a particle cloud may hold; describe the states by a few features \
+                 (an ibps-mdp/1 `features` table, or --tiles for the grid world) or use fewer \
+                 particles"
+            ),
+        }),
+    }
+}
+
+/// A particle cloud of `particles` points on the sphere of `R^dim` says little when `dim` is
+/// large: the particle of a uniform prior closest to any given utility lies, typically, at a
+/// cosine of about `sqrt(2 ln n / D)` from it. Returns a warning for the person running the
+/// learner when that falls below 1/2 (about `D > 8 ln n`: 61 dimensions for 2,000 particles, 74
+/// for 10,000), and `None` otherwise. See docs/scale.md for the measurements behind it.
+pub fn dimension_warning(dim: usize, particles: usize) -> Option<String> {
+    let n = particles.max(2) as f64;
+    let cosine = (2.0 * n.ln() / dim as f64).sqrt();
+    (cosine < 0.5).then(|| {
+        format!(
+            "D = {dim} utility dimensions is large for {particles} particles (the nearest \
+             particle of the prior lies at a cosine of about {cosine:.2} from any utility), so \
+             the learner may learn little; describe the states by a few features (an \
+             ibps-mdp/1 `features` table, or --tiles for the grid world), or use more particles \
+             (D <= 8 ln n, about {} particles for D = {dim})",
+            particles_for(dim)
+        )
+    })
+}
+
+/// The particles `n` with `8 ln n >= dim`, saturating.
+fn particles_for(dim: usize) -> String {
+    let n = (dim as f64 / 8.0).exp();
+    if n > 1e9 {
+        "more than 10^9".into()
+    } else {
+        format!("{:.0}", n.ceil())
+    }
+}
+
 /// One judgment: `winner > loser`, as indices into the archive's trajectories.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Judgment {
@@ -162,6 +215,7 @@ impl Learner {
     pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
         settings.validate()?;
         let dim = mdp.dim();
+        check_memory(dim, settings.particles)?;
         let posterior = Posterior::prior(
             dim,
             settings.posterior(),

@@ -44,7 +44,8 @@ pub use env::{GridWorld, ReachingRobot, ReachingWorld};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{
-    Archive, InteractionRecord, Judgment, Learner, Observer, Settings, run_simulated,
+    Archive, InteractionRecord, Judgment, Learner, Observer, Settings, check_memory,
+    dimension_warning, run_simulated,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{Noise, NoiseModel, lemma1_constant};

@@ -430,6 +430,10 @@ pub struct QueryCache<'a> {
     opts: SelectOptions,
     nodes: HashMap<Policy, Node>,
     next: HashMap<Policy, Option<Policy>>,
+    /// Every solve so far: the unit reward weights and the optimal policy, for warm starts.
+    solved: Vec<(Vec<f64>, Policy)>,
+    /// The first policy of each `w_0` met so far (restarts often draw the same particle).
+    first: HashMap<Vec<u64>, Policy>,
     solves: usize,
 }
 
@@ -442,13 +446,33 @@ impl<'a> QueryCache<'a> {
             opts,
             nodes: HashMap::new(),
             next: HashMap::new(),
+            solved: Vec::new(),
+            first: HashMap::new(),
             solves: 0,
         }
     }
 
-    fn solve(&mut self, w: &[f64]) -> Result<Policy> {
+    /// Policy Iteration for the reward `<w, phi>`, warm-started from the policy solved so far
+    /// for the reward weights closest in direction to `w` (or from `fallback`). The answer does
+    /// not depend on the start (ties go to the lowest action), only the number of improvement
+    /// steps does.
+    fn solve(&mut self, w: &[f64], fallback: Option<&Policy>) -> Result<Policy> {
         self.solves += 1;
-        policy_iteration(self.mdp, &self.mdp.reward(w)?, &self.opts.pi())
+        let norm = crate::sphere::norm(w);
+        let unit: Vec<f64> = w.iter().map(|x| x / norm).collect();
+        let nearest = self
+            .solved
+            .iter()
+            .map(|(v, p)| (crate::sphere::dot(v, &unit), p))
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, p)| p);
+        let reward = self.mdp.reward(w)?;
+        let pi = match nearest.or(fallback) {
+            Some(init) => policy_iteration_from(self.mdp, &reward, &self.opts.pi(), init.clone())?,
+            None => policy_iteration(self.mdp, &reward, &self.opts.pi())?,
+        };
+        self.solved.push((unit, pi.clone()));
+        Ok(pi)
     }
 
     fn node(&mut self, pi: &Policy) -> &Node {
@@ -485,13 +509,7 @@ impl<'a> QueryCache<'a> {
         let n = if w.iter().all(|&x| x == 0.0) {
             None
         } else {
-            self.solves += 1;
-            Some(policy_iteration_from(
-                self.mdp,
-                &self.mdp.reward(&w)?,
-                &self.opts.pi(),
-                pi.clone(),
-            )?)
+            Some(self.solve(&w, Some(pi))?)
         };
         self.next.insert(pi.clone(), n.clone());
         Ok(n)
@@ -505,7 +523,15 @@ impl<'a> QueryCache<'a> {
     /// # Errors
     /// Errors of Policy Iteration (a dimension mismatch).
     pub fn iterate(&mut self, w0: &[f64], stop_when_flat: bool) -> Result<Vec<(Policy, f64)>> {
-        let mut pi = self.solve(w0)?;
+        let key: Vec<u64> = w0.iter().map(|x| x.to_bits()).collect();
+        let mut pi = match self.first.get(&key) {
+            Some(p) => p.clone(),
+            None => {
+                let p = self.solve(w0, None)?;
+                self.first.insert(key, p.clone());
+                p
+            }
+        };
         let mut trace = vec![(pi.clone(), self.node(&pi).eus)];
         for _ in 1..self.opts.k_max {
             let Some(next) = self.successor(&pi)? else {

@@ -126,6 +126,91 @@ impl GridWorld {
         w.into_iter().map(|x| x / n).collect()
     }
 
+    /// A `size x size` world with the paper's dynamics: start in the centre cell, goal in the
+    /// upper-right corner (`GridWorld::square(5)` is [`GridWorld::paper`]).
+    pub fn square(size: usize) -> Self {
+        GridWorld {
+            rows: size,
+            cols: size,
+            start: (size / 2, size / 2),
+            goal: (0, size.saturating_sub(1)),
+            success: 0.5,
+        }
+    }
+
+    /// The tile of each cell for a `tiles x tiles` tiling: cell `(r, c)` lies in tile
+    /// `(r * tiles / rows) * tiles + c * tiles / cols`, so tiles differ in size by at most one
+    /// row or column.
+    ///
+    /// # Errors
+    /// [`Error::Config`] when `tiles` is 0 or larger than a side of the grid.
+    pub fn tile_of_cells(&self, tiles: usize) -> Result<Vec<usize>> {
+        if tiles == 0 || tiles > self.rows || tiles > self.cols {
+            return Err(Error::Config {
+                name: "tiles",
+                message: format!(
+                    "must lie in 1..={} for a {} x {} grid, got {tiles}",
+                    self.rows.min(self.cols),
+                    self.rows,
+                    self.cols
+                ),
+            });
+        }
+        Ok((0..self.rows * self.cols)
+            .map(|s| {
+                let (r, c) = (s / self.cols, s % self.cols);
+                (r * tiles / self.rows) * tiles + c * tiles / self.cols
+            })
+            .collect())
+    }
+
+    /// Builds the MDP with `tiles x tiles` tile features (`D = tiles^2`, `phi(s)` the one-hot
+    /// vector of the cell's tile; see [`GridWorld::tile_of_cells`]), or one-hot cell features
+    /// for `None`.
+    ///
+    /// # Errors
+    /// As [`GridWorld::build`] and [`GridWorld::tile_of_cells`].
+    pub fn build_tiled(&self, tiles: Option<usize>) -> Result<Mdp> {
+        let mdp = self.build()?;
+        let Some(k) = tiles else {
+            return Ok(mdp);
+        };
+        let rows: Vec<Vec<f64>> = self
+            .tile_of_cells(k)?
+            .into_iter()
+            .map(|t| {
+                let mut f = vec![0.0; k * k];
+                f[t] = 1.0;
+                f
+            })
+            .collect();
+        let (r, c) = (self.rows, self.cols);
+        Ok(mdp
+            .with_features(&rows)?
+            .with_name(format!("gridworld-{r}x{c}-tiles{k}x{k}")))
+    }
+
+    /// The true utility for the features of [`GridWorld::build_tiled`]: for tiles,
+    /// `w*(tile) ~ 2^{-d}`, `d` the Manhattan distance in tiles from the goal's tile,
+    /// unit-normalised; for `None`, [`GridWorld::true_utility`].
+    ///
+    /// # Errors
+    /// As [`GridWorld::tile_of_cells`].
+    pub fn true_utility_tiled(&self, tiles: Option<usize>) -> Result<Vec<f64>> {
+        let Some(k) = tiles else {
+            return Ok(self.true_utility());
+        };
+        let goal = self.tile_of_cells(k)?[self.goal_state()];
+        let w: Vec<f64> = (0..k * k)
+            .map(|t| {
+                let d = (t / k).abs_diff(goal / k) + (t % k).abs_diff(goal % k);
+                0.5f64.powi(d as i32)
+            })
+            .collect();
+        let n = crate::sphere::norm(&w);
+        Ok(w.into_iter().map(|x| x / n).collect())
+    }
+
     /// A goal-only utility (1 at the goal, 0 elsewhere), for robustness studies.
     pub fn goal_only_utility(&self) -> Vec<f64> {
         let mut w = vec![0.0; self.rows * self.cols];
@@ -155,6 +240,34 @@ mod tests {
         let w = g.true_utility();
         assert!((crate::sphere::norm(&w) - 1.0).abs() < 1e-12);
         assert!((w[4] / w[3] - 2.0).abs() < 1e-12 && (w[4] / w[12] - 16.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn square_worlds_and_tilings() {
+        assert_eq!(GridWorld::square(5), GridWorld::paper());
+        let g = GridWorld::square(20);
+        let tiles = g.tile_of_cells(4).unwrap();
+        // 4 x 4 tiles of 5 x 5 cells each
+        for t in 0..16 {
+            assert_eq!(tiles.iter().filter(|&&x| x == t).count(), 25);
+        }
+        assert_eq!((tiles[0], tiles[19], tiles[399]), (0, 3, 15));
+        let m = g.build_tiled(Some(4)).unwrap();
+        assert_eq!((m.n_states(), m.dim()), (400, 16));
+        let w = g.true_utility_tiled(Some(4)).unwrap();
+        assert!((crate::sphere::norm(&w) - 1.0).abs() < 1e-12);
+        assert!(
+            (w[3] / w[2] - 2.0).abs() < 1e-12,
+            "goal tile (0, 3) is best"
+        );
+        assert!(g.tile_of_cells(0).is_err() && g.tile_of_cells(21).is_err());
+        // uneven tilings still cover every cell, sizes differ by at most one row or column
+        let t = GridWorld::square(7).tile_of_cells(3).unwrap();
+        let sizes: Vec<usize> = (0..9)
+            .map(|k| t.iter().filter(|&&x| x == k).count())
+            .collect();
+        assert!(sizes.iter().all(|&c| (4..=9).contains(&c)), "{sizes:?}");
+        assert_eq!(sizes.iter().sum::<usize>(), 49);
     }
 
     #[test]

@@ -12,6 +12,54 @@ pub const MDP_FORMAT: &str = "ibps-mdp/1";
 /// The format tag of utility files.
 pub const UTILITY_FORMAT: &str = "ibps-utility/1";
 
+/// The most states an MDP file may declare. Beyond it, one-hot utilities alone (`D = S`) would
+/// not fit a particle cloud in memory, and a selection step would take minutes.
+pub const MAX_STATES: usize = 200_000;
+/// The most state-action pairs (`num_states * num_actions`) an MDP file may declare.
+pub const MAX_STATE_ACTIONS: usize = 2_000_000;
+/// The largest MDP file read, in bytes (parsed, a file takes several times its size in memory).
+pub const MAX_FILE_BYTES: u64 = 512 * 1024 * 1024;
+
+/// The counts of an `ibps-mdp/1` document, read without building its arrays.
+#[derive(Deserialize)]
+struct Header {
+    num_states: Option<i64>,
+    num_actions: Option<i64>,
+}
+
+/// Checks the declared counts against [`MAX_STATES`] and [`MAX_STATE_ACTIONS`] before the
+/// document's arrays are built (skipping them allocates nothing).
+fn check_counts(text: &str) -> Result<()> {
+    let Ok(h) = serde_json::from_str::<Header>(text) else {
+        // malformed: the full parse reports where
+        return Ok(());
+    };
+    let states = h.num_states.unwrap_or(0);
+    if states > MAX_STATES as i64 {
+        return Err(Error::invalid(
+            "num_states",
+            format!(
+                "{states} states: more than the {MAX_STATES} this engine handles within memory \
+                 (aggregate states, or describe them by features in a smaller model)"
+            ),
+        ));
+    }
+    let pairs = states
+        .max(0)
+        .saturating_mul(h.num_actions.unwrap_or(0).max(0));
+    if pairs > MAX_STATE_ACTIONS as i64 {
+        return Err(Error::invalid(
+            "num_actions",
+            format!(
+                "{states} states x {} actions = {pairs} state-action pairs: more than the \
+                 {MAX_STATE_ACTIONS} this engine handles within memory",
+                h.num_actions.unwrap_or(0)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The JSON shape of an `ibps-mdp/1` file, before validation.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MdpFile {
@@ -177,6 +225,7 @@ impl MdpFile {
 /// # Errors
 /// [`Error::Json`] for malformed JSON, otherwise the validation errors of [`MdpFile::into_mdp`].
 pub fn parse_mdp(text: &str) -> Result<Mdp> {
+    check_counts(text)?;
     serde_json::from_str::<MdpFile>(text)
         .map_err(|e| json_error(&e))?
         .into_mdp()
@@ -185,11 +234,26 @@ pub fn parse_mdp(text: &str) -> Result<Mdp> {
 /// Reads, parses and validates an `ibps-mdp/1` file; errors name the file.
 ///
 /// # Errors
-/// [`Error::File`] wrapping an I/O, JSON or validation error.
+/// [`Error::File`] wrapping an I/O, JSON or validation error, or a file larger than
+/// [`MAX_FILE_BYTES`] (checked before it is read).
 pub fn load_mdp(path: impl AsRef<Path>) -> Result<Mdp> {
     let path = path.as_ref();
-    std::fs::read_to_string(path)
+    std::fs::metadata(path)
         .map_err(Error::from)
+        .and_then(|m| {
+            if m.len() > MAX_FILE_BYTES {
+                Err(Error::invalid(
+                    "file",
+                    format!(
+                        "{} bytes: larger than the {MAX_FILE_BYTES} bytes an MDP file may have",
+                        m.len()
+                    ),
+                ))
+            } else {
+                Ok(())
+            }
+        })
+        .and_then(|()| std::fs::read_to_string(path).map_err(Error::from))
         .and_then(|t| parse_mdp(&t))
         .map_err(|e| e.in_file(path.display().to_string()))
 }
@@ -337,6 +401,48 @@ mod tests {
         assert!(err("{\"format\": ").starts_with("line 1"));
         assert!(err(&with("\"num_states\": 2", "\"num_states\": \"two\"")).starts_with("line"));
         assert!(err(&with("[[1, 0.5], [0, 0.5]]", "[[1, 1e999]]")).starts_with("line"));
+    }
+
+    #[test]
+    fn counts_too_large_for_memory_are_refused_before_the_arrays_are_built() {
+        // a million states, and arrays that would not even parse: the counts are read first
+        let huge = with(r#""num_states": 2"#, r#""num_states": 1000000"#);
+        let e = err(&huge);
+        assert!(
+            e.contains("num_states") && e.contains("1000000 states"),
+            "{e}"
+        );
+        let wide = with(
+            r#""num_states": 2, "num_actions": 2"#,
+            r#""num_states": 100000, "num_actions": 100"#,
+        );
+        let e = err(&wide);
+        assert!(
+            e.contains("num_actions") && e.contains("state-action pairs"),
+            "{e}"
+        );
+        // a declared million states with a transitions array of a million entries, as text
+        let mut text = String::from(
+            r#"{"format": "ibps-mdp/1", "num_states": 1000000, "num_actions": 1, "start": [[0, 1.0]], "transitions": ["#,
+        );
+        for s in 0..1_000_000 {
+            if s > 0 {
+                text.push(',');
+            }
+            text.push_str("[[[0, 1.0]]]");
+        }
+        text.push_str("]}");
+        let e = err(&text);
+        assert!(e.contains("1000000 states"), "{e}");
+        // a file larger than the limit is refused from its size, unread
+        let dir = std::env::temp_dir().join(format!("ibps-big-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("big.json");
+        let f = std::fs::File::create(&path).unwrap();
+        f.set_len(MAX_FILE_BYTES + 1).unwrap();
+        let e = load_mdp(&path).unwrap_err().to_string();
+        assert!(e.contains("big.json") && e.contains("larger than"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

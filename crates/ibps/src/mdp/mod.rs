@@ -2,18 +2,39 @@
 //! exact discounted occupancies and trajectory rollouts.
 //!
 //! A policy is deterministic and stationary ([`Policy`]: one action per state). A trajectory is
-//! the `H` states `s_0 ... s_{H-1}`; its feature vector is
-//! `u = sum_{h<H} gamma^h phi(s_h)`, L1-normalised unless normalisation is turned off (SPEC 1).
+//! the `H` states `s_0 ... s_{H-1}`; its feature vector is `u = sum_{h<H} gamma^h phi(s_h)`,
+//! divided by the discount mass `sum_{h<H} gamma^h` unless normalisation is turned off.
+//!
+//! # Why the discount mass
+//!
+//! For one-hot features (the paper's case) and any other non-negative features whose rows sum to
+//! 1 (a tiling, an aggregation of states), the discount mass is exactly the L1 norm of `u`, so
+//! this is the paper's L1 normalisation. For general features (counts, signed indicators) the L1
+//! norm differs from one trajectory to the next; dividing by it would make `<w, u>` a ratio rather
+//! than a linear function of the occupancy, and the policy Policy Iteration finds for the reward
+//! `<w, phi(s)>` would no longer maximise it (a learned policy could then score above the
+//! "optimal" one). The discount mass is one constant for every trajectory and policy of a session,
+//! so utilities keep the meaning "the discounted average of `<w, phi(s)>` along the trajectory",
+//! and Policy Iteration is exact for them.
+//!
+//! Policy evaluation is exact: one dense solve up to [`DENSE_LIMIT`] states; above, the policy's
+//! transition graph is split into strongly connected components, solved successors first, each
+//! exactly (a single state costs one division) unless it has more than [`BLOCK_DENSE_LIMIT`]
+//! states, when Gauss-Seidel sweeps bring it within [`ITERATIVE_TOLERANCE`] of the value scale
+//! (near-ties that close are then broken by the lowest action index, as exact ties are).
 
 mod file;
 mod rollout;
 mod solve;
 
-pub use file::{MdpFile, load_mdp, load_utility, parse_mdp, parse_utility};
+pub use file::{
+    MAX_FILE_BYTES, MAX_STATE_ACTIONS, MAX_STATES, MdpFile, load_mdp, load_utility, parse_mdp,
+    parse_utility,
+};
 pub use rollout::{Behaviour, Environment, sample_start, sample_step, sample_trajectory};
 pub use solve::{
-    PiOptions, all_policies, expected_features, occupancy, policy_iteration, policy_iteration_from,
-    policy_value,
+    BLOCK_DENSE_LIMIT, DENSE_LIMIT, ITERATIVE_TOLERANCE, PiOptions, all_policies,
+    expected_features, occupancy, policy_iteration, policy_iteration_from, policy_value,
 };
 
 use serde::{Deserialize, Serialize};
@@ -369,6 +390,46 @@ impl Mdp {
         (&self.next[lo..hi], &self.prob[lo..hi])
     }
 
+    /// How many states can be reached from the start distribution under some sequence of actions.
+    pub fn reachable_states(&self) -> usize {
+        let mut seen = vec![false; self.n_states];
+        let mut todo: Vec<usize> = self.start.iter().map(|&(s, _)| s).collect();
+        todo.iter().for_each(|&s| seen[s] = true);
+        let mut count = todo.len();
+        while let Some(s) = todo.pop() {
+            for a in 0..self.n_actions {
+                for &t in self.transitions(s, a).0 {
+                    if !seen[t] {
+                        seen[t] = true;
+                        count += 1;
+                        todo.push(t);
+                    }
+                }
+            }
+        }
+        count
+    }
+
+    /// The terminal states: those every action leaves in place with probability 1.
+    pub fn terminal_states(&self) -> Vec<usize> {
+        (0..self.n_states)
+            .filter(|&s| (0..self.n_actions).all(|a| self.transitions(s, a).0 == [s]))
+            .collect()
+    }
+
+    /// Whether every feature row is a one-hot vector (one-hot features, or an aggregation of the
+    /// states into `D` groups such as a tiling). For such features the discount mass is the L1
+    /// norm of every trajectory's features.
+    pub fn features_are_indicators(&self) -> bool {
+        match &self.features {
+            Features::OneHot => true,
+            Features::Dense { dim, data } => data.chunks_exact(*dim).all(|row| {
+                row.iter().filter(|&&x| x == 1.0).count() == 1
+                    && row.iter().all(|&x| x == 0.0 || x == 1.0)
+            }),
+        }
+    }
+
     /// The state reward `r(s) = <w, phi(s)>` for every state.
     ///
     /// # Errors
@@ -390,8 +451,11 @@ impl Mdp {
         })
     }
 
-    /// Maps per-state weights `x` (a visit count or occupancy) to `sum_s x_s phi(s)`, then
-    /// L1-normalises it when `normalize` is set (a zero vector stays zero).
+    /// Maps per-state weights `x` (discounted visits or an occupancy) to `sum_s x_s phi(s)`, then,
+    /// when `normalize` is set, divides it by the total weight `sum_s x_s`: for the visits of a
+    /// trajectory or the occupancy of a policy over horizon `H`, that is the discount mass
+    /// `sum_{h<H} gamma^h`, the same number for every trajectory and policy, so `<w, u>` stays
+    /// linear in the occupancy (a zero vector stays zero). See [the module docs](self).
     pub fn features_of_visits(&self, x: &[f64], normalize: bool) -> Vec<f64> {
         let mut u = match &self.features {
             Features::OneHot => x.to_vec(),
@@ -406,13 +470,17 @@ impl Mdp {
             }
         };
         if normalize {
-            l1_normalize(&mut u);
+            let mass: f64 = x.iter().map(|v| v.abs()).sum();
+            if mass > 0.0 {
+                u.iter_mut().for_each(|v| *v /= mass);
+            }
         }
         u
     }
 
     /// The feature vector of a trajectory `s_0 ... s_{H-1}`:
-    /// `u = sum_h gamma^h phi(s_h)`, L1-normalised when `normalize` is set.
+    /// `u = sum_h gamma^h phi(s_h)`, divided by the discount mass `sum_h gamma^h` when `normalize`
+    /// is set.
     ///
     /// # Errors
     /// [`Error::Invalid`] for an empty trajectory or a state out of range.
@@ -444,7 +512,8 @@ impl Mdp {
     }
 }
 
-/// Divides `u` by its L1 norm (leaves a zero vector alone).
+/// Divides `u` by its L1 norm (leaves a zero vector alone). Trajectory features are normalised by
+/// the discount mass instead ([`Mdp::features_of_visits`]); this is for other vectors.
 pub fn l1_normalize(u: &mut [f64]) {
     let n: f64 = u.iter().map(|x| x.abs()).sum();
     if n > 0.0 {

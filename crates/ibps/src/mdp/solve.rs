@@ -2,19 +2,26 @@
 //!
 //! The value of a policy for the state reward `r` satisfies `V = r + gamma P_pi V` (the reward
 //! counts in every visited state, `s_0` included). For `gamma < 1` Policy Iteration solves this
-//! system exactly (dense Gaussian elimination up to [`DENSE_LIMIT`] states, iterative evaluation
-//! beyond); for `gamma = 1` the value is the `H`-step sum `sum_{h<H} P_pi^h r`.
+//! system exactly: by dense Gaussian elimination up to [`DENSE_LIMIT`] states; beyond, component
+//! by component of the policy's transition graph (strongly connected components, successors
+//! first), so that on sparse MDPs (a few successors per state-action) the cost is about linear in
+//! the number of states. Components of more than [`BLOCK_DENSE_LIMIT`] states are iterated
+//! (Gauss-Seidel, warm-started from the previous policy's values) until the error bound falls
+//! below [`ITERATIVE_TOLERANCE`] of the value scale. For `gamma = 1` the value is the `H`-step
+//! sum `sum_{h<H} P_pi^h r`.
 //!
 //! Ties in the greedy step go to the lowest action index among actions within a relative `1e-12`
-//! of the best, so the answer is a deterministic function of the reward.
+//! of the best (widened by the error bound of an iterated evaluation), so the answer is a
+//! deterministic function of the reward, and a warm start changes only the work, not the answer.
 
 use serde::{Deserialize, Serialize};
 
 use super::{Mdp, Policy};
 use crate::error::{Error, Result};
 
-/// Above this many states, policy evaluation iterates instead of solving a dense system.
-pub const DENSE_LIMIT: usize = 400;
+/// Up to this many states, policy evaluation solves one dense system; above, it goes component by
+/// component of the policy's transition graph.
+pub const DENSE_LIMIT: usize = 64;
 
 /// Options of [`policy_iteration`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -50,6 +57,13 @@ fn solve_dense(mdp: &Mdp, policy: &Policy, reward: &[f64], gamma: f64) -> Vec<f6
         }
         a[s * w + n] = reward[s];
     }
+    eliminate(&mut a, n)
+}
+
+/// Solves the `n x n` system whose augmented matrix (`n` rows of `n + 1` numbers, right-hand side
+/// last) is `a`, by Gaussian elimination with partial pivoting.
+fn eliminate(a: &mut [f64], n: usize) -> Vec<f64> {
+    let w = n + 1;
     for col in 0..n {
         let piv = (col..n)
             .max_by(|&i, &j| a[i * w + col].abs().total_cmp(&a[j * w + col].abs()))
@@ -87,31 +101,208 @@ fn expect_next(mdp: &Mdp, s: usize, a: usize, v: &[f64]) -> f64 {
     next.iter().zip(prob).map(|(&t, &p)| p * v[t]).sum()
 }
 
-/// The value `V` of `policy` for the state reward `reward`.
-pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions) -> Vec<f64> {
+/// The strongly connected components of the graph of `P_pi` (an edge `s -> t` for every successor
+/// `t` of `s` under `policy`), successors first: the states of component `k` are
+/// `order[starts[k]..starts[k + 1]]`, and every edge leaving a component goes to an earlier one.
+/// Tarjan's algorithm, iterative, `O(S + nnz)`.
+fn components(mdp: &Mdp, policy: &Policy) -> (Vec<usize>, Vec<usize>) {
+    const UNSEEN: usize = usize::MAX;
     let n = mdp.n_states();
-    if opts.gamma < 1.0 && n <= DENSE_LIMIT {
-        return solve_dense(mdp, policy, reward, opts.gamma);
+    let mut index = vec![UNSEEN; n];
+    let mut low = vec![0usize; n];
+    let mut on_stack = vec![false; n];
+    let mut stack: Vec<usize> = Vec::new();
+    let mut call: Vec<(usize, usize)> = Vec::new();
+    let mut order = Vec::with_capacity(n);
+    let mut starts = vec![0];
+    let mut counter = 0;
+    for root in 0..n {
+        if index[root] != UNSEEN {
+            continue;
+        }
+        index[root] = counter;
+        low[root] = counter;
+        counter += 1;
+        stack.push(root);
+        on_stack[root] = true;
+        call.push((root, 0));
+        while let Some(&(v, e)) = call.last() {
+            let (next, _) = mdp.transitions(v, policy.action(v));
+            if e < next.len() {
+                let top = call.len() - 1;
+                call[top].1 += 1;
+                let t = next[e];
+                if index[t] == UNSEEN {
+                    index[t] = counter;
+                    low[t] = counter;
+                    counter += 1;
+                    stack.push(t);
+                    on_stack[t] = true;
+                    call.push((t, 0));
+                } else if on_stack[t] {
+                    low[v] = low[v].min(index[t]);
+                }
+            } else {
+                call.pop();
+                if let Some(&(u, _)) = call.last() {
+                    low[u] = low[u].min(low[v]);
+                }
+                if low[v] == index[v] {
+                    loop {
+                        let t = stack.pop().expect("v is on the stack");
+                        on_stack[t] = false;
+                        order.push(t);
+                        if t == v {
+                            break;
+                        }
+                    }
+                    starts.push(order.len());
+                }
+            }
+        }
     }
-    let steps = if opts.gamma < 1.0 {
-        // enough sweeps for gamma^k below 1e-14
-        ((1e-14f64).ln() / opts.gamma.ln()).ceil() as usize
-    } else {
-        opts.horizon
+    (order, starts)
+}
+
+/// Components of at most this many states are solved exactly by Gaussian elimination; larger ones
+/// by Gauss-Seidel sweeps to [`ITERATIVE_TOLERANCE`].
+pub const BLOCK_DENSE_LIMIT: usize = 64;
+
+/// The sup-norm error bound at which Gauss-Seidel evaluation of a large component stops, relative
+/// to the value scale `max |r| / (1 - gamma)`.
+pub const ITERATIVE_TOLERANCE: f64 = 1e-11;
+
+/// Sparse evaluation of `policy` for `gamma < 1`: the components of `P_pi` are solved one by one,
+/// successors first, each given its successors' final values. A single state (the common case:
+/// a state whose successors lie downstream, with or without a self-loop) costs one division, a
+/// small component a dense solve; only a component of more than [`BLOCK_DENSE_LIMIT`] states is
+/// iterated (Gauss-Seidel, from `warm` when given). Returns `V` and a bound on its sup-norm error
+/// (0 when no component was iterated, up to rounding).
+fn evaluate_sparse(
+    mdp: &Mdp,
+    policy: &Policy,
+    reward: &[f64],
+    gamma: f64,
+    warm: Option<&[f64]>,
+) -> (Vec<f64>, f64) {
+    let n = mdp.n_states();
+    let (order, starts) = components(mdp, policy);
+    let mut v = match warm {
+        Some(w) => w.to_vec(),
+        None => vec![0.0; n],
     };
+    let scale = reward.iter().fold(0.0f64, |m, r| m.max(r.abs())) / (1.0 - gamma);
+    let tol = ITERATIVE_TOLERANCE * scale;
+    let mut error: f64 = 0.0;
+    let mut local = vec![usize::MAX; 0];
+    for k in 0..starts.len() - 1 {
+        let block = &order[starts[k]..starts[k + 1]];
+        if let [s] = *block {
+            let (next, prob) = mdp.transitions(s, policy.action(s));
+            let (mut acc, mut stay) = (0.0, 0.0);
+            for (&t, &p) in next.iter().zip(prob) {
+                if t == s {
+                    stay += p;
+                } else {
+                    acc += p * v[t];
+                }
+            }
+            v[s] = (reward[s] + gamma * acc) / (1.0 - gamma * stay);
+        } else if block.len() <= BLOCK_DENSE_LIMIT {
+            if local.is_empty() {
+                local = vec![usize::MAX; n];
+            }
+            let b = block.len();
+            let w = b + 1;
+            for (i, &s) in block.iter().enumerate() {
+                local[s] = i;
+            }
+            let mut a = vec![0.0; b * w];
+            for (i, &s) in block.iter().enumerate() {
+                a[i * w + i] = 1.0;
+                let (next, prob) = mdp.transitions(s, policy.action(s));
+                let mut rhs = reward[s];
+                for (&t, &p) in next.iter().zip(prob) {
+                    match local[t] {
+                        usize::MAX => rhs += gamma * p * v[t],
+                        j => a[i * w + j] -= gamma * p,
+                    }
+                }
+                a[i * w + b] = rhs;
+            }
+            for (&s, x) in block.iter().zip(eliminate(&mut a, b)) {
+                v[s] = x;
+                local[s] = usize::MAX;
+            }
+        } else {
+            // Gauss-Seidel is a gamma-contraction in the sup norm, so a sweep that moves no value
+            // by more than delta leaves an error of at most gamma / (1 - gamma) * delta.
+            let stop = tol * (1.0 - gamma) / gamma;
+            loop {
+                let mut delta: f64 = 0.0;
+                for &s in block {
+                    let (next, prob) = mdp.transitions(s, policy.action(s));
+                    let (mut acc, mut stay) = (0.0, 0.0);
+                    for (&t, &p) in next.iter().zip(prob) {
+                        if t == s {
+                            stay += p;
+                        } else {
+                            acc += p * v[t];
+                        }
+                    }
+                    let x = (reward[s] + gamma * acc) / (1.0 - gamma * stay);
+                    delta = delta.max((x - v[s]).abs());
+                    v[s] = x;
+                }
+                if delta <= stop || !delta.is_finite() {
+                    break;
+                }
+            }
+            // an error downstream reaches this component damped, never amplified
+            error += tol;
+        }
+    }
+    (v, error)
+}
+
+/// The value of `policy` and a bound on its error (0 for the exact solves).
+fn evaluate(
+    mdp: &Mdp,
+    policy: &Policy,
+    reward: &[f64],
+    opts: &PiOptions,
+    warm: Option<&[f64]>,
+) -> (Vec<f64>, f64) {
+    let n = mdp.n_states();
+    if opts.gamma < 1.0 {
+        if n <= DENSE_LIMIT {
+            return (solve_dense(mdp, policy, reward, opts.gamma), 0.0);
+        }
+        return evaluate_sparse(mdp, policy, reward, opts.gamma, warm);
+    }
     let mut v = vec![0.0; n];
     let mut next_v = vec![0.0; n];
-    for _ in 0..steps {
+    for _ in 0..opts.horizon {
         for s in 0..n {
             next_v[s] = reward[s] + opts.gamma * expect_next(mdp, s, policy.action(s), &v);
         }
         std::mem::swap(&mut v, &mut next_v);
     }
-    v
+    (v, 0.0)
+}
+
+/// The value `V` of `policy` for the state reward `reward`: exact for `gamma < 1` (dense up to
+/// [`DENSE_LIMIT`] states; beyond, component by component, exact for components of up to
+/// [`BLOCK_DENSE_LIMIT`] states and within [`ITERATIVE_TOLERANCE`] of the value scale for larger
+/// ones); for `gamma = 1` the `H`-step sum.
+pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions) -> Vec<f64> {
+    evaluate(mdp, policy, reward, opts, None).0
 }
 
 /// The greedy policy for `V` with the SPEC's tie-break.
-fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
+/// Actions within `slack` more of the best (twice the Q error of an iterated evaluation) count as
+/// tied too.
+fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Policy {
     let mut q = vec![0.0; mdp.n_actions()];
     Policy(
         (0..mdp.n_states())
@@ -120,13 +311,39 @@ fn greedy(mdp: &Mdp, v: &[f64], gamma: f64) -> Policy {
                     .enumerate()
                     .for_each(|(a, x)| *x = gamma * expect_next(mdp, s, a, v));
                 let best = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE);
+                let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE) + slack;
                 q.iter()
                     .position(|&x| x >= best - tol)
                     .expect("some action attains the max")
             })
             .collect(),
     )
+}
+
+/// Value-iteration sweeps that warm-start Policy Iteration above [`DENSE_LIMIT`] states.
+const WARM_SWEEPS: usize = 4;
+
+/// One Gauss-Seidel sweep of the Bellman optimality operator over the states in increasing (or,
+/// with `backward`, decreasing) index order, each state's self-loop solved exactly.
+fn bellman_sweep(mdp: &Mdp, reward: &[f64], gamma: f64, v: &mut [f64], backward: bool) {
+    let n = mdp.n_states();
+    for i in 0..n {
+        let s = if backward { n - 1 - i } else { i };
+        let mut best = f64::NEG_INFINITY;
+        for a in 0..mdp.n_actions() {
+            let (next, prob) = mdp.transitions(s, a);
+            let (mut acc, mut stay) = (0.0, 0.0);
+            for (&t, &p) in next.iter().zip(prob) {
+                if t == s {
+                    stay += p;
+                } else {
+                    acc += p * v[t];
+                }
+            }
+            best = best.max((reward[s] + gamma * acc) / (1.0 - gamma * stay));
+        }
+        v[s] = best;
+    }
 }
 
 /// Policy Iteration: the optimal deterministic policy for the state reward `reward`.
@@ -180,44 +397,72 @@ pub fn policy_iteration_from(
     }
     init.check(mdp)?;
     let mut policy = init;
+    let mut warm: Option<Vec<f64>> = None;
+    if opts.gamma < 1.0 && mdp.n_states() > DENSE_LIMIT {
+        // A few Gauss-Seidel value-iteration sweeps from the start policy's value carry the
+        // reward across the state space in both index orders, so that Policy Iteration starts
+        // close to its answer; the answer itself is still Policy Iteration's fixed point.
+        let (mut v, _) = evaluate(mdp, &policy, reward, opts, None);
+        for k in 0..WARM_SWEEPS {
+            bellman_sweep(mdp, reward, opts.gamma, &mut v, k % 2 == 1);
+        }
+        policy = greedy(mdp, &v, opts.gamma, 0.0);
+        warm = Some(v);
+    }
     for _ in 0..opts.max_iterations.max(1) {
-        let v = policy_value(mdp, &policy, reward, opts);
-        let next = greedy(mdp, &v, opts.gamma);
+        let (v, error) = evaluate(mdp, &policy, reward, opts, warm.as_deref());
+        let next = greedy(mdp, &v, opts.gamma, 2.0 * opts.gamma * error);
         if next == policy {
             break;
         }
         policy = next;
+        warm = Some(v);
     }
     Ok(policy)
 }
 
 /// The exact discounted visit weights of `policy` over horizon `H`: `x = sum_{h<H} gamma^h mu0 P_pi^h`,
-/// by `H` sparse vector-matrix products.
+/// by `H` sparse vector-matrix products that touch only the states the distribution reaches (in
+/// increasing state order, so the sums do not depend on the size of the rest of the MDP).
 pub fn occupancy(mdp: &Mdp, policy: &Policy, gamma: f64, horizon: usize) -> Vec<f64> {
     let n = mdp.n_states();
     let mut dist = vec![0.0; n];
+    let mut active: Vec<usize> = Vec::new();
     for &(s, p) in mdp.start() {
         dist[s] = p;
+        active.push(s);
     }
     let mut acc = vec![0.0; n];
     let mut next = vec![0.0; n];
+    let mut next_active: Vec<usize> = Vec::new();
     let mut g = 1.0;
     for h in 0..horizon {
-        acc.iter_mut().zip(&dist).for_each(|(a, d)| *a += g * d);
+        for &s in &active {
+            acc[s] += g * dist[s];
+        }
         if h + 1 == horizon {
             break;
         }
-        next.iter_mut().for_each(|x| *x = 0.0);
-        for s in 0..n {
+        next_active.clear();
+        for &s in &active {
             let d = dist[s];
             if d != 0.0 {
                 let (ts, ps) = mdp.transitions(s, policy.action(s));
                 for (&t, &p) in ts.iter().zip(ps) {
+                    if next[t] == 0.0 {
+                        next_active.push(t);
+                    }
                     next[t] += d * p;
                 }
             }
         }
+        next_active.sort_unstable();
+        next_active.dedup();
+        for &s in &active {
+            dist[s] = 0.0;
+        }
         std::mem::swap(&mut dist, &mut next);
+        std::mem::swap(&mut active, &mut next_active);
         g *= gamma;
     }
     acc
@@ -324,6 +569,128 @@ mod tests {
         let dense = solve_dense(&big, &pi, &reward, opts.gamma);
         for s in 0..big.n_states() {
             assert!((iterative[s] - dense[s]).abs() < 1e-9, "state {s}");
+        }
+    }
+
+    /// A random MDP whose states are mostly in small components: each state moves to a few
+    /// states of lower index, to itself, and (for a few states) into a larger cycle.
+    fn layered_mdp(seed: u64, s: usize, a: usize) -> Mdp {
+        let mut rng = stream(seed, &[98]);
+        let transitions: Vec<Vec<Vec<(usize, f64)>>> = (0..s)
+            .map(|i| {
+                (0..a)
+                    .map(|_| {
+                        let k = rng.random_range(1..=3usize);
+                        let raw: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.1).collect();
+                        let tot: f64 = raw.iter().sum();
+                        raw.iter()
+                            .map(|p| {
+                                let t = match rng.random_range(0..10) {
+                                    0 => i,
+                                    1 => (i + 1) % s,
+                                    _ => rng.random_range(0..=i),
+                                };
+                                (t, p / tot)
+                            })
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        Mdp::new(s, a, &transitions, &[(s - 1, 1.0)]).unwrap()
+    }
+
+    #[test]
+    fn sparse_evaluation_and_policy_iteration_agree_with_the_dense_solve() {
+        let opts = PiOptions {
+            gamma: 0.95,
+            ..PiOptions::default()
+        };
+        for seed in 0..12u64 {
+            let n = [20, 63, 150, 300][seed as usize % 4];
+            // one giant component (random successors) and many small ones (layered)
+            for mdp in [random_mdp(seed, n, 3), layered_mdp(seed, n, 3)] {
+                let mut rng = stream(seed, &[5]);
+                let reward: Vec<f64> = (0..n).map(|_| rng.random::<f64>() - 0.3).collect();
+                let pi = Policy((0..n).map(|_| rng.random_range(0..3)).collect());
+                let dense = solve_dense(&mdp, &pi, &reward, opts.gamma);
+                let (sparse, err) = evaluate_sparse(&mdp, &pi, &reward, opts.gamma, None);
+                let scale = 0.7 / (1.0 - opts.gamma);
+                assert!(err <= 1e-10 * scale, "error bound {err}");
+                for s in 0..n {
+                    assert!(
+                        (dense[s] - sparse[s]).abs() <= 1e-9 * scale,
+                        "seed {seed}, n {n}, state {s}: {} vs {}",
+                        dense[s],
+                        sparse[s]
+                    );
+                }
+                // Policy Iteration with the dense solve throughout, against the sparse path
+                let mut exact = Policy(vec![0; n]);
+                loop {
+                    let v = solve_dense(&mdp, &exact, &reward, opts.gamma);
+                    let next = greedy(&mdp, &v, opts.gamma, 0.0);
+                    if next == exact {
+                        break;
+                    }
+                    exact = next;
+                }
+                let mut sparse_pi = Policy(vec![0; n]);
+                let mut warm: Option<Vec<f64>> = None;
+                loop {
+                    let (v, e) =
+                        evaluate_sparse(&mdp, &sparse_pi, &reward, opts.gamma, warm.as_deref());
+                    let next = greedy(&mdp, &v, opts.gamma, 2.0 * opts.gamma * e);
+                    if next == sparse_pi {
+                        break;
+                    }
+                    sparse_pi = next;
+                    warm = Some(v);
+                }
+                let ve = solve_dense(&mdp, &exact, &reward, opts.gamma);
+                let vs = solve_dense(&mdp, &sparse_pi, &reward, opts.gamma);
+                for s in 0..n {
+                    assert!(
+                        (ve[s] - vs[s]).abs() <= 1e-9 * scale,
+                        "seed {seed}, n {n}, state {s}"
+                    );
+                }
+                // and the public entry point, warm-started or not, gives an optimal policy too
+                let public = policy_iteration(&mdp, &reward, &opts).unwrap();
+                let warm = policy_iteration_from(&mdp, &reward, &opts, pi.clone()).unwrap();
+                let (vp, vw) = (
+                    solve_dense(&mdp, &public, &reward, opts.gamma),
+                    solve_dense(&mdp, &warm, &reward, opts.gamma),
+                );
+                for s in 0..n {
+                    assert!((ve[s] - vp[s]).abs() <= 1e-9 * scale);
+                    assert!((ve[s] - vw[s]).abs() <= 1e-9 * scale);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn components_come_successors_first() {
+        for seed in 0..6 {
+            let mdp = layered_mdp(seed, 120, 2);
+            let pi = Policy((0..120).map(|s| (s + seed as usize) % 2).collect());
+            let (order, starts) = components(&mdp, &pi);
+            let mut comp = vec![usize::MAX; 120];
+            for k in 0..starts.len() - 1 {
+                for &s in &order[starts[k]..starts[k + 1]] {
+                    comp[s] = k;
+                }
+            }
+            assert!(comp.iter().all(|&c| c != usize::MAX), "every state once");
+            for s in 0..120 {
+                for &t in mdp.transitions(s, pi.action(s)).0 {
+                    assert!(
+                        comp[t] <= comp[s],
+                        "edge {s} -> {t} goes to a later component"
+                    );
+                }
+            }
         }
     }
 

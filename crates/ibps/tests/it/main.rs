@@ -1,4 +1,5 @@
 //! Integration tests of the engine: the paper's statements, determinism and learning.
 
 mod paper;
+mod scale;
 mod session;

@@ -2,14 +2,17 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{Noise, Settings, Strategy};
+use ibps::{AgentNoise, Settings, Strategy};
 
 /// Settings of the learner (defaults: the paper's grid-world study).
 #[derive(Args, Debug, Clone)]
 pub struct LearnArgs {
-    /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless).
+    /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless), or MODEL:learn to infer the parameter from the judgments (log-uniform prior on [1/16, 2]).
     #[arg(long, default_value = "ridge-integrated:0.25")]
-    pub agent_noise: Noise,
+    pub agent_noise: AgentNoise,
+    /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information).
+    #[arg(long, default_value_t = 0.0)]
+    pub cant_tell: f64,
     /// How the next policy is chosen.
     #[arg(long, default_value = "eus")]
     pub strategy: Strategy,
@@ -58,8 +61,8 @@ impl TryFrom<&LearnArgs> for Settings {
     type Error = anyhow::Error;
 
     fn try_from(a: &LearnArgs) -> anyhow::Result<Settings> {
-        let s = Settings {
-            agent_noise: a.agent_noise,
+        let mut s = Settings {
+            agent_noise: a.agent_noise.noise,
             strategy: a.strategy,
             particles: a.particles,
             ess_ratio: a.ess_ratio,
@@ -68,6 +71,8 @@ impl TryFrom<&LearnArgs> for Settings {
             d_max: a.d_max,
             chains: a.chains,
             rejuvenate: !a.no_rejuvenate,
+            competence_prior: None,
+            cant_tell: a.cant_tell,
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,
@@ -75,6 +80,7 @@ impl TryFrom<&LearnArgs> for Settings {
             gamma: a.gamma,
             normalize: !a.no_normalize,
         };
+        s.set_agent_noise(a.agent_noise);
         s.validate()?;
         Ok(s)
     }

@@ -69,7 +69,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     let label = args
         .setting
         .clone()
-        .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, settings.agent_noise));
+        .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, settings.agent_noise_spec()));
     let plan = Plan {
         seed: args.seed,
         runs: args.runs,
@@ -91,7 +91,10 @@ pub fn run(args: RunArgs) -> Result<()> {
     };
     eprintln!(
         "ibps run: {} run(s) x {} interactions, seed {}, expert {expert_noise}, agent {}",
-        args.runs, args.interactions, args.seed, settings.agent_noise
+        args.runs,
+        args.interactions,
+        args.seed,
+        settings.agent_noise_spec()
     );
     // Without --out, write to a private temporary file and copy it to standard output.
     let (out, temporary) = match &args.out {

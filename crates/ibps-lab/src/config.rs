@@ -35,7 +35,7 @@ use anyhow::{Context, Result, anyhow, bail, ensure};
 use ibps::env::ReachingRobot;
 use ibps::mdp::Layout;
 use ibps::rng::stream;
-use ibps::{Behaviour, Environment, GridWorld, Noise, Settings, Teacher};
+use ibps::{AgentNoise, Behaviour, Environment, GridWorld, Noise, Settings, Teacher};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
@@ -336,16 +336,30 @@ fn tag_differs(a: &Table, b: &Table) -> bool {
 }
 
 /// Rewrites noise models written as `"MODEL[:PARAM]"` strings into the core's table form.
+/// `agent_noise = "MODEL:learn"` becomes the model and `competence_prior` (the default range,
+/// unless the table sets one).
 fn expand_noise(t: &mut Table) -> Result<()> {
+    let mut learn = false;
     for (k, v) in t.iter_mut() {
         match v {
-            Value::String(s) if k == "noise" || k == "agent_noise" => {
+            Value::String(s) if k == "agent_noise" => {
+                let spec: AgentNoise = s.parse().with_context(|| format!("{k} = \"{s}\""))?;
+                learn = spec.learn;
+                *v = Value::try_from(spec.noise)?;
+            }
+            Value::String(s) if k == "noise" => {
                 let noise: Noise = s.parse().with_context(|| format!("{k} = \"{s}\""))?;
                 *v = Value::try_from(noise)?;
             }
             Value::Table(sub) => expand_noise(sub)?,
             _ => {}
         }
+    }
+    if learn && !t.contains_key("competence_prior") {
+        t.insert(
+            "competence_prior".into(),
+            Value::try_from(ibps::noise::DEFAULT_COMPETENCE_PRIOR)?,
+        );
     }
     Ok(())
 }

@@ -113,7 +113,7 @@ pub fn markdown(study: &Study, pairs: &[(String, String)], error_at: &[usize]) -
             "| {} | {} | {} | {} | {} | {}/{} | {censored}{} | {} | {} | {} |{}",
             set.label,
             teacher,
-            set.learner.agent_noise,
+            set.learner.agent_noise_spec(),
             serde_json::to_value(set.learner.strategy)
                 .map(|v| compact(&v))
                 .unwrap_or_default(),

@@ -14,6 +14,11 @@
 //!   minus that, maximised). Both are non-negative; volume removal is largest for an
 //!   uninformative query (`u = u_best`), the ill-posedness APReL's docs warn about.
 //!
+//! With a learnt competence each particle `i` judges with its own noise parameter `M_i`, so
+//! every `P(z_i)` below is `P_{M_i}(z_i)` (the `noise` argument then names only the model); with
+//! the three-answer model (`cant_tell > 0`) `P(z_i)` is `P(better | z_i)`, and "can't tell" keeps
+//! `u_best` as the best.
+//!
 //! Lemma 1: `EUS_NL - L_N <= EUS_N <= EUS_NL` for the `ridge-integrated` model. Theorem 1:
 //! `max EUS_N >= max EPU_N - L_N`.
 
@@ -21,6 +26,11 @@ use crate::mdp::{Mdp, PiOptions, expected_features, policy_iteration};
 use crate::noise::{Noise, NoiseModel};
 use crate::posterior::Posterior;
 use crate::sphere::dot;
+
+/// The noise model of particle `i`: `noise`, with the particle's own parameter when it is learnt.
+fn particle_noise(post: &Posterior, noise: &Noise, i: usize) -> Noise {
+    post.params().map_or(*noise, |p| noise.with_param(p[i]))
+}
 
 /// `<w_i, u>` for every particle.
 pub fn utilities(post: &Posterior, u: &[f64]) -> Vec<f64> {
@@ -55,12 +65,13 @@ pub fn eus_n(post: &Posterior, noise: &Noise, u: &[f64], u_best: &[f64]) -> f64 
     post.points()
         .chunks_exact(post.dim())
         .zip(post.weights())
-        .map(|(p, &w)| {
+        .enumerate()
+        .map(|(i, (p, &w))| {
             if w == 0.0 {
                 return 0.0;
             }
             let (a, b) = (dot(p, u), dot(p, u_best));
-            let pz = noise.p(a - b);
+            let pz = particle_noise(post, noise, i).p_better(a - b, post.cant_tell());
             w * (a * pz + b * (1.0 - pz))
         })
         .sum()
@@ -103,8 +114,9 @@ fn answer_probabilities<'a>(
     post.points()
         .chunks_exact(post.dim())
         .zip(post.weights())
-        .filter(|(_, w)| **w > 0.0)
-        .map(move |(p, &w)| (w, noise.p(dot(p, u) - dot(p, u2))))
+        .enumerate()
+        .filter(|(_, (_, w))| **w > 0.0)
+        .map(move |(i, (p, &w))| (w, particle_noise(post, noise, i).p(dot(p, u) - dot(p, u2))))
 }
 
 /// APReL's mutual information for the query "`u` better than `u2`?" under `noise`, in bits.
@@ -122,13 +134,14 @@ pub fn prob_prefer(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) -> f6
     post.points()
         .chunks_exact(post.dim())
         .zip(post.weights())
-        .map(|(p, &w)| w * noise.p(dot(p, u) - dot(p, u2)))
+        .enumerate()
+        .map(|(i, (p, &w))| w * particle_noise(post, noise, i).p(dot(p, u) - dot(p, u2)))
         .sum()
 }
 
 /// `EPU_N({u1, u2})` (eq. 2): `sum over answers of P_N(answer | U_t) * EU*(U_t + answer)`, where
 /// `eu_star(w_bar)` returns `max_u <w_bar, u>` for an (unnormalised) posterior mean. Each answer
-/// re-weights the particles by `P(answer | w_i)`.
+/// re-weights the particles by `P(answer | w_i)`; the three-answer model adds "can't tell".
 pub fn epu_n(
     post: &Posterior,
     noise: &Noise,
@@ -137,12 +150,30 @@ pub fn epu_n(
     eu_star: impl Fn(&[f64]) -> f64,
 ) -> f64 {
     let dim = post.dim();
+    let c = post.cant_tell();
     let mut total = 0.0;
-    for (a, b) in [(u1, u2), (u2, u1)] {
+    // answers: u1 better, u2 better, can't tell (only in the three-answer model)
+    for answer in 0..3 {
+        let tie = answer == 2;
+        if tie && c == 0.0 {
+            continue;
+        }
+        let (a, b) = if answer == 1 { (u2, u1) } else { (u1, u2) };
         let mut mass = 0.0;
         let mut mean = vec![0.0; dim];
-        for (p, &w) in post.points().chunks_exact(dim).zip(post.weights()) {
-            let q = w * noise.p(dot(p, a) - dot(p, b));
+        for (i, (p, &w)) in post
+            .points()
+            .chunks_exact(dim)
+            .zip(post.weights())
+            .enumerate()
+        {
+            let n = particle_noise(post, noise, i);
+            let z = dot(p, a) - dot(p, b);
+            let q = w * if tie {
+                n.p_cant_tell(z, c)
+            } else {
+                n.p_better(z, c)
+            };
             mass += q;
             mean.iter_mut().zip(p).for_each(|(m, x)| *m += q * x);
         }

@@ -17,8 +17,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict, is_error};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
-use crate::noise::Noise;
-use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
+use crate::posterior::{Competence, Diffs, Posterior, PosteriorConfig, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 use crate::sphere::dot;
@@ -45,6 +45,16 @@ pub struct Settings {
     pub chains: usize,
     /// Whether to rejuvenate at all.
     pub rejuvenate: bool,
+    /// `Some([lo, hi])`: the agent's noise parameter (`M_A`) is unknown, log-uniform on
+    /// `[lo, hi]`, and learnt with `w` (`MODEL:learn` on the command line sets
+    /// [`DEFAULT_COMPETENCE_PRIOR`]); `None`: it is `agent_noise`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence_prior: Option<[f64; 2]>,
+    /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
+    /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
+    /// 0 (the default): "can't tell" answers are recorded but carry no information.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cant_tell: f64,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -73,6 +83,8 @@ impl Default for Settings {
             d_max: p.d_max,
             chains: p.chains,
             rejuvenate: p.rejuvenate,
+            competence_prior: p.competence_prior,
+            cant_tell: p.cant_tell,
             restarts: s.restarts,
             k_max: s.k_max,
             samples: s.samples,
@@ -94,7 +106,28 @@ impl Settings {
             d_max: self.d_max,
             chains: self.chains,
             rejuvenate: self.rejuvenate,
+            competence_prior: self.competence_prior,
+            cant_tell: self.cant_tell,
         }
+    }
+
+    /// The agent's noise model as written on the command line (`MODEL:learn` when learnt).
+    pub fn agent_noise_spec(&self) -> AgentNoise {
+        AgentNoise {
+            noise: self.agent_noise,
+            learn: self.competence_prior.is_some(),
+        }
+    }
+
+    /// Sets the agent's noise model from its command-line form: `MODEL:learn` learns the
+    /// parameter under [`DEFAULT_COMPETENCE_PRIOR`] (an existing prior range is kept).
+    pub fn set_agent_noise(&mut self, spec: AgentNoise) {
+        self.agent_noise = spec.noise;
+        self.competence_prior = if spec.learn {
+            Some(self.competence_prior.unwrap_or(DEFAULT_COMPETENCE_PRIOR))
+        } else {
+            None
+        };
     }
 
     /// The selection's part.
@@ -116,8 +149,27 @@ impl Settings {
     pub fn validate(&self) -> Result<()> {
         self.agent_noise.checked()?;
         self.posterior().validate()?;
+        if self.competence_prior.is_some() && self.agent_noise.param().is_none() {
+            return Err(Error::Config {
+                name: "competence_prior",
+                message: format!("`{}` has no parameter to learn", self.agent_noise.name()),
+            });
+        }
+        if self.cant_tell > 0.0 && !self.agent_noise.has_threshold() {
+            return Err(Error::Config {
+                name: "cant_tell",
+                message: format!(
+                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
+                    self.agent_noise.name()
+                ),
+            });
+        }
         self.select().validate()
     }
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// One judgment: `winner > loser`, as indices into the archive's trajectories.
@@ -316,7 +368,18 @@ impl Learner {
             }),
             Verdict::CantTell => None,
         };
-        let report = if let Some(j) = judgment {
+        let report = if verdict == Verdict::CantTell && self.settings.cant_tell > 0.0 {
+            // The three-answer model: "can't tell" says the margin is small.
+            let mut diffs = self.diffs.clone();
+            diffs.push_cant_tell(u, &self.archive.trajectories[best]);
+            let mut posterior = self.posterior.clone();
+            let (seed, step) = (self.seed, new as u64);
+            let report =
+                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
+            self.posterior = posterior;
+            self.diffs = diffs;
+            Some(report)
+        } else if let Some(j) = judgment {
             let mut diffs = self.diffs.clone();
             let winner = if j.winner == new {
                 u
@@ -425,6 +488,10 @@ pub struct InteractionRecord {
     pub select_ms: f64,
     /// Wall time spent updating the posterior, in milliseconds.
     pub update_ms: f64,
+    /// The learnt noise parameter (`M` for the ridge), posterior mean and 90% interval; only
+    /// when it is learnt.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub competence: Option<Competence>,
 }
 
 /// Receives the records of a simulated run.
@@ -518,6 +585,11 @@ pub fn run_simulated(
             rejuvenated: report.is_some_and(|r| r.rejuvenated),
             select_ms,
             update_ms,
+            competence: learner
+                .posterior()
+                .learns_competence()
+                .then(|| learner.posterior().competence())
+                .flatten(),
         };
         observer.on_interaction(learner, &record);
         records.push(record);

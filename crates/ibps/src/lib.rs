@@ -47,7 +47,7 @@ pub use learner::{
     Archive, InteractionRecord, Judgment, Learner, Observer, Settings, run_simulated,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
-pub use noise::{Noise, NoiseModel, lemma1_constant};
+pub use noise::{AgentNoise, Noise, NoiseModel, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
 pub use teacher::{FallibleExpert, Teacher};

@@ -273,6 +273,141 @@ impl NoiseModel for Noise {
     }
 }
 
+/// The three answers of a judge who may say "can't tell" (SPEC 2, the three-answer extension).
+///
+/// A threshold model (`ridge-integrated`, `ridge`) says the judge cannot discriminate two
+/// demonstrations whose margin `|z|` is below its threshold `delta` (uniform on `[0, M]`, or fixed).
+/// The binary model makes such a judge guess, "better" with probability `z / (2 delta) + 1/2`. The
+/// three-answer model adds the honest option: a judge who cannot tell says so with probability `c`
+/// (the *abstention propensity*) and guesses otherwise. With `S(z) = P(delta <= z)` (the judge
+/// is sure and right), for one threshold draw:
+///
+/// - `P(better | z) = (1 - c) P(z) + c S(z)`, `P(worse | z) = P(better | -z)`;
+/// - `P(can't tell | z) = c P(delta > |z|)`;
+///
+/// which sum to 1 because `P(z) + P(-z) = 1` and `S(|z|) + P(delta > |z|) = 1`. For
+/// `ridge-integrated(M)`, `S(z) = min(1, z / M)` for `z > 0` (0 below) and
+/// `P(can't tell | z) = c (1 - |z| / M)` on `|z| < M`, 0 beyond; for `ridge(delta)`, `S(z) =
+/// 1{z >= delta}` and `P(can't tell | z) = c 1{|z| < delta}`. `c = 0` is the binary model, under
+/// which "can't tell" has probability 0 and carries no information.
+impl Noise {
+    /// The same model with its parameter replaced by `param` (`noiseless` has none to replace).
+    pub fn with_param(self, param: f64) -> Noise {
+        match self {
+            Noise::RidgeIntegrated(_) => Noise::RidgeIntegrated(param),
+            Noise::Ridge(_) => Noise::Ridge(param),
+            Noise::Gaussian(_) => Noise::Gaussian(param),
+            Noise::Logistic(_) => Noise::Logistic(param),
+            Noise::Noiseless => Noise::Noiseless,
+        }
+    }
+
+    /// Whether the model has a threshold, and so a three-answer extension.
+    pub fn has_threshold(&self) -> bool {
+        matches!(self, Noise::RidgeIntegrated(_) | Noise::Ridge(_))
+    }
+
+    /// `S(z)`: the probability that the threshold is at most `z` (the judge is sure and right).
+    fn sure(&self, z: f64) -> f64 {
+        match *self {
+            Noise::RidgeIntegrated(m) => (z / m).clamp(0.0, 1.0),
+            Noise::Ridge(d) => f64::from(u8::from(z >= d)),
+            _ => self.p(z),
+        }
+    }
+
+    /// `P(better | z)` in the three-answer model with abstention propensity `c` in `[0, 1)`
+    /// (`c = 0`: the binary [`NoiseModel::p`]).
+    pub fn p_better(&self, z: f64, c: f64) -> f64 {
+        if c == 0.0 || !self.has_threshold() {
+            return self.p(z);
+        }
+        (1.0 - c) * self.p(z) + c * self.sure(z)
+    }
+
+    /// `ln P(better | z)` in the three-answer model, accurate in the lower tail.
+    pub fn ln_p_better(&self, z: f64, c: f64) -> f64 {
+        if c == 0.0 || !self.has_threshold() {
+            return self.ln_p(z);
+        }
+        if z <= 0.0 {
+            // S(z) = 0 here
+            (1.0 - c).ln() + self.ln_p(z)
+        } else {
+            self.p_better(z, c).ln()
+        }
+    }
+
+    /// `P(can't tell | z)` in the three-answer model with abstention propensity `c`.
+    pub fn p_cant_tell(&self, z: f64, c: f64) -> f64 {
+        match *self {
+            Noise::RidgeIntegrated(m) => c * (1.0 - z.abs() / m).max(0.0),
+            Noise::Ridge(d) => c * f64::from(u8::from(z.abs() < d)),
+            _ => 0.0,
+        }
+    }
+
+    /// `ln P(can't tell | z)`; `-inf` where it is 0.
+    pub fn ln_p_cant_tell(&self, z: f64, c: f64) -> f64 {
+        self.p_cant_tell(z, c).ln()
+    }
+}
+
+/// The agent's noise model as written on the command line and in files: `MODEL[:PARAM]`, or
+/// `MODEL:learn` for a parameter the learner infers from the judgments.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentNoise {
+    /// The model; with `learn`, its parameter is only a placeholder.
+    pub noise: Noise,
+    /// Whether the parameter is learnt (see [`crate::learner::Settings::competence_prior`]).
+    pub learn: bool,
+}
+
+impl FromStr for AgentNoise {
+    type Err = Error;
+
+    /// Parses what [`Noise`] parses, and `MODEL:learn` (`noiseless` has nothing to learn).
+    fn from_str(s: &str) -> Result<Self> {
+        match s.split_once(':') {
+            Some((name, p)) if p.trim() == "learn" => {
+                let name = name.trim();
+                if name == "noiseless" {
+                    return Err(Error::Config {
+                        name: "noise",
+                        message: "`noiseless` has no parameter to learn".into(),
+                    });
+                }
+                let noise: Noise = format!("{name}:1").parse()?;
+                Ok(AgentNoise {
+                    noise: noise.with_param(DEFAULT_COMPETENCE_PRIOR_MEDIAN),
+                    learn: true,
+                })
+            }
+            _ => Ok(AgentNoise {
+                noise: s.parse()?,
+                learn: false,
+            }),
+        }
+    }
+}
+
+impl fmt::Display for AgentNoise {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.learn {
+            write!(f, "{}:learn", self.noise.name())
+        } else {
+            self.noise.fmt(f)
+        }
+    }
+}
+
+/// The default prior range of a learnt noise parameter: log-uniform over `[1/16, 2]`.
+pub const DEFAULT_COMPETENCE_PRIOR: [f64; 2] = [0.0625, 2.0];
+
+/// The median of [`DEFAULT_COMPETENCE_PRIOR`], `sqrt(1/16 * 2)`, a learnt model's placeholder
+/// parameter.
+pub const DEFAULT_COMPETENCE_PRIOR_MEDIAN: f64 = 0.353_553_390_593_273_8;
+
 /// The `lambda` of Lemma 1: `exp(-1/2 - W_{-1}(-(1/2) e^{-1/2}))` (about 3.5129).
 pub fn lemma1_lambda() -> f64 {
     let w = lambert_w::lambert_wm1(-0.5 * (-0.5f64).exp());
@@ -418,6 +553,78 @@ mod tests {
         }
     }
 
+    #[test]
+    fn agent_noise_parses_learn() {
+        let a: AgentNoise = "ridge-integrated:learn".parse().unwrap();
+        assert!(a.learn);
+        assert_eq!(a.noise.name(), "ridge-integrated");
+        assert_eq!(a.to_string(), "ridge-integrated:learn");
+        let b: AgentNoise = "logistic:0.05".parse().unwrap();
+        assert_eq!(
+            b,
+            AgentNoise {
+                noise: Noise::Logistic(0.05),
+                learn: false
+            }
+        );
+        assert!("noiseless:learn".parse::<AgentNoise>().is_err());
+        assert!("gauss:learn".parse::<AgentNoise>().is_err());
+        assert!(
+            (DEFAULT_COMPETENCE_PRIOR_MEDIAN
+                - (DEFAULT_COMPETENCE_PRIOR[0] * DEFAULT_COMPETENCE_PRIOR[1]).sqrt())
+            .abs()
+                < 1e-15
+        );
+    }
+
+    #[test]
+    fn three_answer_ridge_integrated_in_closed_form() {
+        let (m, c) = (0.5, 0.4);
+        let n = Noise::RidgeIntegrated(m);
+        for &z in &[0.01, 0.2, 0.45] {
+            let binary = 0.5 + z / (2.0 * m) * (1.0 + (m / z).ln());
+            assert!((n.p_better(z, c) - ((1.0 - c) * binary + c * z / m)).abs() < 1e-12);
+            assert!((n.p_better(-z, c) - (1.0 - c) * (1.0 - binary)).abs() < 1e-12);
+            assert!((n.p_cant_tell(z, c) - c * (1.0 - z / m)).abs() < 1e-12);
+        }
+        assert_eq!(n.p_cant_tell(0.6, c), 0.0);
+        assert_eq!(n.ln_p_cant_tell(-0.6, c), f64::NEG_INFINITY);
+        assert_eq!(n.p_better(0.7, c), 1.0);
+        assert_eq!(n.p_better(-0.7, c), 0.0);
+        // c = 0 is the binary model
+        assert_eq!(n.p_better(0.2, 0.0), n.p(0.2));
+        assert_eq!(n.p_cant_tell(0.2, 0.0), 0.0);
+    }
+
+    #[test]
+    fn three_answer_model_is_the_threshold_mechanism_averaged() {
+        // Monte Carlo over delta ~ U[0, M] by the midpoint rule: below the threshold the judge
+        // abstains with probability c, else guesses with the ridge's ramp.
+        let (m, c) = (0.8, 0.3);
+        for &z in &[-0.5f64, -0.1, 0.05, 0.4, 0.79] {
+            let k = 200_000;
+            let (mut better, mut cant) = (0.0, 0.0);
+            for i in 0..k {
+                let d = (i as f64 + 0.5) / k as f64 * m;
+                if z.abs() >= d {
+                    better += f64::from(u8::from(z > 0.0));
+                } else {
+                    cant += c;
+                    better += (1.0 - c) * (z / (2.0 * d) + 0.5);
+                }
+            }
+            let n = Noise::RidgeIntegrated(m);
+            assert!(
+                (better / k as f64 - n.p_better(z, c)).abs() < 1e-5,
+                "z = {z}"
+            );
+            assert!(
+                (cant / k as f64 - n.p_cant_tell(z, c)).abs() < 1e-5,
+                "z = {z}"
+            );
+        }
+    }
+
     proptest! {
         #[test]
         fn symmetric_monotone_and_consistent(z in -3.0f64..3.0, dz in 0.0f64..0.5, i in 0usize..6) {
@@ -438,6 +645,29 @@ mod tests {
             match m.zero_below() {
                 Some(margin) => prop_assert_eq!(p > 0.0, z > -margin || (margin == 0.0 && z >= 0.0)),
                 None => prop_assert!(lp.is_finite()),
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn three_answers_sum_to_one(z in -3.0f64..3.0, c in 0.0f64..0.999, m in 0.01f64..3.0, ridge in proptest::bool::ANY) {
+            let n = if ridge { Noise::Ridge(m) } else { Noise::RidgeIntegrated(m) };
+            let (b, w, t) = (n.p_better(z, c), n.p_better(-z, c), n.p_cant_tell(z, c));
+            for p in [b, w, t] {
+                prop_assert!((0.0..=1.0).contains(&p));
+            }
+            prop_assert!((b + w + t - 1.0).abs() < 1e-12, "{} + {} + {}", b, w, t);
+            // better grows with z, can't tell peaks at z = 0
+            prop_assert!(n.p_better(z + 0.01, c) >= b - 1e-15);
+            prop_assert!(n.p_cant_tell(0.0, c) >= t);
+            prop_assert_eq!(n.p_cant_tell(z, c), n.p_cant_tell(-z, c));
+            let lb = n.ln_p_better(z, c);
+            prop_assert!(!lb.is_nan());
+            if b > 1e-300 {
+                prop_assert!((lb - b.ln()).abs() < 1e-9 * (1.0 + b.ln().abs()));
+            } else {
+                prop_assert!(b == 0.0 || lb < -600.0);
             }
         }
     }

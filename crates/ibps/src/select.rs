@@ -296,6 +296,8 @@ pub struct Scorer<'a> {
     n_alive: usize,
     /// Indices of the live particles in the posterior.
     alive: Vec<usize>,
+    /// Each live particle's noise model (its own parameter when the competence is learnt).
+    noises: Vec<crate::noise::Noise>,
     best: Vec<f64>,
 }
 
@@ -312,12 +314,14 @@ impl<'a> Scorer<'a> {
             }
         }
         let weights = alive.iter().map(|&i| post.weights()[i]).collect();
+        let noises = alive.iter().map(|&i| post.noise_at(i)).collect();
         let mut scorer = Scorer {
             post,
             weights,
             columns,
             n_alive,
             alive,
+            noises,
             best: Vec::new(),
         };
         scorer.best = scorer.utilities(u_best);
@@ -346,25 +350,28 @@ impl<'a> Scorer<'a> {
             .sum()
     }
 
-    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise model.
+    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise
+    /// model (each particle's own parameter when it is learnt).
     fn answer_probabilities(&self, u: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
-        let noise = self.post.noise();
         self.utilities(u)
             .into_iter()
             .zip(&self.best)
             .zip(&self.weights)
-            .map(move |((a, &b), &w)| (w, noise.p(a - b)))
+            .zip(&self.noises)
+            .map(move |(((a, &b), &w), noise)| (w, noise.p(a - b)))
     }
 
-    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model.
+    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model, each particle with its
+    /// own parameter when it is learnt, `P(better)` of the three-answer model when `cant_tell > 0`.
     pub fn eus_n(&self, u: &[f64]) -> f64 {
-        let noise = self.post.noise();
+        let c = self.post.cant_tell();
         self.utilities(u)
             .iter()
             .zip(&self.best)
             .zip(&self.weights)
-            .map(|((&a, &b), &w)| {
-                let p = noise.p(a - b);
+            .zip(&self.noises)
+            .map(|(((&a, &b), &w), noise)| {
+                let p = noise.p_better(a - b, c);
                 w * (a * p + b * (1.0 - p))
             })
             .sum()

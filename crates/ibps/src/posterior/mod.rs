@@ -7,10 +7,18 @@
 //! particle; the new particles' weights are reset to uniform, and later updates only add the
 //! judgments made after the rejuvenation (the importance weight `p(w; U_k') / p(w; U_k)`).
 //!
+//! With a learnt competence ([`PosteriorConfig::competence_prior`]) each particle also carries
+//! its own noise parameter `M_i` (the ridge's `M`, or `delta`, `sigma`, `tau`), drawn from a
+//! log-uniform prior; the particles are then draws of the joint posterior of `(w, M)`, each
+//! judgment's importance weight uses the particle's own `M_i`, and rejuvenation runs the joint chain
+//! of [`joint`]. "Can't tell" answers enter the likelihood through the three-answer model of
+//! [`crate::noise`] when the abstention propensity [`PosteriorConfig::cant_tell`] is positive.
+//!
 //! When every weight is zero (each particle contradicts some judgment by more than the model
 //! tolerates) the posterior is recovered from a point of positive density found by
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
+pub mod joint;
 pub mod mcmc;
 
 use rand::{Rng, RngExt};
@@ -38,6 +46,12 @@ pub struct PosteriorConfig {
     pub chains: usize,
     /// Whether to rejuvenate at all (the paper's reaching robot ran without MCMC).
     pub rejuvenate: bool,
+    /// `Some([lo, hi])`: the noise parameter is unknown, log-uniform on `[lo, hi]`, and inferred
+    /// jointly with `w`; `None`: it is the noise model's own parameter.
+    pub competence_prior: Option<[f64; 2]>,
+    /// Abstention propensity `c` of the three-answer model, in `[0, 1)`; 0: "can't tell" answers
+    /// carry no information (the binary model).
+    pub cant_tell: f64,
 }
 
 impl Default for PosteriorConfig {
@@ -50,6 +64,8 @@ impl Default for PosteriorConfig {
             d_max: 3.0,
             chains: 1,
             rejuvenate: true,
+            competence_prior: None,
+            cant_tell: 0.0,
         }
     }
 }
@@ -86,6 +102,23 @@ impl PosteriorConfig {
                 ),
             );
         }
+        if let Some([lo, hi]) = self.competence_prior
+            && !(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo < hi)
+        {
+            return bad(
+                "competence_prior",
+                format!("need 0 < lo < hi, both finite, got [{lo}, {hi}]"),
+            );
+        }
+        if !(0.0..1.0).contains(&self.cant_tell) {
+            return bad(
+                "cant_tell",
+                format!(
+                    "the abstention propensity must lie in [0, 1), got {}",
+                    self.cant_tell
+                ),
+            );
+        }
         if self.chains == 0 || self.chains > self.particles {
             return bad(
                 "chains",
@@ -103,6 +136,10 @@ pub struct Diffs {
     pub dim: usize,
     /// `len * dim` numbers.
     pub data: Vec<f64>,
+    /// Indices of the entries that are "can't tell" answers on `new - best` (the others are
+    /// preferences `winner - loser`), increasing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cant_tell: Vec<usize>,
 }
 
 impl Diffs {
@@ -111,6 +148,7 @@ impl Diffs {
         Diffs {
             dim,
             data: Vec::new(),
+            cant_tell: Vec::new(),
         }
     }
     /// Number of judgments.
@@ -130,7 +168,36 @@ impl Diffs {
         self.data
             .extend(winner.iter().zip(loser).map(|(a, b)| a - b));
     }
-    /// `sum_i ln P(<w, d_i>)` over the judgments from `from` on.
+    /// Appends a "can't tell" answer on `new` against `best`.
+    pub fn push_cant_tell(&mut self, new: &[f64], best: &[f64]) {
+        self.cant_tell.push(self.len());
+        self.push(new, best);
+    }
+    /// Whether entry `i` is a "can't tell" answer.
+    pub fn is_cant_tell(&self, i: usize) -> bool {
+        self.cant_tell.binary_search(&i).is_ok()
+    }
+    /// Whether any entry is a "can't tell" answer.
+    pub fn has_cant_tell(&self) -> bool {
+        !self.cant_tell.is_empty()
+    }
+    /// `ln P(answer_i | <w, d_i>)` of entry `i` under the three-answer model with propensity `c`.
+    pub fn ln_p_entry(&self, noise: &Noise, c: f64, w: &[f64], i: usize) -> f64 {
+        let z = sphere::dot(w, self.get(i));
+        if self.is_cant_tell(i) {
+            noise.ln_p_cant_tell(z, c)
+        } else {
+            noise.ln_p_better(z, c)
+        }
+    }
+    /// The three-answer log-likelihood of the entries from `from` on.
+    pub fn ln_likelihood3(&self, noise: &Noise, c: f64, w: &[f64], from: usize) -> f64 {
+        (from..self.len())
+            .map(|i| self.ln_p_entry(noise, c, w, i))
+            .sum()
+    }
+    /// `sum_i ln P(<w, d_i>)` over the judgments from `from` on, every entry read as a preference
+    /// (the binary model).
     pub fn ln_likelihood(&self, noise: &Noise, w: &[f64], from: usize) -> f64 {
         (from..self.len())
             .map(|i| noise.ln_p(sphere::dot(w, self.get(i))))
@@ -149,6 +216,17 @@ pub struct UpdateReport {
     pub degenerate: bool,
 }
 
+/// The posterior of the noise parameter (`M` for the ridge): mean and 90% interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Competence {
+    /// Posterior mean.
+    pub mean: f64,
+    /// 5% quantile.
+    pub lo: f64,
+    /// 95% quantile.
+    pub hi: f64,
+}
+
 /// Weighted particles on the unit sphere.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Posterior {
@@ -160,6 +238,9 @@ pub struct Posterior {
     ln_weights: Vec<f64>,
     /// Normalised weights, kept in step with `ln_weights`.
     weights: Vec<f64>,
+    /// Each particle's noise parameter, when it is learnt.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    params: Option<Vec<f64>>,
     /// Judgments already reflected by the current particles and weights.
     n_seen: usize,
     /// Index of the first judgment whose likelihood the weights carry (the last rejuvenation).
@@ -179,6 +260,21 @@ impl Posterior {
     ) -> Result<Self> {
         config.validate()?;
         noise.checked()?;
+        if config.competence_prior.is_some() && noise.param().is_none() {
+            return Err(Error::Config {
+                name: "competence_prior",
+                message: format!("`{}` has no parameter to learn", noise.name()),
+            });
+        }
+        if config.cant_tell > 0.0 && !noise.has_threshold() {
+            return Err(Error::Config {
+                name: "cant_tell",
+                message: format!(
+                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
+                    noise.name()
+                ),
+            });
+        }
         if dim == 0 {
             return Err(Error::Config {
                 name: "dim",
@@ -190,6 +286,9 @@ impl Posterior {
         for p in points.chunks_exact_mut(dim) {
             sphere::sample_uniform(rng, p);
         }
+        let params = config
+            .competence_prior
+            .map(|prior| (0..n).map(|_| joint::sample_prior(prior, rng)).collect());
         Ok(Posterior {
             config,
             noise,
@@ -197,6 +296,7 @@ impl Posterior {
             points,
             ln_weights: vec![0.0; n],
             weights: vec![1.0 / n as f64; n],
+            params,
             n_seen: 0,
             since: 0,
         })
@@ -244,6 +344,7 @@ impl Posterior {
             points,
             ln_weights,
             weights: vec![0.0; n],
+            params: None,
             n_seen: 0,
             since: 0,
         };
@@ -282,6 +383,62 @@ impl Posterior {
     /// The agent's noise model.
     pub fn noise(&self) -> &Noise {
         &self.noise
+    }
+    /// The noise model of particle `i`: the agent's, with the particle's own parameter when it is
+    /// learnt.
+    pub fn noise_at(&self, i: usize) -> Noise {
+        match &self.params {
+            Some(p) => self.noise.with_param(p[i]),
+            None => self.noise,
+        }
+    }
+    /// Each particle's noise parameter, when it is learnt.
+    pub fn params(&self) -> Option<&[f64]> {
+        self.params.as_deref()
+    }
+    /// Whether the noise parameter is learnt.
+    pub fn learns_competence(&self) -> bool {
+        self.params.is_some()
+    }
+    /// The abstention propensity of the three-answer model.
+    pub fn cant_tell(&self) -> f64 {
+        self.config.cant_tell
+    }
+    /// `P(better | z)` for particle `i` (its own noise model, the three-answer model's `c`).
+    pub fn p_better_at(&self, i: usize, z: f64) -> f64 {
+        self.noise_at(i).p_better(z, self.config.cant_tell)
+    }
+    /// The posterior of the noise parameter: its mean and 90% interval (the weighted 5% and 95%
+    /// quantiles of the particles' parameters); the fixed parameter three times when it is not
+    /// learnt; `None` for a model without one.
+    pub fn competence(&self) -> Option<Competence> {
+        let Some(params) = &self.params else {
+            return self.noise.param().map(|m| Competence {
+                mean: m,
+                lo: m,
+                hi: m,
+            });
+        };
+        let mean = params.iter().zip(&self.weights).map(|(m, w)| m * w).sum();
+        let mut order: Vec<usize> = (0..params.len())
+            .filter(|&i| self.weights[i] > 0.0)
+            .collect();
+        order.sort_by(|&a, &b| params[a].total_cmp(&params[b]));
+        let quantile = |q: f64| {
+            let mut acc = 0.0;
+            for &i in &order {
+                acc += self.weights[i];
+                if acc >= q {
+                    return params[i];
+                }
+            }
+            order.last().map_or(f64::NAN, |&i| params[i])
+        };
+        Some(Competence {
+            mean,
+            lo: quantile(0.05),
+            hi: quantile(0.95),
+        })
     }
     /// The configuration.
     pub fn config(&self) -> &PosteriorConfig {
@@ -381,8 +538,19 @@ impl Posterior {
                 expected: self.dim,
             });
         }
+        let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
+            if joint {
+                let c = self.config.cant_tell;
+                for i in 0..self.ln_weights.len() {
+                    if self.ln_weights[i] != f64::NEG_INFINITY {
+                        let noise = self.noise_at(i);
+                        self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
+                    }
+                }
+                continue;
+            }
             for (p, lw) in self
                 .points
                 .chunks_exact(self.dim)
@@ -398,12 +566,37 @@ impl Posterior {
         let threshold = self.n() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
-            let start = if degenerate {
-                mcmc::find_feasible(self, diffs)?
+            if joint {
+                let (start, param) = if degenerate {
+                    joint::find_feasible(self, diffs)?
+                } else {
+                    let b = self.best_index();
+                    (
+                        self.point(b).to_vec(),
+                        self.noise_at(b).param().unwrap_or(0.0),
+                    )
+                };
+                let (points, params) = joint::rejuvenate(
+                    &start,
+                    param,
+                    diffs,
+                    &self.noise,
+                    &self.config,
+                    rng_for_chain,
+                );
+                self.points = points;
+                if self.params.is_some() {
+                    self.params = Some(params);
+                }
             } else {
-                self.point(self.best_index()).to_vec()
-            };
-            self.points = mcmc::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
+                let start = if degenerate {
+                    mcmc::find_feasible(self, diffs)?
+                } else {
+                    self.point(self.best_index()).to_vec()
+                };
+                self.points =
+                    mcmc::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
+            }
             self.ln_weights.iter_mut().for_each(|l| *l = 0.0);
             self.since = diffs.len();
             self.normalize();

@@ -261,3 +261,229 @@ mod props {
         }
     }
 }
+
+/// Joint posterior expectations of `f(w, M)` on the circle with `M` log-uniform on `prior`, by the
+/// midpoint rule in the angle and in `ln M`.
+fn joint_expectation(
+    diffs: &Diffs,
+    noise: &Noise,
+    c: f64,
+    prior: [f64; 2],
+    f: impl Fn(&[f64], f64) -> f64,
+) -> f64 {
+    let (kt, km) = (4000, 400);
+    let (a, b) = (prior[0].ln(), prior[1].ln());
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..km {
+        let m = (a + (b - a) * (j as f64 + 0.5) / km as f64).exp();
+        let model = noise.with_param(m);
+        for i in 0..kt {
+            let t = 2.0 * std::f64::consts::PI * (i as f64 + 0.5) / kt as f64;
+            let w = [t.cos(), t.sin()];
+            let p = diffs.ln_likelihood3(&model, c, &w, 0).exp();
+            num += p * f(&w, m);
+            den += p;
+        }
+    }
+    num / den
+}
+
+/// Judgments on the circle that say something about `M`: two contradict each other a little, one
+/// "can't tell" is on a large difference.
+fn joint_case() -> (Diffs, PosteriorConfig) {
+    let mut diffs = diffs_of(
+        2,
+        &[&[0.6, -0.2], &[0.1, 0.5], &[-0.45, -0.1], &[0.3, 0.35]],
+    );
+    diffs.push_cant_tell(&[0.5, 0.1], &[0.0, 0.0]);
+    let cfg = PosteriorConfig {
+        competence_prior: Some(crate::noise::DEFAULT_COMPETENCE_PRIOR),
+        cant_tell: 0.4,
+        ..config(40_000)
+    };
+    (diffs, cfg)
+}
+
+fn assert_matches_joint_quadrature(post: &Posterior, diffs: &Diffs, tol_w: f64, tol_m: f64) {
+    let noise = *post.noise();
+    let c = post.cant_tell();
+    let prior = post.config().competence_prior.unwrap();
+    let mean = post.mean();
+    for (j, &m) in mean.iter().enumerate() {
+        let exact = joint_expectation(diffs, &noise, c, prior, |w, _| w[j]);
+        assert!(
+            (m - exact).abs() < tol_w,
+            "w[{j}]: particles {m} vs quadrature {exact}"
+        );
+    }
+    let params = post.params().unwrap();
+    let e_m: f64 = params.iter().zip(post.weights()).map(|(m, w)| m * w).sum();
+    let exact = joint_expectation(diffs, &noise, c, prior, |_, m| m);
+    assert!(
+        (e_m - exact).abs() < tol_m,
+        "E[M]: particles {e_m} vs quadrature {exact}"
+    );
+    assert!((post.competence().unwrap().mean - e_m).abs() < 1e-12);
+    let below: f64 = params
+        .iter()
+        .zip(post.weights())
+        .filter(|(m, _)| **m < 0.5)
+        .map(|(_, w)| w)
+        .sum();
+    let exact = joint_expectation(diffs, &noise, c, prior, |_, m| f64::from(u8::from(m < 0.5)));
+    assert!(
+        (below - exact).abs() < tol_m,
+        "P(M < 1/2): particles {below} vs quadrature {exact}"
+    );
+}
+
+#[test]
+fn joint_importance_weights_match_quadrature_over_w_and_m() {
+    let (diffs, cfg) = joint_case();
+    let cfg = PosteriorConfig {
+        rejuvenate: false,
+        ..cfg
+    };
+    let noise = Noise::RidgeIntegrated(0.25);
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(11, &[])).unwrap();
+    assert!(post.learns_competence());
+    let report = post.observe(&diffs, |c| stream(12, &[c as u64])).unwrap();
+    assert!(!report.rejuvenated);
+    assert_matches_joint_quadrature(&post, &diffs, 0.015, 0.02);
+    let c = post.competence().unwrap();
+    assert!(c.lo < c.mean && c.mean < c.hi, "{c:?}");
+}
+
+#[test]
+fn joint_metropolis_rejuvenation_samples_the_joint_posterior() {
+    let (diffs, cfg) = joint_case();
+    let cfg = PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 4,
+        ..cfg
+    };
+    let noise = Noise::RidgeIntegrated(0.25);
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(13, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(14, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    let params = post.params().unwrap();
+    assert!(params.iter().all(|&m| (0.0625..=2.0).contains(&m)));
+    assert_matches_joint_quadrature(&post, &diffs, 0.03, 0.03);
+}
+
+#[test]
+fn cant_tell_with_a_fixed_m_uses_the_joint_chain_and_matches_quadrature() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let mut diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+    diffs.push_cant_tell(&[0.3, 0.3], &[0.0, 0.0]);
+    let c = 0.5;
+    let cfg = PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 2,
+        cant_tell: c,
+        ..config(20_000)
+    };
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(15, &[])).unwrap();
+    post.observe(&diffs, |c| stream(16, &[c as u64])).unwrap();
+    assert!(!post.learns_competence());
+    let k = 200_000;
+    for j in 0..2 {
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..k {
+            let t = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
+            let w = [t.cos(), t.sin()];
+            let p = diffs.ln_likelihood3(&noise, c, &w, 0).exp();
+            num += p * w[j];
+            den += p;
+        }
+        let m = post.mean()[j];
+        assert!((m - num / den).abs() < 0.03, "w[{j}]: {m} vs {}", num / den);
+    }
+    // "can't tell" on (0.3, 0.3) pulls w towards w0 = -w1 compared with discarding it
+    let mut without = Posterior::prior(2, cfg, noise, &mut stream(15, &[])).unwrap();
+    let plain = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+    without
+        .observe(&plain, |c| stream(16, &[c as u64]))
+        .unwrap();
+    let tie = |p: &Posterior| {
+        (0..p.n())
+            .map(|i| p.weights()[i] * (p.point(i)[0] + p.point(i)[1]).abs())
+            .sum::<f64>()
+    };
+    assert!(
+        tie(&post) < tie(&without),
+        "{} vs {}",
+        tie(&post),
+        tie(&without)
+    );
+}
+
+#[test]
+fn a_fixed_parameter_reports_itself_as_the_competence() {
+    let post = Posterior::prior(
+        2,
+        config(10),
+        Noise::RidgeIntegrated(0.3),
+        &mut stream(1, &[]),
+    )
+    .unwrap();
+    let c = post.competence().unwrap();
+    assert_eq!((c.mean, c.lo, c.hi), (0.3, 0.3, 0.3));
+    let bad = PosteriorConfig {
+        competence_prior: Some([1.0, 0.5]),
+        ..config(10)
+    };
+    assert!(Posterior::prior(2, bad, Noise::RidgeIntegrated(0.3), &mut stream(1, &[])).is_err());
+    let bad = PosteriorConfig {
+        competence_prior: Some([0.1, 1.0]),
+        ..config(10)
+    };
+    assert!(Posterior::prior(2, bad, Noise::Noiseless, &mut stream(1, &[])).is_err());
+    let bad = PosteriorConfig {
+        cant_tell: 0.5,
+        ..config(10)
+    };
+    assert!(Posterior::prior(2, bad, Noise::Gaussian(0.3), &mut stream(1, &[])).is_err());
+}
+
+#[test]
+fn learnt_m_converges_to_the_experts_on_a_long_session() {
+    use crate::expert::{SimulatedExpert, Verdict};
+    use rand_distr::{Distribution, StandardNormal};
+    let w_star = crate::sphere::unit(&[0.3, -0.5, 0.8], 3, "w").unwrap();
+    for (m_e, seed) in [(0.25, 21), (1.0, 22)] {
+        let expert = Noise::RidgeIntegrated(m_e);
+        let cfg = PosteriorConfig {
+            competence_prior: Some(crate::noise::DEFAULT_COMPETENCE_PRIOR),
+            thin: 10,
+            ..config(3000)
+        };
+        let mut post =
+            Posterior::prior(3, cfg, Noise::RidgeIntegrated(0.25), &mut stream(seed, &[])).unwrap();
+        let mut rng = stream(seed, &[1]);
+        let mut diffs = Diffs::new(3);
+        for t in 0..400u64 {
+            let u: Vec<f64> = (0..3)
+                .map(|_| 0.5 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+                .collect();
+            let zero = [0.0; 3];
+            let z = crate::sphere::dot(&w_star, &u);
+            match SimulatedExpert::answer(&expert, z, &mut rng) {
+                Verdict::Better => diffs.push(&u, &zero),
+                _ => diffs.push(&zero, &u),
+            }
+            post.observe(&diffs, |c| stream(seed, &[2, t, c as u64]))
+                .unwrap();
+        }
+        let c = post.competence().unwrap();
+        assert!(
+            c.lo <= m_e && m_e <= c.hi && (c.mean - m_e).abs() < 0.3 * m_e,
+            "M_E = {m_e}: learnt {c:?}"
+        );
+        assert!(c.hi - c.lo < m_e, "M_E = {m_e}: interval too wide, {c:?}");
+        let mean = crate::sphere::unit(&post.mean(), 3, "mean").unwrap();
+        assert!(crate::sphere::dot(&mean, &w_star) > 0.97);
+    }
+}

@@ -1,0 +1,187 @@
+"""Type stubs of the native module ``ibps._ibps`` (re-exported by ``ibps``)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Literal, Optional, Sequence, Tuple, Union, overload
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+UNIFORM_RANDOM: str
+
+PathLike = Union[str, "os.PathLike[str]"]
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+Behaviour = Union[None, str, Sequence[int], npt.NDArray[np.integer[Any]]]
+Verdict = Literal["better", "worse", "cant_tell"]
+FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
+IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
+Strategy = Literal[
+    "eus", "eus-n", "mutual-information", "volume-removal", "thompson", "eu-optimal", "random"
+]
+
+class Mdp:
+    """A validated tabular MDP: states, actions, sparse transitions, a start distribution and
+    state features (one-hot by default)."""
+
+    @staticmethod
+    def load(path: PathLike) -> Mdp:
+        """Reads and validates an ``ibps-mdp/1`` file (FileNotFoundError, ValueError)."""
+    @staticmethod
+    def from_json(text: str) -> Mdp:
+        """Parses and validates an ``ibps-mdp/1`` JSON document."""
+    @staticmethod
+    def from_dict(document: dict[str, Any]) -> Mdp:
+        """Validates an ``ibps-mdp/1`` document given as a dict."""
+    @staticmethod
+    def gridworld(
+        rows: int = 5,
+        cols: int = 5,
+        start: Tuple[int, int] = (2, 2),
+        goal: Tuple[int, int] = (0, 4),
+        success: float = 0.5,
+    ) -> Mdp:
+        """A grid world (the paper's 5 x 5 by default): up, down, left, right, stay."""
+    @staticmethod
+    def from_gymnasium(env: Any) -> Mdp:
+        """Converts a gymnasium environment exposing ``env.unwrapped.P`` (FrozenLake,
+        CliffWalking, Taxi): terminal states absorbing, repeated successors merged."""
+    def to_json(self) -> str:
+        """The model as an ``ibps-mdp/1`` JSON document."""
+    def to_dict(self) -> dict[str, Any]:
+        """The model as an ``ibps-mdp/1`` document (a dict)."""
+    def save(self, path: PathLike) -> None:
+        """Writes the model as an ``ibps-mdp/1`` file."""
+    @property
+    def num_states(self) -> int: ...
+    @property
+    def num_actions(self) -> int: ...
+    @property
+    def dim(self) -> int:
+        """Feature dimension (the number of states for one-hot features)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def state_names(self) -> Optional[list[str]]: ...
+    @property
+    def action_names(self) -> Optional[list[str]]: ...
+    @property
+    def start(self) -> list[Tuple[int, float]]:
+        """The start distribution as (state, probability) pairs."""
+    @property
+    def features(self) -> npt.NDArray[np.float64]:
+        """The state features, a num_states x dim array."""
+    def transitions(self, state: int, action: int) -> Tuple[IntArray, FloatArray]:
+        """(next_states, probabilities) of (state, action)."""
+    def sample(self, behaviour: Behaviour = None, horizon: int = 300, seed: int = 0) -> IntArray:
+        """The visited states s_0 ... s_{H-1} of a behaviour (None/"random" or a policy)."""
+    def optimal_policy(self, utility: FloatVector, gamma: float = 0.95, horizon: int = 300) -> IntArray:
+        """The optimal policy for the state reward <utility, phi(s)>."""
+    def expected_features(
+        self, policy: IntVector, gamma: float = 0.95, horizon: int = 300, normalize: bool = True
+    ) -> FloatArray:
+        """The expected feature vector u_bar of a policy; <w, u_bar> is its utility under w."""
+    def __eq__(self, other: object) -> bool: ...
+
+def gridworld_utility(
+    rows: int = 5, cols: int = 5, goal: Tuple[int, int] = (0, 4), goal_only: bool = False
+) -> FloatArray:
+    """The paper's grid-world utility w*(s) ~ 2^-d(s), unit-normalised."""
+
+class Learner:
+    """The IBPS learner: ``ask`` what to demonstrate, ``tell`` the features and the verdict,
+    ``best_policy`` for the answer. Every setting of ``ibps run`` is a keyword."""
+
+    def __init__(
+        self,
+        mdp: Mdp,
+        *,
+        seed: int = 0,
+        agent_noise: str = "ridge-integrated:0.25",
+        strategy: Strategy = "eus",
+        particles: int = 10000,
+        ess_ratio: float = 5.0,
+        thin: int = 500,
+        d_min: float = 0.4,
+        d_max: float = 3.0,
+        chains: int = 1,
+        rejuvenate: bool = True,
+        restarts: int = 50,
+        k_max: int = 20,
+        samples: int = 10,
+        horizon: int = 300,
+        gamma: float = 0.95,
+        normalize: bool = True,
+    ) -> None: ...
+    def ask(self) -> Union[str, IntArray]:
+        """"random" for the first demonstration, then a policy (one action per state)."""
+    def features(self, states: IntVector) -> FloatArray:
+        """The feature vector u of a trajectory of model states."""
+    def tell(self, features: FloatVector, verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
+        """Records a demonstration and the verdict on it (None for the first)."""
+    def undo(self) -> None:
+        """Removes the last verdict and its demonstration."""
+    def best_policy(self) -> IntArray:
+        """The policy maximising the posterior expected utility."""
+    def posterior_mean(self) -> FloatArray:
+        """The posterior mean utility w_bar."""
+    def expected_features(self, policy: IntVector) -> FloatArray:
+        """u_bar of a policy under the session's horizon, gamma and normalisation."""
+    @property
+    def ess(self) -> float: ...
+    @property
+    def n_judgments(self) -> int: ...
+    @property
+    def n_demonstrations(self) -> int: ...
+    @property
+    def verdicts(self) -> list[Verdict]: ...
+    @property
+    def u_best(self) -> Optional[FloatArray]: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def settings(self) -> dict[str, Any]: ...
+    @property
+    def mdp(self) -> Mdp: ...
+    @staticmethod
+    def setting_names() -> list[str]:
+        """The learner settings that Learner(...) and run(...) take as keywords."""
+
+def run(
+    mdp: Optional[Mdp] = None,
+    utility: Optional[FloatVector] = None,
+    *,
+    runs: int = 1,
+    interactions: int = 60,
+    seed: int = 0,
+    expert_noise: str = "ridge-integrated:0.25",
+    setting: Optional[str] = None,
+    posterior_all: bool = False,
+    timing: bool = True,
+    threads: Optional[int] = None,
+    agent_noise: str = "ridge-integrated:0.25",
+    strategy: Strategy = "eus",
+    particles: int = 10000,
+    ess_ratio: float = 5.0,
+    thin: int = 500,
+    d_min: float = 0.4,
+    d_max: float = 3.0,
+    chains: int = 1,
+    rejuvenate: bool = True,
+    restarts: int = 50,
+    k_max: int = 20,
+    samples: int = 10,
+    horizon: int = 300,
+    gamma: float = 0.95,
+    normalize: bool = True,
+) -> list[dict[str, Any]]:
+    """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes."""
+
+@overload
+def read_results(path: PathLike) -> list[dict[str, Any]]: ...
+@overload
+def read_results(path: PathLike, *, header: Literal[True]) -> Tuple[dict[str, Any], list[dict[str, Any]]]: ...
+def lemma1_constant(m: float) -> float:
+    """Lemma 1's constant L_N(M) = M / 19.6433."""

@@ -1,0 +1,119 @@
+"""The ask / tell loop."""
+
+import numpy as np
+import pytest
+
+import ibps
+
+
+def teach(learner, mdp, w_star, interactions, first_seed=0):
+    """A noiseless simulated teacher: "better" when the new demonstration has more true utility."""
+    learner.tell(learner.features(mdp.sample(learner.ask(), 300, first_seed)))
+    for t in range(1, interactions + 1):
+        u = learner.features(mdp.sample(learner.ask(), 300, first_seed + t))
+        learner.tell(u, "better" if u @ w_star > learner.u_best @ w_star else "worse")
+
+
+def test_ask_tell_loop(small):
+    mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
+    learner = ibps.Learner(mdp, seed=5, **small)
+    assert learner.ask() == "random" == ibps.UNIFORM_RANDOM
+    states = mdp.sample(learner.ask(), 300, 0)
+    u0 = learner.features(states)
+    assert u0.shape == (25,) and u0.sum() == pytest.approx(1.0)
+    assert learner.tell(u0) is None
+    assert (learner.n_demonstrations, learner.n_judgments) == (1, 0)
+    policy = learner.ask()
+    assert isinstance(policy, np.ndarray) and policy.dtype == np.int64 and policy.shape == (25,)
+    np.testing.assert_array_equal(policy, learner.ask())  # asking changes nothing
+    u = learner.features(mdp.sample(policy, 300, 1))
+    report = learner.tell(u, "better" if u @ w > u0 @ w else "worse")
+    assert set(report) == {"ess", "rejuvenated", "degenerate"}
+    assert 1.0 <= learner.ess <= small["particles"]
+    assert learner.tell(learner.features(mdp.sample(learner.ask(), 300, 2)), "cant_tell") is None
+    assert (learner.n_demonstrations, learner.n_judgments) == (3, 1)
+    assert learner.verdicts[1] == "cant_tell"
+    assert learner.best_policy().shape == (25,)
+    assert learner.posterior_mean().shape == (25,)
+
+
+def test_a_noiseless_teacher_teaches_the_grid_world(small):
+    mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
+    learner = ibps.Learner(mdp, seed=2, **small)
+    optimum = mdp.expected_features(mdp.optimal_policy(w)) @ w
+    before = learner.expected_features(learner.best_policy()) @ w
+    teach(learner, mdp, w, 20)
+    after = learner.expected_features(learner.best_policy()) @ w
+    assert learner.n_judgments == 20
+    assert after > before
+    assert after > 0.8 * optimum, (before, after, optimum)
+    assert learner.posterior_mean() @ w > 0.3
+
+
+def test_same_seed_same_learner(small):
+    mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
+    a, b = ibps.Learner(mdp, seed=9, **small), ibps.Learner(mdp, seed=9, **small)
+    teach(a, mdp, w, 5)
+    teach(b, mdp, w, 5)
+    np.testing.assert_array_equal(a.posterior_mean(), b.posterior_mean())
+    np.testing.assert_array_equal(a.ask(), b.ask())
+    c = ibps.Learner(mdp, seed=10, **small)
+    teach(c, mdp, w, 5)
+    assert not np.array_equal(a.posterior_mean(), c.posterior_mean())
+
+
+def test_undo_returns_to_the_learner_before_the_last_verdict(small):
+    mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
+    learner = ibps.Learner(mdp, seed=4, **small)
+    teach(learner, mdp, w, 4)
+    mean, ask, n = learner.posterior_mean(), learner.ask(), learner.n_judgments
+    u = learner.features(mdp.sample(ask, 300, 99))
+    learner.tell(u, "better")
+    assert learner.n_judgments == n + 1
+    assert not np.array_equal(learner.posterior_mean(), mean)
+    learner.undo()
+    assert learner.n_judgments == n
+    np.testing.assert_array_equal(learner.posterior_mean(), mean)
+    np.testing.assert_array_equal(learner.ask(), ask)
+
+
+def test_settings_are_keywords(small):
+    mdp = ibps.Mdp.gridworld()
+    learner = ibps.Learner(
+        mdp, seed=1, agent_noise="logistic:0.05", strategy="thompson", rejuvenate=False,
+        gamma=0.9, horizon=50, normalize=False, **small,
+    )
+    s = learner.settings
+    assert s["agent_noise"] == {"model": "logistic", "param": 0.05}
+    assert s["strategy"] == "thompson"
+    assert (s["rejuvenate"], s["gamma"], s["horizon"], s["normalize"]) == (False, 0.9, 50, False)
+    assert s["particles"] == small["particles"]
+    # Defaults are the paper's.
+    d = ibps.Learner(mdp).settings
+    assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (10000, 500, 50, 300)
+
+
+def test_every_setting_is_in_the_type_stubs():
+    import ast
+    import pathlib
+
+    stub = pathlib.Path(ibps.__file__).with_name("_ibps.pyi")
+    tree = ast.parse(stub.read_text())
+    names = set(ibps.Learner.setting_names())
+
+    def kwonly(fn):
+        return {a.arg for a in fn.args.kwonlyargs}
+
+    learner_init = next(
+        f for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "Learner"
+        for f in c.body if isinstance(f, ast.FunctionDef) and f.name == "__init__"
+    )
+    assert kwonly(learner_init) - {"seed"} == names
+    run = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "run")
+    assert names <= kwonly(run)
+
+
+def test_help_shows_the_api():
+    for obj in [ibps, ibps.Mdp, ibps.Mdp.load, ibps.Mdp.from_gymnasium, ibps.Learner,
+                ibps.Learner.tell, ibps.run, ibps.read_results]:
+        assert obj.__doc__ and len(obj.__doc__) > 20, obj

@@ -1,8 +1,10 @@
-//! [`Config`]: how the server runs (address, token, body limit, session limits, speculation).
+//! [`Config`]: how the server runs (address, token, host names, body limit, session limits and
+//! budget, speculation).
 
 use std::net::IpAddr;
 
 use crate::error::{AppError, AppResult};
+use crate::registry::Budget;
 use crate::session::{Fault, Limits};
 
 /// How the server runs.
@@ -20,8 +22,16 @@ pub struct Config {
     pub limits: Limits,
     /// Precompute, while the expert watches, the learner after each possible verdict on the
     /// server's own rendition of a demonstration, so the next one appears at once
-    /// ([`crate::session::Session::speculate`]). Costs CPU; off by default, on in `ibps teach`.
+    /// ([`crate::speculate`]). Costs CPU; off by default, on in `ibps teach`.
     pub speculate: bool,
+    /// Worker threads for speculation (0: one per core).
+    pub speculation_threads: usize,
+    /// Host names (besides IP addresses, and `localhost` on a loopback address) the server answers
+    /// to: a request naming another host in its `Host` header is refused, which defeats DNS
+    /// rebinding (a page elsewhere whose name resolves to this server).
+    pub allowed_hosts: Vec<String>,
+    /// How many sessions, and how much memory, the live sessions may take.
+    pub budget: Budget,
     /// Test hook: sessions named after a [`Fault`] fail with it inside their engine, to show
     /// that a failure stays inside its session. Off by default; no flag of `ibps teach` sets it.
     pub inject_faults: bool,
@@ -36,6 +46,9 @@ impl Default for Config {
             max_body: 2 * 1024 * 1024,
             limits: Limits::default(),
             speculate: false,
+            speculation_threads: 0,
+            allowed_hosts: Vec::new(),
+            budget: Budget::default(),
             inject_faults: false,
         }
     }
@@ -47,17 +60,23 @@ impl Config {
         self.inject_faults.then(|| Fault::for_name(name)).flatten()
     }
 
-    /// Checks the security rules: a non-loopback address needs a token; a token is not empty.
+    /// Checks the security rules: a non-loopback address needs a token; a token has at least 8
+    /// characters and no white space.
     ///
     /// # Errors
     /// [`AppError::BadRequest`] explaining the rule.
     pub fn check(&self) -> AppResult<()> {
-        if let Some(t) = &self.token
-            && t.len() < 8
-        {
-            return Err(AppError::BadRequest(
-                "the access token must have at least 8 characters".into(),
-            ));
+        if let Some(t) = &self.token {
+            if t.chars().any(|c| c.is_whitespace() || c.is_control()) {
+                return Err(AppError::BadRequest(
+                    "the access token must not contain spaces or control characters".into(),
+                ));
+            }
+            if t.chars().count() < 8 {
+                return Err(AppError::BadRequest(
+                    "the access token must have at least 8 characters".into(),
+                ));
+            }
         }
         if !self.bind.is_loopback() && self.token.is_none() {
             return Err(AppError::BadRequest(format!(
@@ -65,6 +84,37 @@ impl Config {
                 self.bind
             )));
         }
+        if self.budget.max_live == 0 {
+            return Err(AppError::BadRequest(
+                "the budget must allow at least one live session".into(),
+            ));
+        }
         Ok(())
+    }
+
+    /// Whether a request's `Host` header names this server: any IP address, `localhost` (and
+    /// `*.localhost`) on a loopback address, or one of [`Config::allowed_hosts`].
+    pub fn host_allowed(&self, host: &str) -> bool {
+        let name = if let Some(rest) = host.strip_prefix('[') {
+            rest.split(']').next().unwrap_or("")
+        } else {
+            host.rsplit_once(':').map_or(host, |(h, port)| {
+                if port.bytes().all(|b| b.is_ascii_digit()) {
+                    h
+                } else {
+                    host
+                }
+            })
+        };
+        let name = name.trim_end_matches('.').to_ascii_lowercase();
+        if name.parse::<IpAddr>().is_ok() {
+            return true;
+        }
+        if self.bind.is_loopback() && (name == "localhost" || name.ends_with(".localhost")) {
+            return true;
+        }
+        self.allowed_hosts
+            .iter()
+            .any(|h| h.trim_end_matches('.').eq_ignore_ascii_case(&name))
     }
 }

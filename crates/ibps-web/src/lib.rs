@@ -6,9 +6,9 @@
 //! or worse than the best so far (or can't tell), and the learner updates its posterior.
 //!
 //! - [`router::app`] builds the axum [`Router`](axum::Router) from an [`state::AppState`] (the
-//!   store and the live sessions) and a [`config::Config`]; the handlers in [`api`] see only the
-//!   state, never the router. Tests drive the router with tower's `oneshot`, [`serve`] binds it
-//!   to a socket.
+//!   store, the sessions, the speculation pool) and a [`config::Config`]; the handlers in [`api`]
+//!   see only the state, never the router. Tests drive the router with tower's `oneshot`,
+//!   [`serve`] binds it to a socket.
 //! - [`store::Store`] is the SQLite archive (WAL, `synchronous = FULL`): a verdict is durably
 //!   committed before the next demonstration is computed. On start, every stored session is
 //!   rebuilt by replaying its archive with its seed, so after a crash (even `kill -9`) each
@@ -31,8 +31,10 @@ pub mod api;
 pub mod auth;
 pub mod config;
 pub mod error;
+pub mod registry;
 pub mod router;
 pub mod session;
+pub mod speculate;
 pub mod state;
 pub mod store;
 
@@ -40,4 +42,4 @@ pub use auth::{SESSION_SECRET_HEADER, constant_time_eq, random_hex};
 pub use config::Config;
 pub use error::{AppError, AppResult};
 pub use router::{OPENAPI, PAGE, app, bind, serve};
-pub use state::{AppState, SharedSession};
+pub use state::{AppState, SessionGuard};

@@ -1,5 +1,5 @@
-//! The axum [`Router`]: the page, the OpenAPI file, the API routes and the server token's guard;
-//! binding and serving.
+//! The axum [`Router`]: the page, the OpenAPI file, the API routes, the server token's and the
+//! host name's guards; binding and serving.
 
 use std::net::SocketAddr;
 
@@ -25,11 +25,14 @@ pub const OPENAPI: &str = include_str!("openapi.json");
 /// Rejects `/api` requests without the server's token, when it has one.
 async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Response {
     if let Some(token) = &state.config().token {
+        // The scheme name is case-insensitive (RFC 9110, section 11.1).
         let given = req
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(|v| v.trim().split_once(' '))
+            .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+            .map(|(_, t)| t.trim());
         match given {
             Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => {}
             Some(_) => return AppError::Unauthorized("wrong access token".into()).into_response(),
@@ -45,12 +48,39 @@ async fn require_token(State(state): State<AppState>, req: Request, next: Next) 
     next.run(req).await
 }
 
+/// Refuses requests whose `Host` this server does not answer to ([`Config::host_allowed`]), and
+/// forbids framing every response (clickjacking).
+async fn guard_host(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    if let Some(host) = req.headers().get(header::HOST) {
+        let host = host.to_str().unwrap_or("");
+        if !state.config().host_allowed(host) {
+            return AppError::Forbidden(format!(
+                "this server does not answer to the host name `{}`: open it by its address, or start it with `--allow-host NAME`",
+                host.chars().take(100).collect::<String>()
+            ))
+            .into_response();
+        }
+    }
+    let mut resp = next.run(req).await;
+    let h = resp.headers_mut();
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    h.entry(header::CONTENT_SECURITY_POLICY)
+        .or_insert(HeaderValue::from_static("frame-ancestors 'none'"));
+    resp
+}
+
 async fn page() -> impl IntoResponse {
     (
         [
             (
                 header::CONTENT_SECURITY_POLICY,
-                HeaderValue::from_static("default-src 'self' 'unsafe-inline' data: blob:"),
+                HeaderValue::from_static(
+                    "default-src 'self' 'unsafe-inline' data: blob:; frame-ancestors 'none'",
+                ),
             ),
             (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),
         ],
@@ -93,6 +123,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(state.config().max_body))
+        .layer(middleware::from_fn_with_state(state.clone(), guard_host))
         .with_state(state)
 }
 

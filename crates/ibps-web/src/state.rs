@@ -1,90 +1,87 @@
-//! [`AppState`]: the server's shared state, the store and the live sessions, each behind its own
-//! lock.
+//! [`AppState`]: the server's shared state: the store, the sessions (live or not) and the
+//! speculation pool.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::ops::{Deref, DerefMut};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use crate::config::Config;
 use crate::error::{AppError, AppResult};
+use crate::registry::{Cell, Registry};
 use crate::session::{Limits, Session};
+use crate::speculate::Speculator;
 use crate::store::Store;
 
-/// A live session behind its own lock.
-pub type SharedSession = Arc<Mutex<Session>>;
-
-/// Locks a mutex whose data stays consistent even if a holder panicked (the store, the map of
-/// sessions): the poison is cleared, so one failed request never closes it to every client.
-fn relock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+/// Locks a mutex whose data stays consistent even if a holder panicked (the store, whose
+/// writes are transactions; the registry, whose updates are single assignments): the poison is
+/// cleared, so one failed request never closes it to every client.
+pub(crate) fn relock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|poisoned| {
         m.clear_poison();
         poisoned.into_inner()
     })
 }
 
-/// Locks a session for work on its learner.
-///
-/// A request that panicked inside the engine (a bug) left this session's lock poisoned and its
-/// learner perhaps half-updated. Its rows are not: a demonstration joins [`Session::demos`] only
-/// once it is told and stored, and leaves it only after the store deleted it. So the session is
-/// rebuilt from its rows by replaying them with its seed, and swapped in only if that succeeds;
-/// until then every request on it fails (with the rebuild's error, or the same panic again) and
-/// the poison stays, while every other session and the listing go on.
-///
-/// # Errors
-/// [`AppError::Internal`] if the rebuild fails.
-pub fn lock_session(s: &SharedSession) -> AppResult<MutexGuard<'_, Session>> {
-    match s.lock() {
-        Ok(guard) => Ok(guard),
-        Err(poisoned) => {
-            let mut guard = poisoned.into_inner();
-            let mut fresh = Session::restore(guard.row().clone(), guard.demos().to_vec())?;
-            fresh.inject(guard.fault());
-            *guard = fresh;
-            s.clear_poison();
-            Ok(guard)
-        }
-    }
-}
-
-/// Locks a session only to read its stored row and its demonstrations (the secret, the listing,
-/// the export), which stay consistent even after a panic in its engine: never fails.
-pub fn peek_session(s: &SharedSession) -> MutexGuard<'_, Session> {
-    s.lock().unwrap_or_else(PoisonError::into_inner)
-}
-
 #[derive(Debug)]
 struct Inner {
     store: Mutex<Store>,
-    sessions: Mutex<HashMap<String, SharedSession>>,
+    registry: Registry,
+    speculator: Option<Speculator>,
     config: Config,
 }
 
-/// The server's state: the store and the live sessions. Cheap to clone.
+/// The server's state: the store, the sessions and the speculation pool. Cheap to clone.
 #[derive(Debug, Clone)]
 pub struct AppState {
     inner: Arc<Inner>,
 }
 
+/// A live session, locked.
+#[derive(Debug)]
+pub struct SessionGuard<'a>(MutexGuard<'a, Option<Session>>);
+
+impl Deref for SessionGuard<'_> {
+    type Target = Session;
+    fn deref(&self) -> &Session {
+        self.0
+            .as_ref()
+            .expect("a guard is only made for a live session")
+    }
+}
+
+impl DerefMut for SessionGuard<'_> {
+    fn deref_mut(&mut self) -> &mut Session {
+        self.0
+            .as_mut()
+            .expect("a guard is only made for a live session")
+    }
+}
+
 impl AppState {
-    /// Opens the state on a store, rebuilding every stored session by replaying its archive.
+    /// Opens the state on a store. No session is rebuilt now: each is rebuilt by replaying its
+    /// archive the first time a request needs it, so the server answers at once. Sessions whose
+    /// rows cannot be read are logged by id ([`AppState::damaged`]) and answer with an error.
     ///
     /// # Errors
-    /// [`AppError::Internal`] if the store cannot be read or a session does not replay.
+    /// [`AppError::Internal`] if the store cannot be read or the speculation pool cannot start.
     pub fn new(store: Store, config: Config) -> AppResult<Self> {
-        let mut sessions = HashMap::new();
-        for id in store.session_ids()? {
-            let row = store
-                .session(&id)?
-                .ok_or_else(|| AppError::Internal(format!("session {id} vanished")))?;
-            let demos = store.demos(&id)?;
-            let mut session = Session::restore(row, demos)?;
-            session.inject(config.fault_for(&session.row().name));
-            sessions.insert(id, Arc::new(Mutex::new(session)));
+        let (registry, damaged) = Registry::open(&store, config.budget)?;
+        for (id, problem) in &damaged {
+            eprintln!("ibps-web: session {id} cannot be restored: {problem}");
         }
+        let speculator = if config.speculate {
+            let threads = match config.speculation_threads {
+                0 => std::thread::available_parallelism().map_or(1, usize::from),
+                n => n,
+            };
+            Some(Speculator::new(threads)?)
+        } else {
+            None
+        };
         Ok(AppState {
             inner: Arc::new(Inner {
                 store: Mutex::new(store),
-                sessions: Mutex::new(sessions),
+                registry,
+                speculator,
                 config,
             }),
         })
@@ -100,8 +97,29 @@ impl AppState {
         self.inner.config.limits
     }
 
-    /// The store, locked. A panic while it was held (SQLite's own state is transactional) does not
-    /// close it to everyone else.
+    /// The speculation pool, when the server speculates.
+    pub fn speculator(&self) -> Option<&Speculator> {
+        self.inner.speculator.as_ref()
+    }
+
+    /// The sessions.
+    pub fn registry(&self) -> &Registry {
+        &self.inner.registry
+    }
+
+    /// The damaged sessions: id and what is wrong.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if a lock is poisoned.
+    pub fn damaged(&self) -> AppResult<Vec<(String, String)>> {
+        let mut d: Vec<_> = self.inner.registry.damaged_ids()?.into_iter().collect();
+        d.sort();
+        Ok(d)
+    }
+
+    /// The store, locked.
+    ///
+    /// A panic while it was held does not close it to others (SQLite writes are transactions).
     ///
     /// # Errors
     /// None today; the signature leaves room for a store that can fail to lock.
@@ -109,38 +127,79 @@ impl AppState {
         Ok(relock(&self.inner.store))
     }
 
-    fn map(&self) -> AppResult<MutexGuard<'_, HashMap<String, SharedSession>>> {
-        Ok(relock(&self.inner.sessions))
-    }
-
-    /// A live session.
+    /// A session's cell.
     ///
     /// # Errors
-    /// [`AppError::NotFound`] for an unknown id.
-    pub fn session(&self, id: &str) -> AppResult<SharedSession> {
-        self.map()?
-            .get(id)
-            .cloned()
-            .ok_or_else(|| AppError::NotFound(format!("no session `{id}` on this server")))
+    /// [`AppError::NotFound`] for an unknown id, [`AppError::Damaged`] for a damaged one.
+    pub fn session(&self, id: &str) -> AppResult<Cell> {
+        self.inner.registry.cell(id)
     }
 
-    /// Every live session.
+    /// Locks a session, rebuilding it from the store if it is not live (waits only for this
+    /// session's own work).
     ///
     /// # Errors
-    /// [`AppError::Internal`] if a lock is poisoned.
-    pub fn sessions(&self) -> AppResult<Vec<SharedSession>> {
-        Ok(self.map()?.values().cloned().collect())
+    /// [`AppError::Damaged`] if it does not rebuild; [`AppError::Busy`] / [`AppError::Invalid`]
+    /// when the budget has no room for it.
+    pub fn lock<'a>(&self, id: &str, cell: &'a Cell) -> AppResult<SessionGuard<'a>> {
+        let mut guard = match cell.lock() {
+            Ok(guard) => guard,
+            Err(poisoned) => {
+                // A request panicked inside this session's engine (a bug) and may have left its
+                // learner half-updated. Its rows are not: a demonstration is stored before it is
+                // kept, and deleted from the store before it is dropped. So the session in
+                // memory is dropped and rebuilt below from the store, like an evicted one.
+                let mut guard = poisoned.into_inner();
+                *guard = None;
+                cell.clear_poison();
+                self.inner.registry.release(id)?;
+                guard
+            }
+        };
+        if guard.is_none() {
+            let (row, demos) = {
+                let store = self.store()?;
+                let row = store.session(id)?;
+                (row, store.demos(id))
+            };
+            let rebuilt = match (row, demos) {
+                (Some(row), Ok(demos)) => Session::restore(row, demos),
+                (None, _) => {
+                    return Err(AppError::NotFound(format!(
+                        "no session `{id}` on this server"
+                    )));
+                }
+                (_, Err(e)) => Err(e),
+            };
+            let mut session = match rebuilt {
+                Ok(s) => s,
+                Err(e) => {
+                    self.inner.registry.mark_damaged(id, e.to_string())?;
+                    return Err(self.inner.registry.cell(id).err().unwrap_or(e));
+                }
+            };
+            self.inner
+                .registry
+                .reserve(id, session.bytes(self.config().speculate))?;
+            session.inject(self.config().fault_for(&session.row().name));
+            *guard = Some(session);
+        }
+        Ok(SessionGuard(guard))
     }
 
     /// Stores a new session and makes it live.
     ///
     /// # Errors
-    /// [`AppError::Internal`] if the store fails.
+    /// [`AppError::Busy`] when the budget has no room; [`AppError::Internal`] if the store fails.
     pub fn insert(&self, mut session: Session) -> AppResult<()> {
-        session.inject(self.inner.config.fault_for(&session.row().name));
-        self.store()?.insert_session(session.row())?;
-        let id = session.row().id.clone();
-        self.map()?.insert(id, Arc::new(Mutex::new(session)));
+        session.inject(self.config().fault_for(&session.row().name));
+        let row = session.row().clone();
+        let bytes = session.bytes(self.config().speculate);
+        self.inner.registry.insert_live(session, bytes)?;
+        if let Err(e) = self.store()?.insert_session(&row) {
+            self.inner.registry.forget(&row.id)?;
+            return Err(e);
+        }
         Ok(())
     }
 
@@ -150,9 +209,12 @@ impl AppState {
     /// [`AppError::NotFound`] for an unknown id.
     pub fn remove(&self, id: &str) -> AppResult<()> {
         self.store()?.delete_session(id)?;
-        self.map()?
-            .remove(id)
-            .map(|_| ())
-            .ok_or_else(|| AppError::NotFound(format!("no session `{id}` on this server")))
+        if self.inner.registry.forget(id)? {
+            Ok(())
+        } else {
+            Err(AppError::NotFound(format!(
+                "no session `{id}` on this server"
+            )))
+        }
     }
 }

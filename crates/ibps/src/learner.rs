@@ -17,8 +17,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict, is_error};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
-use crate::noise::Noise;
-use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
+use crate::posterior::{Competence, Diffs, Posterior, PosteriorConfig, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 use crate::sphere::dot;
@@ -45,6 +45,16 @@ pub struct Settings {
     pub chains: usize,
     /// Whether to rejuvenate at all.
     pub rejuvenate: bool,
+    /// `Some([lo, hi])`: the agent's noise parameter (`M_A`) is unknown, log-uniform on
+    /// `[lo, hi]`, and learnt with `w` (`MODEL:learn` on the command line sets
+    /// [`DEFAULT_COMPETENCE_PRIOR`]); `None`: it is `agent_noise`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence_prior: Option<[f64; 2]>,
+    /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
+    /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
+    /// 0 (the default): "can't tell" answers are recorded but carry no information.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cant_tell: f64,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -73,6 +83,8 @@ impl Default for Settings {
             d_max: p.d_max,
             chains: p.chains,
             rejuvenate: p.rejuvenate,
+            competence_prior: p.competence_prior,
+            cant_tell: p.cant_tell,
             restarts: s.restarts,
             k_max: s.k_max,
             samples: s.samples,
@@ -94,7 +106,28 @@ impl Settings {
             d_max: self.d_max,
             chains: self.chains,
             rejuvenate: self.rejuvenate,
+            competence_prior: self.competence_prior,
+            cant_tell: self.cant_tell,
         }
+    }
+
+    /// The agent's noise model as written on the command line (`MODEL:learn` when learnt).
+    pub fn agent_noise_spec(&self) -> AgentNoise {
+        AgentNoise {
+            noise: self.agent_noise,
+            learn: self.competence_prior.is_some(),
+        }
+    }
+
+    /// Sets the agent's noise model from its command-line form: `MODEL:learn` learns the
+    /// parameter under [`DEFAULT_COMPETENCE_PRIOR`] (an existing prior range is kept).
+    pub fn set_agent_noise(&mut self, spec: AgentNoise) {
+        self.agent_noise = spec.noise;
+        self.competence_prior = if spec.learn {
+            Some(self.competence_prior.unwrap_or(DEFAULT_COMPETENCE_PRIOR))
+        } else {
+            None
+        };
     }
 
     /// The selection's part.
@@ -116,8 +149,80 @@ impl Settings {
     pub fn validate(&self) -> Result<()> {
         self.agent_noise.checked()?;
         self.posterior().validate()?;
+        if self.competence_prior.is_some() && self.agent_noise.param().is_none() {
+            return Err(Error::Config {
+                name: "competence_prior",
+                message: format!("`{}` has no parameter to learn", self.agent_noise.name()),
+            });
+        }
+        if self.cant_tell > 0.0 && !self.agent_noise.has_threshold() {
+            return Err(Error::Config {
+                name: "cant_tell",
+                message: format!(
+                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
+                    self.agent_noise.name()
+                ),
+            });
+        }
         self.select().validate()
     }
+}
+
+/// The most particle coordinates (`particles x D`) a learner holds: 10^8 numbers, 800 MB, held
+/// about twice (the particles and the selection's column copy).
+pub const MAX_PARTICLE_NUMBERS: usize = 100_000_000;
+
+/// Refuses a particle cloud that would not fit in memory, before allocating it.
+///
+/// # Errors
+/// [`Error::Config`] naming `particles` when `particles x dim` exceeds [`MAX_PARTICLE_NUMBERS`].
+pub fn check_memory(dim: usize, particles: usize) -> Result<()> {
+    match dim.checked_mul(particles) {
+        Some(k) if k <= MAX_PARTICLE_NUMBERS => Ok(()),
+        _ => Err(Error::Config {
+            name: "particles",
+            message: format!(
+                "{particles} particles x D = {dim} is more than the {MAX_PARTICLE_NUMBERS} \
+                 numbers a particle cloud may hold; describe the states by a few features \
+                 (an ibps-mdp/1 `features` table, or --tiles for the grid world) or use fewer \
+                 particles"
+            ),
+        }),
+    }
+}
+
+/// A particle cloud of `particles` points on the sphere of `R^dim` says little when `dim` is
+/// large: the particle of a uniform prior closest to any given utility lies, typically, at a
+/// cosine of about `sqrt(2 ln n / D)` from it. Returns a warning for the person running the
+/// learner when that falls below 1/2 (about `D > 8 ln n`: 61 dimensions for 2,000 particles, 74
+/// for 10,000), and `None` otherwise. See docs/scale.md for the measurements behind it.
+pub fn dimension_warning(dim: usize, particles: usize) -> Option<String> {
+    let n = particles.max(2) as f64;
+    let cosine = (2.0 * n.ln() / dim as f64).sqrt();
+    (cosine < 0.5).then(|| {
+        format!(
+            "D = {dim} utility dimensions is large for {particles} particles (the nearest \
+             particle of the prior lies at a cosine of about {cosine:.2} from any utility), so \
+             the learner may learn little; describe the states by a few features (an \
+             ibps-mdp/1 `features` table, or --tiles for the grid world), or use more particles \
+             (D <= 8 ln n, about {} particles for D = {dim})",
+            particles_for(dim)
+        )
+    })
+}
+
+/// The particles `n` with `8 ln n >= dim`, saturating.
+fn particles_for(dim: usize) -> String {
+    let n = (dim as f64 / 8.0).exp();
+    if n > 1e9 {
+        "more than 10^9".into()
+    } else {
+        format!("{:.0}", n.ceil())
+    }
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// One judgment: `winner > loser`, as indices into the archive's trajectories.
@@ -162,6 +267,7 @@ impl Learner {
     pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
         settings.validate()?;
         let dim = mdp.dim();
+        check_memory(dim, settings.particles)?;
         let posterior = Posterior::prior(
             dim,
             settings.posterior(),
@@ -316,7 +422,18 @@ impl Learner {
             }),
             Verdict::CantTell => None,
         };
-        let report = if let Some(j) = judgment {
+        let report = if verdict == Verdict::CantTell && self.settings.cant_tell > 0.0 {
+            // The three-answer model: "can't tell" says the margin is small.
+            let mut diffs = self.diffs.clone();
+            diffs.push_cant_tell(u, &self.archive.trajectories[best]);
+            let mut posterior = self.posterior.clone();
+            let (seed, step) = (self.seed, new as u64);
+            let report =
+                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
+            self.posterior = posterior;
+            self.diffs = diffs;
+            Some(report)
+        } else if let Some(j) = judgment {
             let mut diffs = self.diffs.clone();
             let winner = if j.winner == new {
                 u
@@ -425,6 +542,10 @@ pub struct InteractionRecord {
     pub select_ms: f64,
     /// Wall time spent updating the posterior, in milliseconds.
     pub update_ms: f64,
+    /// The learnt noise parameter (`M` for the ridge), posterior mean and 90% interval; only
+    /// when it is learnt.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub competence: Option<Competence>,
 }
 
 /// Receives the records of a simulated run.
@@ -518,6 +639,11 @@ pub fn run_simulated(
             rejuvenated: report.is_some_and(|r| r.rejuvenated),
             select_ms,
             update_ms,
+            competence: learner
+                .posterior()
+                .learns_competence()
+                .then(|| learner.posterior().competence())
+                .flatten(),
         };
         observer.on_interaction(learner, &record);
         records.push(record);

@@ -296,6 +296,8 @@ pub struct Scorer<'a> {
     n_alive: usize,
     /// Indices of the live particles in the posterior.
     alive: Vec<usize>,
+    /// Each live particle's noise model (its own parameter when the competence is learnt).
+    noises: Vec<crate::noise::Noise>,
     best: Vec<f64>,
 }
 
@@ -312,12 +314,14 @@ impl<'a> Scorer<'a> {
             }
         }
         let weights = alive.iter().map(|&i| post.weights()[i]).collect();
+        let noises = alive.iter().map(|&i| post.noise_at(i)).collect();
         let mut scorer = Scorer {
             post,
             weights,
             columns,
             n_alive,
             alive,
+            noises,
             best: Vec::new(),
         };
         scorer.best = scorer.utilities(u_best);
@@ -346,25 +350,28 @@ impl<'a> Scorer<'a> {
             .sum()
     }
 
-    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise model.
+    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise
+    /// model (each particle's own parameter when it is learnt).
     fn answer_probabilities(&self, u: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
-        let noise = self.post.noise();
         self.utilities(u)
             .into_iter()
             .zip(&self.best)
             .zip(&self.weights)
-            .map(move |((a, &b), &w)| (w, noise.p(a - b)))
+            .zip(&self.noises)
+            .map(move |(((a, &b), &w), noise)| (w, noise.p(a - b)))
     }
 
-    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model.
+    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model, each particle with its
+    /// own parameter when it is learnt, `P(better)` of the three-answer model when `cant_tell > 0`.
     pub fn eus_n(&self, u: &[f64]) -> f64 {
-        let noise = self.post.noise();
+        let c = self.post.cant_tell();
         self.utilities(u)
             .iter()
             .zip(&self.best)
             .zip(&self.weights)
-            .map(|((&a, &b), &w)| {
-                let p = noise.p(a - b);
+            .zip(&self.noises)
+            .map(|(((&a, &b), &w), noise)| {
+                let p = noise.p_better(a - b, c);
                 w * (a * p + b * (1.0 - p))
             })
             .sum()
@@ -430,6 +437,10 @@ pub struct QueryCache<'a> {
     opts: SelectOptions,
     nodes: HashMap<Policy, Node>,
     next: HashMap<Policy, Option<Policy>>,
+    /// Every solve so far: the unit reward weights and the optimal policy, for warm starts.
+    solved: Vec<(Vec<f64>, Policy)>,
+    /// The first policy of each `w_0` met so far (restarts often draw the same particle).
+    first: HashMap<Vec<u64>, Policy>,
     solves: usize,
 }
 
@@ -442,13 +453,33 @@ impl<'a> QueryCache<'a> {
             opts,
             nodes: HashMap::new(),
             next: HashMap::new(),
+            solved: Vec::new(),
+            first: HashMap::new(),
             solves: 0,
         }
     }
 
-    fn solve(&mut self, w: &[f64]) -> Result<Policy> {
+    /// Policy Iteration for the reward `<w, phi>`, warm-started from the policy solved so far
+    /// for the reward weights closest in direction to `w` (or from `fallback`). The answer does
+    /// not depend on the start (ties go to the lowest action), only the number of improvement
+    /// steps does.
+    fn solve(&mut self, w: &[f64], fallback: Option<&Policy>) -> Result<Policy> {
         self.solves += 1;
-        policy_iteration(self.mdp, &self.mdp.reward(w)?, &self.opts.pi())
+        let norm = crate::sphere::norm(w);
+        let unit: Vec<f64> = w.iter().map(|x| x / norm).collect();
+        let nearest = self
+            .solved
+            .iter()
+            .map(|(v, p)| (crate::sphere::dot(v, &unit), p))
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, p)| p);
+        let reward = self.mdp.reward(w)?;
+        let pi = match nearest.or(fallback) {
+            Some(init) => policy_iteration_from(self.mdp, &reward, &self.opts.pi(), init.clone())?,
+            None => policy_iteration(self.mdp, &reward, &self.opts.pi())?,
+        };
+        self.solved.push((unit, pi.clone()));
+        Ok(pi)
     }
 
     fn node(&mut self, pi: &Policy) -> &Node {
@@ -485,13 +516,7 @@ impl<'a> QueryCache<'a> {
         let n = if w.iter().all(|&x| x == 0.0) {
             None
         } else {
-            self.solves += 1;
-            Some(policy_iteration_from(
-                self.mdp,
-                &self.mdp.reward(&w)?,
-                &self.opts.pi(),
-                pi.clone(),
-            )?)
+            Some(self.solve(&w, Some(pi))?)
         };
         self.next.insert(pi.clone(), n.clone());
         Ok(n)
@@ -505,7 +530,15 @@ impl<'a> QueryCache<'a> {
     /// # Errors
     /// Errors of Policy Iteration (a dimension mismatch).
     pub fn iterate(&mut self, w0: &[f64], stop_when_flat: bool) -> Result<Vec<(Policy, f64)>> {
-        let mut pi = self.solve(w0)?;
+        let key: Vec<u64> = w0.iter().map(|x| x.to_bits()).collect();
+        let mut pi = match self.first.get(&key) {
+            Some(p) => p.clone(),
+            None => {
+                let p = self.solve(w0, None)?;
+                self.first.insert(key, p.clone());
+                p
+            }
+        };
         let mut trace = vec![(pi.clone(), self.node(&pi).eus)];
         for _ in 1..self.opts.k_max {
             let Some(next) = self.successor(&pi)? else {

@@ -181,7 +181,7 @@ fn parse_seed(v: &serde_json::Value) -> AppResult<u64> {
 }
 
 fn default_env() -> EnvironmentSpec {
-    EnvironmentSpec::Gridworld
+    EnvironmentSpec::Gridworld {}
 }
 
 /// A session's public summary, as listed.

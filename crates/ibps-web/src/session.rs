@@ -26,8 +26,9 @@ use crate::store::{DemoRow, SessionRow};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentSpec {
-    /// The paper's 5 x 5 grid world (section 3.2).
-    Gridworld,
+    /// The paper's 5 x 5 grid world (section 3.2). (A struct variant, so that unknown keys
+    /// beside `kind` are refused as for the others.)
+    Gridworld {},
     /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
     Mdp {
         /// The MDP document itself.
@@ -35,7 +36,7 @@ pub enum EnvironmentSpec {
     },
     /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
     /// learner plans in a model estimated from it with the session's seed.
-    Reaching,
+    Reaching {},
 }
 
 /// A built environment: the learner's model, and the world the demonstrations run in.
@@ -101,9 +102,9 @@ impl EnvironmentSpec {
     /// The environment's kind, as in the JSON.
     pub fn kind(&self) -> &'static str {
         match self {
-            EnvironmentSpec::Gridworld => "gridworld",
+            EnvironmentSpec::Gridworld {} => "gridworld",
             EnvironmentSpec::Mdp { .. } => "mdp",
-            EnvironmentSpec::Reaching => "reaching",
+            EnvironmentSpec::Reaching {} => "reaching",
         }
     }
 
@@ -115,14 +116,14 @@ impl EnvironmentSpec {
     pub fn build(&self, seed: u64) -> AppResult<World> {
         let tabular = |model| World { model, robot: None };
         match self {
-            EnvironmentSpec::Gridworld => GridWorld::paper()
+            EnvironmentSpec::Gridworld {} => GridWorld::paper()
                 .build()
                 .map(tabular)
                 .map_err(AppError::internal),
             EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
                 .map(tabular)
                 .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
-            EnvironmentSpec::Reaching => {
+            EnvironmentSpec::Reaching {} => {
                 let mut rng = stream(seed, &[role::WORLD, u64::MAX]);
                 let ReachingWorld { robot, model } = ReachingRobot::paper()
                     .world(reaching::MODEL_SAMPLES, &mut rng)

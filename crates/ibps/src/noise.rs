@@ -39,7 +39,12 @@ pub trait NoiseModel {
 
 /// The five noise models of the SPEC, as one serialisable value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "model", content = "param", rename_all = "kebab-case")]
+#[serde(
+    tag = "model",
+    content = "param",
+    rename_all = "kebab-case",
+    deny_unknown_fields
+)]
 pub enum Noise {
     /// The paper's model: a ridge whose threshold is uniform on `[0, M]` (eq. 1).
     RidgeIntegrated(f64),

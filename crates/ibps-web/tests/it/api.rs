@@ -737,3 +737,137 @@ async fn the_name_limit_counts_characters() {
         }
     }
 }
+
+/// The OpenAPI document's schema at `pointer` (JSON Pointer into the document).
+fn schema_at(pointer: &str) -> Value {
+    let doc: Value = serde_json::from_str(ibps_web::OPENAPI).unwrap();
+    doc.pointer(pointer)
+        .unwrap_or_else(|| panic!("the document has no {pointer}"))
+        .clone()
+}
+
+#[test]
+fn the_documented_settings_are_the_servers_settings() {
+    let documented = schema_at("/components/schemas/Settings/properties");
+    let mut keys: Vec<&String> = documented.as_object().unwrap().keys().collect();
+    keys.sort();
+    // Every field the server reads (the optional ones too), and nothing else.
+    let mut all = serde_json::to_value(ibps::Settings {
+        competence_prior: Some([0.1, 1.0]),
+        cant_tell: 0.5,
+        ..ibps::Settings::default()
+    })
+    .unwrap();
+    let mut served: Vec<&String> = all.as_object().unwrap().keys().collect();
+    served.sort();
+    assert_eq!(
+        keys, served,
+        "Settings in openapi.json and ibps::Settings differ"
+    );
+    all["strategy"] = json!("nonsense");
+    let strategies = schema_at("/components/schemas/Settings/properties/strategy/enum");
+    for s in ibps::select::Strategy::ALL {
+        assert!(
+            strategies.as_array().unwrap().contains(&json!(s.name())),
+            "strategy {} is not documented",
+            s.name()
+        );
+    }
+}
+
+#[tokio::test]
+async fn what_the_document_forbids_the_server_refuses() {
+    let app = test_app(Config::default());
+    let (id, secret, _) = create(&app, 3, None).await;
+    // minimum 0 on `step` and on the states: the server's 422 is documented.
+    assert_eq!(
+        schema_at("/components/schemas/Posted/properties/step/minimum"),
+        0
+    );
+    assert_eq!(
+        schema_at("/components/schemas/Posted/properties/states/items/minimum"),
+        0
+    );
+    let responses = "/paths/~1api~1sessions~1{id}~1demonstrations/post/responses";
+    assert!(schema_at(responses).get("422").is_some());
+    for body in [json!({ "step": -1 }), json!({ "step": 0, "states": [-1] })] {
+        let (status, v) = post_demo(&app, &id, &secret, body).await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{v}");
+    }
+    // An empty idempotency key: minLength 1.
+    assert_eq!(
+        schema_at("/components/schemas/Posted/properties/idempotency_key/minLength"),
+        1
+    );
+    let (status, v) = post_demo(
+        &app,
+        &id,
+        &secret,
+        json!({ "step": 0, "idempotency_key": "" }),
+    )
+    .await;
+    assert!(status.is_client_error(), "{status} {v}");
+    // The name's maxLength is the server's limit, in characters.
+    assert_eq!(
+        schema_at("/components/schemas/CreateSession/properties/name/maxLength"),
+        ibps_web::api::MAX_NAME_CHARS
+    );
+    // Settings out of their documented range, and unknown keys in Environment and Noise.
+    let settings = schema_at("/components/schemas/Settings/properties");
+    for (key, bad) in [
+        ("particles", json!(0)),
+        ("thin", json!(0)),
+        ("restarts", json!(0)),
+        ("k_max", json!(0)),
+        ("horizon", json!(0)),
+        ("chains", json!(0)),
+        ("gamma", json!(0.0)),
+        ("gamma", json!(1.5)),
+        ("ess_ratio", json!(1.0)),
+        ("d_min", json!(0.0)),
+    ] {
+        let s = &settings[key];
+        assert!(
+            s.get("minimum").or(s.get("exclusiveMinimum")).is_some(),
+            "{key} has no documented minimum"
+        );
+        let body = json!({ "settings": { key: bad } }).to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_eq!(
+            status,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{key} = {bad}: {v}"
+        );
+    }
+    for body in [
+        json!({ "environment": { "kind": "gridworld", "size": 3 } }),
+        json!({ "settings": { "agent_noise": { "model": "ridge", "param": 0.1, "x": 1 } } }),
+        json!({ "settings": { "agent_noise": { "model": "ridge" } } }),
+        json!({ "settings": { "agent_noise": { "model": "ridge", "param": 0.0 } } }),
+    ] {
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body.to_string()), None, None),
+        )
+        .await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {v}");
+    }
+    for b in schema_at("/components/schemas/Environment/oneOf")
+        .as_array()
+        .unwrap()
+    {
+        assert_eq!(b["additionalProperties"], false);
+    }
+    for b in schema_at("/components/schemas/Noise/oneOf")
+        .as_array()
+        .unwrap()
+    {
+        assert_eq!(b["additionalProperties"], false);
+    }
+    // The server token is optional: without one, no operation needs it.
+    assert_eq!(schema_at("/security"), json!([{}, { "serverToken": [] }]));
+}

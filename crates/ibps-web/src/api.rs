@@ -19,12 +19,13 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::auth::{SESSION_SECRET_HEADER, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::registry::Cell;
 use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
 use crate::speculate::Speculator;
+use crate::state::AppState;
 use crate::store::{DemoRow, SessionRow};
-use crate::{AppState, SESSION_SECRET_HEADER};
 
 /// `Json` whose rejections are [`AppError`]s with clear messages.
 #[derive(Debug, Clone, Copy, Default)]
@@ -38,13 +39,87 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     }
 }
 
-/// Runs `f` on the blocking pool.
+/// Runs `f` on the blocking pool. A panic inside it (a bug in the engine) ends only this
+/// request, as a [`AppError::SessionFailed`]; the session it held is dropped and rebuilt from
+/// the store by the next request on it ([`AppState::lock`]).
 async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> AppResult<T> + Send + 'static,
 ) -> AppResult<T> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| AppError::Internal(format!("worker task failed: {e}")))?
+    match tokio::task::spawn_blocking(f).await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => {
+            let payload = e.into_panic();
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic without a message".into());
+            Err(AppError::SessionFailed(format!("panic: {message}")))
+        }
+        Err(e) => Err(AppError::Internal(format!("worker task failed: {e}"))),
+    }
+}
+
+/// Checks that `value` holds no NaN or infinity before it goes into a response: JSON has no
+/// such numbers (serde_json would write `null`, which a client takes for a missing value).
+///
+/// # Errors
+/// [`AppError::SessionFailed`] naming the first non-finite number's place.
+pub fn finite<T: Serialize>(value: T) -> AppResult<T> {
+    fn walk(v: &serde_value::Value, path: &mut String) -> Result<(), String> {
+        use serde_value::Value as V;
+        let bad = |x: f64, path: &str| {
+            Err(format!(
+                "`{}` is {x}",
+                if path.is_empty() { "." } else { path }
+            ))
+        };
+        let child = |path: &mut String, key: String, v: &V| {
+            let len = path.len();
+            path.push_str(&key);
+            walk(v, path)?;
+            path.truncate(len);
+            Ok(())
+        };
+        match v {
+            V::F64(x) if !x.is_finite() => bad(*x, path),
+            V::F32(x) if !x.is_finite() => bad(f64::from(*x), path),
+            V::Option(Some(v)) | V::Newtype(v) => walk(v, path),
+            V::Seq(items) => items
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| child(path, format!("[{i}]"), v)),
+            V::Map(entries) => entries.iter().try_for_each(|(k, v)| {
+                let key = match k {
+                    V::String(k) => format!(".{k}"),
+                    other => format!(".{other:?}"),
+                };
+                child(path, key, v)
+            }),
+            _ => Ok(()),
+        }
+    }
+    let tree = serde_value::to_value(&value).map_err(AppError::internal)?;
+    walk(&tree, &mut String::new()).map_err(|place| {
+        AppError::SessionFailed(format!("a non-finite number in a response: {place}"))
+    })?;
+    Ok(value)
+}
+
+/// The longest session name, in characters (Unicode scalar values, as JSON Schema counts).
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// `GET /api/sessions/{id}/policy`: the learner's current answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyView {
+    /// The step the session waits for.
+    pub step: usize,
+    /// The EU-optimal policy: an action per state.
+    pub best_policy: Vec<usize>,
+    /// The posterior mean utility `w_bar`.
+    pub posterior_mean: Vec<f64>,
+    /// `<w_bar, phi(s)>` for each state.
+    pub state_utility: Vec<f64>,
 }
 
 /// `Path` whose rejections (a path that is not UTF-8, for example) are [`AppError`]s, as JSON.
@@ -240,7 +315,7 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
         || (0..mdp.n_actions()).map(|a| format!("a{a}")).collect(),
         <[String]>::to_vec,
     );
-    Ok(SessionView {
+    finite(SessionView {
         id: s.row().id.clone(),
         name: s.row().name.clone(),
         environment: s.spec().kind(),
@@ -284,19 +359,19 @@ pub async fn create(
 ) -> AppResult<Response> {
     blocking(move || {
         let name = req.name.unwrap_or_default();
-        if name.len() > 200 {
-            return Err(AppError::BadRequest(
-                "`name` is longer than 200 characters".into(),
-            ));
+        if name.chars().count() > MAX_NAME_CHARS {
+            return Err(AppError::BadRequest(format!(
+                "`name` is longer than {MAX_NAME_CHARS} characters (Unicode scalar values)"
+            )));
         }
         let row = SessionRow {
-            id: crate::random_hex(8)?,
-            secret: crate::random_hex(16)?,
+            id: random_hex(8)?,
+            secret: random_hex(16)?,
             name,
             created_ms: now_ms(),
             seed: match &req.seed {
                 Some(s) if !s.is_null() => parse_seed(s)?,
-                _ => u64::from_str_radix(&crate::random_hex(8)?, 16).map_err(AppError::internal)?,
+                _ => u64::from_str_radix(&random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
             settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,
@@ -367,7 +442,7 @@ pub async fn next(
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
-        Ok(Json(s.pending()?.clone()))
+        Ok(Json(finite(s.pending()?.clone())?))
     })
     .await
 }
@@ -377,18 +452,18 @@ pub async fn policy(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
-) -> AppResult<Json<serde_json::Value>> {
+) -> AppResult<Json<PolicyView>> {
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let s = state.lock(&id, &cell)?;
         let l = s.learner();
         let mean = l.posterior_mean();
-        Ok(Json(json!({
-            "step": s.step(),
-            "best_policy": l.best_policy().0,
-            "posterior_mean": mean,
-            "state_utility": l.mdp().reward(&mean).map_err(AppError::internal)?,
-        })))
+        Ok(Json(finite(PolicyView {
+            step: s.step(),
+            best_policy: l.best_policy().0,
+            state_utility: l.mdp().reward(&mean).map_err(AppError::internal)?,
+            posterior_mean: mean,
+        })?))
     })
     .await
 }
@@ -541,6 +616,9 @@ pub async fn export(
         let cell = authorised(&state, &id, &headers)?;
         let s = state.lock(&id, &cell)?;
         let demos = s.demos();
+        for d in demos {
+            finite(&d.features)?;
+        }
         let file = format!("ibps-session-{id}.{format}");
         let disposition = format!("attachment; filename=\"{file}\"");
         if format == "csv" {

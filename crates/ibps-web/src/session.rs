@@ -206,6 +206,31 @@ impl Limits {
     }
 }
 
+/// A failure injected into one session's engine, to show that it stays inside that session.
+///
+/// Only a server whose [`crate::Config::inject_faults`] is set (tests; no flag of `ibps teach`
+/// sets it) injects them, into the sessions named after them: `inject-panic` panics while the
+/// learner chooses demonstration 1 or later (as Policy Iteration once did on an MDP with
+/// overflowing features), `inject-nan` renders those demonstrations with a NaN feature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The learner panics.
+    Panic,
+    /// The learner's rendition holds a NaN.
+    NonFinite,
+}
+
+impl Fault {
+    /// The fault a session of this name gets, on a server that injects faults.
+    pub fn for_name(name: &str) -> Option<Fault> {
+        match name {
+            "inject-panic" => Some(Fault::Panic),
+            "inject-nan" => Some(Fault::NonFinite),
+            _ => None,
+        }
+    }
+}
+
 /// The demonstration the session waits a verdict on, as the server renders it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Next {
@@ -272,6 +297,7 @@ pub struct Session {
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
     used_speculation: bool,
+    fault: Option<Fault>,
 }
 
 /// The demonstration `learner` asks for next, rendered in the world with the world stream of
@@ -358,6 +384,7 @@ impl Session {
             last_update: None,
             speculation: None,
             used_speculation: false,
+            fault: None,
         })
     }
 
@@ -414,7 +441,13 @@ impl Session {
             last_update,
             speculation: None,
             used_speculation: false,
+            fault: None,
         })
+    }
+
+    /// Injects a fault into this session's engine (tests only, see [`Fault`]).
+    pub fn inject(&mut self, fault: Option<Fault>) {
+        self.fault = fault;
     }
 
     /// The stored row.
@@ -453,7 +486,14 @@ impl Session {
     pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
-            self.next = Some(render_next(&self.learner, self.row.seed, &self.world)?);
+            if step > 0 && self.fault == Some(Fault::Panic) {
+                panic!("injected fault: the learner panics choosing demonstration {step}");
+            }
+            let mut next = render_next(&self.learner, self.row.seed, &self.world)?;
+            if step > 0 && self.fault == Some(Fault::NonFinite) {
+                next.features[0] = f64::NAN;
+            }
+            self.next = Some(next);
         }
         Ok(self.next.as_ref().expect("just computed"))
     }
@@ -620,6 +660,18 @@ impl Session {
                 )
             }
         };
+        if let Some(i) = features.iter().position(|x| !x.is_finite()) {
+            let message = format!(
+                "feature {i} of demonstration {step} is {}: the MDP's features overflow along this trajectory",
+                features[i]
+            );
+            // The server's own rendition is ours to get right; the client's states are its input.
+            return Err(if shown_ms.is_some() {
+                AppError::SessionFailed(message)
+            } else {
+                AppError::Invalid(message)
+            });
+        }
         if let Some(ready) = self.take_speculation(&features, posted.verdict) {
             self.learner = ready.learner;
             self.next = Some(Next {

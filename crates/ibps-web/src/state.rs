@@ -1,0 +1,220 @@
+//! [`AppState`]: the server's shared state: the store, the sessions (live or not) and the
+//! speculation pool.
+
+use std::ops::{Deref, DerefMut};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use crate::config::Config;
+use crate::error::{AppError, AppResult};
+use crate::registry::{Cell, Registry};
+use crate::session::{Limits, Session};
+use crate::speculate::Speculator;
+use crate::store::Store;
+
+/// Locks a mutex whose data stays consistent even if a holder panicked (the store, whose
+/// writes are transactions; the registry, whose updates are single assignments): the poison is
+/// cleared, so one failed request never closes it to every client.
+pub(crate) fn relock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|poisoned| {
+        m.clear_poison();
+        poisoned.into_inner()
+    })
+}
+
+#[derive(Debug)]
+struct Inner {
+    store: Mutex<Store>,
+    registry: Registry,
+    speculator: Option<Speculator>,
+    config: Config,
+}
+
+/// The server's state: the store, the sessions and the speculation pool. Cheap to clone.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    inner: Arc<Inner>,
+}
+
+/// A live session, locked.
+#[derive(Debug)]
+pub struct SessionGuard<'a>(MutexGuard<'a, Option<Session>>);
+
+impl Deref for SessionGuard<'_> {
+    type Target = Session;
+    fn deref(&self) -> &Session {
+        self.0
+            .as_ref()
+            .expect("a guard is only made for a live session")
+    }
+}
+
+impl DerefMut for SessionGuard<'_> {
+    fn deref_mut(&mut self) -> &mut Session {
+        self.0
+            .as_mut()
+            .expect("a guard is only made for a live session")
+    }
+}
+
+impl AppState {
+    /// Opens the state on a store. No session is rebuilt now: each is rebuilt by replaying its
+    /// archive the first time a request needs it, so the server answers at once. Sessions whose
+    /// rows cannot be read are logged by id ([`AppState::damaged`]) and answer with an error.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the store cannot be read or the speculation pool cannot start.
+    pub fn new(store: Store, config: Config) -> AppResult<Self> {
+        let (registry, damaged) = Registry::open(&store, config.budget)?;
+        for (id, problem) in &damaged {
+            eprintln!("ibps-web: session {id} cannot be restored: {problem}");
+        }
+        let speculator = if config.speculate {
+            let threads = match config.speculation_threads {
+                0 => std::thread::available_parallelism().map_or(1, usize::from),
+                n => n,
+            };
+            Some(Speculator::new(threads)?)
+        } else {
+            None
+        };
+        Ok(AppState {
+            inner: Arc::new(Inner {
+                store: Mutex::new(store),
+                registry,
+                speculator,
+                config,
+            }),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.inner.config
+    }
+
+    /// The limits on sessions.
+    pub fn limits(&self) -> Limits {
+        self.inner.config.limits
+    }
+
+    /// The speculation pool, when the server speculates.
+    pub fn speculator(&self) -> Option<&Speculator> {
+        self.inner.speculator.as_ref()
+    }
+
+    /// The sessions.
+    pub fn registry(&self) -> &Registry {
+        &self.inner.registry
+    }
+
+    /// The damaged sessions: id and what is wrong.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if a lock is poisoned.
+    pub fn damaged(&self) -> AppResult<Vec<(String, String)>> {
+        let mut d: Vec<_> = self.inner.registry.damaged_ids()?.into_iter().collect();
+        d.sort();
+        Ok(d)
+    }
+
+    /// The store, locked.
+    ///
+    /// A panic while it was held does not close it to others (SQLite writes are transactions).
+    ///
+    /// # Errors
+    /// None today; the signature leaves room for a store that can fail to lock.
+    pub fn store(&self) -> AppResult<MutexGuard<'_, Store>> {
+        Ok(relock(&self.inner.store))
+    }
+
+    /// A session's cell.
+    ///
+    /// # Errors
+    /// [`AppError::NotFound`] for an unknown id, [`AppError::Damaged`] for a damaged one.
+    pub fn session(&self, id: &str) -> AppResult<Cell> {
+        self.inner.registry.cell(id)
+    }
+
+    /// Locks a session, rebuilding it from the store if it is not live (waits only for this
+    /// session's own work).
+    ///
+    /// # Errors
+    /// [`AppError::Damaged`] if it does not rebuild; [`AppError::Busy`] / [`AppError::Invalid`]
+    /// when the budget has no room for it.
+    pub fn lock<'a>(&self, id: &str, cell: &'a Cell) -> AppResult<SessionGuard<'a>> {
+        let mut guard = match cell.lock() {
+            Ok(guard) => guard,
+            Err(poisoned) => {
+                // A request panicked inside this session's engine (a bug) and may have left its
+                // learner half-updated. Its rows are not: a demonstration is stored before it is
+                // kept, and deleted from the store before it is dropped. So the session in
+                // memory is dropped and rebuilt below from the store, like an evicted one.
+                let mut guard = poisoned.into_inner();
+                *guard = None;
+                cell.clear_poison();
+                self.inner.registry.release(id)?;
+                guard
+            }
+        };
+        if guard.is_none() {
+            let (row, demos) = {
+                let store = self.store()?;
+                let row = store.session(id)?;
+                (row, store.demos(id))
+            };
+            let rebuilt = match (row, demos) {
+                (Some(row), Ok(demos)) => Session::restore(row, demos),
+                (None, _) => {
+                    return Err(AppError::NotFound(format!(
+                        "no session `{id}` on this server"
+                    )));
+                }
+                (_, Err(e)) => Err(e),
+            };
+            let mut session = match rebuilt {
+                Ok(s) => s,
+                Err(e) => {
+                    self.inner.registry.mark_damaged(id, e.to_string())?;
+                    return Err(self.inner.registry.cell(id).err().unwrap_or(e));
+                }
+            };
+            self.inner
+                .registry
+                .reserve(id, session.bytes(self.config().speculate))?;
+            session.inject(self.config().fault_for(&session.row().name));
+            *guard = Some(session);
+        }
+        Ok(SessionGuard(guard))
+    }
+
+    /// Stores a new session and makes it live.
+    ///
+    /// # Errors
+    /// [`AppError::Busy`] when the budget has no room; [`AppError::Internal`] if the store fails.
+    pub fn insert(&self, mut session: Session) -> AppResult<()> {
+        session.inject(self.config().fault_for(&session.row().name));
+        let row = session.row().clone();
+        let bytes = session.bytes(self.config().speculate);
+        self.inner.registry.insert_live(session, bytes)?;
+        if let Err(e) = self.store()?.insert_session(&row) {
+            self.inner.registry.forget(&row.id)?;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Deletes a session from the store and the live set.
+    ///
+    /// # Errors
+    /// [`AppError::NotFound`] for an unknown id.
+    pub fn remove(&self, id: &str) -> AppResult<()> {
+        self.store()?.delete_session(id)?;
+        if self.inner.registry.forget(id)? {
+            Ok(())
+        } else {
+            Err(AppError::NotFound(format!(
+                "no session `{id}` on this server"
+            )))
+        }
+    }
+}

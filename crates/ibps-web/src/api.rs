@@ -400,10 +400,12 @@ pub async fn post_demo(
     headers: HeaderMap,
     ApiJson(posted): ApiJson<Posted>,
 ) -> AppResult<Json<serde_json::Value>> {
+    let clock = std::time::Instant::now();
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
-        if let Some(recorded) = s.repeated(&posted)? {
+        if let Some(mut recorded) = s.repeated(&posted)? {
+            recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
             return Ok(Json(
                 json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
             ));
@@ -414,14 +416,15 @@ pub async fn post_demo(
             s.rollback()?;
             return Err(e);
         }
+        let session = view(&mut s, state.speculator())?;
         let recorded = Recorded {
             step: row.step,
             verdict: row.verdict,
             duplicate: false,
+            speculated: s.used_speculation(),
+            server_ms: clock.elapsed().as_secs_f64() * 1e3,
         };
-        Ok(Json(
-            json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
-        ))
+        Ok(Json(json!({ "recorded": recorded, "session": session })))
     })
     .await
 }

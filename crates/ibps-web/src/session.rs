@@ -249,7 +249,7 @@ pub struct Posted {
 }
 
 /// What posting a demonstration did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Recorded {
     /// The demonstration's step.
     pub step: usize,
@@ -257,6 +257,12 @@ pub struct Recorded {
     pub verdict: Option<Verdict>,
     /// Whether this idempotency key had already been recorded (nothing was recorded now).
     pub duplicate: bool,
+    /// Whether the learner after this verdict had been computed while the expert watched
+    /// ([`crate::speculate`]), so that recording it only installed the result.
+    pub speculated: bool,
+    /// Time the server took to answer, from the request's arrival to the response, ms (filled in
+    /// by the handler).
+    pub server_ms: f64,
 }
 
 /// A live session.
@@ -535,6 +541,8 @@ impl Session {
             step: prev.step,
             verdict: prev.verdict,
             duplicate: true,
+            speculated: false,
+            server_ms: 0.0,
         }))
     }
 

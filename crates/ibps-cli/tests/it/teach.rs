@@ -172,3 +172,137 @@ fn the_example_robot_client_plays_a_session() {
     assert!(stdout.contains("judgments   4"), "{stdout}");
     assert!(stdout.contains("learned policy"), "{stdout}");
 }
+
+/// User plus system CPU time of a process, in clock ticks (fields 14 and 15 of /proc/PID/stat).
+fn cpu_ticks(pid: u32) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).expect("/proc is readable");
+    // The command name (field 2) is in parentheses and may hold spaces: count after it.
+    let rest = &stat[stat.rfind(')').expect("a command name") + 2..];
+    let fields: Vec<&str> = rest.split(' ').collect();
+    fields[11].parse::<u64>().unwrap() + fields[12].parse::<u64>().unwrap()
+}
+
+/// Waits until the process has spent no CPU for a while (its speculation is done); returns the
+/// ticks it spent meanwhile.
+fn wait_until_idle(pid: u32) -> u64 {
+    let start = cpu_ticks(pid);
+    let mut last = start;
+    for _ in 0..300 {
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let now = cpu_ticks(pid);
+        if now == last {
+            return now - start;
+        }
+        last = now;
+    }
+    panic!("the server kept computing for a minute while nobody asked anything");
+}
+
+#[test]
+fn the_shipped_server_speculates_while_the_person_watches() {
+    let dir = tempfile::tempdir().unwrap();
+    let (server, http) = start(&dir.path().join("spec.db"));
+    let pid = server.0.id();
+    // Enough particles and MCMC steps that a rejuvenation costs real time.
+    let settings =
+        json!({ "particles": 3000, "thin": 100, "restarts": 10, "samples": 4, "horizon": 60 });
+    let (status, created) = http.send(
+        "POST",
+        "/api/sessions",
+        Some(&json!({ "settings": settings, "seed": 5 })),
+        None,
+    );
+    assert_eq!(status, 201, "{created}");
+    let id = created["id"].as_str().unwrap().to_string();
+    let secret = created["secret"].as_str().unwrap().to_string();
+    let path = format!("/api/sessions/{id}/demonstrations");
+    let (status, r) = http.send("POST", &path, Some(&json!({ "step": 0 })), Some(&secret));
+    assert_eq!(status, 200, "{r}");
+    let mut rejuvenations = 0;
+    let mut watched_ticks = 0;
+    for step in 1..=12 {
+        // The person watches the demonstration: the server computes the possible answers.
+        watched_ticks += wait_until_idle(pid);
+        let verdict = if step % 3 == 0 { "worse" } else { "better" };
+        let (status, r) = http.send(
+            "POST",
+            &path,
+            Some(&json!({ "step": step, "verdict": verdict })),
+            Some(&secret),
+        );
+        assert_eq!(status, 200, "{r}");
+        let recorded = &r["recorded"];
+        assert_eq!(
+            recorded["speculated"], true,
+            "step {step}: the verdict installs the result computed while the person watched: {recorded}"
+        );
+        if r["session"]["belief"]["last_update"]["rejuvenated"] == true {
+            rejuvenations += 1;
+            let update_ms = r["session"]["belief"]["update_ms"].as_f64().unwrap();
+            let server_ms = recorded["server_ms"].as_f64().unwrap();
+            assert!(
+                server_ms < 100.0 && server_ms < update_ms,
+                "step {step}: a rejuvenation of {update_ms:.0} ms was answered in {server_ms:.0} ms"
+            );
+        }
+    }
+    assert!(rejuvenations > 0, "no judgment rejuvenated the particles");
+    assert!(
+        watched_ticks > 0,
+        "the server spent no CPU while the person watched"
+    );
+}
+
+#[test]
+fn a_port_that_cannot_be_bound_creates_no_database() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("never.db");
+    let out = Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .args(["teach", "--port", &port, "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot bind"), "{err}");
+    assert!(!db.exists(), "the database file was created");
+}
+
+#[test]
+fn someone_elses_sqlite_file_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("photos.db");
+    {
+        let conn = rusqlite::Connection::open(&db).unwrap();
+        conn.execute_batch("CREATE TABLE photos (id INTEGER PRIMARY KEY, path TEXT);")
+            .unwrap();
+    }
+    let before = std::fs::read(&db).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .args(["teach", "--port", "0", "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not an ibps teach database") && err.contains("photos"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&db).unwrap(), before, "the file was changed");
+    assert!(!dir.path().join("photos.db-wal").exists());
+}
+
+#[test]
+fn a_token_of_spaces_is_refused() {
+    let out = Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .args(["teach", "--port", "0", "--token", "          ", "--db"])
+        .arg(tempfile::tempdir().unwrap().path().join("x.db"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("spaces"), "{err}");
+}

@@ -80,7 +80,7 @@ def main():
     created = call(base, "POST", "/sessions", {"name": "robot_client.py", "settings": settings, "seed": a.seed}, token=a.token)
     sid, secret = created["id"], created["secret"]
     horizon = created["session"]["settings"]["horizon"]
-    print(f"session {sid} created (keep its secret to resume it)")
+    print(f"session {sid} created; its secret (keep it to resume the session): {secret}")
 
     best = None
     for t in range(a.judgments + 1):

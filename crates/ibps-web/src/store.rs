@@ -385,6 +385,59 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_full_disk_says_so() {
+        let store = Store::open_in_memory().unwrap();
+        let row = SessionRow {
+            id: "a".into(),
+            secret: "s".into(),
+            name: "n".into(),
+            created_ms: 1,
+            seed: 1,
+            environment: "{}".into(),
+            settings: "{}".into(),
+        };
+        store.insert_session(&row).unwrap();
+        // No page may be added: the next insert fails as on a full disk.
+        let pages: i64 = store
+            .conn
+            .pragma_query_value(None, "page_count", |r| r.get(0))
+            .unwrap();
+        store
+            .conn
+            .pragma_update(None, "max_page_count", pages)
+            .unwrap();
+        let big = DemoRow {
+            step: 0,
+            states: None,
+            poses: None,
+            features: vec![0.5; 20_000],
+            verdict: None,
+            idempotency_key: None,
+            shown_ms: None,
+            recorded_ms: 2,
+        };
+        let e = store.insert_demo("a", &big).unwrap_err();
+        assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);
+        assert!(e.to_string().contains("disk is full"), "{e}");
+    }
+
+    #[test]
+    fn someone_elses_database_is_refused() {
+        let conn = Connection::open_in_memory().unwrap();
+        conn.execute_batch("CREATE TABLE photos (id INTEGER);")
+            .unwrap();
+        let e = Store::check_ours(&conn).unwrap_err().to_string();
+        assert!(
+            e.contains("not an ibps teach database") && e.contains("photos"),
+            "{e}"
+        );
+        let fresh = Connection::open_in_memory().unwrap();
+        assert!(Store::check_ours(&fresh).is_ok());
+        let ours = Store::open_in_memory().unwrap();
+        assert!(Store::check_ours(&ours.conn).is_ok());
+    }
+
+    #[test]
     fn demonstrations_round_trip_bit_for_bit() {
         let store = Store::open_in_memory().unwrap();
         let row = SessionRow {

@@ -3,6 +3,7 @@
 
 mod api;
 mod browser;
+mod bugs;
 mod common;
 mod http;
 mod load;

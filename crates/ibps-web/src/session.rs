@@ -742,3 +742,128 @@ impl Session {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session() -> Session {
+        let row = SessionRow {
+            id: "t".into(),
+            secret: "s".into(),
+            name: String::new(),
+            created_ms: 0,
+            seed: 3,
+            environment: "{\"kind\":\"gridworld\"}".into(),
+            settings: "{}".into(),
+        };
+        let settings = Settings {
+            particles: 200,
+            thin: 2,
+            restarts: 3,
+            samples: 2,
+            horizon: 30,
+            ..Settings::default()
+        };
+        Session::create(
+            row,
+            EnvironmentSpec::Gridworld,
+            settings,
+            &Limits::default(),
+            |_, _| Ok(()),
+        )
+        .unwrap()
+    }
+
+    fn posted(step: usize, verdict: Option<Verdict>) -> Posted {
+        Posted {
+            step,
+            verdict,
+            ..Posted::default()
+        }
+    }
+
+    fn conflict(r: AppResult<impl std::fmt::Debug>, needle: &str) {
+        match r {
+            Err(AppError::Conflict(m)) => assert!(m.contains(needle), "`{m}` lacks `{needle}`"),
+            other => panic!("expected a conflict about `{needle}`, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_baseline_takes_no_verdict_and_later_steps_need_one() {
+        let mut s = session();
+        conflict(s.tell(posted(0, Some(Verdict::Better))), "baseline");
+        s.tell(posted(0, None)).unwrap();
+        conflict(s.tell(posted(1, None)), "needs a verdict");
+        s.tell(posted(1, Some(Verdict::Worse))).unwrap();
+        assert_eq!(s.step(), 2);
+    }
+
+    #[test]
+    fn a_judgment_out_of_turn_changes_nothing() {
+        let mut s = session();
+        s.tell(posted(0, None)).unwrap();
+        let before = s.learner().posterior_mean();
+        conflict(s.tell(posted(2, Some(Verdict::Better))), "out of turn");
+        conflict(s.tell(posted(0, None)), "out of turn");
+        assert_eq!(s.step(), 1);
+        assert_eq!(s.learner().posterior_mean(), before);
+    }
+
+    #[test]
+    fn undo_removes_only_the_last_judgment() {
+        let mut s = session();
+        conflict(s.undo(0), "nothing to undo");
+        s.tell(posted(0, None)).unwrap();
+        conflict(s.undo(0), "nothing to undo");
+        let after_baseline = s.learner().posterior_mean();
+        s.tell(posted(1, Some(Verdict::Better))).unwrap();
+        s.tell(posted(2, Some(Verdict::Worse))).unwrap();
+        conflict(s.undo(1), "not 1");
+        assert_eq!(s.undo(2).unwrap(), 2);
+        conflict(s.undo(2), "not 2");
+        assert_eq!(s.undo(1).unwrap(), 1);
+        assert_eq!(s.learner().posterior_mean(), after_baseline);
+    }
+
+    #[test]
+    fn an_idempotency_key_repeats_one_judgment_only() {
+        let mut s = session();
+        s.tell(posted(0, None)).unwrap();
+        let p = Posted {
+            idempotency_key: Some("k".into()),
+            ..posted(1, Some(Verdict::Better))
+        };
+        assert!(s.repeated(&p).unwrap().is_none());
+        s.tell(p.clone()).unwrap();
+        assert!(s.repeated(&p).unwrap().unwrap().duplicate);
+        let other = Posted {
+            verdict: Some(Verdict::Worse),
+            ..p
+        };
+        conflict(s.repeated(&other), "already used");
+    }
+
+    #[test]
+    fn states_and_features_are_checked() {
+        let mut s = session();
+        let both = Posted {
+            states: Some(vec![12]),
+            features: Some(vec![0.0; 25]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(both), Err(AppError::BadRequest(_))));
+        let out = Posted {
+            states: Some(vec![12, 25]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(out), Err(AppError::Invalid(m)) if m.contains("states[1]")));
+        let short = Posted {
+            features: Some(vec![0.0; 3]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(short), Err(AppError::Invalid(_))));
+        assert_eq!(s.step(), 0);
+    }
+}

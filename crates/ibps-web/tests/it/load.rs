@@ -105,3 +105,116 @@ async fn concurrent_robot_sessions_lose_no_judgment() {
         all[all.len() - 1]
     );
 }
+
+/// Sends until the answer is not a 429 (a well-behaved client waits and retries); counts the 429s
+/// and checks that each one is a clean JSON refusal.
+fn send_retrying(
+    http: &Http,
+    method: &str,
+    path: &str,
+    body: Option<&serde_json::Value>,
+    secret: Option<&str>,
+    refused: &mut usize,
+) -> (u16, serde_json::Value) {
+    loop {
+        let (status, v) = http.send(method, path, body, secret);
+        if status != 429 {
+            return (status, v);
+        }
+        assert!(
+            v["error"].as_str().is_some_and(|e| e.contains("budget")),
+            "{v}"
+        );
+        *refused += 1;
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_small_budget_refuses_cleanly_and_loses_no_judgment() {
+    const N: usize = 12;
+    const STEPS: usize = 8;
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("budget.db");
+    let config = Config {
+        port: 0,
+        budget: ibps_web::registry::Budget {
+            max_live: 2,
+            max_bytes: 16 << 20,
+        },
+        ..Config::default()
+    };
+    let state = AppState::new(Store::open(&db).unwrap(), config.clone()).unwrap();
+    let (listener, url) = ibps_web::bind(&config).await.unwrap();
+    tokio::spawn(ibps_web::serve(
+        listener,
+        state.clone(),
+        std::future::pending(),
+    ));
+    let http = Http::from_url(&url);
+    // A session that would not fit the whole budget is refused at once, with what it would need.
+    let huge = json!({ "settings": { "particles": 100_000, "thin": 1, "restarts": 5, "samples": 2, "horizon": 50 } });
+    let (status, v) = http.send("POST", "/api/sessions", Some(&huge), None);
+    assert_eq!(status, 422, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("budget"), "{v}");
+
+    let workers: Vec<_> = (0..N)
+        .map(|k| {
+            let http = http.clone();
+            std::thread::spawn(move || {
+                let mut refused = 0;
+                let body = json!({ "settings": small_settings(), "seed": 500 + k });
+                let (status, created) =
+                    send_retrying(&http, "POST", "/api/sessions", Some(&body), None, &mut refused);
+                assert_eq!(status, 201, "{created}");
+                let id = created["id"].as_str().unwrap().to_string();
+                let secret = created["secret"].as_str().unwrap().to_string();
+                let path = format!("/api/sessions/{id}/demonstrations");
+                let mut recorded = Vec::new();
+                for step in 0..=STEPS {
+                    let verdict = if step == 0 { None } else if step % 2 == 0 { Some("worse") } else { Some("better") };
+                    let body = json!({ "step": step, "verdict": verdict, "idempotency_key": format!("{id}-{step}") });
+                    let (status, r) = send_retrying(&http, "POST", &path, Some(&body), Some(&secret), &mut refused);
+                    assert_eq!(status, 200, "{r}");
+                    recorded.push(json!(verdict));
+                }
+                (id, secret, recorded, refused)
+            })
+        })
+        .collect();
+    let mut refused = 0;
+    let mut sessions = Vec::new();
+    for w in workers {
+        let (id, secret, recorded, r) = w.join().expect("a worker succeeded");
+        refused += r;
+        sessions.push((id, secret, recorded));
+    }
+    let (stored, live) = state.registry().counts().unwrap();
+    assert_eq!(
+        stored, N,
+        "every created session is stored, no refused one is"
+    );
+    assert!(live <= 2, "{live} sessions live");
+    for (id, secret, recorded) in &sessions {
+        let (status, export) = http.send(
+            "GET",
+            &format!("/api/sessions/{id}/export"),
+            None,
+            Some(secret),
+        );
+        assert_eq!(status, 200, "{export}");
+        let verdicts: Vec<_> = export["demonstrations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| d["verdict"].clone())
+            .collect();
+        assert_eq!(
+            &verdicts, recorded,
+            "every committed judgment is kept, once"
+        );
+    }
+    println!(
+        "budget: {N} sessions, 2 live at most: {refused} requests refused with 429 and retried"
+    );
+}

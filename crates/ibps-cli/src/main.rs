@@ -2,6 +2,7 @@
 //! tabulate their results, teach one in the browser (`ibps teach`), and print Lemma 1's bound.
 
 mod learn_args;
+mod mdp_cmd;
 mod report;
 mod run;
 mod sweep;
@@ -34,6 +35,9 @@ enum Command {
     Table(report::TableArgs),
     /// Teach a robot in the browser, or serve the robot HTTP API: prints the URL.
     Teach(teach::TeachArgs),
+    /// Inspect an ibps-mdp/1 file (`check`), or write a generated grid world as one (`grid`).
+    #[command(subcommand)]
+    Mdp(mdp_cmd::MdpCommand),
     /// Print Lemma 1's constant L_N(M) = M/19.6433 for the ridge-integrated noise model.
     Bound {
         /// The noise parameter M (a number or a fraction like 1/4).
@@ -58,6 +62,7 @@ fn main() -> ExitCode {
         Command::Plot(args) => report::plot(args),
         Command::Table(args) => report::table(args),
         Command::Teach(args) => teach::run(args),
+        Command::Mdp(cmd) => mdp_cmd::run(cmd),
         Command::Bound { m } => {
             println!("{}", ibps::lemma1_constant(m));
             Ok(())

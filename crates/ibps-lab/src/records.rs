@@ -46,6 +46,10 @@ pub struct SettingHeader {
     /// The model's state names, when it has them (features are one per state).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_names: Option<Vec<String>>,
+    /// Why this setting may learn little ([`ibps::dimension_warning`]: `D` large for the
+    /// number of particles), when it may.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
 }
 
 /// The first line of a results file: everything needed to reproduce any row.

@@ -94,6 +94,7 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 true_utility: w.w_star.clone(),
                 layout: w.layout.clone(),
                 state_names: w.state_names.clone(),
+                warning: ibps::dimension_warning(w.env.model().dim(), s.learner.particles),
             })
             .collect(),
     }
@@ -170,6 +171,11 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
         })
         .collect::<Result<_>>()?;
     let header = header(plan, opts, &worlds);
+    for s in &header.settings {
+        if let Some(w) = &s.warning {
+            eprintln!("warning: setting `{}`: {w}", s.label);
+        }
+    }
     let header_line = header.to_line()?;
     let out = &opts.out;
 

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail, ensure};
 
-use crate::records::{ResultsFile, canonical, complete_runs, write_atomically};
+use crate::records::{ResultsFile, canonical, canonical_failures, complete_runs, write_atomically};
 
 /// What a merge did.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,6 +32,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary> {
     let mut header = None;
     let mut header_line = String::new();
     let mut lines = Vec::new();
+    let mut failures = Vec::new();
     for p in inputs {
         let f = ResultsFile::read(p)?;
         let mut h = f.header.clone();
@@ -50,6 +51,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary> {
             Some(_) => {}
         }
         lines.extend(f.lines);
+        failures.extend(f.failures);
     }
     let header = header.expect("at least one input");
     let lines = canonical(lines);
@@ -59,10 +61,18 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeSummary> {
         .into_iter()
         .filter(|l| complete.contains(&(l.key.0, l.key.1)))
         .collect();
-    write_atomically(out, &header, kept.iter().map(|l| l.text.as_str()))?;
+    let failures = canonical_failures(failures);
+    write_atomically(
+        out,
+        &header,
+        kept.iter()
+            .map(|l| l.text.as_str())
+            .chain(failures.iter().map(|f| f.text.as_str())),
+    )?;
     Ok(MergeSummary {
         runs: complete.len(),
-        missing: header.settings.len() * header.runs - complete.len(),
+        missing: (header.settings.len() * header.runs)
+            .saturating_sub(complete.len() + failures.len()),
         dropped_rows: n - kept.len(),
     })
 }

@@ -3,10 +3,11 @@
 //!
 //! | file | paper | what |
 //! | --- | --- | --- |
-//! | `true-utility` | Fig. 1.e | true utility of the EU-optimal policy vs interactions, per setting: mean over runs and 95% t-band; the optimum dashed |
-//! | `expert-error` | Fig. 1.f | the expert's error rate during the first k interactions, per setting: mean and 95% t-band |
+//! | `true-utility` | Fig. 1.e | true utility of the EU-optimal policy vs interactions, per setting: mean over runs and 95% percentile-bootstrap band; the optimum dashed; more than six settings as small multiples |
+//! | `expert-error` | Fig. 1.f | the expert's error rate during the first k interactions, per setting: mean and 95% percentile-bootstrap band |
 //! | `posterior-mean` | Fig. 1.c | the posterior mean utility of every state over the interactions of one run |
 //! | `posterior-heatmap` | Fig. 1.d | for grid layouts: the true utility and the final posterior mean of that run on the grid |
+//! | `competence` | | the posterior mean of the learnt noise parameter `M` vs interactions, per setting that learns it: mean over runs and 95% band |
 //! | `goal-visits` | Fig. 1.b | goal visits vs interactions, when the rows carry `goal_visits` |
 
 use std::path::{Path, PathBuf};
@@ -141,6 +142,40 @@ pub fn plot_all(study: &Study, dir: &Path, opts: &PlotOptions) -> Result<Vec<Pat
         )
     })?;
 
+    // The learnt competence: the posterior mean of the noise parameter, when recorded.
+    let with_m: Vec<usize> = settings
+        .iter()
+        .copied()
+        .filter(|&s| study.runs_of(s).iter().all(|r| r.competence.is_some()))
+        .collect();
+    if !with_m.is_empty() {
+        let curves: Vec<(String, Vec<Interval>)> = with_m
+            .iter()
+            .map(|&s| {
+                (
+                    label(s),
+                    study.curve(s, |r| r.competence.clone().unwrap_or_default()),
+                )
+            })
+            .collect();
+        both("competence", &|a| {
+            curve_chart(
+                a,
+                &CurveChart {
+                    title: "Learnt competence: posterior mean of M (mean over runs, 95% CI)",
+                    y_desc: "posterior mean of the teacher's M",
+                    t,
+                    curves: &curves,
+                    reference: None,
+                    y_range: None,
+                    nonnegative: true,
+                    max: None,
+                    legend: SeriesLabelPosition::UpperRight,
+                },
+            )
+        })?;
+    }
+
     // Fig. 1.b: goal visits, when recorded.
     let with_goal: Vec<usize> = settings
         .iter()
@@ -166,7 +201,7 @@ pub fn plot_all(study: &Study, dir: &Path, opts: &PlotOptions) -> Result<Vec<Pat
                     t,
                     curves: &curves,
                     reference: None,
-                    y_range: Some((0.0, 1.0)),
+                    y_range: Some((0.0, 1.04)),
                     nonnegative: true,
                     max: None,
                     legend: SeriesLabelPosition::LowerRight,
@@ -274,11 +309,38 @@ fn curve_chart(area: Area<'_>, c: &CurveChart<'_>) -> Result<()> {
     }
 }
 
+/// More curves than this are drawn as small multiples, one panel per setting with its band, the
+/// other settings' means in grey (overlapping bands are unreadable).
+const MAX_CURVES_IN_ONE_PANEL: usize = 6;
+
 fn draw_curves<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &CurveChart<'_>) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
+    if c.curves.len() <= MAX_CURVES_IN_ONE_PANEL {
+        return draw_panel(root, c, None);
+    }
+    let rest = root.titled(c.title, (FONT, 26))?;
+    let rows = c.curves.len().div_ceil(2);
+    for (i, panel) in rest.split_evenly((rows, 2)).iter().enumerate() {
+        if i < c.curves.len() {
+            draw_panel(panel, c, Some(i))?;
+        }
+    }
+    Ok(())
+}
+
+/// One chart; with `highlight`, a small multiple showing that curve with its band.
+fn draw_panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    c: &CurveChart<'_>,
+    highlight: Option<usize>,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let small = highlight.is_some();
     let finite = |x: f64| x.is_finite();
     let (lo, hi) = c.y_range.unwrap_or_else(|| {
         let mut lo = f64::INFINITY;
@@ -308,17 +370,25 @@ where
             )
         }
     });
+    let caption = match highlight {
+        Some(i) => c.curves[i].0.as_str(),
+        None => c.title,
+    };
     let mut chart = ChartBuilder::on(root)
-        .caption(c.title, (FONT, 26))
-        .margin(20)
-        .x_label_area_size(55)
-        .y_label_area_size(80)
+        .caption(caption, (FONT, if small { 15 } else { 26 }))
+        .margin(if small { 6 } else { 20 })
+        .x_label_area_size(if small { 22 } else { 55 })
+        .y_label_area_size(if small { 48 } else { 80 })
         .build_cartesian_2d(0f64..c.t as f64, lo..hi)?;
     chart
         .configure_mesh()
-        .x_desc("interactions (expert's answers)")
-        .y_desc(c.y_desc)
-        .label_style((FONT, 16))
+        .x_desc(if small {
+            ""
+        } else {
+            "interactions (expert's answers)"
+        })
+        .y_desc(if small { "" } else { c.y_desc })
+        .label_style((FONT, if small { 11 } else { 16 }))
         .axis_desc_style((FONT, 18))
         .light_line_style(RGBColor(246, 246, 246))
         .x_label_formatter(&|x| format!("{x:.0}"))
@@ -333,7 +403,20 @@ where
             lo
         }
     };
+    if let Some(h) = highlight {
+        let grey = RGBColor(190, 190, 190);
+        for (i, (_, v)) in c.curves.iter().enumerate().filter(|(i, _)| *i != h) {
+            let _ = i;
+            chart.draw_series(LineSeries::new(
+                v.iter().enumerate().map(|(k, x)| ((k + 1) as f64, x.mean)),
+                grey.stroke_width(1),
+            ))?;
+        }
+    }
     for (i, (name, v)) in c.curves.iter().enumerate() {
+        if highlight.is_some_and(|h| h != i) {
+            continue;
+        }
         let col = colour(i);
         let mut band: Vec<(f64, f64)> = v
             .iter()
@@ -373,6 +456,9 @@ where
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 24, y)], grey.stroke_width(2))
             });
+    }
+    if small {
+        return Ok(());
     }
     chart
         .configure_series_labels()
@@ -417,12 +503,14 @@ where
         }
     }
     let pad = ((hi - lo) * 0.05).max(1e-3);
+    // Headroom above the curves for the legend (six entries in the upper right corner).
+    let headroom = 0.45 * (hi - lo) + pad;
     let mut chart = ChartBuilder::on(root)
         .caption(title, (FONT, 26))
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(80)
-        .build_cartesian_2d(0f64..t as f64, (lo - pad)..(hi + pad))?;
+        .build_cartesian_2d(0f64..t as f64, (lo - pad)..(hi + headroom))?;
     chart
         .configure_mesh()
         .x_desc("interactions (expert's answers)")

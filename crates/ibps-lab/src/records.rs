@@ -5,6 +5,11 @@
 //! the order (setting index in the header, run, interaction); a finished sweep and `ibps merge`
 //! both leave canonical files, so a sharded sweep merged equals the unsharded one byte for byte.
 //!
+//! A run that stops with an error (for example a noiseless agent facing contradictory answers) is
+//! recorded by one [`Failure`] line `{"failed": {...}}` in place of its rows, so a results file is
+//! the whole truth of its sweep; it counts as done when the sweep resumes (its seed would fail
+//! again).
+//!
 //! Reading is forgiving in exactly one place: a last line without its newline (a writer killed
 //! mid-line) is never taken for data; [`ResultsFile::read`] reports it so the caller can cut it
 //! away. Every other malformed line is an error naming the file and the line.
@@ -181,6 +186,8 @@ pub struct ResultsFile {
     pub header: Header,
     /// The data lines, in file order.
     pub lines: Vec<Line>,
+    /// The failed runs, in file order.
+    pub failures: Vec<FailureLine>,
     /// Bytes of the file that are whole lines (everything before a half-written last line).
     pub valid_len: u64,
     /// Whether a half-written last line was found (and ignored).
@@ -226,9 +233,32 @@ impl ResultsFile {
             header.format
         );
         let mut lines = Vec::new();
+        let mut failures = Vec::new();
         for (i, piece) in pieces.enumerate() {
             let n = i + 2;
             if piece.trim().is_empty() {
+                continue;
+            }
+            if piece.starts_with("{\"failed\"") {
+                #[derive(Deserialize)]
+                struct FailedLine {
+                    failed: Failure,
+                }
+                let failed = serde_json::from_str::<FailedLine>(piece)
+                    .with_context(|| format!("{}:{n}: not a failure record", path.display()))?
+                    .failed;
+                let s = header.setting_index(&failed.setting).with_context(|| {
+                    format!(
+                        "{}:{n}: setting `{}` is not in the header",
+                        path.display(),
+                        failed.setting
+                    )
+                })?;
+                failures.push(FailureLine {
+                    key: (s, failed.run),
+                    text: piece.to_string(),
+                    failure: failed,
+                });
                 continue;
             }
             let row: Row = serde_json::from_str(piece)
@@ -258,6 +288,7 @@ impl ResultsFile {
         Ok(ResultsFile {
             header,
             lines,
+            failures,
             valid_len: whole.len() as u64,
             partial_tail,
         })
@@ -267,6 +298,58 @@ impl ResultsFile {
     pub fn complete_runs(&self) -> BTreeSet<(usize, usize)> {
         complete_runs(&self.lines, self.header.interactions)
     }
+
+    /// The runs that are done: complete, or recorded as failed.
+    pub fn done_runs(&self) -> BTreeSet<(usize, usize)> {
+        let mut done = self.complete_runs();
+        done.extend(self.failures.iter().map(|f| f.key));
+        done
+    }
+}
+
+/// A run that stopped with an error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Failure {
+    /// The setting's label.
+    pub setting: String,
+    /// Run number.
+    pub run: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The error, with its causes.
+    pub error: String,
+}
+
+impl Failure {
+    /// The JSON line `{"failed": {...}}`, newline included.
+    ///
+    /// # Errors
+    /// Serialisation errors (none expected).
+    pub fn to_line(&self) -> Result<String> {
+        #[derive(Serialize)]
+        struct Line<'a> {
+            failed: &'a Failure,
+        }
+        Ok(serde_json::to_string(&Line { failed: self })? + "\n")
+    }
+}
+
+/// A [`Failure`] as read: its key `(setting index, run)` and its text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailureLine {
+    /// `(setting index, run)`.
+    pub key: (usize, usize),
+    /// The line, newline included.
+    pub text: String,
+    /// The record.
+    pub failure: Failure,
+}
+
+/// Failure lines sorted by key, one per run.
+pub fn canonical_failures(mut f: Vec<FailureLine>) -> Vec<FailureLine> {
+    f.sort_by_key(|l| l.key);
+    f.dedup_by_key(|l| l.key);
+    f
 }
 
 /// The runs whose every interaction `1..=interactions` is among `lines`.

@@ -1,10 +1,13 @@
 //! From results rows to per-run series and to means with 95% confidence intervals.
 //!
-//! - Curves (a mean at every interaction) use Student's t-interval over runs,
-//!   `mean +- t_{.975, n-1} s / sqrt(n)`.
-//! - "Interactions to reach 90% of the optimal true utility" is discrete, skewed and censored
-//!   (a run that never gets there counts as `T + 1`), so its interval is a percentile bootstrap
-//!   over runs (10,000 resamples, fixed seed: the table is reproducible). Paired differences
+//! - Every interval is a 95% percentile bootstrap over runs (10,000 resamples, fixed seed: the
+//!   tables and figures are reproducible): curves (a mean at every interaction), fractions of
+//!   the optimum, error rates, and the interactions to reach 90%. A percentile interval stays
+//!   inside the range of the data, so a bounded quantity (a fraction at most 1, a rate in
+//!   `[0, 1]`) never gets an interval outside its bounds, as Student's t-interval can.
+//! - "Interactions to reach 90% of the optimal true utility" (t90) is the first interaction
+//!   after which the true utility stays at or above 90% of the optimum until the last
+//!   interaction; a run that does not end there counts as `T + 1` (censored). Paired differences
 //!   between two settings use the same bootstrap over runs, pairing run `r` with run `r` (the
 //!   runs share their seeds, so they share prior particles, first demonstration and the expert's
 //!   random numbers).
@@ -34,6 +37,8 @@ pub struct RunSeries {
     pub posterior_mean: Option<Vec<Vec<f64>>>,
     /// Goal visits after each interaction, when recorded.
     pub goal_visits: Option<Vec<f64>>,
+    /// The posterior mean of the learnt noise parameter after each interaction, when learnt.
+    pub competence: Option<Vec<f64>>,
 }
 
 impl RunSeries {
@@ -55,12 +60,16 @@ impl RunSeries {
             .collect()
     }
 
-    /// The first interaction after which the true utility is at least `level` of the optimal.
+    /// The first interaction from which the true utility stays at least `level` of the optimal
+    /// up to the last interaction (`None` when the last one is below).
     pub fn first_reaching(&self, level: f64) -> Option<usize> {
-        self.true_utility
-            .iter()
-            .position(|&u| u >= level * self.optimal - 1e-12)
-            .map(|i| i + 1)
+        let below = |u: &f64| *u < level * self.optimal - 1e-12;
+        match self.true_utility.iter().rposition(below) {
+            None if self.true_utility.is_empty() => None,
+            None => Some(1),
+            Some(i) if i + 1 == self.true_utility.len() => None,
+            Some(i) => Some(i + 2),
+        }
     }
 }
 
@@ -71,6 +80,8 @@ pub struct Study {
     pub header: Header,
     /// Complete runs, ordered by (setting, run).
     pub runs: Vec<RunSeries>,
+    /// Runs that stopped with an error: `(setting index, run, error)`.
+    pub failures: Vec<(usize, usize, String)>,
 }
 
 impl Study {
@@ -107,12 +118,22 @@ impl Study {
                             .map(|x| x.goal_visits.unwrap_or_default())
                             .collect()
                     }),
+                    competence: all(&|x| x.record.competence.is_some()).then(|| {
+                        rows.iter()
+                            .map(|x| x.record.competence.map_or(f64::NAN, |c| c.mean))
+                            .collect()
+                    }),
                 })
             })
             .collect();
         Study {
             header: file.header.clone(),
             runs,
+            failures: file
+                .failures
+                .iter()
+                .map(|f| (f.key.0, f.key.1, f.failure.error.clone()))
+                .collect(),
         }
     }
 
@@ -129,12 +150,13 @@ impl Study {
         self.runs.iter().filter(|r| r.setting == s).collect()
     }
 
-    /// A per-interaction curve of setting `s`: the t-interval over runs of `metric`'s series.
+    /// A per-interaction curve of setting `s`: the mean over runs of `metric`'s series with its
+    /// percentile-bootstrap interval.
     pub fn curve(&self, s: usize, metric: impl Fn(&RunSeries) -> Vec<f64>) -> Vec<Interval> {
         let series: Vec<Vec<f64>> = self.runs_of(s).into_iter().map(metric).collect();
         let t = series.iter().map(Vec::len).min().unwrap_or(0);
         (0..t)
-            .map(|i| t_interval(&series.iter().map(|x| x[i]).collect::<Vec<_>>()))
+            .map(|i| bootstrap_mean(&series.iter().map(|x| x[i]).collect::<Vec<_>>()))
             .collect()
     }
 }
@@ -238,6 +260,16 @@ mod tests {
     }
 
     #[test]
+    fn bootstrap_intervals_respect_the_bounds_of_the_data() {
+        // a rate near 0 with one outlier: Student's t goes below 0, the bootstrap does not
+        let mut xs = vec![0.0; 20];
+        xs.push(0.6);
+        assert!(t_interval(&xs).lo < 0.0);
+        let b = bootstrap_mean(&xs);
+        assert!(b.lo >= 0.0 && b.hi <= 0.6 && b.lo <= b.mean && b.mean <= b.hi);
+    }
+
+    #[test]
     fn bootstrap_interval_is_reproducible_and_brackets_the_mean() {
         let xs: Vec<f64> = (0..21).map(|i| (i % 7) as f64).collect();
         let (a, b) = (bootstrap_mean(&xs), bootstrap_mean(&xs));
@@ -255,9 +287,17 @@ mod tests {
             errors: vec![true, false, true, false],
             posterior_mean: None,
             goal_visits: None,
+            competence: None,
         };
-        assert_eq!(r.first_reaching(0.9), Some(2));
+        // 0.95 at t = 2 is not counted: the curve falls back to 0.5 at t = 3
+        assert_eq!(r.first_reaching(0.9), Some(4));
         assert_eq!(r.first_reaching(0.99), Some(4));
+        assert_eq!(r.first_reaching(0.05), Some(1));
+        let never = RunSeries {
+            true_utility: vec![1.0, 0.2],
+            ..r.clone()
+        };
+        assert_eq!(never.first_reaching(0.9), None);
         assert_eq!(r.cumulative_error_rate(), vec![1.0, 0.5, 2.0 / 3.0, 0.5]);
     }
 }

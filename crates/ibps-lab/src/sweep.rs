@@ -32,8 +32,8 @@ use rayon::prelude::*;
 
 use crate::config::{Plan, Setting, World};
 use crate::records::{
-    FORMAT, Header, ResultsFile, Row, SettingHeader, Shard, canonical, complete_runs,
-    write_atomically,
+    FORMAT, Failure, Header, ResultsFile, Row, SettingHeader, Shard, canonical, canonical_failures,
+    complete_runs, write_atomically,
 };
 
 /// How to run a sweep.
@@ -188,8 +188,9 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
                 out.display()
             );
         }
-        done = old.complete_runs();
+        done = old.done_runs();
         let n_lines = old.lines.len();
+        let failed_text: String = old.failures.iter().map(|f| f.text.as_str()).collect();
         let kept: Vec<_> = old
             .lines
             .into_iter()
@@ -207,7 +208,13 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
                     }
                 );
             }
-            write_atomically(out, &header, kept.iter().map(|l| l.text.as_str()))?;
+            write_atomically(
+                out,
+                &header,
+                kept.iter()
+                    .map(|l| l.text.as_str())
+                    .chain(std::iter::once(failed_text.as_str())),
+            )?;
         }
     } else {
         write_atomically(out, &header, std::iter::empty())?;
@@ -305,10 +312,24 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
                 Err(e) => {
                     bar.inc(t);
                     overall.inc(t);
-                    failures
-                        .lock()
-                        .expect("no failure writer panicked")
-                        .push(format!("{e:#}"));
+                    let message = format!("{e:#}");
+                    let record = Failure {
+                        setting: setting.label.clone(),
+                        run: r,
+                        seed: run_seed(plan.seed, r),
+                        error: message.clone(),
+                    };
+                    let written = record.to_line().and_then(|line| {
+                        let mut f = writer.lock().expect("no writer panicked");
+                        f.write_all(line.as_bytes())?;
+                        f.flush()?;
+                        Ok(())
+                    });
+                    let mut list = failures.lock().expect("no failure writer panicked");
+                    list.push(message);
+                    if let Err(w) = written {
+                        list.push(format!("cannot record the failure: {w:#}"));
+                    }
                 }
             }
         })
@@ -324,20 +345,30 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
     multi.clear().ok();
     drop(writer);
     let failures = failures.into_inner().expect("no failure writer panicked");
+
+    // Finish: canonical order (rows, then failure records) once every job of this file is done.
+    let file = ResultsFile::read(out)?;
+    let failed = canonical_failures(file.failures);
+    let lines = canonical(file.lines);
+    let mut done = complete_runs(&lines, plan.interactions);
+    done.extend(failed.iter().map(|f| f.key));
+    if jobs.iter().all(|j| done.contains(j)) {
+        write_atomically(
+            out,
+            &header,
+            lines
+                .iter()
+                .map(|l| l.text.as_str())
+                .chain(failed.iter().map(|f| f.text.as_str())),
+        )?;
+    }
     if !failures.is_empty() {
         bail!(
-            "{} run(s) failed (the others are saved; re-run to retry):\n  {}",
+            "{} run(s) failed (recorded in {} as failure records; the other runs are saved):\n  {}",
             failures.len(),
+            out.display(),
             failures.join("\n  ")
         );
-    }
-
-    // Finish: canonical order once every job of this file is there.
-    let file = ResultsFile::read(out)?;
-    let lines = canonical(file.lines);
-    let complete = complete_runs(&lines, plan.interactions);
-    if jobs.iter().all(|j| complete.contains(j)) {
-        write_atomically(out, &header, lines.iter().map(|l| l.text.as_str()))?;
     }
     Ok(SweepSummary {
         jobs: jobs.len(),

@@ -9,7 +9,7 @@ use std::fmt::Write;
 
 use anyhow::{Context, Result};
 
-use crate::stats::{Interval, RunSeries, Study, bootstrap_mean, t_interval};
+use crate::stats::{Interval, RunSeries, Study, bootstrap_mean};
 
 /// The level of "reaching" the optimum.
 pub const LEVEL: f64 = 0.9;
@@ -90,7 +90,7 @@ pub fn markdown(study: &Study, pairs: &[(String, String)], error_at: &[usize]) -
     let cells = |m: &Summary| -> String {
         m.errors_at
             .iter()
-            .map(|e| format!(" {} |", fmt(t_interval(e), 3)))
+            .map(|e| format!(" {} |", fmt(bootstrap_mean(e), 3)))
             .collect()
     };
     let _ = writeln!(
@@ -121,19 +121,29 @@ pub fn markdown(study: &Study, pairs: &[(String, String)], error_at: &[usize]) -
             m.reached,
             runs.len(),
             fmt(bootstrap_mean(&m.reach), 1),
-            fmt(t_interval(&m.last), 3),
-            fmt(t_interval(&m.auc), 3),
-            fmt(t_interval(&m.errors), 3),
+            fmt(bootstrap_mean(&m.last), 3),
+            fmt(bootstrap_mean(&m.auc), 3),
+            fmt(bootstrap_mean(&m.errors), 3),
             cells(&m),
         );
     }
     let _ = writeln!(
         out,
-        "\nMeans over runs with 95% confidence intervals: interactions to 90% by percentile bootstrap over runs \
-         (10,000 resamples; a run that never reaches 90% within {t} interactions counts as {}, marked ≥), \
-         the other columns by Student's t-interval. Fraction of optimal = <w*, u(pi_EU)> / <w*, u(pi*)>.",
+        "\nMeans over runs with 95% percentile-bootstrap intervals over runs (10,000 resamples; they stay \
+         within the range of the data). Interactions to 90%: the first interaction after which the fraction \
+         of optimal stays at or above 0.9; a run that does not end there within {t} interactions counts as {}, \
+         marked ≥. Fraction of optimal = <w*, u(pi_EU)> / <w*, u(pi*)>.",
         t + 1
     );
+    if !study.failures.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nRuns that stopped with an error (recorded in the results file, left out of the table):\n"
+        );
+        for (s, r, e) in &study.failures {
+            let _ = writeln!(out, "- {} run {r}: {e}", h.settings[*s].label);
+        }
+    }
     if !pairs.is_empty() {
         let _ = writeln!(
             out,

@@ -61,8 +61,10 @@ pub struct CreateSession {
     /// The world (default: the grid world).
     #[serde(default = "default_env")]
     pub environment: EnvironmentSpec,
-    /// The learner's settings; omitted fields take the paper's values.
-    #[serde(default)]
+    /// The learner's settings; omitted fields take the paper's values. `agent_noise` may also be
+    /// written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
+    /// competence).
+    #[serde(default, deserialize_with = "settings_with_noise_string")]
     pub settings: Settings,
     /// The learner's seed (default: drawn from the operating system, and returned).
     #[serde(default)]
@@ -111,6 +113,59 @@ pub struct BestView {
     pub frames: Option<Vec<crate::session::Frame>>,
 }
 
+/// [`Settings`] whose `agent_noise` may be a command-line string (`"ridge-integrated:learn"`).
+fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Settings, D::Error> {
+    use serde::de::Error as _;
+    let mut v = serde_json::Value::deserialize(d)?;
+    let spec = match v.get("agent_noise") {
+        Some(serde_json::Value::String(s)) => Some(
+            s.parse::<ibps::AgentNoise>()
+                .map_err(|e| D::Error::custom(format!("agent_noise = \"{s}\": {e}")))?,
+        ),
+        _ => None,
+    };
+    if let (Some(spec), Some(obj)) = (spec, v.as_object_mut()) {
+        obj.remove("agent_noise");
+        let learn_range = obj.contains_key("competence_prior");
+        let mut settings: Settings = serde_json::from_value(v).map_err(D::Error::custom)?;
+        settings.set_agent_noise(spec);
+        if learn_range && !spec.learn {
+            return Err(D::Error::custom(
+                "competence_prior is given but agent_noise does not learn (write MODEL:learn)",
+            ));
+        }
+        return Ok(settings);
+    }
+    serde_json::from_value(v).map_err(D::Error::custom)
+}
+
+/// How reliable the robot believes the teacher is, in words, from the posterior of the
+/// `ridge-integrated` parameter `M`: the teacher's answers can be wrong when two demonstrations'
+/// utilities differ by less than `M` (utilities of the L1-normalised features lie in `[-1, 1]`).
+pub fn competence_in_words(c: &ibps::posterior::Competence) -> String {
+    let m = c.mean;
+    let verdict = if m < 0.1 {
+        "very reliable: mistaken only between nearly equal demonstrations"
+    } else if m < 0.3 {
+        "reliable: may be mistaken on close calls"
+    } else if m < 0.7 {
+        "fairly unreliable: often mistaken unless the difference is clear"
+    } else {
+        "unreliable: may be mistaken even on clear differences"
+    };
+    let sure = if c.hi > 3.0 * c.lo {
+        ", still uncertain"
+    } else {
+        ""
+    };
+    format!(
+        "The robot believes the teacher is {verdict}{sure} (M about {m:.2}, 90% between {:.2} and {:.2}).",
+        c.lo, c.hi
+    )
+}
+
 /// What the learner believes now.
 #[derive(Debug, Clone, Serialize)]
 pub struct Belief {
@@ -136,6 +191,13 @@ pub struct Belief {
     pub last_update: Option<UpdateReport>,
     /// Time of the last posterior update, ms.
     pub update_ms: Option<f64>,
+    /// The learnt competence (the noise parameter's posterior mean and 90% interval), when it is
+    /// learnt.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence: Option<ibps::posterior::Competence>,
+    /// [`Belief::competence`] in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence_words: Option<String>,
 }
 
 /// A session's full view: what the page draws and what a robot needs.
@@ -185,6 +247,11 @@ pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
     let mean = learner.posterior_mean();
     let spread = learner.posterior().spread();
     let (n_judgments, n_cant_tell) = s.n_judgments();
+    let competence = learner
+        .posterior()
+        .learns_competence()
+        .then(|| learner.posterior().competence())
+        .flatten();
     let belief = Belief {
         n_judgments,
         n_cant_tell,
@@ -197,6 +264,8 @@ pub fn view(s: &mut Session, speculate: bool) -> AppResult<SessionView> {
         best_policy: learner.best_policy().0,
         last_update: s.last_update(),
         update_ms: s.update_ms(),
+        competence,
+        competence_words: competence.map(|c| competence_in_words(&c)),
     };
     let action_names = mdp.action_names().map_or_else(
         || (0..mdp.n_actions()).map(|a| format!("a{a}")).collect(),

@@ -200,3 +200,46 @@ fn every_shipped_experiment_file_is_valid() {
         dir.display()
     );
 }
+
+#[test]
+fn runs_that_stop_with_an_error_are_recorded_and_count_as_done() {
+    // A noiseless agent facing a fallible teacher meets a contradiction in some runs.
+    let text = SMALL
+        .replace("runs = 3", "runs = 6")
+        .replace("interactions = 8", "interactions = 25")
+        .replace(
+            "learner = { agent_noise = \"ridge-integrated:1\" }",
+            "learner = { agent_noise = \"noiseless\" }",
+        )
+        .replace(
+            "ridge-integrated:1/4\" }\nlearner",
+            "ridge-integrated:1\" }\nlearner",
+        );
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("failing.jsonl");
+    let err = sweep(&plan(&text), &opts(&out, None, 2)).expect_err("some runs fail");
+    assert!(format!("{err:#}").contains("failure records"), "{err:#}");
+    let file = ibps_lab::records::ResultsFile::read(&out).expect("readable");
+    assert!(
+        !file.failures.is_empty(),
+        "a noiseless agent should meet a contradiction"
+    );
+    let done = file.done_runs();
+    assert_eq!(
+        done.len(),
+        2 * 6,
+        "every run is complete or recorded as failed"
+    );
+    for f in &file.failures {
+        assert_eq!(f.failure.setting, "ME=1/4 MA=1");
+        assert!(!file.complete_runs().contains(&f.key));
+        assert!(f.failure.error.contains("consistent") || !f.failure.error.is_empty());
+    }
+    // Resuming does not redo them, and the table lists them.
+    let before = std::fs::read_to_string(&out).expect("read");
+    let _ = sweep(&plan(&text), &opts(&out, None, 2));
+    assert_eq!(before, std::fs::read_to_string(&out).expect("read"));
+    let study = ibps_lab::stats::Study::read(&out).expect("study");
+    let md = ibps_lab::table::markdown(&study, &[], &[]).expect("table");
+    assert!(md.contains("stopped with an error"), "{md}");
+}

@@ -714,3 +714,57 @@ async fn the_reaching_robot_demonstrates_in_its_simulator_and_restores_identical
     );
     assert_eq!(again["best"], r["session"]["best"]);
 }
+
+#[tokio::test]
+async fn a_session_can_learn_the_teachers_competence_and_says_so_in_words() {
+    let app = test_app(Config::default());
+    let mut settings = small_settings();
+    settings["agent_noise"] = json!("ridge-integrated:learn");
+    let body = json!({ "environment": { "kind": "gridworld" }, "settings": settings, "seed": 5 })
+        .to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert_eq!(
+        v["session"]["settings"]["competence_prior"],
+        json!([0.0625, 2.0])
+    );
+    let (id, secret) = (
+        v["id"].as_str().unwrap().to_string(),
+        v["secret"].as_str().unwrap().to_string(),
+    );
+    for (step, verdict) in [(0, None), (1, Some("better")), (2, Some("worse"))] {
+        let body = match verdict {
+            Some(x) => json!({ "step": step, "verdict": x }),
+            None => json!({ "step": step }),
+        };
+        let (status, r) = post_demo(&app, &id, &secret, body).await;
+        assert_eq!(status, StatusCode::OK, "{r}");
+    }
+    let v = session(&app, &id, &secret).await;
+    let c = &v["belief"]["competence"];
+    let (lo, mean, hi) = (
+        c["lo"].as_f64().unwrap(),
+        c["mean"].as_f64().unwrap(),
+        c["hi"].as_f64().unwrap(),
+    );
+    assert!(0.0625 <= lo && lo <= mean && mean <= hi && hi <= 2.0, "{c}");
+    let words = v["belief"]["competence_words"].as_str().unwrap();
+    assert!(
+        words.starts_with("The robot believes the teacher is"),
+        "{words}"
+    );
+    // a bad spelling is a clear error
+    let mut bad = small_settings();
+    bad["agent_noise"] = json!("ridge-integrated:lern");
+    let body = json!({ "environment": { "kind": "gridworld" }, "settings": bad }).to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::BAD_REQUEST, "lern");
+}

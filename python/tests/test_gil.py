@@ -30,20 +30,33 @@ def progress_during(call):
     return during, elapsed
 
 
+def progress_during_a_long_call(make_call, at_least=0.3):
+    """`progress_during` for the first of make_call(1), make_call(2), make_call(4), ... that runs
+    at least `at_least` seconds, so the test does not depend on the machine's speed."""
+    for scale in [2**k for k in range(9)]:
+        during, elapsed = progress_during(make_call(scale))
+        if elapsed >= at_least:
+            return during, elapsed
+    raise AssertionError(f"even the largest call took only {elapsed:.3f} s")
+
+
 def test_a_second_thread_runs_during_ibps_run():
-    during, elapsed = progress_during(
-        lambda: ibps.run(runs=2, interactions=6, particles=2000, thin=20, restarts=10, threads=1)
+    during, elapsed = progress_during_a_long_call(
+        lambda k: lambda: ibps.run(runs=1, interactions=5 * k, particles=2000, thin=20,
+                                   restarts=10, threads=1)
     )
-    assert elapsed > 0.2, "the call is too short to tell"
-    # A thread that sleeps 1 ms per count counts at least ~10 times in 0.2 s when it can run;
+    # A thread that sleeps 1 ms per count counts dozens of times in 0.3 s when it can run;
     # with the GIL held for the whole call it could not count at all.
     assert during >= 10, (during, elapsed)
 
 
 def test_a_second_thread_runs_during_ask():
     mdp = ibps.Mdp.gridworld()
-    learner = ibps.Learner(mdp, seed=0, particles=3000, restarts=50, samples=10)
-    learner.tell(learner.features(mdp.sample(None, 300, 0)))
-    during, elapsed = progress_during(learner.ask)
-    assert elapsed > 0.05, "the call is too short to tell"
-    assert during >= 3, (during, elapsed)
+
+    def make(k):
+        learner = ibps.Learner(mdp, seed=0, particles=1000 * k, restarts=50, samples=10)
+        learner.tell(learner.features(mdp.sample(None, 300, 0)))
+        return learner.ask
+
+    during, elapsed = progress_during_a_long_call(make)
+    assert during >= 10, (during, elapsed)

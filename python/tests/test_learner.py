@@ -88,8 +88,14 @@ def test_settings_are_keywords(small):
     assert s["strategy"] == "thompson"
     assert (s["rejuvenate"], s["gamma"], s["horizon"], s["normalize"]) == (False, 0.9, 50, False)
     assert s["particles"] == small["particles"]
+    # MODEL:learn learns the noise parameter under the command's default prior range.
+    learnt = ibps.Learner(mdp, agent_noise="ridge-integrated:learn", cant_tell=0.3, **small).settings
+    assert learnt["competence_prior"] == [0.0625, 2.0] and learnt["cant_tell"] == 0.3
+    ranged = ibps.Learner(mdp, agent_noise="ridge-integrated:learn", competence_prior=[0.1, 1.0], **small)
+    assert ranged.settings["competence_prior"] == [0.1, 1.0]
     # Defaults are the paper's.
     d = ibps.Learner(mdp).settings
+    assert "competence_prior" not in d
     assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (10000, 500, 50, 300)
 
 

@@ -15,7 +15,10 @@ FLAGS = dict(runs=2, interactions=3, seed=7, particles=300, thin=5, restarts=4, 
 def cli_flags(opts: dict) -> list[str]:
     out = []
     for k, v in opts.items():
-        out += [f"--{k.replace('_', '-')}", str(v)]
+        if v is False:  # rejuvenate=False is --no-rejuvenate
+            out.append(f"--no-{k.replace('_', '-')}")
+        else:
+            out += [f"--{k.replace('_', '-')}", str(v)]
     return out
 
 
@@ -53,14 +56,17 @@ def test_same_records_as_the_command_on_the_grid_world(ibps_bin, tmp_path):
     assert again == rows and header["seed"] == FLAGS["seed"] and header["runs"] == FLAGS["runs"]
 
 
-def test_same_records_as_the_command_on_frozenlake_with_other_settings(ibps_bin, tmp_path):
+@pytest.mark.parametrize("settings", [
+    dict(agent_noise="ridge-integrated:0.5", strategy="thompson", horizon=40, gamma=0.9),
+    dict(agent_noise="ridge-integrated:learn", cant_tell=0.3, horizon=40, rejuvenate=False),
+])
+def test_same_records_as_the_command_on_frozenlake_with_other_settings(ibps_bin, tmp_path, settings):
     env = gym.make("FrozenLake-v1", map_name="4x4", is_slippery=True)
     mdp = ibps.Mdp.from_gymnasium(env)
     goal = np.zeros(mdp.dim)
     goal[15] = 1.0
     mdp.save(tmp_path / "frozenlake.json")
     (tmp_path / "goal.json").write_text(json.dumps({"format": "ibps-utility/1", "weights": goal.tolist()}))
-    settings = dict(agent_noise="ridge-integrated:0.5", strategy="thompson", horizon=40, gamma=0.9)
     _, lines = cli_rows(
         ibps_bin, tmp_path,
         ["--mdp", str(tmp_path / "frozenlake.json"), "--utility", str(tmp_path / "goal.json"),

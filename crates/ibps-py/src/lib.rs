@@ -20,7 +20,7 @@
 use std::path::{Path, PathBuf};
 
 use ibps::rng::{role, stream};
-use ibps::{Behaviour, Noise, Policy, Settings, Strategy, Verdict};
+use ibps::{AgentNoise, Behaviour, Noise, Policy, Settings, Strategy, Verdict};
 use ibps_lab::config::{PosteriorRecording, Setting, World};
 use ibps_lab::{EnvSpec, Plan};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1};
@@ -153,7 +153,21 @@ fn json_setting(
                 .unwrap_or_else(|_| "another type".into())
         ))
     };
+    if v.is_none() && matches!(like, Value::Array(_)) {
+        return Ok(Value::Null);
+    }
     Ok(match like {
+        Value::Array(_) => {
+            let xs: Vec<f64> = v
+                .extract()
+                .map_err(|_| wrong("None or a sequence of numbers"))?;
+            if let Some(x) = xs.iter().find(|x| !x.is_finite()) {
+                return Err(value_error(format!(
+                    "invalid setting `{name}`: {x} is not finite"
+                )));
+            }
+            Value::from(xs)
+        }
         Value::Bool(_) => Value::Bool(v.extract::<bool>().map_err(|_| wrong("a bool"))?),
         Value::Number(n) if n.is_u64() => {
             if v.extract::<bool>().is_ok() && v.is_instance_of::<pyo3::types::PyBool>() {
@@ -176,21 +190,38 @@ fn json_setting(
     })
 }
 
+/// Every setting's serde form, optional ones included (they are left out of a default
+/// serialisation): the names the keywords may take, and the JSON type each expects.
+fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
+    let full = Settings {
+        competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
+        cant_tell: 0.5,
+        ..Settings::default()
+    };
+    match serde_json::to_value(full).expect("settings serialise") {
+        serde_json::Value::Object(m) => m,
+        _ => unreachable!("Settings serialises as an object"),
+    }
+}
+
 /// The learner settings named by keyword arguments, over the paper's defaults, validated.
 ///
-/// The keywords are the fields of [`ibps::Settings`]: `agent_noise` (`"MODEL[:PARAM]"`, as on the
-/// command line), `strategy` (its command-line name), the numbers, and `rejuvenate` /
-/// `normalize` (the CLI's `--no-rejuvenate` / `--no-normalize`).
+/// The keywords are the fields of [`ibps::Settings`]: `agent_noise` (`"MODEL[:PARAM]"` or
+/// `"MODEL:learn"`, as on the command line), `strategy` (its command-line name), the numbers,
+/// `competence_prior` (`None` or `[lo, hi]`), and `rejuvenate` / `normalize` (the CLI's
+/// `--no-rejuvenate` / `--no-normalize`).
 fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
     let defaults = serde_json::to_value(Settings::default()).expect("settings serialise");
     let serde_json::Value::Object(mut fields) = defaults else {
         unreachable!("Settings serialises as an object")
     };
+    let shapes = setting_shapes();
+    let mut agent_noise: Option<AgentNoise> = None;
     if let Some(kwargs) = kwargs {
         for (k, v) in kwargs.iter() {
             let name: String = k.extract()?;
-            let Some(like) = fields.get(&name) else {
-                let known: Vec<&str> = fields.keys().map(String::as_str).collect();
+            let Some(like) = shapes.get(&name) else {
+                let known: Vec<&str> = shapes.keys().map(String::as_str).collect();
                 return Err(PyTypeError::new_err(format!(
                     "unexpected keyword argument `{name}`; the learner settings are {}",
                     known.join(", ")
@@ -199,10 +230,11 @@ fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
             let value = match name.as_str() {
                 "agent_noise" => {
                     let s: String = v.extract().map_err(|_| {
-                        PyTypeError::new_err("agent_noise is a string MODEL or MODEL:PARAM, as in \"ridge-integrated:0.25\"")
+                        PyTypeError::new_err("agent_noise is a string MODEL, MODEL:PARAM or MODEL:learn, as in \"ridge-integrated:0.25\"")
                     })?;
-                    let noise: Noise = s.parse().map_err(core_error)?;
-                    serde_json::to_value(noise).expect("noise serialises")
+                    let spec: AgentNoise = s.parse().map_err(core_error)?;
+                    agent_noise = Some(spec);
+                    serde_json::to_value(spec.noise).expect("noise serialises")
                 }
                 "strategy" => {
                     let s: String = v.extract().map_err(|_| {
@@ -216,8 +248,14 @@ fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
             fields.insert(name, value);
         }
     }
-    let settings: Settings = serde_json::from_value(serde_json::Value::Object(fields))
+    let mut settings: Settings = serde_json::from_value(serde_json::Value::Object(fields))
         .map_err(|e| value_error(format!("invalid settings: {e}")))?;
+    if let Some(spec) = agent_noise
+        && spec.learn
+    {
+        // As on the command line: `MODEL:learn` learns the parameter (an explicit prior range kept).
+        settings.set_agent_noise(spec);
+    }
     settings.validate().map_err(core_error)?;
     Ok(settings)
 }
@@ -543,9 +581,9 @@ fn gridworld_utility<'py>(
 /// maximises the posterior expected utility (`best_policy`).
 ///
 /// `Learner(mdp, seed=0, **settings)`: every setting of the command line is a keyword, named as
-/// in `ibps run --help` with underscores (`agent_noise="ridge-integrated:0.25"`, `strategy="eus"`,
+/// in `ibps run --help` with underscores (`agent_noise="ridge-integrated:0.25"` or `"MODEL:learn"`, `strategy="eus"`,
 /// `particles=10000`, `ess_ratio=5.0`, `thin=500`, `d_min=0.4`, `d_max=3.0`, `chains=1`,
-/// `rejuvenate=True`, `restarts=50`, `k_max=20`, `samples=10`, `horizon=300`, `gamma=0.95`,
+/// `rejuvenate=True`, `competence_prior=None`, `cant_tell=0.0`, `restarts=50`, `k_max=20`, `samples=10`, `horizon=300`, `gamma=0.95`,
 /// `normalize=True`); the defaults are the paper's. The same seed and the same verdicts give the
 /// same learner.
 #[pyclass(module = "ibps", name = "Learner")]
@@ -716,10 +754,7 @@ impl Learner {
     /// The names of the learner settings that `Learner(...)` and `ibps.run(...)` take as keywords.
     #[staticmethod]
     fn setting_names() -> Vec<String> {
-        match serde_json::to_value(Settings::default()).expect("settings serialise") {
-            serde_json::Value::Object(m) => m.keys().cloned().collect(),
-            _ => Vec::new(),
-        }
+        setting_shapes().keys().cloned().collect()
     }
 
     fn __repr__(&self) -> String {
@@ -806,7 +841,7 @@ fn run<'py>(
         }
     };
     let label =
-        setting.unwrap_or_else(|| format!("ME={} MA={}", expert_noise, learner.agent_noise));
+        setting.unwrap_or_else(|| format!("ME={} MA={}", expert_noise, learner.agent_noise_spec()));
     let plan = Plan {
         seed,
         runs,

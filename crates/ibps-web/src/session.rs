@@ -820,7 +820,7 @@ mod tests {
         };
         Session::create(
             row,
-            EnvironmentSpec::Gridworld,
+            EnvironmentSpec::Gridworld {},
             settings,
             &Limits::default(),
             |_, _| Ok(()),

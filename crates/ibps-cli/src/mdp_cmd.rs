@@ -1,6 +1,6 @@
 //! `ibps mdp`: inspect an `ibps-mdp/1` file, or write a generated grid world as one.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -22,6 +22,16 @@ pub enum MdpCommand {
     /// Write the built-in grid world (N x N, the paper's dynamics, start in the centre, goal in
     /// the upper-right corner) as an ibps-mdp/1 file, with its true utility beside it.
     Grid(GridArgs),
+    /// Write the 500-state Taxi world with its five hand-written features (delivered, in taxi,
+    /// ...) as an ibps-mdp/1 file, with its true utility beside it.
+    Taxi {
+        /// The MDP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the true utility as an ibps-utility/1 file.
+        #[arg(long)]
+        utility_out: Option<PathBuf>,
+    },
 }
 
 /// Flags of `ibps mdp grid`.
@@ -52,26 +62,36 @@ pub fn run(cmd: MdpCommand) -> Result<()> {
         MdpCommand::Grid(args) => {
             let g = GridWorld::square(args.grid);
             let mdp = g.build_tiled(args.tiles)?;
-            let text = serde_json::to_string(&MdpFile::from_mdp(&mdp))?;
-            std::fs::write(&args.out, text + "\n")
-                .with_context(|| format!("cannot write {}", args.out.display()))?;
-            eprintln!(
-                "wrote {} ({} states, {} actions, D = {})",
-                args.out.display(),
-                mdp.n_states(),
-                mdp.n_actions(),
-                mdp.dim()
-            );
-            if let Some(u) = &args.utility_out {
-                let w = g.true_utility_tiled(args.tiles)?;
-                let text = serde_json::json!({"format": "ibps-utility/1", "weights": w});
-                std::fs::write(u, text.to_string() + "\n")
-                    .with_context(|| format!("cannot write {}", u.display()))?;
-                eprintln!("wrote {}", u.display());
-            }
-            Ok(())
+            let w = g.true_utility_tiled(args.tiles)?;
+            write(&mdp, &args.out, &w, args.utility_out.as_ref())
         }
+        MdpCommand::Taxi { out, utility_out } => write(
+            &ibps::env::taxi::taxi()?,
+            &out,
+            &ibps::env::taxi::true_utility(),
+            utility_out.as_ref(),
+        ),
     }
+}
+
+/// Writes an MDP file and, when asked, its utility file.
+fn write(mdp: &Mdp, out: &Path, w: &[f64], utility_out: Option<&PathBuf>) -> Result<()> {
+    let text = serde_json::to_string(&MdpFile::from_mdp(mdp))?;
+    std::fs::write(out, text + "\n").with_context(|| format!("cannot write {}", out.display()))?;
+    eprintln!(
+        "wrote {} ({} states, {} actions, D = {})",
+        out.display(),
+        mdp.n_states(),
+        mdp.n_actions(),
+        mdp.dim()
+    );
+    if let Some(u) = utility_out {
+        let text = serde_json::json!({"format": "ibps-utility/1", "weights": w});
+        std::fs::write(u, text.to_string() + "\n")
+            .with_context(|| format!("cannot write {}", u.display()))?;
+        eprintln!("wrote {}", u.display());
+    }
+    Ok(())
 }
 
 /// The report of `ibps mdp check`.

@@ -18,6 +18,13 @@ pub struct RunArgs {
     /// An ibps-mdp/1 file (default: the paper's built-in 5 x 5 grid world).
     #[arg(long, requires = "utility")]
     pub mdp: Option<PathBuf>,
+    /// The built-in grid world's side N (N x N cells, start in the centre, goal in the
+    /// upper-right corner; default 5, the paper's).
+    #[arg(long, conflicts_with = "mdp")]
+    pub grid: Option<usize>,
+    /// Describe the grid's cells by a K x K tiling (D = K^2) instead of one-hot cells.
+    #[arg(long, conflicts_with = "mdp")]
+    pub tiles: Option<usize>,
     /// The expert's true utility, an ibps-utility/1 file (required with --mdp).
     #[arg(long)]
     pub utility: Option<PathBuf>,
@@ -64,7 +71,11 @@ pub fn run(args: RunArgs) -> Result<()> {
             utility: u.clone(),
         },
         (None, Some(_)) => anyhow::bail!("--utility needs --mdp"),
-        _ => EnvSpec::default(),
+        _ => EnvSpec::Gridworld {
+            utility: ibps_lab::config::GridUtility::Distance,
+            size: args.grid,
+            tiles: args.tiles,
+        },
     };
     let label = args
         .setting

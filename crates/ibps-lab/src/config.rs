@@ -59,6 +59,14 @@ pub enum EnvSpec {
         /// The teacher's true utility.
         #[serde(default)]
         utility: GridUtility,
+        /// Side `N` of an `N x N` grid with the paper's dynamics, start in the centre and goal
+        /// in the upper-right corner (default: the paper's 5).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        size: Option<usize>,
+        /// Describe the cells by a `K x K` tiling (`D = K^2`) instead of one-hot cells; the
+        /// true utility is then `2^-d` per tile (or 1 at the goal's tile).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tiles: Option<usize>,
     },
     /// An `ibps-mdp/1` file and an `ibps-utility/1` file (paths relative to the sweep file).
     File {
@@ -101,6 +109,8 @@ impl Default for EnvSpec {
     fn default() -> Self {
         EnvSpec::Gridworld {
             utility: GridUtility::Distance,
+            size: None,
+            tiles: None,
         }
     }
 }
@@ -131,19 +141,25 @@ impl EnvSpec {
     /// Files that cannot be loaded, named.
     pub fn build(&self, base_dir: &Path) -> Result<World> {
         match self {
-            EnvSpec::Gridworld { utility } => {
-                let g = GridWorld::paper();
-                let mdp = g.build()?;
+            EnvSpec::Gridworld {
+                utility,
+                size,
+                tiles,
+            } => {
+                let n = size.unwrap_or(5);
+                let g = GridWorld::square(n);
+                let mdp = g.build_tiled(*tiles)?;
                 let (w_star, what) = match utility {
-                    GridUtility::Distance => (g.true_utility(), "w* ~ 2^-d"),
-                    GridUtility::GoalOnly => (g.goal_only_utility(), "goal-only w*"),
+                    GridUtility::Distance => (g.true_utility_tiled(*tiles)?, "w* ~ 2^-d"),
+                    GridUtility::GoalOnly => (g.goal_only_utility_tiled(*tiles)?, "goal-only w*"),
                 };
+                let tiling = tiles.map_or_else(String::new, |k| format!(", {k}x{k} tiles"));
                 Ok(World {
                     layout: mdp.layout().cloned(),
                     state_names: None,
                     env: Box::new(mdp),
                     w_star,
-                    name: format!("gridworld 5x5, {what}"),
+                    name: format!("gridworld {n}x{n}{tiling}, {what}"),
                     goal_visits: None,
                 })
             }
@@ -613,8 +629,21 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         assert_eq!(
             p.settings[0].environment,
             EnvSpec::Gridworld {
-                utility: GridUtility::GoalOnly
+                utility: GridUtility::GoalOnly,
+                size: None,
+                tiles: None,
             }
         );
+        let text = FILE.replace(
+            "[learner]",
+            "[environment]\nkind = \"gridworld\"\nsize = 20\ntiles = 4\n\n[learner]",
+        );
+        let p = parse(&text, &[]).expect("valid");
+        let world = p.settings[0].environment.build(Path::new(".")).unwrap();
+        assert_eq!(
+            (world.env.model().n_states(), world.env.model().dim()),
+            (400, 16)
+        );
+        assert_eq!(world.name, "gridworld 20x20, 4x4 tiles, w* ~ 2^-d");
     }
 }

@@ -106,7 +106,10 @@ fn parse_seed(v: &serde_json::Value) -> AppResult<u64> {
 }
 
 fn default_env() -> EnvironmentSpec {
-    EnvironmentSpec::Gridworld
+    EnvironmentSpec::Gridworld {
+        size: None,
+        tiles: None,
+    }
 }
 
 /// A session's public summary, as listed.
@@ -187,6 +190,10 @@ pub struct SessionView {
     pub environment: &'static str,
     /// The MDP's name.
     pub mdp_name: String,
+    /// Why this session may learn little (the utility's dimension `D` is large for the number
+    /// of particles; [`ibps::dimension_warning`]), when it may.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
     /// The learner's seed, as a decimal string (exact in JavaScript).
     pub seed: String,
     /// The settings.
@@ -245,6 +252,7 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
         name: s.row().name.clone(),
         environment: s.spec().kind(),
         mdp_name: mdp.name().to_string(),
+        warning: ibps::dimension_warning(mdp.dim(), learner.settings().particles),
         seed: s.row().seed.to_string(),
         settings: *learner.settings(),
         n_states: mdp.n_states(),

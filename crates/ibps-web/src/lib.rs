@@ -91,7 +91,7 @@ impl Default for Config {
             bind: IpAddr::from([127, 0, 0, 1]),
             port: 8080,
             token: None,
-            max_body: 2 * 1024 * 1024,
+            max_body: 64 * 1024 * 1024,
             limits: Limits::default(),
             speculate: false,
             speculation_threads: 0,

@@ -26,8 +26,16 @@ use crate::store::{DemoRow, SessionRow};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentSpec {
-    /// The paper's 5 x 5 grid world (section 3.2).
-    Gridworld,
+    /// The grid world of section 3.2: the paper's 5 x 5, or `size x size` cells, described by
+    /// one-hot cells or a `tiles x tiles` tiling (`D = tiles^2`).
+    Gridworld {
+        /// Side of the square grid (default 5).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        size: Option<usize>,
+        /// Tiles per side (default: one-hot cells).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tiles: Option<usize>,
+    },
     /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
     Mdp {
         /// The MDP document itself.
@@ -101,7 +109,7 @@ impl EnvironmentSpec {
     /// The environment's kind, as in the JSON.
     pub fn kind(&self) -> &'static str {
         match self {
-            EnvironmentSpec::Gridworld => "gridworld",
+            EnvironmentSpec::Gridworld { .. } => "gridworld",
             EnvironmentSpec::Mdp { .. } => "mdp",
             EnvironmentSpec::Reaching => "reaching",
         }
@@ -115,10 +123,10 @@ impl EnvironmentSpec {
     pub fn build(&self, seed: u64) -> AppResult<World> {
         let tabular = |model| World { model, robot: None };
         match self {
-            EnvironmentSpec::Gridworld => GridWorld::paper()
-                .build()
+            EnvironmentSpec::Gridworld { size, tiles } => GridWorld::square(size.unwrap_or(5))
+                .build_tiled(*tiles)
                 .map(tabular)
-                .map_err(AppError::internal),
+                .map_err(|e| AppError::Invalid(format!("the grid world is invalid: {e}"))),
             EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
                 .map(tabular)
                 .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
@@ -164,7 +172,7 @@ impl Default for Limits {
             max_restarts: 500,
             max_horizon: 10_000,
             max_samples: 100,
-            max_states: 5_000,
+            max_states: 20_000,
         }
     }
 }

@@ -205,7 +205,7 @@ pub fn dimension_warning(dim: usize, particles: usize) -> Option<String> {
              particle of the prior lies at a cosine of about {cosine:.2} from any utility), so \
              the learner may learn little; describe the states by a few features (an \
              ibps-mdp/1 `features` table, or --tiles for the grid world), or use more particles \
-             (D <= 8 ln n, about {} particles for D = {dim})",
+             (D <= 8 ln n takes {} particles for D = {dim})",
             particles_for(dim)
         )
     })
@@ -217,7 +217,7 @@ fn particles_for(dim: usize) -> String {
     if n > 1e9 {
         "more than 10^9".into()
     } else {
-        format!("{:.0}", n.ceil())
+        format!("about {:.0}", n.ceil())
     }
 }
 

@@ -54,7 +54,8 @@ impl GridWorld {
     /// Builds the MDP.
     ///
     /// # Errors
-    /// [`Error::Config`] for an empty grid, cells outside it or a success probability outside `[0, 1]`.
+    /// [`Error::Config`] for an empty grid, more than [`crate::mdp::MAX_STATES`] cells, cells
+    /// outside it or a success probability outside `[0, 1]`.
     pub fn build(&self) -> Result<Mdp> {
         let (r, c) = (self.rows, self.cols);
         let inside = |(a, b): (usize, usize)| a < r && b < c;
@@ -63,6 +64,7 @@ impl GridWorld {
             || !inside(self.start)
             || !inside(self.goal)
             || !(0.0..=1.0).contains(&self.success)
+            || r.saturating_mul(c) > crate::mdp::MAX_STATES
         {
             return Err(Error::Config {
                 name: "gridworld",
@@ -209,6 +211,20 @@ impl GridWorld {
             .collect();
         let n = crate::sphere::norm(&w);
         Ok(w.into_iter().map(|x| x / n).collect())
+    }
+
+    /// The goal-only utility for the features of [`GridWorld::build_tiled`]: 1 for the goal's
+    /// tile (or cell, for `None`), 0 elsewhere.
+    ///
+    /// # Errors
+    /// As [`GridWorld::tile_of_cells`].
+    pub fn goal_only_utility_tiled(&self, tiles: Option<usize>) -> Result<Vec<f64>> {
+        let Some(k) = tiles else {
+            return Ok(self.goal_only_utility());
+        };
+        let mut w = vec![0.0; k * k];
+        w[self.tile_of_cells(k)?[self.goal_state()]] = 1.0;
+        Ok(w)
     }
 
     /// A goal-only utility (1 at the goal, 0 elsewhere), for robustness studies.

@@ -5,3 +5,4 @@ pub mod reaching;
 
 pub use gridworld::GridWorld;
 pub use reaching::{ReachingRobot, ReachingWorld};
+pub mod taxi;

@@ -75,3 +75,43 @@ fn learning_on_a_tiled_20_by_20_grid() {
     eprintln!("normalised true utility after 30 judgments: {finals:?}");
     assert!(mean >= 0.9, "{finals:?}");
 }
+
+/// The 500-state Taxi world with five general (not one-hot) features: with trajectory features
+/// divided by the discount mass, `<w, u_bar>` is linear in the occupancy, so no record may score
+/// above the optimum, and a precise teacher (M = 0.05) gets a near-optimal answer in 15
+/// judgments. The full-size version is experiments/scale-taxi.toml.
+#[test]
+fn learning_taxi_with_general_features_never_beats_the_optimum() {
+    let mdp = ibps::env::taxi::taxi().unwrap();
+    let w_star = ibps::env::taxi::true_utility();
+    let settings = Settings {
+        particles: 1_000,
+        thin: 20,
+        restarts: 10,
+        samples: 4,
+        agent_noise: Noise::RidgeIntegrated(0.05),
+        ..Settings::default()
+    };
+    let mut finals = Vec::new();
+    for seed in 0..2u64 {
+        let mut learner = Learner::new(mdp.clone(), settings, seed).unwrap();
+        let mut expert = SimulatedExpert::new(
+            &w_star,
+            Noise::RidgeIntegrated(0.05),
+            stream(seed, &[role::EXPERT]),
+        )
+        .unwrap();
+        let mut world = stream(seed, &[role::WORLD]);
+        let records =
+            run_simulated(&mdp, &mut learner, &mut expert, 15, &mut world, &mut ()).unwrap();
+        for r in &records {
+            assert!(
+                r.true_utility <= r.optimal_true_utility,
+                "seed {seed}: {r:?}"
+            );
+        }
+        let last = records.last().unwrap();
+        finals.push(last.true_utility / last.optimal_true_utility);
+    }
+    assert!(finals.iter().all(|&x| x >= 0.9), "{finals:?}");
+}

@@ -19,12 +19,13 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::auth::{SESSION_SECRET_HEADER, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::registry::Cell;
 use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
 use crate::speculate::Speculator;
+use crate::state::AppState;
 use crate::store::{DemoRow, SessionRow};
-use crate::{AppState, SESSION_SECRET_HEADER};
 
 /// `Json` whose rejections are [`AppError`]s with clear messages.
 #[derive(Debug, Clone, Copy, Default)]
@@ -38,13 +39,87 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     }
 }
 
-/// Runs `f` on the blocking pool.
+/// Runs `f` on the blocking pool. A panic inside it (a bug in the engine) ends only this
+/// request, as a [`AppError::SessionFailed`]; the session it held is dropped and rebuilt from
+/// the store by the next request on it ([`AppState::lock`]).
 async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> AppResult<T> + Send + 'static,
 ) -> AppResult<T> {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| AppError::Internal(format!("worker task failed: {e}")))?
+    match tokio::task::spawn_blocking(f).await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => {
+            let payload = e.into_panic();
+            let message = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic without a message".into());
+            Err(AppError::SessionFailed(format!("panic: {message}")))
+        }
+        Err(e) => Err(AppError::Internal(format!("worker task failed: {e}"))),
+    }
+}
+
+/// Checks that `value` holds no NaN or infinity before it goes into a response: JSON has no
+/// such numbers (serde_json would write `null`, which a client takes for a missing value).
+///
+/// # Errors
+/// [`AppError::SessionFailed`] naming the first non-finite number's place.
+pub fn finite<T: Serialize>(value: T) -> AppResult<T> {
+    fn walk(v: &serde_value::Value, path: &mut String) -> Result<(), String> {
+        use serde_value::Value as V;
+        let bad = |x: f64, path: &str| {
+            Err(format!(
+                "`{}` is {x}",
+                if path.is_empty() { "." } else { path }
+            ))
+        };
+        let child = |path: &mut String, key: String, v: &V| {
+            let len = path.len();
+            path.push_str(&key);
+            walk(v, path)?;
+            path.truncate(len);
+            Ok(())
+        };
+        match v {
+            V::F64(x) if !x.is_finite() => bad(*x, path),
+            V::F32(x) if !x.is_finite() => bad(f64::from(*x), path),
+            V::Option(Some(v)) | V::Newtype(v) => walk(v, path),
+            V::Seq(items) => items
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| child(path, format!("[{i}]"), v)),
+            V::Map(entries) => entries.iter().try_for_each(|(k, v)| {
+                let key = match k {
+                    V::String(k) => format!(".{k}"),
+                    other => format!(".{other:?}"),
+                };
+                child(path, key, v)
+            }),
+            _ => Ok(()),
+        }
+    }
+    let tree = serde_value::to_value(&value).map_err(AppError::internal)?;
+    walk(&tree, &mut String::new()).map_err(|place| {
+        AppError::SessionFailed(format!("a non-finite number in a response: {place}"))
+    })?;
+    Ok(value)
+}
+
+/// The longest session name, in characters (Unicode scalar values, as JSON Schema counts).
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// `GET /api/sessions/{id}/policy`: the learner's current answer.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolicyView {
+    /// The step the session waits for.
+    pub step: usize,
+    /// The EU-optimal policy: an action per state.
+    pub best_policy: Vec<usize>,
+    /// The posterior mean utility `w_bar`.
+    pub posterior_mean: Vec<f64>,
+    /// `<w_bar, phi(s)>` for each state.
+    pub state_utility: Vec<f64>,
 }
 
 /// `Path` whose rejections (a path that is not UTF-8, for example) are [`AppError`]s, as JSON.
@@ -81,8 +156,10 @@ pub struct CreateSession {
     /// The world (default: the grid world).
     #[serde(default = "default_env")]
     pub environment: EnvironmentSpec,
-    /// The learner's settings; omitted fields take the paper's values.
-    #[serde(default)]
+    /// The learner's settings; omitted fields take the paper's values. `agent_noise` may also be
+    /// written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
+    /// competence).
+    #[serde(default, deserialize_with = "settings_with_noise_string")]
     pub settings: Settings,
     /// The learner's seed, a number or a decimal string from 0 to 2^64 - 1 (default: drawn from
     /// the operating system, and returned, as a string: JavaScript's numbers are exact only below
@@ -152,6 +229,59 @@ pub struct BestView {
     pub frames: Option<Vec<crate::session::Frame>>,
 }
 
+/// [`Settings`] whose `agent_noise` may be a command-line string (`"ridge-integrated:learn"`).
+fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Settings, D::Error> {
+    use serde::de::Error as _;
+    let mut v = serde_json::Value::deserialize(d)?;
+    let spec = match v.get("agent_noise") {
+        Some(serde_json::Value::String(s)) => Some(
+            s.parse::<ibps::AgentNoise>()
+                .map_err(|e| D::Error::custom(format!("agent_noise = \"{s}\": {e}")))?,
+        ),
+        _ => None,
+    };
+    if let (Some(spec), Some(obj)) = (spec, v.as_object_mut()) {
+        obj.remove("agent_noise");
+        let learn_range = obj.contains_key("competence_prior");
+        let mut settings: Settings = serde_json::from_value(v).map_err(D::Error::custom)?;
+        settings.set_agent_noise(spec);
+        if learn_range && !spec.learn {
+            return Err(D::Error::custom(
+                "competence_prior is given but agent_noise does not learn (write MODEL:learn)",
+            ));
+        }
+        return Ok(settings);
+    }
+    serde_json::from_value(v).map_err(D::Error::custom)
+}
+
+/// How reliable the robot believes the teacher is, in words, from the posterior of the
+/// `ridge-integrated` parameter `M`: the teacher's answers can be wrong when two demonstrations'
+/// utilities differ by less than `M` (utilities of the L1-normalised features lie in `[-1, 1]`).
+pub fn competence_in_words(c: &ibps::posterior::Competence) -> String {
+    let m = c.mean;
+    let verdict = if m < 0.1 {
+        "very reliable: mistaken only between nearly equal demonstrations"
+    } else if m < 0.3 {
+        "reliable: may be mistaken on close calls"
+    } else if m < 0.7 {
+        "fairly unreliable: often mistaken unless the difference is clear"
+    } else {
+        "unreliable: may be mistaken even on clear differences"
+    };
+    let sure = if c.hi > 3.0 * c.lo {
+        ", still uncertain"
+    } else {
+        ""
+    };
+    format!(
+        "The robot believes the teacher is {verdict}{sure} (M about {m:.2}, 90% between {:.2} and {:.2}).",
+        c.lo, c.hi
+    )
+}
+
 /// What the learner believes now.
 #[derive(Debug, Clone, Serialize)]
 pub struct Belief {
@@ -177,6 +307,13 @@ pub struct Belief {
     pub last_update: Option<UpdateReport>,
     /// Time of the last posterior update, ms.
     pub update_ms: Option<f64>,
+    /// The learnt competence (the noise parameter's posterior mean and 90% interval), when it is
+    /// learnt.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence: Option<ibps::posterior::Competence>,
+    /// [`Belief::competence`] in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence_words: Option<String>,
 }
 
 /// A session's full view: what the page draws and what a robot needs.
@@ -230,6 +367,11 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
     let mean = learner.posterior_mean();
     let spread = learner.posterior().spread();
     let (n_judgments, n_cant_tell) = s.n_judgments();
+    let competence = learner
+        .posterior()
+        .learns_competence()
+        .then(|| learner.posterior().competence())
+        .flatten();
     let belief = Belief {
         n_judgments,
         n_cant_tell,
@@ -242,12 +384,14 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
         best_policy: learner.best_policy().0,
         last_update: s.last_update(),
         update_ms: s.update_ms(),
+        competence,
+        competence_words: competence.map(|c| competence_in_words(&c)),
     };
     let action_names = mdp.action_names().map_or_else(
         || (0..mdp.n_actions()).map(|a| format!("a{a}")).collect(),
         <[String]>::to_vec,
     );
-    Ok(SessionView {
+    finite(SessionView {
         id: s.row().id.clone(),
         name: s.row().name.clone(),
         environment: s.spec().kind(),
@@ -292,19 +436,19 @@ pub async fn create(
 ) -> AppResult<Response> {
     blocking(move || {
         let name = req.name.unwrap_or_default();
-        if name.len() > 200 {
-            return Err(AppError::BadRequest(
-                "`name` is longer than 200 characters".into(),
-            ));
+        if name.chars().count() > MAX_NAME_CHARS {
+            return Err(AppError::BadRequest(format!(
+                "`name` is longer than {MAX_NAME_CHARS} characters (Unicode scalar values)"
+            )));
         }
         let row = SessionRow {
-            id: crate::random_hex(8)?,
-            secret: crate::random_hex(16)?,
+            id: random_hex(8)?,
+            secret: random_hex(16)?,
             name,
             created_ms: now_ms(),
             seed: match &req.seed {
                 Some(s) if !s.is_null() => parse_seed(s)?,
-                _ => u64::from_str_radix(&crate::random_hex(8)?, 16).map_err(AppError::internal)?,
+                _ => u64::from_str_radix(&random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
             settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,
@@ -375,7 +519,7 @@ pub async fn next(
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
-        Ok(Json(s.pending()?.clone()))
+        Ok(Json(finite(s.pending()?.clone())?))
     })
     .await
 }
@@ -385,18 +529,18 @@ pub async fn policy(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
-) -> AppResult<Json<serde_json::Value>> {
+) -> AppResult<Json<PolicyView>> {
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let s = state.lock(&id, &cell)?;
         let l = s.learner();
         let mean = l.posterior_mean();
-        Ok(Json(json!({
-            "step": s.step(),
-            "best_policy": l.best_policy().0,
-            "posterior_mean": mean,
-            "state_utility": l.mdp().reward(&mean).map_err(AppError::internal)?,
-        })))
+        Ok(Json(finite(PolicyView {
+            step: s.step(),
+            best_policy: l.best_policy().0,
+            state_utility: l.mdp().reward(&mean).map_err(AppError::internal)?,
+            posterior_mean: mean,
+        })?))
     })
     .await
 }
@@ -408,10 +552,12 @@ pub async fn post_demo(
     headers: HeaderMap,
     ApiJson(posted): ApiJson<Posted>,
 ) -> AppResult<Json<serde_json::Value>> {
+    let clock = std::time::Instant::now();
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
-        if let Some(recorded) = s.repeated(&posted)? {
+        if let Some(mut recorded) = s.repeated(&posted)? {
+            recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
             return Ok(Json(
                 json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
             ));
@@ -422,14 +568,15 @@ pub async fn post_demo(
             s.rollback()?;
             return Err(e);
         }
+        let session = view(&mut s, state.speculator())?;
         let recorded = Recorded {
             step: row.step,
             verdict: row.verdict,
             duplicate: false,
+            speculated: s.used_speculation(),
+            server_ms: clock.elapsed().as_secs_f64() * 1e3,
         };
-        Ok(Json(
-            json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
-        ))
+        Ok(Json(json!({ "recorded": recorded, "session": session })))
     })
     .await
 }
@@ -549,6 +696,9 @@ pub async fn export(
         let cell = authorised(&state, &id, &headers)?;
         let s = state.lock(&id, &cell)?;
         let demos = s.demos();
+        for d in demos {
+            finite(&d.features)?;
+        }
         let file = format!("ibps-session-{id}.{format}");
         let disposition = format!("attachment; filename=\"{file}\"");
         if format == "csv" {

@@ -47,6 +47,11 @@ pub enum AppError {
     /// A stored session cannot be restored (500); the message names it, the details are logged.
     #[error("{0}")]
     Damaged(String),
+    /// A request on one session failed inside the learner (a panic, a non-finite number): a bug
+    /// of ours, contained to that session (500). The details are logged; the client is told
+    /// that the other sessions are unaffected.
+    #[error("{0}")]
+    SessionFailed(String),
     /// A failure on our side (500); the message is logged, the client gets a generic one.
     #[error("internal error: {0}")]
     Internal(String),
@@ -66,7 +71,9 @@ impl AppError {
             AppError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             AppError::Busy(_) => StatusCode::TOO_MANY_REQUESTS,
             AppError::StorageFull(_) => StatusCode::INSUFFICIENT_STORAGE,
-            AppError::Damaged(_) | AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            AppError::Damaged(_) | AppError::SessionFailed(_) | AppError::Internal(_) => {
+                StatusCode::INTERNAL_SERVER_ERROR
+            }
         }
     }
 
@@ -83,6 +90,13 @@ impl IntoResponse for AppError {
             AppError::Internal(m) => {
                 eprintln!("ibps-web: internal error: {m}");
                 "internal server error (details are in the server's log)".to_string()
+            }
+            AppError::SessionFailed(m) => {
+                eprintln!("ibps-web: a session failed: {m}");
+                "this request failed inside the learner, a bug of the server (details are in its log); \
+                 it touched only this session: the others go on, and this one can still be listed, \
+                 exported or deleted"
+                    .to_string()
             }
             other => other.to_string(),
         };

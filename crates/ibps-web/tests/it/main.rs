@@ -3,6 +3,8 @@
 
 mod api;
 mod browser;
+mod bugs;
 mod common;
+mod containment;
 mod http;
 mod load;

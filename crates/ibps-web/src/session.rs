@@ -827,7 +827,10 @@ mod tests {
         };
         Session::create(
             row,
-            EnvironmentSpec::Gridworld,
+            EnvironmentSpec::Gridworld {
+                size: None,
+                tiles: None,
+            },
             settings,
             &Limits::default(),
             |_, _| Ok(()),

@@ -38,6 +38,20 @@ pub enum AppError {
     /// The body is larger than the limit (413).
     #[error("{0}")]
     TooLarge(String),
+    /// The server is at its budget of live sessions, all of them busy (429): try again shortly.
+    #[error("{0}")]
+    Busy(String),
+    /// The server's disk is full: nothing was recorded (507).
+    #[error("{0}")]
+    StorageFull(String),
+    /// A stored session cannot be restored (500); the message names it, the details are logged.
+    #[error("{0}")]
+    Damaged(String),
+    /// A request on one session failed inside the learner (a panic, a non-finite number): a bug
+    /// of ours, contained to that session (500). The details are logged; the client is told
+    /// that the other sessions are unaffected.
+    #[error("{0}")]
+    SessionFailed(String),
     /// A failure on our side (500); the message is logged, the client gets a generic one.
     #[error("internal error: {0}")]
     Internal(String),
@@ -55,7 +69,11 @@ impl AppError {
             AppError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             AppError::Conflict(_) => StatusCode::CONFLICT,
             AppError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            AppError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            AppError::Busy(_) => StatusCode::TOO_MANY_REQUESTS,
+            AppError::StorageFull(_) => StatusCode::INSUFFICIENT_STORAGE,
+            AppError::Damaged(_) | AppError::SessionFailed(_) | AppError::Internal(_) => {
+                StatusCode::INTERNAL_SERVER_ERROR
+            }
         }
     }
 
@@ -72,6 +90,13 @@ impl IntoResponse for AppError {
             AppError::Internal(m) => {
                 eprintln!("ibps-web: internal error: {m}");
                 "internal server error (details are in the server's log)".to_string()
+            }
+            AppError::SessionFailed(m) => {
+                eprintln!("ibps-web: a session failed: {m}");
+                "this request failed inside the learner, a bug of the server (details are in its log); \
+                 it touched only this session: the others go on, and this one can still be listed, \
+                 exported or deleted"
+                    .to_string()
             }
             other => other.to_string(),
         };
@@ -98,6 +123,12 @@ impl From<ibps::Error> for AppError {
 
 impl From<rusqlite::Error> for AppError {
     fn from(e: rusqlite::Error) -> Self {
+        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull) {
+            eprintln!("ibps-web: database: {e}");
+            return AppError::StorageFull(
+                "the server's disk is full: nothing was recorded; free some space on the server and send the request again".into(),
+            );
+        }
         AppError::Internal(format!("database: {e}"))
     }
 }

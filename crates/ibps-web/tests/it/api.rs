@@ -117,7 +117,7 @@ async fn undo_restores_the_learner_exactly() {
     let before = session(&app, &id, &secret).await;
     let (status, _) = post_demo(&app, &id, &secret, json!({ "step": 2, "verdict": "worse" })).await;
     assert_eq!(status, StatusCode::OK);
-    let (status, u) = undo(&app, &id, &secret).await;
+    let (status, u) = undo(&app, &id, &secret, 2).await;
     assert_eq!(status, StatusCode::OK, "{u}");
     assert_eq!(u["undone"], 2);
     let mut after = u["session"].clone();
@@ -129,8 +129,8 @@ async fn undo_restores_the_learner_exactly() {
     }
     assert_eq!(after, before);
     // undo down to the baseline, then nothing is left to undo
-    undo(&app, &id, &secret).await;
-    let (status, v) = undo(&app, &id, &secret).await;
+    undo(&app, &id, &secret, 1).await;
+    let (status, v) = undo(&app, &id, &secret, 0).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -264,7 +264,7 @@ async fn a_verdict_on_the_baseline_is_out_of_turn() {
     )
     .await;
     assert_error(status, &v, StatusCode::CONFLICT, "takes no verdict");
-    let (status, v) = undo(&app, &id, &secret).await;
+    let (status, v) = undo(&app, &id, &secret, 0).await;
     assert_error(status, &v, StatusCode::CONFLICT, "nothing to undo");
 }
 
@@ -633,7 +633,7 @@ async fn speculating_servers_show_exactly_what_plain_servers_show() {
                 s["belief"]["ess"]
             ]));
         }
-        let (_, u) = undo(app, &id, &secret).await;
+        let (_, u) = undo(app, &id, &secret, 3).await;
         seen.push(json!([
             u["session"]["next"]["states"],
             u["session"]["belief"]["posterior_mean"]
@@ -713,6 +713,29 @@ async fn the_reaching_robot_demonstrates_in_its_simulator_and_restores_identical
         r["session"]["belief"]["posterior_mean"]
     );
     assert_eq!(again["best"], r["session"]["best"]);
+}
+
+#[tokio::test]
+async fn the_name_limit_counts_characters() {
+    let app = test_app(Config::default());
+    for (n, want) in [(200, StatusCode::CREATED), (201, StatusCode::BAD_REQUEST)] {
+        let name = "é".repeat(n);
+        let body = json!({ "name": name, "settings": small_settings(), "seed": 1 }).to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_eq!(status, want, "{n} characters ({} bytes): {v}", name.len());
+        if want == StatusCode::CREATED {
+            assert_eq!(v["session"]["name"], name);
+        } else {
+            assert!(
+                v["error"].as_str().unwrap().contains("200 characters"),
+                "{v}"
+            );
+        }
+    }
 }
 
 #[tokio::test]

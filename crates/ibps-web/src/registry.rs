@@ -157,9 +157,7 @@ impl Registry {
     }
 
     fn slots(&self) -> AppResult<MutexGuard<'_, Slots>> {
-        self.slots
-            .lock()
-            .map_err(|_| AppError::Internal("the sessions' lock is poisoned".into()))
+        Ok(crate::state::relock(&self.slots))
     }
 
     /// The budget.
@@ -225,7 +223,7 @@ impl Registry {
         let given = given.ok_or_else(|| {
             AppError::Forbidden(format!(
                 "this session's secret is required in the `{}` header",
-                crate::SESSION_SECRET_HEADER
+                crate::auth::SESSION_SECRET_HEADER
             ))
         })?;
         let slots = self.slots()?;
@@ -235,7 +233,8 @@ impl Registry {
             .ok_or_else(|| AppError::NotFound(format!("no session `{id}` on this server")))?
             .secret
             .as_str();
-        if !secret.is_empty() && crate::constant_time_eq(secret.as_bytes(), given.as_bytes()) {
+        if !secret.is_empty() && crate::auth::constant_time_eq(secret.as_bytes(), given.as_bytes())
+        {
             Ok(())
         } else {
             Err(AppError::Forbidden("wrong session secret".into()))

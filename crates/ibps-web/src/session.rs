@@ -206,6 +206,31 @@ impl Limits {
     }
 }
 
+/// A failure injected into one session's engine, to show that it stays inside that session.
+///
+/// Only a server whose [`crate::Config::inject_faults`] is set (tests; no flag of `ibps teach`
+/// sets it) injects them, into the sessions named after them: `inject-panic` panics while the
+/// learner chooses demonstration 1 or later (as Policy Iteration once did on an MDP with
+/// overflowing features), `inject-nan` renders those demonstrations with a NaN feature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The learner panics.
+    Panic,
+    /// The learner's rendition holds a NaN.
+    NonFinite,
+}
+
+impl Fault {
+    /// The fault a session of this name gets, on a server that injects faults.
+    pub fn for_name(name: &str) -> Option<Fault> {
+        match name {
+            "inject-panic" => Some(Fault::Panic),
+            "inject-nan" => Some(Fault::NonFinite),
+            _ => None,
+        }
+    }
+}
+
 /// The demonstration the session waits a verdict on, as the server renders it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Next {
@@ -249,7 +274,7 @@ pub struct Posted {
 }
 
 /// What posting a demonstration did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Recorded {
     /// The demonstration's step.
     pub step: usize,
@@ -257,6 +282,12 @@ pub struct Recorded {
     pub verdict: Option<Verdict>,
     /// Whether this idempotency key had already been recorded (nothing was recorded now).
     pub duplicate: bool,
+    /// Whether the learner after this verdict had been computed while the expert watched
+    /// ([`crate::speculate`]), so that recording it only installed the result.
+    pub speculated: bool,
+    /// Time the server took to answer, from the request's arrival to the response, ms (filled in
+    /// by the handler).
+    pub server_ms: f64,
 }
 
 /// A live session.
@@ -272,6 +303,7 @@ pub struct Session {
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
     used_speculation: bool,
+    fault: Option<Fault>,
 }
 
 /// The demonstration `learner` asks for next, rendered in the world with the world stream of
@@ -358,6 +390,7 @@ impl Session {
             last_update: None,
             speculation: None,
             used_speculation: false,
+            fault: None,
         })
     }
 
@@ -414,7 +447,13 @@ impl Session {
             last_update,
             speculation: None,
             used_speculation: false,
+            fault: None,
         })
+    }
+
+    /// Injects a fault into this session's engine (tests only, see [`Fault`]).
+    pub fn inject(&mut self, fault: Option<Fault>) {
+        self.fault = fault;
     }
 
     /// The stored row.
@@ -453,7 +492,14 @@ impl Session {
     pub fn pending(&mut self) -> AppResult<&Next> {
         let step = self.step();
         if self.next.as_ref().is_none_or(|n| n.step != step) {
-            self.next = Some(render_next(&self.learner, self.row.seed, &self.world)?);
+            if step > 0 && self.fault == Some(Fault::Panic) {
+                panic!("injected fault: the learner panics choosing demonstration {step}");
+            }
+            let mut next = render_next(&self.learner, self.row.seed, &self.world)?;
+            if step > 0 && self.fault == Some(Fault::NonFinite) {
+                next.features[0] = f64::NAN;
+            }
+            self.next = Some(next);
         }
         Ok(self.next.as_ref().expect("just computed"))
     }
@@ -535,6 +581,8 @@ impl Session {
             step: prev.step,
             verdict: prev.verdict,
             duplicate: true,
+            speculated: false,
+            server_ms: 0.0,
         }))
     }
 
@@ -620,6 +668,18 @@ impl Session {
                 )
             }
         };
+        if let Some(i) = features.iter().position(|x| !x.is_finite()) {
+            let message = format!(
+                "feature {i} of demonstration {step} is {}: the MDP's features overflow along this trajectory",
+                features[i]
+            );
+            // The server's own rendition is ours to get right; the client's states are its input.
+            return Err(if shown_ms.is_some() {
+                AppError::SessionFailed(message)
+            } else {
+                AppError::Invalid(message)
+            });
+        }
         if let Some(ready) = self.take_speculation(&features, posted.verdict) {
             self.learner = ready.learner;
             self.next = Some(Next {
@@ -732,5 +792,130 @@ impl Session {
             cols: mdp.n_states(),
             cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session() -> Session {
+        let row = SessionRow {
+            id: "t".into(),
+            secret: "s".into(),
+            name: String::new(),
+            created_ms: 0,
+            seed: 3,
+            environment: "{\"kind\":\"gridworld\"}".into(),
+            settings: "{}".into(),
+        };
+        let settings = Settings {
+            particles: 200,
+            thin: 2,
+            restarts: 3,
+            samples: 2,
+            horizon: 30,
+            ..Settings::default()
+        };
+        Session::create(
+            row,
+            EnvironmentSpec::Gridworld,
+            settings,
+            &Limits::default(),
+            |_, _| Ok(()),
+        )
+        .unwrap()
+    }
+
+    fn posted(step: usize, verdict: Option<Verdict>) -> Posted {
+        Posted {
+            step,
+            verdict,
+            ..Posted::default()
+        }
+    }
+
+    fn conflict(r: AppResult<impl std::fmt::Debug>, needle: &str) {
+        match r {
+            Err(AppError::Conflict(m)) => assert!(m.contains(needle), "`{m}` lacks `{needle}`"),
+            other => panic!("expected a conflict about `{needle}`, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_baseline_takes_no_verdict_and_later_steps_need_one() {
+        let mut s = session();
+        conflict(s.tell(posted(0, Some(Verdict::Better))), "baseline");
+        s.tell(posted(0, None)).unwrap();
+        conflict(s.tell(posted(1, None)), "needs a verdict");
+        s.tell(posted(1, Some(Verdict::Worse))).unwrap();
+        assert_eq!(s.step(), 2);
+    }
+
+    #[test]
+    fn a_judgment_out_of_turn_changes_nothing() {
+        let mut s = session();
+        s.tell(posted(0, None)).unwrap();
+        let before = s.learner().posterior_mean();
+        conflict(s.tell(posted(2, Some(Verdict::Better))), "out of turn");
+        conflict(s.tell(posted(0, None)), "out of turn");
+        assert_eq!(s.step(), 1);
+        assert_eq!(s.learner().posterior_mean(), before);
+    }
+
+    #[test]
+    fn undo_removes_only_the_last_judgment() {
+        let mut s = session();
+        conflict(s.undo(0), "nothing to undo");
+        s.tell(posted(0, None)).unwrap();
+        conflict(s.undo(0), "nothing to undo");
+        let after_baseline = s.learner().posterior_mean();
+        s.tell(posted(1, Some(Verdict::Better))).unwrap();
+        s.tell(posted(2, Some(Verdict::Worse))).unwrap();
+        conflict(s.undo(1), "not 1");
+        assert_eq!(s.undo(2).unwrap(), 2);
+        conflict(s.undo(2), "not 2");
+        assert_eq!(s.undo(1).unwrap(), 1);
+        assert_eq!(s.learner().posterior_mean(), after_baseline);
+    }
+
+    #[test]
+    fn an_idempotency_key_repeats_one_judgment_only() {
+        let mut s = session();
+        s.tell(posted(0, None)).unwrap();
+        let p = Posted {
+            idempotency_key: Some("k".into()),
+            ..posted(1, Some(Verdict::Better))
+        };
+        assert!(s.repeated(&p).unwrap().is_none());
+        s.tell(p.clone()).unwrap();
+        assert!(s.repeated(&p).unwrap().unwrap().duplicate);
+        let other = Posted {
+            verdict: Some(Verdict::Worse),
+            ..p
+        };
+        conflict(s.repeated(&other), "already used");
+    }
+
+    #[test]
+    fn states_and_features_are_checked() {
+        let mut s = session();
+        let both = Posted {
+            states: Some(vec![12]),
+            features: Some(vec![0.0; 25]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(both), Err(AppError::BadRequest(_))));
+        let out = Posted {
+            states: Some(vec![12, 25]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(out), Err(AppError::Invalid(m)) if m.contains("states[1]")));
+        let short = Posted {
+            features: Some(vec![0.0; 3]),
+            ..posted(0, None)
+        };
+        assert!(matches!(s.tell(short), Err(AppError::Invalid(_))));
+        assert_eq!(s.step(), 0);
     }
 }

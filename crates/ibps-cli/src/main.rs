@@ -53,6 +53,22 @@ fn parse_positive(s: &str) -> Result<f64, String> {
     }
 }
 
+/// Writes `text` to standard output. A reader that closed the pipe early (`ibps run | head`) is
+/// not an error: the command ends quietly, as Unix filters do.
+///
+/// # Errors
+/// Any other write error, such as a full disk.
+pub(crate) fn print_stdout(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(anyhow::Error::new(e).context("cannot write to standard output"))
+        }
+        _ => Ok(()),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -63,10 +79,7 @@ fn main() -> ExitCode {
         Command::Table(args) => report::table(args),
         Command::Teach(args) => teach::run(args),
         Command::Mdp(cmd) => mdp_cmd::run(cmd),
-        Command::Bound { m } => {
-            println!("{}", ibps::lemma1_constant(m));
-            Ok(())
-        }
+        Command::Bound { m } => print_stdout(&format!("{}\n", ibps::lemma1_constant(m))),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -56,7 +56,7 @@ pub fn run(cmd: MdpCommand) -> Result<()> {
     match cmd {
         MdpCommand::Check { file, particles } => {
             let mdp = load_mdp(&file)?;
-            print!("{}", describe(&mdp, particles));
+            crate::print_stdout(&describe(&mdp, particles))?;
             Ok(())
         }
         MdpCommand::Grid(args) => {

@@ -74,7 +74,7 @@ pub fn table(args: TableArgs) -> Result<()> {
         Some(p) => {
             std::fs::write(p, &md).with_context(|| format!("cannot write {}", p.display()))?
         }
-        None => print!("{md}"),
+        None => crate::print_stdout(&md)?,
     }
     Ok(())
 }

@@ -128,7 +128,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         if result.is_ok() {
             let text = std::fs::read_to_string(&out)
                 .with_context(|| format!("cannot read {}", out.display()))?;
-            print!("{text}");
+            crate::print_stdout(&text)?;
         }
         std::fs::remove_file(&out).ok();
     }

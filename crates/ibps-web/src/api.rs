@@ -245,7 +245,8 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
     if let (Some(spec), Some(obj)) = (spec, v.as_object_mut()) {
         obj.remove("agent_noise");
         let learn_range = obj.contains_key("competence_prior");
-        let mut settings: Settings = serde_json::from_value(v).map_err(D::Error::custom)?;
+        let mut settings: Settings =
+            serde_path_to_error::deserialize(v).map_err(D::Error::custom)?;
         settings.set_agent_noise(spec);
         if learn_range && !spec.learn {
             return Err(D::Error::custom(
@@ -254,7 +255,8 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
         }
         return Ok(settings);
     }
-    serde_json::from_value(v).map_err(D::Error::custom)
+    // The field's name stays in the message (`gamma: invalid type ...`).
+    serde_path_to_error::deserialize(v).map_err(D::Error::custom)
 }
 
 /// How reliable the robot believes the teacher is, in words, from the posterior of the

@@ -219,3 +219,29 @@ fn run_learns_on_a_user_mdp_file() {
     );
     assert!(t >= 0.99 * opt, "true utility {t} of {opt}");
 }
+
+#[test]
+fn a_reader_that_closes_the_pipe_early_ends_the_run_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    // Enough rows (well over a pipe's 64 KiB buffer) that the writer meets the closed pipe.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .current_dir(dir.path())
+        .args(["run", "--runs", "2", "--interactions", "300"])
+        .args(SMALL)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run ibps");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.starts_with("{\"header\""), "{first}");
+    // the reader is gone, as `ibps run | head -n 1` leaves it
+    let out = child.wait_with_output().unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -844,7 +844,7 @@ async fn what_the_document_forbids_the_server_refuses() {
         );
     }
     for body in [
-        json!({ "environment": { "kind": "gridworld", "size": 3 } }),
+        json!({ "environment": { "kind": "gridworld", "colour": 3 } }),
         json!({ "settings": { "agent_noise": { "model": "ridge", "param": 0.1, "x": 1 } } }),
         json!({ "settings": { "agent_noise": { "model": "ridge" } } }),
         json!({ "settings": { "agent_noise": { "model": "ridge", "param": 0.0 } } }),
@@ -923,5 +923,5 @@ async fn a_session_can_learn_the_teachers_competence_and_says_so_in_words() {
         request("POST", "/api/sessions", Some(&body), None, None),
     )
     .await;
-    assert_error(status, &v, StatusCode::BAD_REQUEST, "lern");
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "lern");
 }

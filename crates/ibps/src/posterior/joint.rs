@@ -193,28 +193,8 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     if c == 1 {
         return run(0);
     }
-    let threads = std::thread::available_parallelism()
-        .map_or(1, usize::from)
-        .clamp(1, c);
-    let mut parts: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); c];
-    std::thread::scope(|scope| {
-        let run = &run;
-        let handles: Vec<_> = (0..threads)
-            .map(|t| {
-                scope.spawn(move || {
-                    (t..c)
-                        .step_by(threads)
-                        .map(|i| (i, run(i)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        for h in handles {
-            for (i, part) in h.join().expect("a chain thread panicked") {
-                parts[i] = part;
-            }
-        }
-    });
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    let parts = super::mcmc::run_chains(c, threads, run);
     let mut points = Vec::with_capacity(n * start.len());
     let mut params = Vec::with_capacity(n);
     for (p, m) in parts {

@@ -149,11 +149,21 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         }
         out
     };
+    run_chains(c, threads, run).concat()
+}
+
+/// Runs chains `0..c` on up to `threads` threads and returns their outputs in chain order, so the
+/// result never depends on the number of threads.
+pub(crate) fn run_chains<T: Send>(
+    c: usize,
+    threads: usize,
+    run: impl Fn(usize) -> T + Sync,
+) -> Vec<T> {
     if c == 1 {
-        return run(0);
+        return vec![run(0)];
     }
     let threads = threads.clamp(1, c);
-    let mut parts: Vec<Vec<f64>> = vec![Vec::new(); c];
+    let mut parts: Vec<Option<T>> = (0..c).map(|_| None).collect();
     std::thread::scope(|scope| {
         let run = &run;
         let handles: Vec<_> = (0..threads)
@@ -168,11 +178,14 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
             .collect();
         for h in handles {
             for (i, part) in h.join().expect("a chain thread panicked") {
-                parts[i] = part;
+                parts[i] = Some(part);
             }
         }
     });
-    parts.concat()
+    parts
+        .into_iter()
+        .map(|p| p.expect("every chain ran"))
+        .collect()
 }
 
 /// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use ibps::{Noise, Settings, Teacher};
+use ibps::{Noise, Settings, TeacherSpec};
 use ibps_lab::config::{EnvSpec, Plan, PosteriorRecording, Setting};
 use ibps_lab::{ResultsFile, SweepOptions};
 
@@ -93,7 +93,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         settings: vec![Setting {
             label,
             environment,
-            teacher: Teacher::Noisy {
+            teacher: TeacherSpec::Noisy {
                 noise: expert_noise,
             },
             learner: settings,

@@ -13,7 +13,7 @@
 //! [learner]                        # ibps::Settings, shared; name only what changes
 //! particles = 10000
 //!
-//! [teacher]                        # ibps::Teacher, shared
+//! [teacher]                        # ibps::TeacherSpec, shared
 //! kind = "noisy"
 //! noise = "ridge-integrated:1/4"
 //!
@@ -34,8 +34,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail, ensure};
 use ibps::env::ReachingRobot;
 use ibps::mdp::Layout;
-use ibps::rng::stream;
-use ibps::{AgentNoise, Behaviour, Environment, GridWorld, Noise, Settings, Teacher};
+use ibps::rng::{role, stream};
+use ibps::{AgentNoise, Behaviour, Environment, GridWorld, Noise, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
@@ -101,9 +101,6 @@ fn default_model_samples() -> usize {
 fn default_goal_rollouts() -> usize {
     20
 }
-
-/// Stream label of the goal-visits metric's rollouts (apart from the core's roles).
-pub const GOAL_VISITS_ROLE: u64 = 100;
 
 impl Default for EnvSpec {
     fn default() -> Self {
@@ -176,7 +173,7 @@ impl EnvSpec {
                 let metric = move |l: &ibps::Learner| {
                     // Seeded by the run and the interaction: reproducible, thread-independent.
                     let mut rng =
-                        stream(l.seed(), &[GOAL_VISITS_ROLE, l.n_demonstrations() as u64]);
+                        stream(l.seed(), &[role::GOAL_VISITS, l.n_demonstrations() as u64]);
                     let behaviour = Behaviour::Policy(l.best_policy());
                     robot.goal_visits(&behaviour, l.settings().horizon, rollouts, &mut rng)
                 };
@@ -242,7 +239,7 @@ pub struct Setting {
     /// The environment.
     pub environment: EnvSpec,
     /// The simulated teacher.
-    pub teacher: Teacher,
+    pub teacher: TeacherSpec,
     /// The learner's settings.
     pub learner: Settings,
 }
@@ -518,8 +515,8 @@ impl Plan {
             learner
                 .validate()
                 .with_context(|| format!("{place}: learner"))?;
-            let teacher: Teacher = if teacher.is_empty() {
-                Teacher::default()
+            let teacher: TeacherSpec = if teacher.is_empty() {
+                TeacherSpec::default()
             } else {
                 Value::Table(teacher)
                     .try_into()
@@ -585,13 +582,13 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         assert_eq!(b.learner.agent_noise, Noise::RidgeIntegrated(1.0));
         assert_eq!(
             b.teacher,
-            Teacher::Noisy {
+            TeacherSpec::Noisy {
                 noise: Noise::RidgeIntegrated(1.0)
             }
         );
         assert_eq!(
             a.teacher,
-            Teacher::Noisy {
+            TeacherSpec::Noisy {
                 noise: Noise::RidgeIntegrated(0.25)
             }
         );

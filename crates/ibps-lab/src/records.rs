@@ -22,7 +22,7 @@ use std::str::FromStr;
 
 use anyhow::{Context, Result, bail, ensure};
 use ibps::mdp::Layout;
-use ibps::{InteractionRecord, Settings, Teacher};
+use ibps::{InteractionRecord, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{EnvSpec, PosteriorRecording};
@@ -40,7 +40,7 @@ pub struct SettingHeader {
     /// A human-readable name of the environment.
     pub environment_name: String,
     /// The simulated teacher.
-    pub teacher: Teacher,
+    pub teacher: TeacherSpec,
     /// Every learner setting, the strategy included.
     pub learner: Settings,
     /// The teacher's true utility `w*`, unit-normalised.

@@ -15,7 +15,7 @@
 //! - **Finish.** When every job of the file is complete, the file is rewritten in canonical order,
 //!   so the result does not depend on which run finished first.
 
-// `Teacher` and `Settings` are `Copy` today, but new variants may change that: clone them.
+// `TeacherSpec` and `Settings` are `Copy` today, but new variants may change that: clone them.
 #![allow(clippy::clone_on_copy)]
 
 use std::fs::OpenOptions;

@@ -2,7 +2,7 @@
 //! per setting, with 95% confidence intervals over runs, plus the numbers the paper's claims rest
 //! on, and paired differences between chosen settings.
 
-// `Teacher` is `Copy` today but new variants may change that: keep borrowing it.
+// `TeacherSpec` is `Copy` today but new variants may change that: keep borrowing it.
 #![allow(clippy::needless_borrows_for_generic_args)]
 
 use std::fmt::Write;

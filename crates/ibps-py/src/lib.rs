@@ -854,7 +854,7 @@ fn run<'py>(
         settings: vec![Setting {
             label,
             environment: EnvSpec::default(),
-            teacher: ibps::Teacher::Noisy {
+            teacher: ibps::TeacherSpec::Noisy {
                 noise: expert_noise,
             },
             learner,

@@ -377,7 +377,7 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
     let belief = Belief {
         n_judgments,
         n_cant_tell,
-        particles: learner.posterior().n(),
+        particles: learner.posterior().n_particles(),
         ess: learner.posterior().ess(),
         certainty: mean.iter().map(|x| x * x).sum::<f64>().sqrt(),
         spread: spread.iter().sum::<f64>() / spread.len().max(1) as f64,

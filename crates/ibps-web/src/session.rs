@@ -131,7 +131,7 @@ impl EnvironmentSpec {
                 .map(tabular)
                 .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
             EnvironmentSpec::Reaching {} => {
-                let mut rng = stream(seed, &[role::WORLD, u64::MAX]);
+                let mut rng = stream(seed, &role::MODEL);
                 let ReachingWorld { robot, model } = ReachingRobot::paper()
                     .world(reaching::MODEL_SAMPLES, &mut rng)
                     .map_err(AppError::internal)?;

@@ -8,7 +8,9 @@
 
 use ibps::env::reaching::{MODEL_SAMPLES, ReachingRobot};
 use ibps::rng::{derive, role, stream};
-use ibps::{Behaviour, Environment, InteractionRecord, Learner, Noise, Teacher, run_simulated};
+use ibps::{
+    Behaviour, Environment, InteractionRecord, Learner, Noise, Settings, TeacherSpec, run_simulated,
+};
 
 fn rounded(xs: &[f64]) -> Vec<f64> {
     xs.iter().map(|x| (x * 100.0).round() / 100.0).collect()
@@ -21,7 +23,7 @@ fn main() -> ibps::Result<()> {
         .collect();
     let runs = args.first().copied().unwrap_or(5);
     let interactions = args.get(1).copied().unwrap_or(15);
-    let mut settings = ReachingRobot::paper_settings();
+    let mut settings = Settings::reaching();
     if let Some(&n) = args.get(2) {
         settings.particles = n;
     }
@@ -29,7 +31,7 @@ fn main() -> ibps::Result<()> {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0.5);
-    let teacher = Teacher::Noisy {
+    let teacher = TeacherSpec::Noisy {
         noise: Noise::RidgeIntegrated(m_e),
     };
     if let Ok(s) = std::env::var("STRATEGY") {
@@ -45,7 +47,7 @@ fn main() -> ibps::Result<()> {
     );
     let robot = ReachingRobot::paper();
     // one model for all runs, estimated from the simulator on its own stream
-    let world = robot.world(MODEL_SAMPLES, &mut stream(seed, &[role::WORLD, u64::MAX]))?;
+    let world = robot.world(MODEL_SAMPLES, &mut stream(seed, &role::MODEL))?;
     let w_star = if goal_only {
         ReachingRobot::goal_only_utility()
     } else {

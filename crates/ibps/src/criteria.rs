@@ -23,7 +23,7 @@
 //! `max EUS_N >= max EPU_N - L_N`.
 
 use crate::mdp::{Mdp, PiOptions, expected_features, policy_iteration};
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 use crate::posterior::Posterior;
 use crate::sphere::dot;
 

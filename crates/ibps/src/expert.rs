@@ -4,7 +4,7 @@
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 use crate::rng::Rng64;
 use crate::sphere::dot;
 

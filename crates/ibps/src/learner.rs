@@ -96,6 +96,23 @@ impl Default for Settings {
 }
 
 impl Settings {
+    /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
+    /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
+    /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human
+    /// expert is read with `M = 1/2`; a simulated study gives its expert `M_E = 1/2` too and makes
+    /// 5 runs.
+    pub fn reaching() -> Settings {
+        Settings {
+            agent_noise: Noise::RidgeIntegrated(0.5),
+            particles: 50_000,
+            rejuvenate: false,
+            restarts: 50,
+            gamma: 0.95,
+            horizon: 80,
+            ..Settings::default()
+        }
+    }
+
     /// The posterior's part.
     pub fn posterior(&self) -> PosteriorConfig {
         PosteriorConfig {

@@ -48,10 +48,10 @@ pub use learner::{
     dimension_warning, run_simulated,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
-pub use noise::{AgentNoise, Noise, NoiseModel, lemma1_constant};
+pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
-pub use teacher::{FallibleExpert, Teacher};
+pub use teacher::{FallibleExpert, TeacherSpec};
 
 /// The README's examples, compiled and run as doc tests.
 #[cfg(doctest)]

@@ -25,19 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// A model of how a fallible judge answers a comparison.
-pub trait NoiseModel {
-    /// `P(u > u' | z)` with `z = <w, u - u'>`.
-    fn p(&self, z: f64) -> f64;
-    /// `ln P(u > u' | z)`, accurate far into the tails; `-inf` exactly where `p` is 0, never NaN
-    /// for a non-NaN `z`.
-    fn ln_p(&self, z: f64) -> f64;
-    /// The margin below which the probability is exactly zero: `p(z) > 0` iff `z > -margin`
-    /// (`Some(0.0)` for the noiseless model means `z >= 0`); `None` when `p > 0` everywhere.
-    fn zero_below(&self) -> Option<f64>;
-}
-
-/// The five noise models of the SPEC, as one serialisable value.
+/// The five models of how a fallible judge answers a comparison, as one serialisable value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(
     tag = "model",
@@ -210,8 +198,9 @@ fn ln_half_erfc(t: f64) -> f64 {
     }
 }
 
-impl NoiseModel for Noise {
-    fn p(&self, z: f64) -> f64 {
+impl Noise {
+    /// `P(u > u' | z)` with `z = <w, u - u'>`.
+    pub fn p(&self, z: f64) -> f64 {
         match *self {
             Noise::RidgeIntegrated(m) => {
                 if z >= m {
@@ -248,7 +237,9 @@ impl NoiseModel for Noise {
         }
     }
 
-    fn ln_p(&self, z: f64) -> f64 {
+    /// `ln P(u > u' | z)`, accurate far into the tails; `-inf` exactly where `p` is 0, never NaN
+    /// for a non-NaN `z`.
+    pub fn ln_p(&self, z: f64) -> f64 {
         match *self {
             Noise::RidgeIntegrated(m) => {
                 if z >= m {
@@ -268,7 +259,9 @@ impl NoiseModel for Noise {
         }
     }
 
-    fn zero_below(&self) -> Option<f64> {
+    /// The margin below which the probability is exactly zero: `p(z) > 0` iff `z > -margin`
+    /// (`Some(0.0)` for the noiseless model means `z >= 0`); `None` when `p > 0` everywhere.
+    pub fn zero_below(&self) -> Option<f64> {
         match *self {
             Noise::RidgeIntegrated(m) => Some(m),
             Noise::Ridge(d) => Some(d),
@@ -322,7 +315,7 @@ impl Noise {
     }
 
     /// `P(better | z)` in the three-answer model with abstention propensity `c` in `[0, 1)`
-    /// (`c = 0`: the binary [`NoiseModel::p`]).
+    /// (`c = 0`: the binary [`Noise::p`]).
     pub fn p_better(&self, z: f64, c: f64) -> f64 {
         if c == 0.0 || !self.has_threshold() {
             return self.p(z);

@@ -43,6 +43,11 @@ pub mod role {
     pub const WORLD: u64 = 5;
     /// Per-run seeds of a sweep.
     pub const RUN: u64 = 6;
+    /// The rollouts of the reaching robot's goal-visits metric (one stream per interaction).
+    pub const GOAL_VISITS: u64 = 100;
+    /// The path of the stream a tabular model is estimated from (the reaching robot's model of
+    /// a web session): a path rather than one label, because stored sessions were built with it.
+    pub const MODEL: [u64; 2] = [WORLD, u64::MAX];
 }
 
 #[cfg(test)]

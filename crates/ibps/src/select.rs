@@ -24,7 +24,6 @@ use crate::mdp::{
     Behaviour, Mdp, PiOptions, Policy, expected_features, policy_iteration, policy_iteration_from,
     sample_trajectory,
 };
-use crate::noise::NoiseModel;
 use crate::posterior::Posterior;
 
 /// Settings of the selection step; `Default` is the paper's.
@@ -304,7 +303,9 @@ pub struct Scorer<'a> {
 impl<'a> Scorer<'a> {
     /// Prepares scoring against `u_best`.
     pub fn new(post: &'a Posterior, u_best: &[f64]) -> Self {
-        let alive: Vec<usize> = (0..post.n()).filter(|&i| post.weights()[i] > 0.0).collect();
+        let alive: Vec<usize> = (0..post.n_particles())
+            .filter(|&i| post.weights()[i] > 0.0)
+            .collect();
         let n_alive = alive.len();
         let dim = post.dim();
         let mut columns = vec![0.0; dim * n_alive];

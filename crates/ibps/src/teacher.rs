@@ -1,6 +1,6 @@
 //! Simulated teachers: the fallible experts of simulation studies, as serialisable settings.
 //!
-//! [`Teacher::Noisy`] is the SPEC's simulated expert: true utility `w*` and a noise model
+//! [`TeacherSpec::Noisy`] is the SPEC's simulated expert: true utility `w*` and a noise model
 //! (`M_E` for `ridge-integrated`). The others are the "irrational" teachers of B-Pref (Lee et al.,
 //! NeurIPS 2021 Datasets and Benchmarks), in the field's vocabulary, each on top of a noise model
 //! where that makes sense. With `z = <w*, u_new - u_best>`:
@@ -36,7 +36,7 @@ use crate::sphere::dot;
 /// A kind of simulated teacher.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum Teacher {
+pub enum TeacherSpec {
     /// Answers "better" with probability `P_E(<w*, u - u_best>)`.
     Noisy {
         /// The expert's noise model.
@@ -76,34 +76,34 @@ pub enum Teacher {
     },
 }
 
-impl Default for Teacher {
+impl Default for TeacherSpec {
     fn default() -> Self {
-        Teacher::Noisy {
+        TeacherSpec::Noisy {
             noise: Noise::RidgeIntegrated(0.25),
         }
     }
 }
 
-impl Teacher {
+impl TeacherSpec {
     /// The kebab-case kind.
     pub fn name(&self) -> &'static str {
         match self {
-            Teacher::Noisy { .. } => "noisy",
-            Teacher::Flip { .. } => "flip",
-            Teacher::Myopic { .. } => "myopic",
-            Teacher::Abstain { .. } => "abstain",
-            Teacher::Rational { .. } => "rational",
+            TeacherSpec::Noisy { .. } => "noisy",
+            TeacherSpec::Flip { .. } => "flip",
+            TeacherSpec::Myopic { .. } => "myopic",
+            TeacherSpec::Abstain { .. } => "abstain",
+            TeacherSpec::Rational { .. } => "rational",
         }
     }
 
     /// The noise model the teacher answers with (before flips and abstentions).
     pub fn noise(&self) -> Noise {
         match *self {
-            Teacher::Noisy { noise }
-            | Teacher::Flip { noise, .. }
-            | Teacher::Myopic { noise, .. }
-            | Teacher::Abstain { noise, .. } => noise,
-            Teacher::Rational { beta } => Noise::Logistic(1.0 / beta),
+            TeacherSpec::Noisy { noise }
+            | TeacherSpec::Flip { noise, .. }
+            | TeacherSpec::Myopic { noise, .. }
+            | TeacherSpec::Abstain { noise, .. } => noise,
+            TeacherSpec::Rational { beta } => Noise::Logistic(1.0 / beta),
         }
     }
 
@@ -114,19 +114,19 @@ impl Teacher {
     pub fn validate(&self) -> Result<()> {
         let bad = |name, message: String| Err(Error::Config { name, message });
         match *self {
-            Teacher::Flip { epsilon, .. } if !(0.0..=1.0).contains(&epsilon) => {
+            TeacherSpec::Flip { epsilon, .. } if !(0.0..=1.0).contains(&epsilon) => {
                 return bad("epsilon", format!("must lie in [0, 1], got {epsilon}"));
             }
-            Teacher::Myopic { gamma, .. } if !(gamma > 0.0 && gamma <= 1.0) => {
+            TeacherSpec::Myopic { gamma, .. } if !(gamma > 0.0 && gamma <= 1.0) => {
                 return bad("gamma", format!("must lie in (0, 1], got {gamma}"));
             }
-            Teacher::Abstain { equal, .. } if !(equal >= 0.0 && equal.is_finite()) => {
+            TeacherSpec::Abstain { equal, .. } if !(equal >= 0.0 && equal.is_finite()) => {
                 return bad("equal", format!("must be finite and >= 0, got {equal}"));
             }
-            Teacher::Abstain { skip: Some(s), .. } if !s.is_finite() => {
+            TeacherSpec::Abstain { skip: Some(s), .. } if !s.is_finite() => {
                 return bad("skip", format!("must be finite, got {s}"));
             }
-            Teacher::Rational { beta } if !(beta > 0.0 && beta.is_finite()) => {
+            TeacherSpec::Rational { beta } if !(beta > 0.0 && beta.is_finite()) => {
                 return bad("beta", format!("must be finite and > 0, got {beta}"));
             }
             _ => {}
@@ -136,13 +136,13 @@ impl Teacher {
 
     /// The teacher for true utility `w_star`, drawing from `rng`. The myopic teacher reads the
     /// state utility `r(s) = w*[s]` (one-hot features, as in both of the paper's worlds); use
-    /// [`Teacher::build_for`] for other feature maps.
+    /// [`TeacherSpec::build_for`] for other feature maps.
     ///
     /// # Errors
-    /// [`Teacher::validate`]'s errors; errors of [`SimulatedExpert::new`].
+    /// [`TeacherSpec::validate`]'s errors; errors of [`SimulatedExpert::new`].
     pub fn build(&self, w_star: &[f64], rng: Rng64) -> Result<Box<dyn Expert + Send>> {
         match *self {
-            Teacher::Noisy { noise } => Ok(Box::new(SimulatedExpert::new(w_star, noise, rng)?)),
+            TeacherSpec::Noisy { noise } => Ok(Box::new(SimulatedExpert::new(w_star, noise, rng)?)),
             _ => {
                 let w = crate::sphere::unit(w_star, w_star.len(), "w_star")?;
                 Ok(Box::new(FallibleExpert::new(*self, w.clone(), w, rng)?))
@@ -150,11 +150,11 @@ impl Teacher {
         }
     }
 
-    /// As [`Teacher::build`], with the myopic teacher's state utilities `r(s) = <w*, phi(s)>`
+    /// As [`TeacherSpec::build`], with the myopic teacher's state utilities `r(s) = <w*, phi(s)>`
     /// taken from `mdp`'s features.
     ///
     /// # Errors
-    /// As [`Teacher::build`]; [`Error::Dimension`] when `w_star` does not fit `mdp`.
+    /// As [`TeacherSpec::build`]; [`Error::Dimension`] when `w_star` does not fit `mdp`.
     pub fn build_for(
         &self,
         mdp: &Mdp,
@@ -162,7 +162,7 @@ impl Teacher {
         rng: Rng64,
     ) -> Result<Box<dyn Expert + Send>> {
         match *self {
-            Teacher::Noisy { .. } => self.build(w_star, rng),
+            TeacherSpec::Noisy { .. } => self.build(w_star, rng),
             _ => {
                 let w = crate::sphere::unit(w_star, mdp.dim(), "w_star")?;
                 let r = mdp.reward(&w)?;
@@ -172,10 +172,10 @@ impl Teacher {
     }
 }
 
-/// A simulated expert for the teachers other than [`Teacher::Noisy`].
+/// A simulated expert for the teachers other than [`TeacherSpec::Noisy`].
 #[derive(Debug, Clone)]
 pub struct FallibleExpert {
-    teacher: Teacher,
+    teacher: TeacherSpec,
     w_star: Vec<f64>,
     state_utility: Vec<f64>,
     noise: Noise,
@@ -187,9 +187,9 @@ impl FallibleExpert {
     /// (`r(s) = <w*, phi(s)>`, read by the myopic teacher) and its own random stream.
     ///
     /// # Errors
-    /// [`Teacher::validate`]'s errors.
+    /// [`TeacherSpec::validate`]'s errors.
     pub fn new(
-        teacher: Teacher,
+        teacher: TeacherSpec,
         w_star: Vec<f64>,
         state_utility: Vec<f64>,
         rng: Rng64,
@@ -230,8 +230,8 @@ impl Expert for FallibleExpert {
     fn judge(&mut self, new: Shown<'_>, best: Shown<'_>) -> Verdict {
         let (a, b) = (dot(&self.w_star, new.u), dot(&self.w_star, best.u));
         match self.teacher {
-            Teacher::Noisy { .. } | Teacher::Rational { .. } => self.answer(a - b),
-            Teacher::Flip { epsilon, .. } => {
+            TeacherSpec::Noisy { .. } | TeacherSpec::Rational { .. } => self.answer(a - b),
+            TeacherSpec::Flip { epsilon, .. } => {
                 let v = self.answer(a - b);
                 if self.rng.random::<f64>() < epsilon {
                     match v {
@@ -243,11 +243,11 @@ impl Expert for FallibleExpert {
                     v
                 }
             }
-            Teacher::Myopic { gamma, .. } => {
+            TeacherSpec::Myopic { gamma, .. } => {
                 let z = self.myopic_utility(new, gamma) - self.myopic_utility(best, gamma);
                 self.answer(z)
             }
-            Teacher::Abstain { equal, skip, .. } => {
+            TeacherSpec::Abstain { equal, skip, .. } => {
                 let both_bad = skip.is_some_and(|t| a < t && b < t);
                 if (a - b).abs() < equal || both_bad {
                     Verdict::CantTell
@@ -274,7 +274,7 @@ mod tests {
 
     /// Draws `n` verdicts of `teacher` on the same pair and counts them.
     fn counts(
-        teacher: Teacher,
+        teacher: TeacherSpec,
         w: &[f64],
         new: Shown<'_>,
         best: Shown<'_>,
@@ -296,49 +296,50 @@ mod tests {
 
     #[test]
     fn teachers_parse_from_sweep_style_settings() {
-        let t: Teacher = serde_json::from_str(
+        let t: TeacherSpec = serde_json::from_str(
             r#"{"kind": "flip", "epsilon": 0.1, "noise": {"model": "ridge-integrated", "param": 0.25}}"#,
         )
         .unwrap();
         assert_eq!(
             t,
-            Teacher::Flip {
+            TeacherSpec::Flip {
                 epsilon: 0.1,
                 noise: Noise::RidgeIntegrated(0.25)
             }
         );
-        let t: Teacher = serde_json::from_str(r#"{"kind": "abstain", "equal": 0.02}"#).unwrap();
+        let t: TeacherSpec = serde_json::from_str(r#"{"kind": "abstain", "equal": 0.02}"#).unwrap();
         assert_eq!(
             t,
-            Teacher::Abstain {
+            TeacherSpec::Abstain {
                 equal: 0.02,
                 skip: None,
                 noise: Noise::default()
             }
         );
-        let t: Teacher = serde_json::from_str(r#"{"kind": "rational", "beta": 20}"#).unwrap();
+        let t: TeacherSpec = serde_json::from_str(r#"{"kind": "rational", "beta": 20}"#).unwrap();
         assert_eq!(t.noise(), Noise::Logistic(0.05));
         for t in [
-            Teacher::default(),
-            Teacher::Myopic {
+            TeacherSpec::default(),
+            TeacherSpec::Myopic {
                 gamma: 0.9,
                 noise: Noise::Noiseless,
             },
-            Teacher::Abstain {
+            TeacherSpec::Abstain {
                 equal: 0.0,
                 skip: Some(0.1),
                 noise: Noise::Gaussian(0.1),
             },
         ] {
-            let back: Teacher = serde_json::from_str(&serde_json::to_string(&t).unwrap()).unwrap();
+            let back: TeacherSpec =
+                serde_json::from_str(&serde_json::to_string(&t).unwrap()).unwrap();
             assert_eq!(back, t);
         }
         assert!(
-            serde_json::from_str::<Teacher>(r#"{"kind": "flip", "epsilon": 0.1, "eps": 1}"#)
+            serde_json::from_str::<TeacherSpec>(r#"{"kind": "flip", "epsilon": 0.1, "eps": 1}"#)
                 .is_err()
         );
         assert!(
-            Teacher::Flip {
+            TeacherSpec::Flip {
                 epsilon: 1.5,
                 noise: Noise::Noiseless
             }
@@ -346,14 +347,14 @@ mod tests {
             .is_err()
         );
         assert!(
-            Teacher::Myopic {
+            TeacherSpec::Myopic {
                 gamma: 0.0,
                 noise: Noise::Noiseless
             }
             .validate()
             .is_err()
         );
-        assert!(Teacher::Rational { beta: -1.0 }.validate().is_err());
+        assert!(TeacherSpec::Rational { beta: -1.0 }.validate().is_err());
     }
 
     /// On a clear comparison (`z = 1 >= M`) the noise model always says "better", so every
@@ -364,7 +365,7 @@ mod tests {
         let w = [1.0, 0.0];
         let (good, bad) = ([1.0, 0.0], [0.0, 1.0]);
         for epsilon in [0.0, 0.1, 0.3] {
-            let t = Teacher::Flip {
+            let t = TeacherSpec::Flip {
                 epsilon,
                 noise: Noise::RidgeIntegrated(0.5),
             };
@@ -400,7 +401,7 @@ mod tests {
             dot(&w, &ua) > dot(&w, &ub),
             "the discounted utility prefers A"
         );
-        let myopic = Teacher::Myopic {
+        let myopic = TeacherSpec::Myopic {
             gamma: 0.8,
             noise: Noise::Noiseless,
         };
@@ -413,14 +414,14 @@ mod tests {
             assert_eq!(e.judge(shown(&a, &ua), shown(&b, &ub)), Verdict::Worse);
         }
         // gamma = 1 weighs every step alike: A and B visit the same states, a tie (answered at random)
-        let flat = Teacher::Myopic {
+        let flat = TeacherSpec::Myopic {
             gamma: 1.0,
             noise: Noise::Noiseless,
         };
         let c = counts(flat, &w, shown(&b, &ub), shown(&a, &ua), 2000);
         assert!(c[0] > 800 && c[1] > 800, "{c:?}");
         // the plain noisy teacher prefers A
-        let mut noisy = Teacher::Noisy {
+        let mut noisy = TeacherSpec::Noisy {
             noise: Noise::Noiseless,
         }
         .build(&w, stream(1, &[]))
@@ -431,7 +432,7 @@ mod tests {
     #[test]
     fn abstain_teacher_abstains_in_the_window_and_answers_outside_it() {
         let w = [1.0, 0.0];
-        let t = Teacher::Abstain {
+        let t = TeacherSpec::Abstain {
             equal: 0.05,
             skip: Some(0.2),
             noise: Noise::Noiseless,
@@ -460,7 +461,7 @@ mod tests {
         for beta in [1.0, 20.0, 100.0] {
             let n = 20_000;
             let c = counts(
-                Teacher::Rational { beta },
+                TeacherSpec::Rational { beta },
                 &w,
                 shown(&[], &u),
                 shown(&[], &u2),
@@ -480,11 +481,11 @@ mod tests {
         let w = [0.6, 0.8];
         let (u, u2) = ([0.5, 0.5], [0.55, 0.45]);
         for t in [
-            Teacher::Flip {
+            TeacherSpec::Flip {
                 epsilon: 0.2,
                 noise: Noise::RidgeIntegrated(0.5),
             },
-            Teacher::Rational { beta: 10.0 },
+            TeacherSpec::Rational { beta: 10.0 },
         ] {
             let run = || {
                 let mut e = t.build(&w, stream(5, &[])).unwrap();

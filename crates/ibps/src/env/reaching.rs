@@ -42,9 +42,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::learner::Settings;
 use crate::mdp::{Behaviour, Environment, Mdp};
-use crate::noise::Noise;
 
 /// Number of abstract states: 5 distances x 3 orientations, plus "no target in sight".
 pub const N_STATES: usize = 16;
@@ -214,22 +212,6 @@ impl ReachingRobot {
             },
             start_sigma: 0.01,
             start_sigma_deg: 2.0,
-        }
-    }
-
-    /// The paper's learner settings for this task: `M_A = 1/2` (`ridge-integrated`), 50,000
-    /// particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step demonstrations; the rest at
-    /// the defaults (`K_max = 20`, `m = 10`). The paper's human expert is read with `M = 1/2`; a
-    /// simulated study gives its expert `M_E = 1/2` too and makes 5 runs.
-    pub fn paper_settings() -> Settings {
-        Settings {
-            agent_noise: Noise::RidgeIntegrated(0.5),
-            particles: 50_000,
-            rejuvenate: false,
-            restarts: 50,
-            gamma: 0.95,
-            horizon: 80,
-            ..Settings::default()
         }
     }
 
@@ -732,24 +714,25 @@ mod tests {
             "docked {docked}, random {random}"
         );
         assert_eq!(ReachingRobot::goal_fraction(&[GOAL, 0, GOAL, 15]), 0.5);
-        ReachingRobot::paper_settings().validate().unwrap();
+        crate::learner::Settings::reaching().validate().unwrap();
     }
 
     #[test]
     fn a_short_ibps_run_in_the_simulator_records_goal_visits() {
-        use crate::learner::{Learner, run_simulated};
+        use crate::learner::{Learner, Settings, run_simulated};
+        use crate::noise::Noise;
         use crate::rng::role;
-        use crate::teacher::Teacher;
+        use crate::teacher::TeacherSpec;
         let r = ReachingRobot::paper();
         let world = r.world(5_000, &mut stream(3, &[role::WORLD])).unwrap();
         let settings = Settings {
             particles: 500,
             restarts: 5,
             samples: 2,
-            ..ReachingRobot::paper_settings()
+            ..Settings::reaching()
         };
         let mut learner = Learner::new(world.model().clone(), settings, 3).unwrap();
-        let teacher = Teacher::Noisy {
+        let teacher = TeacherSpec::Noisy {
             noise: Noise::RidgeIntegrated(0.5),
         };
         let mut expert = teacher

@@ -15,7 +15,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::{Diffs, Posterior, PosteriorConfig};
 use crate::error::{Error, Result};
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 use crate::sphere;
 
 /// One Metropolis chain's state and scratch space.
@@ -254,7 +254,7 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<Vec<f64>> {
             .map(|i| (target - sphere::dot(w, diffs.get(i))).max(0.0))
             .sum()
     };
-    let mut ranked: Vec<(f64, usize)> = (0..post.n())
+    let mut ranked: Vec<(f64, usize)> = (0..post.n_particles())
         .map(|i| (violation(post.point(i)), i))
         .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));

@@ -25,7 +25,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 use crate::sphere;
 
 /// Settings of the particle posterior; `Default` is the paper's.
@@ -373,7 +373,7 @@ impl Posterior {
     }
 
     /// Number of particles.
-    pub fn n(&self) -> usize {
+    pub fn n_particles(&self) -> usize {
         self.ln_weights.len()
     }
     /// Dimension `D`.
@@ -563,7 +563,7 @@ impl Posterior {
         }
         self.n_seen = diffs.len();
         let alive = self.normalize();
-        let threshold = self.n() as f64 / self.config.ess_ratio;
+        let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
             if joint {

@@ -68,7 +68,7 @@ fn importance_weights_match_quadrature_on_the_circle() {
         );
     }
     let ess = post.ess();
-    assert!(ess >= 1.0 && ess <= post.n() as f64);
+    assert!(ess >= 1.0 && ess <= post.n_particles() as f64);
     assert!((post.weights().iter().sum::<f64>() - 1.0).abs() < 1e-12);
 }
 
@@ -86,7 +86,7 @@ fn metropolis_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
     let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
     let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
     assert!(report.rejuvenated);
-    assert!((post.ess() - post.n() as f64).abs() < 1e-6);
+    assert!((post.ess() - post.n_particles() as f64).abs() < 1e-6);
     let mean = post.mean();
     for (j, &m) in mean.iter().enumerate() {
         let exact = circle_expectation(&diffs, &noise, |w| w[j]);
@@ -108,7 +108,7 @@ fn metropolis_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
         );
     }
     // second moments too
-    let m00: f64 = (0..post.n())
+    let m00: f64 = (0..post.n_particles())
         .map(|i| post.weights()[i] * post.point(i)[0].powi(2))
         .sum();
     let exact = sphere_expectation(&diffs, &noise, |w| w[0] * w[0]);
@@ -139,7 +139,7 @@ fn later_updates_only_add_judgments_made_after_rejuvenation() {
         p
     };
     assert_eq!(post2.points(), &before[..]);
-    for i in 0..post2.n() {
+    for i in 0..post2.n_particles() {
         let want = noise.ln_p(crate::sphere::dot(post2.point(i), &[0.1, 0.5]));
         let got = post2.ln_weights()[i];
         assert!(got == want || (got - want).abs() < 1e-12, "{got} vs {want}");
@@ -157,7 +157,7 @@ fn degenerate_weights_are_recovered_from_a_feasible_point() {
     let report = post.observe(&diffs, |c| stream(9, &[c as u64])).unwrap();
     assert!(report.degenerate && report.rejuvenated);
     assert!(post.weights().iter().all(|w| w.is_finite()));
-    for i in 0..post.n() {
+    for i in 0..post.n_particles() {
         assert!(
             crate::sphere::dot(post.point(i), &[1.0, 0.0, 0.0]) > -0.25,
             "particle {i} violates the judgment"
@@ -250,9 +250,9 @@ mod props {
                 Ok(r) => {
                     let sum: f64 = post.weights().iter().sum();
                     prop_assert!((sum - 1.0).abs() < 1e-9);
-                    prop_assert!(r.ess >= 1.0 - 1e-9 && r.ess <= post.n() as f64 + 1e-9);
+                    prop_assert!(r.ess >= 1.0 - 1e-9 && r.ess <= post.n_particles() as f64 + 1e-9);
                     prop_assert!(post.mean().iter().all(|x| x.is_finite()));
-                    for i in 0..post.n() {
+                    for i in 0..post.n_particles() {
                         prop_assert!((crate::sphere::norm(post.point(i)) - 1.0).abs() < 1e-9);
                     }
                 }
@@ -408,7 +408,7 @@ fn cant_tell_with_a_fixed_m_uses_the_joint_chain_and_matches_quadrature() {
         .observe(&plain, |c| stream(16, &[c as u64]))
         .unwrap();
     let tie = |p: &Posterior| {
-        (0..p.n())
+        (0..p.n_particles())
             .map(|i| p.weights()[i] * (p.point(i)[0] + p.point(i)[1]).abs())
             .sum::<f64>()
     };

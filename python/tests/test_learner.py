@@ -119,6 +119,32 @@ def test_every_setting_is_in_the_type_stubs():
     assert names <= kwonly(run)
 
 
+def test_the_type_stubs_defaults_are_the_engines():
+    import ast
+    import pathlib
+
+    stub = pathlib.Path(ibps.__file__).with_name("_ibps.pyi")
+    tree = ast.parse(stub.read_text())
+    engine = ibps.Learner(ibps.Mdp.gridworld()).settings
+    engine["agent_noise"] = "{model}:{param}".format(**engine["agent_noise"])
+    engine.setdefault("competence_prior", None)
+
+    def defaults(fn):
+        return {
+            a.arg: ast.literal_eval(d)
+            for a, d in zip(fn.args.kwonlyargs, fn.args.kw_defaults)
+            if a.arg in engine
+        }
+
+    learner_init = next(
+        f for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "Learner"
+        for f in c.body if isinstance(f, ast.FunctionDef) and f.name == "__init__"
+    )
+    run = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "run")
+    for fn in (learner_init, run):
+        assert defaults(fn) == engine, fn.name
+
+
 def test_help_shows_the_api():
     for obj in [ibps, ibps.Mdp, ibps.Mdp.load, ibps.Mdp.from_gymnasium, ibps.Learner,
                 ibps.Learner.tell, ibps.run, ibps.read_results]:

@@ -4,53 +4,56 @@
 use clap::Args;
 use ibps::{AgentNoise, Settings, Strategy};
 
-/// Settings of the learner (defaults: the paper's grid-world study).
+/// The defaults of every flag: the learner's one source of defaults.
+const DEFAULT: Settings = Settings::DEFAULT;
+
+/// Settings of the learner (defaults: [`Settings::default`], the paper's grid-world study).
 #[derive(Args, Debug, Clone)]
 pub struct LearnArgs {
     /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless), or MODEL:learn to infer the parameter from the judgments (log-uniform prior on [1/16, 2]).
-    #[arg(long, default_value = "ridge-integrated:0.25")]
+    #[arg(long, default_value_t = DEFAULT.agent_noise_spec())]
     pub agent_noise: AgentNoise,
     /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = DEFAULT.cant_tell)]
     pub cant_tell: f64,
     /// How the next policy is chosen.
-    #[arg(long, default_value = "eus")]
+    #[arg(long, default_value_t = DEFAULT.strategy)]
     pub strategy: Strategy,
     /// Particles n.
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = DEFAULT.particles)]
     pub particles: usize,
     /// Rejuvenate when ESS < n / r.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = DEFAULT.ess_ratio)]
     pub ess_ratio: f64,
     /// MCMC thinning: the chain runs thin * n steps.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = DEFAULT.thin)]
     pub thin: usize,
     /// Smallest MCMC proposal radius.
-    #[arg(long, default_value_t = 0.4)]
+    #[arg(long, default_value_t = DEFAULT.d_min)]
     pub d_min: f64,
     /// Largest MCMC proposal radius.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = DEFAULT.d_max)]
     pub d_max: f64,
     /// Independent MCMC chains (results depend on this, never on the thread count).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = DEFAULT.chains)]
     pub chains: usize,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
     /// Restarts R of query iteration.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = DEFAULT.restarts)]
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = DEFAULT.k_max)]
     pub k_max: usize,
     /// Trajectories m sampled to score a candidate (0: score u_bar).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = DEFAULT.samples)]
     pub samples: usize,
     /// Demonstration horizon H.
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = DEFAULT.horizon)]
     pub horizon: usize,
     /// Discount gamma in (0, 1].
-    #[arg(long, default_value_t = 0.95)]
+    #[arg(long, default_value_t = DEFAULT.gamma)]
     pub gamma: f64,
     /// Do not L1-normalise trajectory features.
     #[arg(long)]
@@ -83,5 +86,71 @@ impl TryFrom<&LearnArgs> for Settings {
         s.set_agent_noise(a.agent_noise);
         s.validate()?;
         Ok(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        learn: LearnArgs,
+    }
+
+    fn parse(args: &[&str]) -> Settings {
+        let cli = Cli::try_parse_from(std::iter::once("ibps").chain(args.iter().copied()))
+            .expect("flags parse");
+        Settings::try_from(&cli.learn).expect("valid settings")
+    }
+
+    #[test]
+    fn the_flags_defaults_are_the_settings_defaults() {
+        assert_eq!(parse(&[]), Settings::default());
+    }
+
+    #[test]
+    fn every_flag_reaches_its_setting() {
+        let s = parse(&[
+            "--agent-noise=gaussian:learn",
+            "--strategy=eus-n",
+            "--particles=7",
+            "--ess-ratio=3",
+            "--thin=9",
+            "--d-min=0.5",
+            "--d-max=2",
+            "--chains=2",
+            "--no-rejuvenate",
+            "--restarts=4",
+            "--k-max=6",
+            "--samples=0",
+            "--horizon=11",
+            "--gamma=0.9",
+            "--no-normalize",
+        ]);
+        let mut expected = Settings {
+            strategy: Strategy::EusN,
+            particles: 7,
+            ess_ratio: 3.0,
+            thin: 9,
+            d_min: 0.5,
+            d_max: 2.0,
+            chains: 2,
+            rejuvenate: false,
+            restarts: 4,
+            k_max: 6,
+            samples: 0,
+            horizon: 11,
+            gamma: 0.9,
+            normalize: false,
+            ..Settings::default()
+        };
+        expected.set_agent_noise("gaussian:learn".parse().expect("noise parses"));
+        assert_eq!(s, expected);
+        let c = parse(&["--cant-tell=0.5"]);
+        assert_eq!(c.cant_tell, 0.5);
     }
 }

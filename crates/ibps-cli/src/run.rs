@@ -41,7 +41,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// The simulated expert's noise model, MODEL or MODEL:PARAM.
-    #[arg(long, default_value = "ridge-integrated:0.25")]
+    #[arg(long, default_value_t = Noise::DEFAULT)]
     pub expert_noise: Noise,
     /// A label for this setting in the records.
     #[arg(long)]

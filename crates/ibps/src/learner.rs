@@ -71,31 +71,34 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        let p = PosteriorConfig::default();
-        let s = SelectOptions::default();
-        Settings {
-            agent_noise: Noise::default(),
-            strategy: Strategy::default(),
-            particles: p.particles,
-            ess_ratio: p.ess_ratio,
-            thin: p.thin,
-            d_min: p.d_min,
-            d_max: p.d_max,
-            chains: p.chains,
-            rejuvenate: p.rejuvenate,
-            competence_prior: p.competence_prior,
-            cant_tell: p.cant_tell,
-            restarts: s.restarts,
-            k_max: s.k_max,
-            samples: s.samples,
-            horizon: s.horizon,
-            gamma: s.gamma,
-            normalize: s.normalize,
-        }
+        Settings::DEFAULT
     }
 }
 
 impl Settings {
+    /// The one place a learner's defaults live: [`PosteriorConfig::default`],
+    /// [`SelectOptions::default`], the command line's flags, sweep files and the web API's
+    /// settings are views of it. The paper's grid-world study with `M_A = 1/4`.
+    pub const DEFAULT: Settings = Settings {
+        agent_noise: Noise::DEFAULT,
+        strategy: Strategy::Eus,
+        particles: 10_000,
+        ess_ratio: 5.0,
+        thin: 500,
+        d_min: 0.4,
+        d_max: 3.0,
+        chains: 1,
+        rejuvenate: true,
+        competence_prior: None,
+        cant_tell: 0.0,
+        restarts: 50,
+        k_max: 20,
+        samples: 10,
+        horizon: 300,
+        gamma: 0.95,
+        normalize: true,
+    };
+
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
     /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
     /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human

@@ -46,9 +46,14 @@ pub enum Noise {
     Noiseless,
 }
 
+impl Noise {
+    /// The default model of learners and teachers: `ridge-integrated` with `M = 1/4`.
+    pub const DEFAULT: Noise = Noise::RidgeIntegrated(0.25);
+}
+
 impl Default for Noise {
     fn default() -> Self {
-        Noise::RidgeIntegrated(0.25)
+        Noise::DEFAULT
     }
 }
 

@@ -45,15 +45,9 @@ pub struct SelectOptions {
 }
 
 impl Default for SelectOptions {
+    /// The selection's part of [`crate::Settings::default`].
     fn default() -> Self {
-        SelectOptions {
-            restarts: 50,
-            k_max: 20,
-            samples: 10,
-            horizon: 300,
-            gamma: 0.95,
-            normalize: true,
-        }
+        crate::learner::Settings::default().select()
     }
 }
 

@@ -245,3 +245,35 @@ fn a_reader_that_closes_the_pipe_early_ends_the_run_quietly() {
     assert!(out.status.success(), "{:?}: {err}", out.status);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn the_binarys_default_settings_are_the_engines() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("defaults.jsonl");
+    let o = ibps(
+        dir.path(),
+        &[
+            "run",
+            "--interactions",
+            "1",
+            "-q",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let line: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    let header = &line["header"];
+    let setting = &header["settings"][0];
+    assert_eq!(
+        setting["learner"],
+        serde_json::to_value(ibps::Settings::default()).unwrap()
+    );
+    assert_eq!(
+        setting["teacher"]["noise"],
+        serde_json::to_value(ibps::Noise::default()).unwrap()
+    );
+    assert_eq!(header["interactions"], 1);
+    assert_eq!(header["seed"], 0);
+}

@@ -775,6 +775,50 @@ fn the_documented_settings_are_the_servers_settings() {
     }
 }
 
+#[test]
+fn the_documented_defaults_are_the_engines_defaults() {
+    let documented = schema_at("/components/schemas/Settings/properties");
+    let mut defaults = serde_json::to_value(ibps::Settings::default()).unwrap();
+    // Serialisation leaves out `cant_tell` at its default.
+    defaults["cant_tell"] = json!(ibps::Settings::default().cant_tell);
+    let mut checked = 0;
+    for (key, schema) in documented.as_object().unwrap() {
+        let Some(default) = schema.get("default") else {
+            continue;
+        };
+        let engine = &defaults[key.as_str()];
+        let same = match (default.as_f64(), engine.as_f64()) {
+            (Some(a), Some(b)) => a == b,
+            _ => default == engine,
+        };
+        assert!(same, "`{key}`: documented {default}, engine {engine}");
+        checked += 1;
+    }
+    assert!(checked >= 14, "only {checked} documented defaults");
+}
+
+#[tokio::test]
+async fn a_session_without_settings_has_the_engines_defaults() {
+    let app = test_app(Config::default());
+    let (status, v) = send(
+        &app,
+        request(
+            "POST",
+            "/api/sessions",
+            Some(r#"{ "environment": { "kind": "gridworld" }, "seed": 1 }"#),
+            None,
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert_eq!(
+        v["session"]["settings"],
+        serde_json::to_value(ibps::Settings::default()).unwrap(),
+        "{v}"
+    );
+}
+
 #[tokio::test]
 async fn what_the_document_forbids_the_server_refuses() {
     let app = test_app(Config::default());

@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
 
-/// Settings of the particle posterior; `Default` is the paper's.
+/// Settings of the particle posterior: a view of [`crate::Settings`], whose `Default` is the paper's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PosteriorConfig {
@@ -55,18 +55,9 @@ pub struct PosteriorConfig {
 }
 
 impl Default for PosteriorConfig {
+    /// The posterior's part of [`crate::Settings::default`].
     fn default() -> Self {
-        PosteriorConfig {
-            particles: 10_000,
-            ess_ratio: 5.0,
-            thin: 500,
-            d_min: 0.4,
-            d_max: 3.0,
-            chains: 1,
-            rejuvenate: true,
-            competence_prior: None,
-            cant_tell: 0.0,
-        }
+        crate::learner::Settings::default().posterior()
     }
 }
 

@@ -1,6 +1,6 @@
 //! `ibps run`: seeded sessions of one setting against a simulated expert, written as JSON Lines
-//! (SPEC 9) in the format of `ibps sweep` (it is a one-setting sweep: same header, same rows,
-//! same seeds, same resume).
+//! (docs/algorithm.md §9) in the format of `ibps sweep` (it is a one-setting sweep: same
+//! header, same rows, same seeds, same resume).
 
 use std::path::PathBuf;
 

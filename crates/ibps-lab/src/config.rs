@@ -43,7 +43,8 @@ use toml::{Table, Value};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum GridUtility {
-    /// The project's `w*(s) ~ 2^{-d(s)}`, `d` the Manhattan distance to the goal (SPEC 8).
+    /// The project's `w*(s) ~ 2^{-d(s)}`, `d` the Manhattan distance to the goal
+    /// (docs/algorithm.md §8).
     #[default]
     Distance,
     /// 1 at the goal, 0 elsewhere.

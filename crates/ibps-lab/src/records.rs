@@ -1,5 +1,5 @@
-//! Results files (SPEC 9): JSON Lines, one header line `{"header": {...}}` that records every
-//! parameter, then one [`Row`] per run and interaction.
+//! Results files (docs/algorithm.md §9): JSON Lines, one header line `{"header": {...}}` that
+//! records every parameter, then one [`Row`] per run and interaction.
 //!
 //! `ibps run` and `ibps sweep` write this one format. A file is *canonical* when its rows are in
 //! the order (setting index in the header, run, interaction); a finished sweep and `ibps merge`

@@ -1,4 +1,5 @@
-//! Selection criteria (paper section 2.2, SPEC 4), estimated with the weighted particles.
+//! Selection criteria (paper section 2.2, docs/algorithm.md §4), estimated with the weighted
+//! particles.
 //!
 //! - `EU(u) = sum omega_i <w_i, u> = <w_bar, u>`;
 //! - `EUS_NL(u; u_best) = sum omega_i max(<w_i, u>, <w_i, u_best>)`;

@@ -47,7 +47,7 @@ pub struct Shown<'a> {
 pub trait Expert {
     /// Judges `new` against `best`.
     fn judge(&mut self, new: Shown<'_>, best: Shown<'_>) -> Verdict;
-    /// The expert's true utility, when known (simulation), for the metrics of SPEC 7.
+    /// The expert's true utility, when known (simulation), for the metrics (docs/algorithm.md §7).
     fn true_utility(&self) -> Option<&[f64]> {
         None
     }

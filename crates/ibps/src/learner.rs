@@ -1,4 +1,4 @@
-//! The learner: an ask/tell engine that owns no loop (paper section 2.5, SPEC 6).
+//! The learner: an ask/tell engine that owns no loop (paper section 2.5, docs/algorithm.md §6).
 //!
 //! - [`Learner::ask`] says what to demonstrate next and changes nothing: first a uniformly random
 //!   behaviour, then the policy chosen by [`crate::select::select`]. Its randomness comes from a
@@ -538,7 +538,7 @@ impl Learner {
     }
 }
 
-/// One row of a simulated run (SPEC 7), written after the `interaction`-th judgment.
+/// One row of a simulated run (docs/algorithm.md §7), written after the `interaction`-th judgment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InteractionRecord {
     /// 1-based interaction number.

@@ -1,4 +1,4 @@
-//! Preference noise models (paper section 2.1, SPEC section 2).
+//! Preference noise models (paper section 2.1, docs/algorithm.md §2).
 //!
 //! Every model gives the probability that a judge prefers `u` to `u'` as a function of the true
 //! utility margin `z = <w, u - u'>` alone, with `P(-z) = 1 - P(z)`:
@@ -106,7 +106,7 @@ impl FromStr for Noise {
     type Err = Error;
 
     /// Parses `MODEL[:PARAM]`, for example `ridge-integrated:0.25`, `logistic:0.05`, `noiseless`.
-    /// A bare `ridge-integrated` takes the SPEC's default `M = 1/4`. Fractions like `1/4` are accepted.
+    /// A bare `ridge-integrated` takes the default `M = 1/4`. Fractions like `1/4` are accepted.
     fn from_str(s: &str) -> Result<Self> {
         let (name, param) = match s.split_once(':') {
             Some((n, p)) => (n.trim(), Some(p.trim())),
@@ -271,7 +271,7 @@ impl Noise {
     }
 }
 
-/// The three answers of a judge who may say "can't tell" (SPEC 2, the three-answer extension).
+/// The three answers of a judge who may say "can't tell" (docs/algorithm.md §2).
 ///
 /// A threshold model (`ridge-integrated`, `ridge`) says the judge cannot discriminate two
 /// demonstrations whose margin `|z|` is below its threshold `delta` (uniform on `[0, M]`, or fixed).

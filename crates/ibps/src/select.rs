@@ -1,5 +1,5 @@
 //! Choosing the next policy to demonstrate: query iteration with restarts (paper sections 2.3 and
-//! 2.5, SPEC 5).
+//! 2.5, docs/algorithm.md §5).
 //!
 //! For each of `R` restarts: sample `w_0` from the posterior; then repeat
 //! `pi_k = PI(<w_k, phi>)`, `u_bar_k = u_bar(pi_k)`, `w_{k+1} = sum omega_i w_i 1{<w_i, u_bar_k - u_best> > 0}`
@@ -98,7 +98,8 @@ impl SelectOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Strategy {
-    /// The paper's: query iteration on `EUS_NL`, candidates scored by sampled `EUS_NL` (SPEC 5).
+    /// The paper's: query iteration on `EUS_NL`, candidates scored by sampled `EUS_NL`
+    /// (docs/algorithm.md §5).
     #[default]
     Eus,
     /// The same query iteration, candidates scored by sampled `EUS_N` under the agent's noise model.
@@ -574,7 +575,7 @@ fn check(mdp: &Mdp, post: &Posterior, u_best: &[f64], opts: &SelectOptions) -> R
     Ok(())
 }
 
-/// Chooses the next policy to demonstrate (SPEC 5).
+/// Chooses the next policy to demonstrate (docs/algorithm.md §5).
 ///
 /// # Errors
 /// [`Error::Config`] for invalid options; [`Error::Dimension`] when `u_best` does not fit.

@@ -1,6 +1,6 @@
 //! Simulated teachers: the fallible experts of simulation studies, as serialisable settings.
 //!
-//! [`TeacherSpec::Noisy`] is the SPEC's simulated expert: true utility `w*` and a noise model
+//! [`TeacherSpec::Noisy`] is the simulated expert (docs/algorithm.md §6): `w*` and a noise model
 //! (`M_E` for `ridge-integrated`). The others are the "irrational" teachers of B-Pref (Lee et al.,
 //! NeurIPS 2021 Datasets and Benchmarks), in the field's vocabulary, each on top of a noise model
 //! where that makes sense. With `z = <w*, u_new - u_best>`:

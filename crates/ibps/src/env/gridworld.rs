@@ -1,4 +1,4 @@
-//! The grid world of the paper's section 3.2 (SPEC 8).
+//! The grid world of the paper's section 3.2 (docs/algorithm.md §8).
 //!
 //! 5 x 5 cells, state `row * 5 + col` with row 0 at the top; start in the centre (12); goal the
 //! upper-right cell (4). Actions up, down, left, right, stay. A move succeeds with probability 1/2

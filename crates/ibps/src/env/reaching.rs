@@ -1,4 +1,4 @@
-//! The reaching robot of the paper's section 3.1 (SPEC 8): a small 2-D simulator of a
+//! The reaching robot of the paper's section 3.1 (docs/algorithm.md §8): a 2-D simulator of a
 //! differential-drive e-puck with a 52 x 39 forward camera, facing a stationary target robot
 //! whose LEDs are lit. The full description, with the numbers and why they were chosen, is in
 //! `docs/reaching.md`; in short:

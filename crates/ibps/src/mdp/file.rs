@@ -1,4 +1,4 @@
-//! The `ibps-mdp/1` and `ibps-utility/1` JSON formats (SPEC section 9).
+//! The `ibps-mdp/1` and `ibps-utility/1` JSON formats (docs/algorithm.md §9).
 
 use std::path::Path;
 
@@ -117,7 +117,7 @@ impl MdpFile {
     /// Validates the document and builds the [`Mdp`].
     ///
     /// # Errors
-    /// Every rule of SPEC section 9, each an error naming the place.
+    /// Every rule of docs/algorithm.md §9, each an error naming the place.
     pub fn into_mdp(self) -> Result<Mdp> {
         if self.format != MDP_FORMAT {
             return Err(Error::invalid(

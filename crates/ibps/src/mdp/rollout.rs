@@ -10,7 +10,7 @@ use super::{Mdp, Policy};
 #[serde(rename_all = "snake_case", tag = "kind", content = "actions")]
 pub enum Behaviour {
     /// A uniformly random stochastic policy: a fresh uniform action at every step (the first
-    /// demonstration, SPEC 6).
+    /// demonstration, docs/algorithm.md §6).
     UniformRandom,
     /// A deterministic stationary policy.
     Policy(Policy),

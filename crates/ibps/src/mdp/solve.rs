@@ -1,4 +1,4 @@
-//! Policy Iteration and exact discounted occupancies (paper section 2.3, SPEC section 5).
+//! Policy Iteration and exact discounted occupancies (paper section 2.3, docs/algorithm.md §5).
 //!
 //! The value of a policy for the state reward `r` satisfies `V = r + gamma P_pi V` (the reward
 //! counts in every visited state, `s_0` included). For `gamma < 1` Policy Iteration solves this
@@ -299,7 +299,7 @@ pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions
     evaluate(mdp, policy, reward, opts, None).0
 }
 
-/// The greedy policy for `V` with the SPEC's tie-break.
+/// The greedy policy for `V` with the tie-break of docs/algorithm.md §5.
 /// Actions within `slack` more of the best (twice the Q error of an iterated evaluation) count as
 /// tied too.
 fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Policy {
@@ -469,7 +469,7 @@ pub fn occupancy(mdp: &Mdp, policy: &Policy, gamma: f64, horizon: usize) -> Vec<
 }
 
 /// `u_bar`: the expected discounted feature vector of `policy` from `mu0` over horizon `H`,
-/// L1-normalised when `normalize` is set (SPEC 5, step 3).
+/// divided by the discount mass when `normalize` is set (docs/algorithm.md §1).
 pub fn expected_features(
     mdp: &Mdp,
     policy: &Policy,

@@ -1,4 +1,5 @@
-//! Rejuvenation of the joint posterior of the utility `w` and the noise parameter `M` (SPEC 3).
+//! Rejuvenation of the joint posterior of the utility `w` and the noise parameter `M`
+//! (docs/algorithm.md §3).
 //!
 //! Used when the noise parameter is learnt, or when "can't tell" answers enter the likelihood
 //! (then `M` stays fixed and only `w` moves). The prior of `M` is log-uniform on `[lo, hi]`, that

@@ -1,4 +1,4 @@
-//! Random-walk Metropolis rejuvenation on the sphere (paper section 2.4, SPEC 3).
+//! Random-walk Metropolis rejuvenation on the sphere (paper section 2.4, docs/algorithm.md §3).
 //!
 //! Proposal: a radius `d ~ U[d_min, d_max]`, a point uniform in the ball `B(w, d)`, projected back
 //! on the sphere by normalisation. The paper treats the proposal as symmetric, so a move is

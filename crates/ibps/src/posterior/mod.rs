@@ -1,4 +1,5 @@
-//! The posterior over the expert's utility `w` on the unit sphere (paper section 2.4, SPEC 3).
+//! The posterior over the expert's utility `w` on the unit sphere (paper section 2.4,
+//! docs/algorithm.md §3).
 //!
 //! `n` particles `w_i` with log-weights. The prior is uniform on the sphere. After a judgment
 //! `winner > loser` every log-weight gains `ln P_A(<w_i, winner - loser>)`. When the effective

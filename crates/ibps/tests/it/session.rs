@@ -97,7 +97,7 @@ fn tell_rejects_bad_input_and_keeps_the_learner() {
 
 #[test]
 fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
-    // M_E = M_A = 1/4, the SPEC's defaults except 2,000 particles and a shorter chain (thin 50)
+    // M_E = M_A = 1/4, the defaults except 2,000 particles and a shorter chain (thin 50)
     // to keep the test fast. Threshold: the paper's Fig. 1.e shows this setting near the optimum
     // after 60 interactions; we ask for 90% of the optimal true utility on average over 4 seeds.
     // A uniformly random policy scores about 30% (checked below), so the bar can fail.

@@ -3,6 +3,7 @@
 
 mod learn_args;
 mod mdp_cmd;
+mod progress;
 mod report;
 mod run;
 mod sweep;

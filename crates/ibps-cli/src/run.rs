@@ -7,10 +7,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use ibps::{Noise, Settings, TeacherSpec};
-use ibps_lab::config::{EnvSpec, Plan, PosteriorRecording, Setting};
+use ibps_lab::config::{Plan, PosteriorRecording, Setting};
+use ibps_lab::world::{EnvSpec, GridUtility};
 use ibps_lab::{ResultsFile, SweepOptions};
 
 use crate::learn_args::LearnArgs;
+use crate::progress::{Bars, Quiet};
 
 /// Flags of `ibps run`.
 #[derive(Args, Debug)]
@@ -72,7 +74,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         },
         (None, Some(_)) => anyhow::bail!("--utility needs --mdp"),
         _ => EnvSpec::Gridworld {
-            utility: ibps_lab::config::GridUtility::Distance,
+            utility: GridUtility::Distance,
             size: args.grid,
             tiles: args.tiles,
         },
@@ -120,10 +122,13 @@ pub fn run(args: RunArgs) -> Result<()> {
         shard: None,
         threads: None,
         timing: !args.no_timing,
-        progress: !args.quiet,
         command: "run",
     };
-    let result = ibps_lab::sweep(&plan, &opts);
+    let result = if args.quiet {
+        ibps_lab::sweep(&plan, &opts, &Quiet)
+    } else {
+        ibps_lab::sweep(&plan, &opts, &Bars::new())
+    };
     if temporary {
         if result.is_ok() {
             let text = std::fs::read_to_string(&out)

@@ -9,6 +9,8 @@ use ibps_lab::config::{Override, Plan};
 use ibps_lab::records::Shard;
 use ibps_lab::{SweepOptions, merge::merge, sweep};
 
+use crate::progress::{Bars, Quiet};
+
 /// Flags of `ibps sweep`.
 #[derive(Args, Debug)]
 pub struct SweepArgs {
@@ -75,17 +77,18 @@ pub fn run(args: SweepArgs) -> Result<()> {
         );
     }
     let clock = Instant::now();
-    let summary = sweep(
-        &plan,
-        &SweepOptions {
-            out: args.out.clone(),
-            shard: args.shard,
-            threads: args.threads,
-            timing: !args.no_timing,
-            progress: !args.quiet,
-            command: "sweep",
-        },
-    )?;
+    let opts = SweepOptions {
+        out: args.out.clone(),
+        shard: args.shard,
+        threads: args.threads,
+        timing: !args.no_timing,
+        command: "sweep",
+    };
+    let summary = if args.quiet {
+        sweep(&plan, &opts, &Quiet)
+    } else {
+        sweep(&plan, &opts, &Bars::new())
+    }?;
     if !args.quiet {
         eprintln!(
             "done: {} run(s) now, {} resumed, in {:.1} s wall; results in {}",

@@ -1,7 +1,7 @@
 //! # ibps-lab — experiments for ibps
 //!
-//! A sweep file ([`config`]) names a grid of settings (environment, simulated teacher, learner
-//! settings); [`sweep`](mod@sweep) runs every setting x run in parallel with derived seeds, resumably and
+//! A sweep file ([`config`]) names a grid of settings (environment ([`world`]), simulated
+//! teacher, learner settings); [`sweep`](mod@sweep) runs every setting x run in parallel with derived seeds, resumably and
 //! shardably, into a JSON Lines results file ([`records`]); [`merge`] joins shards; [`stats`]
 //! turns results into curves with confidence intervals, [`plot`] into the paper's figures and
 //! [`table`] into a markdown comparison table.
@@ -27,7 +27,9 @@ pub mod records;
 pub mod stats;
 pub mod sweep;
 pub mod table;
+pub mod world;
 
-pub use config::{EnvSpec, Plan};
+pub use config::Plan;
 pub use records::{Header, ResultsFile, Row};
 pub use sweep::{SweepOptions, sweep};
+pub use world::{EnvSpec, World};

@@ -25,7 +25,8 @@ use ibps::mdp::Layout;
 use ibps::{InteractionRecord, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{EnvSpec, PosteriorRecording};
+use crate::config::PosteriorRecording;
+use crate::world::EnvSpec;
 
 /// The `format` of every results file this crate writes.
 pub const FORMAT: &str = "ibps-results/1";

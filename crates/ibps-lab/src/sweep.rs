@@ -14,27 +14,29 @@
 //!   `k % N == I - 1`; `crate::merge` joins shards.
 //! - **Finish.** When every job of the file is complete, the file is rewritten in canonical order,
 //!   so the result does not depend on which run finished first.
+//! - **Progress** goes to a [`Progress`] sink: the command line draws it, a library caller may
+//!   ignore it (`&()`).
 
 // `TeacherSpec` and `Settings` are `Copy` today, but new variants may change that: clone them.
 #![allow(clippy::clone_on_copy)]
 
+use std::collections::BTreeSet;
 use std::fs::OpenOptions;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use ibps::rng::{derive, role, stream};
-use ibps::{InteractionRecord, Learner, run_simulated};
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ibps::{InteractionRecord, Learner, Recorder, Step, run_simulated};
 use rayon::prelude::*;
 
-use crate::config::{Plan, Setting, World};
+use crate::config::{Plan, Setting};
 use crate::records::{
     FORMAT, Failure, Header, ResultsFile, Row, SettingHeader, Shard, canonical, canonical_failures,
     complete_runs, write_atomically,
 };
+use crate::world::World;
 
 /// How to run a sweep.
 #[derive(Debug, Clone)]
@@ -47,8 +49,6 @@ pub struct SweepOptions {
     pub threads: Option<usize>,
     /// Record wall times (false: `select_ms` and `update_ms` are 0, so files compare byte for byte).
     pub timing: bool,
-    /// Show progress bars (only drawn on a terminal) or, elsewhere, one line per finished run.
-    pub progress: bool,
     /// The command recorded in the header (`sweep` or `run`).
     pub command: &'static str,
 }
@@ -114,20 +114,34 @@ pub fn run_one(
 ) -> Result<Vec<Row>> {
     let seed = run_seed(plan.seed, run);
     let mut learner = Learner::new(world.env.model().clone(), setting.learner.clone(), seed)?;
-    let mut expert = setting
-        .teacher
-        .build(&world.w_star, stream(seed, &[role::EXPERT]))?;
+    // The teacher's state utilities come from the model's features (a myopic teacher on tiles
+    // or hand-written features weighs `<w*, phi(s)>`, not `w*[s]`).
+    let mut expert = setting.teacher.build_for(
+        world.env.model(),
+        &world.w_star,
+        stream(seed, &[role::EXPERT]),
+    )?;
     let mut world_rng = stream(seed, &[role::WORLD]);
     let record_mean = plan.posterior.records(run);
-    let mut extras: Vec<(Option<Vec<f64>>, Option<f64>)> = Vec::with_capacity(plan.interactions);
-    let mut observer = |l: &Learner, rec: &InteractionRecord| {
-        extras.push((
-            record_mean.then(|| l.posterior_mean()),
-            world.goal_visits.as_ref().map(|g| g(l)),
-        ));
-        on_interaction(rec);
+    let recorder = Recorder::new(&learner, &world.w_star)?;
+    let mut rows = Vec::with_capacity(plan.interactions);
+    let mut observer = |l: &Learner, step: &Step<'_>| {
+        let mut record = recorder.record(l, step);
+        if !timing {
+            record.select_ms = 0.0;
+            record.update_ms = 0.0;
+        }
+        on_interaction(&record);
+        rows.push(Row {
+            setting: setting.label.clone(),
+            run,
+            seed,
+            posterior_mean: record_mean.then(|| l.posterior_mean()),
+            goal_visits: world.goal_visits.as_ref().map(|g| g(l)),
+            record,
+        });
     };
-    let records = run_simulated(
+    run_simulated(
         &*world.env,
         &mut learner,
         &mut *expert,
@@ -135,32 +149,34 @@ pub fn run_one(
         &mut world_rng,
         &mut observer,
     )?;
-    Ok(records
-        .into_iter()
-        .zip(extras)
-        .map(|(mut record, (posterior_mean, goal_visits))| {
-            if !timing {
-                record.select_ms = 0.0;
-                record.update_ms = 0.0;
-            }
-            Row {
-                setting: setting.label.clone(),
-                run,
-                seed,
-                record,
-                posterior_mean,
-                goal_visits,
-            }
-        })
-        .collect())
+    Ok(rows)
 }
 
-/// Runs (or resumes) a sweep into `opts.out`.
+/// What a sweep tells the person running it, as it goes. Every method does nothing by default,
+/// so `&()` runs a sweep silently; the command line draws bars, or prints a line per run.
+pub trait Progress: Sync {
+    /// A setting's warning (for instance [`ibps::dimension_warning`]).
+    fn warning(&self, _label: &str, _text: &str) {}
+    /// What a resume found or dropped.
+    fn note(&self, _text: &str) {}
+    /// The `(setting, run)` jobs about to run.
+    fn start(&self, _plan: &Plan, _todo: &[(usize, usize)]) {}
+    /// One interaction of a run of `setting` is done.
+    fn interaction(&self, _setting: usize) {}
+    /// A run is done: its last row, or its error.
+    fn run_done(&self, _setting: usize, _run: usize, _outcome: std::result::Result<&Row, &str>) {}
+    /// Every job has run.
+    fn finish(&self) {}
+}
+
+impl Progress for () {}
+
+/// Runs (or resumes) a sweep into `opts.out`, reporting to `progress`.
 ///
 /// # Errors
 /// An output file written by a different sweep; unreadable files; failed runs (the other runs
 /// still finish and are kept, so re-running resumes).
-pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
+pub fn sweep(plan: &Plan, opts: &SweepOptions, progress: &dyn Progress) -> Result<SweepSummary> {
     let worlds: Vec<World> = plan
         .settings
         .iter()
@@ -173,117 +189,134 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
     let header = header(plan, opts, &worlds);
     for s in &header.settings {
         if let Some(w) = &s.warning {
-            eprintln!("warning: setting `{}`: {w}", s.label);
+            progress.warning(&s.label, w);
         }
     }
-    let header_line = header.to_line()?;
-    let out = &opts.out;
+    let done = resume(&opts.out, &header, progress)?;
+    let jobs = jobs(plan, opts.shard);
+    let todo: Vec<(usize, usize)> = jobs.iter().copied().filter(|j| !done.contains(j)).collect();
+    let skipped = jobs.len() - todo.len();
+    if skipped > 0 {
+        progress.note(&format!(
+            "resume: {skipped} of {} run(s) already complete",
+            jobs.len()
+        ));
+    }
+    let failures = run_jobs(plan, opts, &worlds, &todo, progress)?;
+    finish(&opts.out, &header, plan, &jobs)?;
+    if !failures.is_empty() {
+        bail!(
+            "{} run(s) failed (recorded in {} as failure records; the other runs are saved):\n  {}",
+            failures.len(),
+            opts.out.display(),
+            failures.join("\n  ")
+        );
+    }
+    Ok(SweepSummary {
+        jobs: jobs.len(),
+        skipped,
+        ran: todo.len(),
+    })
+}
 
-    // Resume: keep the complete runs of an existing file written by this very sweep.
-    let mut done = std::collections::BTreeSet::new();
+/// Opens `out` for this sweep: creates it with `header`, or keeps the complete runs of an
+/// existing file written by this very sweep (dropping unfinished runs and a half-written line),
+/// and returns those runs.
+///
+/// # Errors
+/// A file of a different sweep (its header differs); unreadable or unwritable files.
+fn resume(
+    out: &Path,
+    header: &Header,
+    progress: &dyn Progress,
+) -> Result<BTreeSet<(usize, usize)>> {
+    let header_line = header.to_line()?;
     // A file without one whole line (killed while the header was written) counts as absent.
     let existing = out.exists()
         && std::fs::read(out)
             .with_context(|| format!("cannot read {}", out.display()))?
             .contains(&b'\n');
-    if existing {
-        let old = ResultsFile::read(out)?;
-        if old.header.to_line()? != header_line {
-            bail!(
-                "{} holds results of a different sweep (its header differs); choose another --out or remove it",
-                out.display()
-            );
-        }
-        done = old.done_runs();
-        let n_lines = old.lines.len();
-        let failed_text: String = old.failures.iter().map(|f| f.text.as_str()).collect();
-        let kept: Vec<_> = old
-            .lines
-            .into_iter()
-            .filter(|l| done.contains(&(l.key.0, l.key.1)))
-            .collect();
-        if old.partial_tail || kept.len() != n_lines {
-            if opts.progress {
-                eprintln!(
-                    "resume: dropping {} row(s) of unfinished runs{}",
-                    n_lines - kept.len(),
-                    if old.partial_tail {
-                        " and a half-written line"
-                    } else {
-                        ""
-                    }
-                );
-            }
-            write_atomically(
-                out,
-                &header,
-                kept.iter()
-                    .map(|l| l.text.as_str())
-                    .chain(std::iter::once(failed_text.as_str())),
-            )?;
-        }
-    } else {
-        write_atomically(out, &header, std::iter::empty())?;
+    if !existing {
+        write_atomically(out, header, std::iter::empty())?;
+        return Ok(BTreeSet::new());
     }
-
-    // Run-major order, taken roughly in order by the workers (`par_bridge`): a sweep stopped
-    // early has its first runs of every setting, not every run of its first settings.
-    let n_settings = plan.settings.len();
-    let jobs: Vec<(usize, usize)> = (0..plan.runs)
-        .flat_map(|r| (0..n_settings).map(move |s| (s, r)))
-        .filter(|&(s, r)| opts.shard.is_none_or(|sh| sh.holds(s * plan.runs + r)))
-        .collect();
-    let todo: Vec<(usize, usize)> = jobs.iter().copied().filter(|j| !done.contains(j)).collect();
-    let skipped = jobs.len() - todo.len();
-    if opts.progress && skipped > 0 {
-        eprintln!(
-            "resume: {skipped} of {} run(s) already complete",
-            jobs.len()
+    let old = ResultsFile::read(out)?;
+    if old.header.to_line()? != header_line {
+        bail!(
+            "{} holds results of a different sweep (its header differs); choose another --out or remove it",
+            out.display()
         );
     }
-
-    // Progress: one overall bar (interactions, with ETA), one per setting.
-    let multi = MultiProgress::with_draw_target(if opts.progress {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    });
-    let style = |t: &str| ProgressStyle::with_template(t).expect("valid progress template");
-    let t = plan.interactions as u64;
-    let overall = multi.add(ProgressBar::new(todo.len() as u64 * t));
-    overall.set_style(style(
-        "{prefix:>24} {bar:30} {pos}/{len} interactions {elapsed_precise} eta {eta_precise}",
-    ));
-    overall.set_prefix("all settings");
-    let bars: Vec<ProgressBar> = plan
-        .settings
-        .iter()
-        .enumerate()
-        .map(|(s, set)| {
-            let n = todo.iter().filter(|j| j.0 == s).count() as u64;
-            let b = multi.add(ProgressBar::new(n * t));
-            b.set_style(style("{prefix:>24} {bar:30} {pos}/{len} {msg}"));
-            b.set_prefix(set.label.clone());
-            b
-        })
+    let done = old.done_runs();
+    let n_lines = old.lines.len();
+    let failed_text: String = old.failures.iter().map(|f| f.text.as_str()).collect();
+    let kept: Vec<_> = old
+        .lines
+        .into_iter()
+        .filter(|l| done.contains(&(l.key.0, l.key.1)))
         .collect();
+    if old.partial_tail || kept.len() != n_lines {
+        progress.note(&format!(
+            "resume: dropping {} row(s) of unfinished runs{}",
+            n_lines - kept.len(),
+            if old.partial_tail {
+                " and a half-written line"
+            } else {
+                ""
+            }
+        ));
+        write_atomically(
+            out,
+            header,
+            kept.iter()
+                .map(|l| l.text.as_str())
+                .chain(std::iter::once(failed_text.as_str())),
+        )?;
+    }
+    Ok(done)
+}
 
+/// The `(setting, run)` jobs of `shard`, run-major: taken roughly in order by the workers
+/// (`par_bridge`), so a sweep stopped early has its first runs of every setting, not every run
+/// of its first settings.
+fn jobs(plan: &Plan, shard: Option<Shard>) -> Vec<(usize, usize)> {
+    let n_settings = plan.settings.len();
+    (0..plan.runs)
+        .flat_map(|r| (0..n_settings).map(move |s| (s, r)))
+        .filter(|&(s, r)| shard.is_none_or(|sh| sh.holds(s * plan.runs + r)))
+        .collect()
+}
+
+/// Runs the jobs `todo` in parallel, appending each finished run's rows (or its failure
+/// record) to `opts.out`; returns the failures' messages.
+///
+/// # Errors
+/// The output cannot be opened; the worker threads cannot start.
+fn run_jobs(
+    plan: &Plan,
+    opts: &SweepOptions,
+    worlds: &[World],
+    todo: &[(usize, usize)],
+    progress: &dyn Progress,
+) -> Result<Vec<String>> {
+    let out = &opts.out;
     let file = OpenOptions::new()
         .append(true)
         .open(out)
         .with_context(|| format!("cannot open {}", out.display()))?;
     let writer = Mutex::new(file);
-    let started = Instant::now();
-    let finished = std::sync::atomic::AtomicUsize::new(0);
+    let append = |text: &str| -> Result<()> {
+        let mut f = writer.lock().expect("no writer panicked");
+        f.write_all(text.as_bytes())?;
+        f.flush()?;
+        Ok(())
+    };
     let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    progress.start(plan, todo);
     let work = || {
         todo.iter().par_bridge().for_each(|&(s, r)| {
             let setting = &plan.settings[s];
-            let bar = &bars[s];
-            let tick = |_: &InteractionRecord| {
-                bar.inc(1);
-                overall.inc(1);
-            };
+            let tick = |_: &InteractionRecord| progress.interaction(s);
             let result = run_one(plan, setting, &worlds[s], r, opts.timing, &tick)
                 .with_context(|| format!("setting `{}` run {r}", setting.label))
                 .and_then(|rows| {
@@ -291,46 +324,25 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
                     for row in &rows {
                         text.push_str(&row.to_line()?);
                     }
-                    let mut f = writer.lock().expect("no writer panicked");
-                    f.write_all(text.as_bytes())?;
-                    f.flush()?;
+                    append(&text)?;
                     Ok(rows)
                 });
-            let k = finished.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             match result {
                 Ok(rows) => {
                     if let Some(last) = rows.last() {
-                        let msg = format!(
-                            "[{k}/{}] {} run {r}: {:.1}% of optimal after {} interactions ({:.0} s elapsed)",
-                            todo.len(),
-                            setting.label,
-                            100.0 * last.record.true_utility / last.record.optimal_true_utility,
-                            last.record.interaction,
-                            started.elapsed().as_secs_f64()
-                        );
-                        if opts.progress && multi.is_hidden() {
-                            eprintln!("{msg}");
-                        } else {
-                            bar.set_message(format!("last: run {r}"));
-                        }
+                        progress.run_done(s, r, Ok(last));
                     }
                 }
                 Err(e) => {
-                    bar.inc(t);
-                    overall.inc(t);
                     let message = format!("{e:#}");
+                    progress.run_done(s, r, Err(&message));
                     let record = Failure {
                         setting: setting.label.clone(),
                         run: r,
                         seed: run_seed(plan.seed, r),
                         error: message.clone(),
                     };
-                    let written = record.to_line().and_then(|line| {
-                        let mut f = writer.lock().expect("no writer panicked");
-                        f.write_all(line.as_bytes())?;
-                        f.flush()?;
-                        Ok(())
-                    });
+                    let written = record.to_line().and_then(|line| append(&line));
                     let mut list = failures.lock().expect("no failure writer panicked");
                     list.push(message);
                     if let Err(w) = written {
@@ -348,11 +360,16 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
             .install(work),
         None => work(),
     }
-    multi.clear().ok();
-    drop(writer);
-    let failures = failures.into_inner().expect("no failure writer panicked");
+    progress.finish();
+    Ok(failures.into_inner().expect("no failure writer panicked"))
+}
 
-    // Finish: canonical order (rows, then failure records) once every job of this file is done.
+/// Rewrites `out` in canonical order (rows, then failure records) once every job of this file
+/// is done, so the file does not depend on which run finished first.
+///
+/// # Errors
+/// The file cannot be read or rewritten.
+fn finish(out: &Path, header: &Header, plan: &Plan, jobs: &[(usize, usize)]) -> Result<()> {
     let file = ResultsFile::read(out)?;
     let failed = canonical_failures(file.failures);
     let lines = canonical(file.lines);
@@ -361,24 +378,12 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions) -> Result<SweepSummary> {
     if jobs.iter().all(|j| done.contains(j)) {
         write_atomically(
             out,
-            &header,
+            header,
             lines
                 .iter()
                 .map(|l| l.text.as_str())
                 .chain(failed.iter().map(|f| f.text.as_str())),
         )?;
     }
-    if !failures.is_empty() {
-        bail!(
-            "{} run(s) failed (recorded in {} as failure records; the other runs are saved):\n  {}",
-            failures.len(),
-            out.display(),
-            failures.join("\n  ")
-        );
-    }
-    Ok(SweepSummary {
-        jobs: jobs.len(),
-        skipped,
-        ran: todo.len(),
-    })
+    Ok(())
 }

@@ -21,7 +21,8 @@ use std::path::{Path, PathBuf};
 
 use ibps::rng::{role, stream};
 use ibps::{AgentNoise, Behaviour, Noise, Policy, Settings, Strategy, Verdict};
-use ibps_lab::config::{PosteriorRecording, Setting, World};
+use ibps_lab::config::{PosteriorRecording, Setting};
+use ibps_lab::world::World;
 use ibps_lab::{EnvSpec, Plan};
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1};
 use pyo3::exceptions::{PyOSError, PyTypeError, PyValueError};

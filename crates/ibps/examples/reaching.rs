@@ -9,7 +9,7 @@
 use ibps::env::reaching::{MODEL_SAMPLES, ReachingRobot};
 use ibps::rng::{derive, role, stream};
 use ibps::{
-    Behaviour, Environment, InteractionRecord, Learner, Noise, Settings, TeacherSpec, run_simulated,
+    Behaviour, Environment, Learner, Noise, Recorder, Settings, Step, TeacherSpec, run_simulated,
 };
 
 fn rounded(xs: &[f64]) -> Vec<f64> {
@@ -61,11 +61,14 @@ fn main() -> ibps::Result<()> {
         let mut expert = teacher.build(&w_star, stream(run_seed, &[role::EXPERT]))?;
         let mut world_rng = stream(run_seed, &[role::WORLD]);
         let mut metric_rng = stream(run_seed, &[role::WORLD, 1]);
-        let mut observe = |l: &Learner, r: &InteractionRecord| {
+        let recorder = Recorder::new(&learner, &w_star)?;
+        let mut errors = 0;
+        let mut observe = |l: &Learner, step: &Step<'_>| {
             let answer = Behaviour::Policy(l.best_policy());
-            row[r.interaction - 1] = robot.goal_visits(&answer, 80, 5, &mut metric_rng);
+            row[step.interaction - 1] = robot.goal_visits(&answer, 80, 5, &mut metric_rng);
+            errors += usize::from(recorder.record(l, step).expert_error);
         };
-        let records = run_simulated(
+        run_simulated(
             &world,
             &mut learner,
             expert.as_mut(),
@@ -73,7 +76,6 @@ fn main() -> ibps::Result<()> {
             &mut world_rng,
             &mut observe,
         )?;
-        let errors = records.iter().filter(|r| r.expert_error).count();
         println!(
             "run {run}: goal visits {:?}; expert errors {errors}",
             rounded(row)

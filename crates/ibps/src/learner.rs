@@ -8,20 +8,20 @@
 //!   the posterior.
 //! - [`Learner::best_policy`] is the answer at any time: Policy Iteration on the posterior mean.
 //!
-//! [`run_simulated`] is the short loop on top for a simulated expert, with an [`Observer`].
+//! [`run_simulated`] is the short loop on top for a simulated expert, with an [`Observer`];
+//! [`crate::metrics`] records what a study measures.
 
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::expert::{Expert, Shown, Verdict, is_error};
+use crate::expert::{Expert, Shown, Verdict};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{Competence, Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
-use crate::sphere::dot;
 
 /// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -541,52 +541,52 @@ impl Learner {
     }
 }
 
-/// One row of a simulated run (docs/algorithm.md §7), written after the `interaction`-th judgment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct InteractionRecord {
+/// What happened in one interaction of a simulated session, as [`run_simulated`] hands it to an
+/// [`Observer`] after the learner was told the verdict.
+#[derive(Debug, Clone, Copy)]
+pub struct Step<'a> {
     /// 1-based interaction number.
     pub interaction: usize,
-    /// `<w*, u_bar(pi_EU)>`.
-    pub true_utility: f64,
-    /// `<w*, u_bar(pi*)>` for the policy optimal under `w*`.
-    pub optimal_true_utility: f64,
-    /// Whether the verdict contradicted the sign of `<w*, u - u_best>`.
-    pub expert_error: bool,
-    /// The verdict.
+    /// What the learner asked to demonstrate.
+    pub behaviour: &'a Behaviour,
+    /// The demonstration's states.
+    pub states: &'a [usize],
+    /// The demonstration's features `u`.
+    pub u: &'a [f64],
+    /// The best-so-far features it was compared with.
+    pub u_best: &'a [f64],
+    /// The expert's verdict.
     pub verdict: Verdict,
-    /// ESS after the update.
-    pub ess: f64,
-    /// Whether the particles were rejuvenated.
-    pub rejuvenated: bool,
-    /// Wall time spent choosing the policy, in milliseconds.
+    /// What the posterior update did (`None`: a "can't tell" the learner does not use).
+    pub report: Option<UpdateReport>,
+    /// Wall time the learner spent choosing the behaviour, in milliseconds.
     pub select_ms: f64,
-    /// Wall time spent updating the posterior, in milliseconds.
+    /// Wall time the learner spent on the update, in milliseconds.
     pub update_ms: f64,
-    /// The learnt noise parameter (`M` for the ridge), posterior mean and 90% interval; only
-    /// when it is learnt.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub competence: Option<Competence>,
 }
 
-/// Receives the records of a simulated run.
+/// Watches a simulated session: called after each interaction with the learner as it is then.
+/// The loop itself measures nothing; what a study records (true utilities, goal visits) is an
+/// observer's business ([`crate::metrics::Recorder`]), so an embedding pays only for what it asks.
 pub trait Observer {
     /// Called after each interaction.
-    fn on_interaction(&mut self, _learner: &Learner, _record: &InteractionRecord) {}
+    fn on_step(&mut self, _learner: &Learner, _step: &Step<'_>) {}
 }
 
 impl Observer for () {}
 
-impl<F: FnMut(&Learner, &InteractionRecord)> Observer for F {
-    fn on_interaction(&mut self, learner: &Learner, record: &InteractionRecord) {
-        self(learner, record)
+impl<F: FnMut(&Learner, &Step<'_>)> Observer for F {
+    fn on_step(&mut self, learner: &Learner, step: &Step<'_>) {
+        self(learner, step)
     }
 }
 
-/// Runs `interactions` rounds of IBPS against a simulated expert in `env`.
+/// Runs `interactions` rounds of IBPS against `expert` in `env`, handing each to `observer`
+/// ([`crate::metrics::run_recorded`] records the study's metrics on top).
 /// The world's randomness comes from `world_rng`; the learner's from `learner.seed()`.
 ///
 /// # Errors
-/// [`Error::Config`] when the expert has no true utility or it does not fit; errors of the learner.
+/// Errors of the learner.
 pub fn run_simulated(
     env: &dyn Environment,
     learner: &mut Learner,
@@ -594,28 +594,8 @@ pub fn run_simulated(
     interactions: usize,
     world_rng: &mut Rng64,
     observer: &mut dyn Observer,
-) -> Result<Vec<InteractionRecord>> {
-    let w_star = expert
-        .true_utility()
-        .ok_or(Error::Config {
-            name: "expert",
-            message: "a simulated run needs an expert with a known utility".into(),
-        })?
-        .to_vec();
-    let dim = learner.mdp().dim();
-    if w_star.len() != dim {
-        return Err(Error::Dimension {
-            what: "true utility",
-            got: w_star.len(),
-            expected: dim,
-        });
-    }
+) -> Result<()> {
     let horizon = learner.settings().horizon;
-    let optimal = {
-        let reward = learner.mdp().reward(&w_star)?;
-        let pi = policy_iteration(learner.mdp(), &reward, &learner.settings().select().pi())?;
-        dot(&w_star, &learner.expected_features(&pi))
-    };
     let mut best_states = if learner.n_demonstrations() == 0 {
         let states = env.demonstrate(&Behaviour::UniformRandom, horizon, world_rng);
         let u0 = learner.features(&states)?;
@@ -624,8 +604,7 @@ pub fn run_simulated(
     } else {
         Vec::new()
     };
-    let mut records = Vec::with_capacity(interactions);
-    for t in 1..=interactions {
+    for interaction in 1..=interactions {
         let clock = Instant::now();
         let behaviour = learner.ask()?;
         let select_ms = clock.elapsed().as_secs_f64() * 1e3;
@@ -645,28 +624,23 @@ pub fn run_simulated(
         let clock = Instant::now();
         let report = learner.tell(&u, Some(verdict))?;
         let update_ms = clock.elapsed().as_secs_f64() * 1e3;
+        observer.on_step(
+            learner,
+            &Step {
+                interaction,
+                behaviour: &behaviour,
+                states: &states,
+                u: &u,
+                u_best: &u_best,
+                verdict,
+                report,
+                select_ms,
+                update_ms,
+            },
+        );
         if verdict == Verdict::Better {
             best_states = states;
         }
-        let pi_eu = learner.best_policy();
-        let record = InteractionRecord {
-            interaction: t,
-            true_utility: dot(&w_star, &learner.expected_features(&pi_eu)),
-            optimal_true_utility: optimal,
-            expert_error: is_error(&w_star, &u, &u_best, verdict),
-            verdict,
-            ess: report.map_or_else(|| learner.posterior().ess(), |r| r.ess),
-            rejuvenated: report.is_some_and(|r| r.rejuvenated),
-            select_ms,
-            update_ms,
-            competence: learner
-                .posterior()
-                .learns_competence()
-                .then(|| learner.posterior().competence())
-                .flatten(),
-        };
-        observer.on_interaction(learner, &record);
-        records.push(record);
     }
-    Ok(records)
+    Ok(())
 }

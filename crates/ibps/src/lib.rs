@@ -12,7 +12,7 @@
 //! web page and a remote robot.
 //!
 //! ```
-//! use ibps::{GridWorld, Learner, Settings, SimulatedExpert, Noise, rng, run_simulated};
+//! use ibps::{GridWorld, Learner, Settings, SimulatedExpert, Noise, rng, run_recorded};
 //!
 //! let world = GridWorld::paper();
 //! let mdp = world.build()?;
@@ -20,7 +20,7 @@
 //! let mut learner = Learner::new(mdp.clone(), settings, 42)?;
 //! let mut expert = SimulatedExpert::new(&world.true_utility(), Noise::RidgeIntegrated(0.25), rng::stream(42, &[rng::role::EXPERT]))?;
 //! let mut world_rng = rng::stream(42, &[rng::role::WORLD]);
-//! let records = run_simulated(&mdp, &mut learner, &mut expert, 5, &mut world_rng, &mut ())?;
+//! let records = run_recorded(&mdp, &mut learner, &mut expert, 5, &mut world_rng)?;
 //! assert_eq!(records.len(), 5);
 //! let answer = learner.best_policy();
 //! assert_eq!(answer.0.len(), 25);
@@ -33,6 +33,7 @@ pub mod error;
 pub mod expert;
 pub mod learner;
 pub mod mdp;
+pub mod metrics;
 pub mod noise;
 pub mod posterior;
 pub mod rng;
@@ -44,10 +45,11 @@ pub use env::{GridWorld, ReachingRobot, ReachingWorld};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{
-    Archive, InteractionRecord, Judgment, Learner, Observer, Settings, check_memory,
-    dimension_warning, run_simulated,
+    Archive, Judgment, Learner, Observer, Settings, Step, check_memory, dimension_warning,
+    run_simulated,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
+pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use posterior::{Posterior, PosteriorConfig};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};

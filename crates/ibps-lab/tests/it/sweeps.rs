@@ -42,13 +42,12 @@ fn opts(out: &Path, shard: Option<Shard>, threads: usize) -> SweepOptions {
         shard,
         threads: Some(threads),
         timing: false,
-        progress: false,
         command: "sweep",
     }
 }
 
 fn run(text: &str, out: &Path, threads: usize) -> String {
-    sweep(&plan(text), &opts(out, None, threads)).expect("sweep runs");
+    sweep(&plan(text), &opts(out, None, threads), &()).expect("sweep runs");
     std::fs::read_to_string(out).expect("results written")
 }
 
@@ -78,7 +77,7 @@ fn resume_after_a_kill_gives_the_uninterrupted_results() {
     ] {
         let killed = dir.path().join(format!("killed-{cut}.jsonl"));
         std::fs::write(&killed, &full[..cut]).expect("write");
-        let summary = sweep(&plan(SMALL), &opts(&killed, None, 2)).expect("resume");
+        let summary = sweep(&plan(SMALL), &opts(&killed, None, 2), &()).expect("resume");
         assert_eq!(summary.jobs, 6);
         assert_eq!(summary.skipped + summary.ran, 6);
         assert_eq!(
@@ -90,11 +89,11 @@ fn resume_after_a_kill_gives_the_uninterrupted_results() {
     // Killed while writing the header: starts afresh.
     let killed = dir.path().join("killed-header.jsonl");
     std::fs::write(&killed, &full[..20]).expect("write");
-    sweep(&plan(SMALL), &opts(&killed, None, 2)).expect("restart");
+    sweep(&plan(SMALL), &opts(&killed, None, 2), &()).expect("restart");
     assert_eq!(std::fs::read_to_string(&killed).expect("read"), full);
     // Re-running a finished sweep runs nothing and changes nothing.
     let again = dir.path().join("full.jsonl");
-    let s = sweep(&plan(SMALL), &opts(&again, None, 2)).expect("rerun");
+    let s = sweep(&plan(SMALL), &opts(&again, None, 2), &()).expect("rerun");
     assert_eq!((s.ran, s.skipped), (0, 6));
     assert_eq!(std::fs::read_to_string(&again).expect("read"), full);
 }
@@ -107,7 +106,7 @@ fn shards_merged_equal_the_unsharded_sweep() {
         .map(|i| {
             let p = dir.path().join(format!("shard-{i}.jsonl"));
             let s = Shard { index: i, count: 4 };
-            sweep(&plan(SMALL), &opts(&p, Some(s), 1)).expect("shard runs");
+            sweep(&plan(SMALL), &opts(&p, Some(s), 1), &()).expect("shard runs");
             p
         })
         .collect();
@@ -127,7 +126,7 @@ fn a_different_sweep_never_overwrites_a_results_file() {
     let out = dir.path().join("r.jsonl");
     let before = run(SMALL, &out, 2);
     let other = SMALL.replace("restarts = 5", "restarts = 4");
-    let e = sweep(&plan(&other), &opts(&out, None, 2)).expect_err("refused");
+    let e = sweep(&plan(&other), &opts(&out, None, 2), &()).expect_err("refused");
     assert!(format!("{e:#}").contains("different sweep"), "{e:#}");
     assert_eq!(std::fs::read_to_string(&out).expect("read"), before);
     // Shards of different sweeps do not merge.
@@ -217,7 +216,7 @@ fn runs_that_stop_with_an_error_are_recorded_and_count_as_done() {
         );
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("failing.jsonl");
-    let err = sweep(&plan(&text), &opts(&out, None, 2)).expect_err("some runs fail");
+    let err = sweep(&plan(&text), &opts(&out, None, 2), &()).expect_err("some runs fail");
     assert!(format!("{err:#}").contains("failure records"), "{err:#}");
     let file = ibps_lab::records::ResultsFile::read(&out).expect("readable");
     assert!(
@@ -237,7 +236,7 @@ fn runs_that_stop_with_an_error_are_recorded_and_count_as_done() {
     }
     // Resuming does not redo them, and the table lists them.
     let before = std::fs::read_to_string(&out).expect("read");
-    let _ = sweep(&plan(&text), &opts(&out, None, 2));
+    let _ = sweep(&plan(&text), &opts(&out, None, 2), &());
     assert_eq!(before, std::fs::read_to_string(&out).expect("read"));
     let study = ibps_lab::stats::Study::read(&out).expect("study");
     let md = ibps_lab::table::markdown(&study, &[], &[]).expect("table");

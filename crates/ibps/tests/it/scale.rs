@@ -3,7 +3,7 @@
 use ibps::rng::{role, stream};
 use ibps::{
     GridWorld, Learner, Noise, Settings, SimulatedExpert, check_memory, dimension_warning,
-    run_simulated,
+    run_recorded,
 };
 
 #[test]
@@ -57,8 +57,7 @@ fn learning_on_a_tiled_20_by_20_grid() {
         )
         .unwrap();
         let mut world = stream(seed, &[role::WORLD]);
-        let records =
-            run_simulated(&mdp, &mut learner, &mut expert, 30, &mut world, &mut ()).unwrap();
+        let records = run_recorded(&mdp, &mut learner, &mut expert, 30, &mut world).unwrap();
         for r in &records {
             assert!(
                 r.true_utility <= r.optimal_true_utility,
@@ -102,8 +101,7 @@ fn learning_taxi_with_general_features_never_beats_the_optimum() {
         )
         .unwrap();
         let mut world = stream(seed, &[role::WORLD]);
-        let records =
-            run_simulated(&mdp, &mut learner, &mut expert, 15, &mut world, &mut ()).unwrap();
+        let records = run_recorded(&mdp, &mut learner, &mut expert, 15, &mut world).unwrap();
         for r in &records {
             assert!(
                 r.true_utility <= r.optimal_true_utility,

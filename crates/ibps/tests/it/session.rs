@@ -1,9 +1,7 @@
 //! Whole sessions: determinism, replay, and learning on the grid world.
 
 use ibps::rng::{role, stream};
-use ibps::{
-    GridWorld, InteractionRecord, Learner, Noise, Settings, SimulatedExpert, run_simulated,
-};
+use ibps::{GridWorld, InteractionRecord, Learner, Noise, Settings, SimulatedExpert, run_recorded};
 
 fn small() -> Settings {
     Settings {
@@ -26,7 +24,7 @@ fn session(seed: u64, settings: Settings, t: usize) -> (Learner, Vec<Interaction
     )
     .unwrap();
     let mut world = stream(seed, &[role::WORLD]);
-    let recs = run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).unwrap();
+    let recs = run_recorded(&mdp, &mut learner, &mut expert, t, &mut world).unwrap();
     (learner, recs)
 }
 

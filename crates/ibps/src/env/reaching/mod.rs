@@ -37,12 +37,20 @@
 //! Demonstrations run in the simulator itself ([`ReachingWorld`] as an [`Environment`]), so the gap
 //! between the tabular model and the world is real.
 
-use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
-use crate::mdp::{Behaviour, Environment, Mdp};
+use crate::mdp::Behaviour;
+#[cfg(doc)]
+use crate::mdp::Environment;
+
+mod camera;
+mod model;
+mod motion;
+
+pub use camera::Camera;
+pub use model::ReachingWorld;
+pub use motion::Motion;
 
 /// Number of abstract states: 5 distances x 3 orientations, plus "no target in sight".
 pub const N_STATES: usize = 16;
@@ -72,102 +80,6 @@ pub struct Pose {
     pub heading: f64,
 }
 
-/// The camera and the target's LEDs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Camera {
-    /// Image width in pixels.
-    pub width: usize,
-    /// Image height in pixels.
-    pub height: usize,
-    /// Horizontal field of view (degrees).
-    pub fov_deg: f64,
-    /// Camera height above the floor (m).
-    pub height_m: f64,
-    /// Camera position ahead of the robot's centre (m).
-    pub offset: f64,
-    /// Number of LEDs on the target's ring.
-    pub n_leds: usize,
-    /// Radius of the LED ring (m).
-    pub led_radius: f64,
-    /// Height of the LEDs (m).
-    pub led_height: f64,
-    /// Rows of `max(y_i)` where the distance bins 1..4 begin.
-    pub distance_rows: [usize; 4],
-    /// Columns of `(min x + max x) / 2` where the centre and right bins begin.
-    pub orientation_cols: [f64; 2],
-}
-
-impl Default for Camera {
-    fn default() -> Self {
-        Camera {
-            width: 52,
-            height: 39,
-            fov_deg: 56.0,
-            height_m: 0.055,
-            offset: 0.035,
-            n_leds: 16,
-            led_radius: 0.035,
-            led_height: 0.015,
-            distance_rows: [23, 25, 27, 30],
-            orientation_cols: [20.0, 32.0],
-        }
-    }
-}
-
-impl Camera {
-    /// Focal length in pixels.
-    pub fn focal(&self) -> f64 {
-        (self.width as f64 / 2.0) / (self.fov_deg.to_radians() / 2.0).tan()
-    }
-}
-
-/// Step sizes and motion noise.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Motion {
-    /// Length of one translation step (m).
-    pub step: f64,
-    /// Standard deviation of a translation step's length (m).
-    pub sigma_step: f64,
-    /// Standard deviation of the heading drift during a translation step (degrees).
-    pub sigma_drift_deg: f64,
-    /// Angle of one rotation step (degrees).
-    pub turn_deg: f64,
-    /// Standard deviation of a rotation step's angle (degrees).
-    pub sigma_turn_deg: f64,
-    /// Half-width of the square arena centred on the target (m).
-    pub arena: f64,
-    /// Smallest distance between the two robots' centres (m).
-    pub min_distance: f64,
-}
-
-impl Default for Motion {
-    fn default() -> Self {
-        Motion {
-            step: 0.02,
-            sigma_step: 0.003,
-            sigma_drift_deg: 1.0,
-            turn_deg: 5.0,
-            sigma_turn_deg: 1.0,
-            arena: 1.0,
-            min_distance: 0.075,
-        }
-    }
-}
-
-impl Motion {
-    /// The same steps without noise.
-    pub fn noiseless(self) -> Self {
-        Motion {
-            sigma_step: 0.0,
-            sigma_drift_deg: 0.0,
-            sigma_turn_deg: 0.0,
-            ..self
-        }
-    }
-}
-
 /// The reaching-robot simulator: camera, motion and start; `Default` is [`ReachingRobot::paper`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -190,15 +102,6 @@ impl Default for ReachingRobot {
     }
 }
 
-fn gauss<R: Rng + ?Sized>(rng: &mut R, sigma: f64) -> f64 {
-    if sigma == 0.0 {
-        0.0
-    } else {
-        let g: f64 = StandardNormal.sample(rng);
-        sigma * g
-    }
-}
-
 impl ReachingRobot {
     /// The setting of this project's reproduction of section 3.1 (see the module docs).
     pub fn paper() -> Self {
@@ -213,247 +116,6 @@ impl ReachingRobot {
             start_sigma: 0.01,
             start_sigma_deg: 2.0,
         }
-    }
-
-    /// The pixels `(column, row)` of the target's visible LEDs in the camera image at `pose`
-    /// (`S_lum`), without duplicates, in ring order.
-    pub fn led_pixels(&self, pose: &Pose) -> Vec<(usize, usize)> {
-        let c = &self.camera;
-        let (f, cx, cy) = (c.focal(), c.width as f64 / 2.0, c.height as f64 / 2.0);
-        let (sin, cos) = pose.heading.sin_cos();
-        let cam = (pose.x + c.offset * cos, pose.y + c.offset * sin);
-        let mut out: Vec<(usize, usize)> = Vec::new();
-        for k in 0..c.n_leds {
-            let a = std::f64::consts::TAU * k as f64 / c.n_leds as f64;
-            let (n_x, n_y) = (a.cos(), a.sin());
-            let led = (c.led_radius * n_x, c.led_radius * n_y);
-            let rel = (led.0 - cam.0, led.1 - cam.1);
-            // an LED on the far side of the ring faces away from the camera
-            if n_x * rel.0 + n_y * rel.1 >= 0.0 {
-                continue;
-            }
-            let depth = rel.0 * cos + rel.1 * sin;
-            if depth <= 0.01 {
-                continue;
-            }
-            let lateral = rel.0 * sin - rel.1 * cos;
-            let x = cx + f * lateral / depth;
-            let y = cy + f * (c.height_m - c.led_height) / depth;
-            if x >= 0.0 && y >= 0.0 && x < c.width as f64 && y < c.height as f64 {
-                let p = (x as usize, y as usize);
-                if !out.contains(&p) {
-                    out.push(p);
-                }
-            }
-        }
-        out
-    }
-
-    /// The abstract state of a set of LED pixels.
-    pub fn state_of_pixels(&self, pixels: &[(usize, usize)]) -> usize {
-        let Some(max_y) = pixels.iter().map(|p| p.1).max() else {
-            return NO_TARGET;
-        };
-        let min_x = pixels.iter().map(|p| p.0).min().expect("non-empty");
-        let max_x = pixels.iter().map(|p| p.0).max().expect("non-empty");
-        let centre = (min_x + max_x) as f64 / 2.0;
-        let c = &self.camera;
-        let distance = c.distance_rows.iter().filter(|&&r| max_y >= r).count();
-        let orientation = c.orientation_cols.iter().filter(|&&x| centre >= x).count();
-        3 * distance + orientation
-    }
-
-    /// The abstract state at `pose`.
-    pub fn state(&self, pose: &Pose) -> usize {
-        self.state_of_pixels(&self.led_pixels(pose))
-    }
-
-    /// Whether the robot's centre may be at `(x, y)`: inside the arena, not touching the target.
-    fn free(&self, x: f64, y: f64) -> bool {
-        let m = &self.motion;
-        x.abs() <= m.arena && y.abs() <= m.arena && x.hypot(y) >= m.min_distance
-    }
-
-    /// One translation step of `sign` (+1 forward, -1 backward).
-    fn translate<R: Rng + ?Sized>(&self, p: Pose, sign: f64, rng: &mut R) -> Pose {
-        let m = &self.motion;
-        let len = sign * (m.step + gauss(rng, m.sigma_step));
-        let heading = p.heading + gauss(rng, m.sigma_drift_deg.to_radians());
-        let (x, y) = (p.x + len * heading.cos(), p.y + len * heading.sin());
-        if self.free(x, y) {
-            Pose { x, y, heading }
-        } else {
-            Pose { heading, ..p }
-        }
-    }
-
-    /// One rotation step of `sign` (+1 left, counter-clockwise; -1 right).
-    fn rotate<R: Rng + ?Sized>(&self, p: Pose, sign: f64, rng: &mut R) -> Pose {
-        let m = &self.motion;
-        let turn = sign * m.turn_deg.to_radians() + gauss(rng, m.sigma_turn_deg.to_radians());
-        Pose {
-            heading: p.heading + turn,
-            ..p
-        }
-    }
-
-    /// The pose after macro-action `action` (see [`ACTIONS`]) from `pose`.
-    ///
-    /// # Panics
-    /// When `action >= 5`.
-    pub fn act<R: Rng + ?Sized>(&self, pose: &Pose, action: usize, rng: &mut R) -> Pose {
-        let mut p = *pose;
-        match action {
-            0 => {}
-            1 | 2 => {
-                let sign = if action == 1 { 1.0 } else { -1.0 };
-                for _ in 0..3 {
-                    p = self.translate(p, sign, rng);
-                }
-            }
-            3 => p = self.rotate(p, 1.0, rng),
-            4 => p = self.rotate(p, -1.0, rng),
-            _ => panic!("macro-action {action} out of range (0..{N_ACTIONS})"),
-        }
-        p.heading = p.heading.rem_euclid(std::f64::consts::TAU);
-        p
-    }
-
-    /// A start pose: the expert's placement of the robot at [`ReachingRobot::start`], with its error.
-    pub fn start_pose<R: Rng + ?Sized>(&self, rng: &mut R) -> Pose {
-        let s = self.start;
-        let (x, y) = (
-            s.x + gauss(rng, self.start_sigma),
-            s.y + gauss(rng, self.start_sigma),
-        );
-        let (x, y) = if self.free(x, y) { (x, y) } else { (s.x, s.y) };
-        Pose {
-            x,
-            y,
-            heading: s.heading + gauss(rng, self.start_sigma_deg.to_radians()),
-        }
-    }
-
-    /// A pose drawn over the workspace to estimate the model: the centre uniform (by area) in
-    /// the ring `0.08 <= r <= 0.9` around the target, kept inside the arena; the heading points
-    /// at the target up to a uniform error of +-45 degrees with probability 0.7, and is uniform
-    /// otherwise (most uniform headings see nothing, and the "in sight" states need samples).
-    pub fn workspace_pose<R: Rng + ?Sized>(&self, rng: &mut R) -> Pose {
-        loop {
-            let (r_lo, r_hi) = (0.08f64, 0.9f64);
-            let r = (r_lo * r_lo + rng.random::<f64>() * (r_hi * r_hi - r_lo * r_lo)).sqrt();
-            let a = rng.random::<f64>() * std::f64::consts::TAU;
-            let (x, y) = (r * a.cos(), r * a.sin());
-            if !self.free(x, y) {
-                continue;
-            }
-            let towards = (-y).atan2(-x);
-            let heading = if rng.random::<f64>() < 0.7 {
-                towards + (rng.random::<f64>() - 0.5) * std::f64::consts::FRAC_PI_2
-            } else {
-                rng.random::<f64>() * std::f64::consts::TAU
-            };
-            return Pose {
-                x,
-                y,
-                heading: heading.rem_euclid(std::f64::consts::TAU),
-            };
-        }
-    }
-
-    /// Estimates the learner's tabular model from `samples` simulated transitions: for sample
-    /// `k`, a workspace pose ([`ReachingRobot::workspace_pose`]) and macro-action `k mod 5`;
-    /// rows are the normalised counts, rows never visited are self-loops. The start
-    /// distribution is the empirical state distribution of 1,000 start placements.
-    ///
-    /// # Errors
-    /// [`Error::Config`] when `samples` is 0.
-    pub fn estimate_model<R: Rng + ?Sized>(&self, samples: usize, rng: &mut R) -> Result<Mdp> {
-        if samples == 0 {
-            return Err(Error::Config {
-                name: "samples",
-                message: "the model needs at least one sample".into(),
-            });
-        }
-        let mut counts = vec![0u64; N_STATES * N_ACTIONS * N_STATES];
-        for k in 0..samples {
-            let pose = self.workspace_pose(rng);
-            let a = k % N_ACTIONS;
-            let s = self.state(&pose);
-            let next = self.state(&self.act(&pose, a, rng));
-            counts[(s * N_ACTIONS + a) * N_STATES + next] += 1;
-        }
-        let transitions: Vec<Vec<Vec<(usize, f64)>>> = (0..N_STATES)
-            .map(|s| {
-                (0..N_ACTIONS)
-                    .map(|a| {
-                        let row = &counts[(s * N_ACTIONS + a) * N_STATES..][..N_STATES];
-                        normalised(row).unwrap_or_else(|| vec![(s, 1.0)])
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut start_counts = [0u64; N_STATES];
-        for _ in 0..1000 {
-            start_counts[self.state(&self.start_pose(rng))] += 1;
-        }
-        let start = normalised(&start_counts).expect("1000 start placements");
-        let mut state_names: Vec<String> = (0..NO_TARGET)
-            .map(|s| format!("distance {} {}", s / 3, ORIENTATIONS[s % 3]))
-            .collect();
-        state_names.push("no target in sight".into());
-        Mdp::new(N_STATES, N_ACTIONS, &transitions, &start)?
-            .with_name("reaching-robot")
-            .with_names(
-                Some(state_names),
-                Some(ACTIONS.iter().map(|a| a.to_string()).collect()),
-            )
-    }
-
-    /// The simulator together with a model estimated from `samples` transitions.
-    ///
-    /// # Errors
-    /// Errors of [`ReachingRobot::estimate_model`].
-    pub fn world<R: Rng + ?Sized>(&self, samples: usize, rng: &mut R) -> Result<ReachingWorld> {
-        Ok(ReachingWorld {
-            robot: *self,
-            model: self.estimate_model(samples, rng)?,
-        })
-    }
-
-    /// The poses `p_0 ... p_{H-1}` of `behaviour` run for `horizon` macro-steps in the simulator
-    /// from a start placement (for animating a demonstration).
-    pub fn demonstrate_poses<R: Rng + ?Sized>(
-        &self,
-        behaviour: &Behaviour,
-        horizon: usize,
-        rng: &mut R,
-    ) -> Vec<Pose> {
-        let mut poses = Vec::with_capacity(horizon);
-        if horizon == 0 {
-            return poses;
-        }
-        let mut pose = self.start_pose(rng);
-        poses.push(pose);
-        for _ in 1..horizon {
-            let a = behaviour.act(self.state(&pose), N_ACTIONS, rng);
-            pose = self.act(&pose, a, rng);
-            poses.push(pose);
-        }
-        poses
-    }
-
-    /// The abstract states `s_0 ... s_{H-1}` of `behaviour` run in the simulator.
-    pub fn demonstrate_states<R: Rng + ?Sized>(
-        &self,
-        behaviour: &Behaviour,
-        horizon: usize,
-        rng: &mut R,
-    ) -> Vec<usize> {
-        self.demonstrate_poses(behaviour, horizon, rng)
-            .iter()
-            .map(|p| self.state(p))
-            .collect()
     }
 
     /// The true utility used for the simulated expert: progress towards docking is worth
@@ -511,42 +173,10 @@ impl ReachingRobot {
     }
 }
 
-/// Normalised sparse row of counts, or `None` when all are zero.
-fn normalised(counts: &[u64]) -> Option<Vec<(usize, f64)>> {
-    let total: u64 = counts.iter().sum();
-    (total > 0).then(|| {
-        counts
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| **c > 0)
-            .map(|(s, &c)| (s, c as f64 / total as f64))
-            .collect()
-    })
-}
-
-/// The reaching simulator paired with the tabular model estimated from it: the learner plans in
-/// [`ReachingWorld::model`], demonstrations run in the simulator.
-#[derive(Debug, Clone)]
-pub struct ReachingWorld {
-    /// The simulator.
-    pub robot: ReachingRobot,
-    /// The estimated model.
-    pub model: Mdp,
-}
-
-impl Environment for ReachingWorld {
-    fn model(&self) -> &Mdp {
-        &self.model
-    }
-    fn demonstrate(&self, behaviour: &Behaviour, horizon: usize, rng: &mut dyn Rng) -> Vec<usize> {
-        self.robot.demonstrate_states(behaviour, horizon, rng)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mdp::{PiOptions, policy_iteration};
+    use crate::mdp::{Environment, PiOptions, policy_iteration};
     use crate::rng::stream;
     use std::f64::consts::FRAC_PI_2;
 
@@ -719,7 +349,8 @@ mod tests {
 
     #[test]
     fn a_short_ibps_run_in_the_simulator_records_goal_visits() {
-        use crate::learner::{Learner, Settings, run_simulated};
+        use crate::learner::{Learner, Settings, Step, run_simulated};
+        use crate::metrics::Recorder;
         use crate::noise::Noise;
         use crate::rng::role;
         use crate::teacher::TeacherSpec;
@@ -740,11 +371,14 @@ mod tests {
             .unwrap();
         let mut visits = Vec::new();
         let mut metric_rng = stream(3, &[role::WORLD, 1]);
-        let mut observe = |l: &Learner, _: &crate::learner::InteractionRecord| {
+        let recorder = Recorder::new(&learner, &ReachingRobot::true_utility()).unwrap();
+        let mut records = Vec::new();
+        let mut observe = |l: &Learner, step: &Step<'_>| {
             let answer = Behaviour::Policy(l.best_policy());
             visits.push(r.goal_visits(&answer, 80, 2, &mut metric_rng));
+            records.push(recorder.record(l, step));
         };
-        let records = run_simulated(
+        run_simulated(
             &world,
             &mut learner,
             expert.as_mut(),

@@ -1,0 +1,121 @@
+//! What a simulated study measures, computed by an [`crate::Observer`] of the session loop.
+//!
+//! [`run_simulated`] measures nothing itself; a [`Recorder`] turns each [`Step`] into an
+//! [`InteractionRecord`] (the true utility of the current answer costs one Policy Iteration per
+//! interaction), and [`run_recorded`] is the loop with a recorder, returning the rows.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::expert::{Expert, Verdict, is_error};
+use crate::learner::{Learner, Step, run_simulated};
+use crate::mdp::{Environment, policy_iteration};
+use crate::posterior::Competence;
+use crate::rng::Rng64;
+use crate::sphere::dot;
+
+/// One row of a simulated run (docs/algorithm.md §7), written after the `interaction`-th judgment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InteractionRecord {
+    /// 1-based interaction number.
+    pub interaction: usize,
+    /// `<w*, u_bar(pi_EU)>`.
+    pub true_utility: f64,
+    /// `<w*, u_bar(pi*)>` for the policy optimal under `w*`.
+    pub optimal_true_utility: f64,
+    /// Whether the verdict contradicted the sign of `<w*, u - u_best>`.
+    pub expert_error: bool,
+    /// The verdict.
+    pub verdict: Verdict,
+    /// ESS after the update.
+    pub ess: f64,
+    /// Whether the particles were rejuvenated.
+    pub rejuvenated: bool,
+    /// Wall time spent choosing the policy, in milliseconds.
+    pub select_ms: f64,
+    /// Wall time spent updating the posterior, in milliseconds.
+    pub update_ms: f64,
+    /// The learnt noise parameter (`M` for the ridge), posterior mean and 90% interval; only
+    /// when it is learnt.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub competence: Option<Competence>,
+}
+
+/// Builds the [`InteractionRecord`] of each step against the expert's known utility `w*`.
+#[derive(Debug, Clone)]
+pub struct Recorder {
+    w_star: Vec<f64>,
+    optimal: f64,
+}
+
+impl Recorder {
+    /// A recorder for `learner`'s sessions with an expert of true utility `w_star`; computes
+    /// `<w*, u_bar(pi*)>` once.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] when `w_star` does not fit the learner's model; errors of Policy
+    /// Iteration.
+    pub fn new(learner: &Learner, w_star: &[f64]) -> Result<Recorder> {
+        let dim = learner.mdp().dim();
+        if w_star.len() != dim {
+            return Err(Error::Dimension {
+                what: "true utility",
+                got: w_star.len(),
+                expected: dim,
+            });
+        }
+        let reward = learner.mdp().reward(w_star)?;
+        let pi = policy_iteration(learner.mdp(), &reward, &learner.settings().select().pi())?;
+        Ok(Recorder {
+            w_star: w_star.to_vec(),
+            optimal: dot(w_star, &learner.expected_features(&pi)),
+        })
+    }
+
+    /// The record of `step`, with `learner` as it is after the step.
+    pub fn record(&self, learner: &Learner, step: &Step<'_>) -> InteractionRecord {
+        let pi_eu = learner.best_policy();
+        let posterior = learner.posterior();
+        InteractionRecord {
+            interaction: step.interaction,
+            true_utility: dot(&self.w_star, &learner.expected_features(&pi_eu)),
+            optimal_true_utility: self.optimal,
+            expert_error: is_error(&self.w_star, step.u, step.u_best, step.verdict),
+            verdict: step.verdict,
+            ess: step.report.map_or_else(|| posterior.ess(), |r| r.ess),
+            rejuvenated: step.report.is_some_and(|r| r.rejuvenated),
+            select_ms: step.select_ms,
+            update_ms: step.update_ms,
+            competence: posterior
+                .learns_competence()
+                .then(|| posterior.competence())
+                .flatten(),
+        }
+    }
+}
+
+/// [`run_simulated`] with a [`Recorder`]: the rows of the session.
+///
+/// # Errors
+/// [`Error::Config`] when the expert has no true utility; errors of [`Recorder::new`] and of the
+/// learner.
+pub fn run_recorded(
+    env: &dyn Environment,
+    learner: &mut Learner,
+    expert: &mut dyn Expert,
+    interactions: usize,
+    world_rng: &mut Rng64,
+) -> Result<Vec<InteractionRecord>> {
+    let w_star = expert
+        .true_utility()
+        .ok_or(Error::Config {
+            name: "expert",
+            message: "a recorded run needs an expert with a known utility".into(),
+        })?
+        .to_vec();
+    let recorder = Recorder::new(learner, &w_star)?;
+    let mut records = Vec::with_capacity(interactions);
+    let mut observe = |l: &Learner, step: &Step<'_>| records.push(recorder.record(l, step));
+    run_simulated(env, learner, expert, interactions, world_rng, &mut observe)?;
+    Ok(records)
+}

@@ -142,7 +142,7 @@ pub fn run_one(
         });
     };
     run_simulated(
-        &*world.env,
+        &world.env,
         &mut learner,
         &mut *expert,
         plan.interactions,

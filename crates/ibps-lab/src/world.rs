@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use ibps::env::ReachingRobot;
 use ibps::mdp::Layout;
 use ibps::rng::{role, stream};
-use ibps::{Behaviour, Environment, GridWorld};
+use ibps::{Behaviour, GridWorld, WorldSpec};
 use serde::{Deserialize, Serialize};
 
 /// Which true utility a grid world's teacher has.
@@ -89,13 +89,13 @@ pub type GoalVisits = Box<dyn Fn(&ibps::Learner) -> f64 + Send + Sync>;
 
 /// A built environment: what demonstrates, the teacher's `w*`, and how to draw it.
 pub struct World {
-    /// Rolls out demonstrations; its `model()` is what the learner plans with.
-    pub env: Box<dyn Environment + Send + Sync>,
+    /// The core's world: rolls out demonstrations; its `model()` is what the learner plans with.
+    pub env: ibps::World,
     /// The true utility, unit-normalised.
     pub w_star: Vec<f64>,
     /// A human-readable name.
     pub name: String,
-    /// The model's layout, if any.
+    /// The model's layout, if any (what the records header carries).
     pub layout: Option<Layout>,
     /// The model's state names, when features are one per state and the model names them.
     pub state_names: Option<Vec<String>>,
@@ -103,8 +103,34 @@ pub struct World {
     pub goal_visits: Option<GoalVisits>,
 }
 
+impl World {
+    /// The world of a tabular model given as such (demonstrations sampled in it), named `name`.
+    ///
+    /// # Errors
+    /// None today; building goes through the core's [`WorldSpec`].
+    pub fn from_model(model: ibps::Mdp, w_star: Vec<f64>, name: String) -> Result<World> {
+        let env = WorldSpec::Model(model).build(&mut stream(0, &[]))?;
+        Ok(World::new(env, w_star, name, true))
+    }
+
+    fn new(env: ibps::World, w_star: Vec<f64>, name: String, names_if_one_hot: bool) -> World {
+        let model = env.model();
+        World {
+            layout: model.layout().cloned(),
+            state_names: (!names_if_one_hot || model.dim() == model.n_states())
+                .then(|| model.state_names().map(<[String]>::to_vec))
+                .flatten(),
+            env,
+            w_star,
+            name,
+            goal_visits: None,
+        }
+    }
+}
+
 impl EnvSpec {
-    /// Builds the environment; relative paths are taken from `base_dir`.
+    /// Builds the environment through the core's [`WorldSpec`]; relative paths are taken from
+    /// `base_dir`.
     ///
     /// # Errors
     /// Files that cannot be loaded, named.
@@ -116,21 +142,20 @@ impl EnvSpec {
                 tiles,
             } => {
                 let n = size.unwrap_or(5);
+                let env = WorldSpec::Gridworld {
+                    size: n,
+                    tiles: *tiles,
+                }
+                .build(&mut stream(0, &[]))?;
                 let g = GridWorld::square(n);
-                let mdp = g.build_tiled(*tiles)?;
                 let (w_star, what) = match utility {
                     GridUtility::Distance => (g.true_utility_tiled(*tiles)?, "w* ~ 2^-d"),
                     GridUtility::GoalOnly => (g.goal_only_utility_tiled(*tiles)?, "goal-only w*"),
                 };
-                let tiling = tiles.map_or_else(String::new, |k| format!(", {k}x{k} tiles"));
-                Ok(World {
-                    layout: mdp.layout().cloned(),
-                    state_names: None,
-                    env: Box::new(mdp),
-                    w_star,
-                    name: format!("gridworld {n}x{n}{tiling}, {what}"),
-                    goal_visits: None,
-                })
+                let name = format!("{}, {what}", env.name());
+                let mut world = World::new(env, w_star, name, false);
+                world.state_names = None;
+                Ok(world)
             }
             EnvSpec::Reaching {
                 robot,
@@ -138,9 +163,12 @@ impl EnvSpec {
                 model_seed,
                 goal_rollouts,
             } => {
-                let world = robot
-                    .world(*model_samples, &mut stream(*model_seed, &[]))
-                    .context("cannot estimate the reaching robot's model")?;
+                let env = WorldSpec::Reaching {
+                    robot: *robot,
+                    model_samples: *model_samples,
+                }
+                .build(&mut stream(*model_seed, &[]))
+                .context("cannot estimate the reaching robot's model")?;
                 let (robot, rollouts) = (*robot, *goal_rollouts);
                 let metric = move |l: &ibps::Learner| {
                     // Seeded by the run and the interaction: reproducible, thread-independent.
@@ -149,14 +177,10 @@ impl EnvSpec {
                     let behaviour = Behaviour::Policy(l.best_policy());
                     robot.goal_visits(&behaviour, l.settings().horizon, rollouts, &mut rng)
                 };
-                Ok(World {
-                    layout: world.model.layout().cloned(),
-                    state_names: world.model.state_names().map(<[String]>::to_vec),
-                    env: Box::new(world),
-                    w_star: ReachingRobot::true_utility(),
-                    name: format!("reaching robot, model from {model_samples} transitions"),
-                    goal_visits: Some(Box::new(metric)),
-                })
+                let name = env.name().to_string();
+                let mut world = World::new(env, ReachingRobot::true_utility(), name, false);
+                world.goal_visits = Some(Box::new(metric));
+                Ok(world)
             }
             EnvSpec::File { mdp, utility } => {
                 let (m, u) = (base_dir.join(mdp), base_dir.join(utility));
@@ -164,16 +188,7 @@ impl EnvSpec {
                     .with_context(|| format!("cannot load the MDP {}", m.display()))?;
                 let w_star = ibps::mdp::load_utility(&u, model.dim())
                     .with_context(|| format!("cannot load the utility {}", u.display()))?;
-                Ok(World {
-                    layout: model.layout().cloned(),
-                    state_names: (model.dim() == model.n_states())
-                        .then(|| model.state_names().map(<[String]>::to_vec))
-                        .flatten(),
-                    env: Box::new(model),
-                    w_star,
-                    name: mdp.display().to_string(),
-                    goal_visits: None,
-                })
+                World::from_model(model, w_star, mdp.display().to_string())
             }
         }
     }

@@ -829,16 +829,9 @@ fn run<'py>(
             let model = m.inner.clone();
             let w_star = ibps::sphere::unit(&u.as_array().to_vec(), model.dim(), "utility")
                 .map_err(core_error)?;
-            World {
-                layout: model.layout().cloned(),
-                state_names: (model.dim() == model.n_states())
-                    .then(|| model.state_names().map(<[String]>::to_vec))
-                    .flatten(),
-                name: model.name().to_string(),
-                env: Box::new(model),
-                w_star,
-                goal_visits: None,
-            }
+            let name = model.name().to_string();
+            World::from_model(model, w_star, name)
+                .map_err(|e| PyValueError::new_err(format!("{e:#}")))?
         }
     };
     let label =

@@ -413,7 +413,10 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
         best: s.best().map(|d| BestView {
             step: d.step,
             states: d.states.clone(),
-            frames: d.poses.as_deref().and_then(|p| s.world().frames(p)),
+            frames: d
+                .poses
+                .as_deref()
+                .and_then(|p| s.world().robot().map(|r| crate::session::frames(r, p))),
         }),
         next,
         belief,

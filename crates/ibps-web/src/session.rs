@@ -10,12 +10,12 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use ibps::env::reaching::{self, Pose};
-use ibps::env::{ReachingRobot, ReachingWorld};
-use ibps::mdp::{Layout, sample_trajectory};
+use ibps::env::reaching::Pose;
+use ibps::env::{ReachingRobot, World, WorldSpec};
+use ibps::mdp::Layout;
 use ibps::posterior::UpdateReport;
 use ibps::rng::{role, stream};
-use ibps::{Behaviour, GridWorld, Learner, Mdp, Settings, Verdict};
+use ibps::{Behaviour, Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
@@ -46,37 +46,6 @@ pub enum EnvironmentSpec {
     Reaching {},
 }
 
-/// A built environment: the learner's model, and the world the demonstrations run in.
-#[derive(Debug, Clone)]
-pub struct World {
-    /// The learner's tabular model.
-    model: Mdp,
-    /// The reaching-robot simulator the demonstrations run in; `None`: they are sampled in the
-    /// model itself.
-    robot: Option<ReachingRobot>,
-}
-
-impl World {
-    /// The learner's tabular model.
-    pub fn model(&self) -> &Mdp {
-        &self.model
-    }
-
-    /// The camera frames of a run of poses (reaching robot only).
-    pub fn frames(&self, poses: &[Pose]) -> Option<Vec<Frame>> {
-        let robot = self.robot.as_ref()?;
-        Some(
-            poses
-                .iter()
-                .map(|p| Frame {
-                    pose: *p,
-                    pixels: robot.led_pixels(p),
-                })
-                .collect(),
-        )
-    }
-}
-
 /// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Frame {
@@ -84,25 +53,6 @@ pub struct Frame {
     pub pose: Pose,
     /// The lit pixels `(column, row)` of the target's LEDs in the 52 x 39 image.
     pub pixels: Vec<(usize, usize)>,
-}
-
-/// The reaching robot's states on a grid: distance bins as rows (closest at the top), the
-/// orientation bins as columns, "no target in sight" below.
-fn reaching_layout() -> Layout {
-    let cells = (0..reaching::N_STATES)
-        .map(|s| {
-            if s == reaching::NO_TARGET {
-                (5, 1)
-            } else {
-                (4 - s / 3, s % 3)
-            }
-        })
-        .collect();
-    Layout {
-        rows: 6,
-        cols: 3,
-        cells,
-    }
 }
 
 impl EnvironmentSpec {
@@ -115,36 +65,42 @@ impl EnvironmentSpec {
         }
     }
 
-    /// Builds the world; the reaching robot's model is estimated from the stream
-    /// `(seed, WORLD, u64::MAX)`, so a restored session gets the identical model.
+    /// Builds the world through the core's catalogue; the reaching robot's model is estimated
+    /// from the stream `(seed, MODEL)`, so a restored session gets the identical model.
     ///
     /// # Errors
     /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
     pub fn build(&self, seed: u64) -> AppResult<World> {
-        let tabular = |model| World { model, robot: None };
-        match self {
-            EnvironmentSpec::Gridworld { size, tiles } => GridWorld::square(size.unwrap_or(5))
-                .build_tiled(*tiles)
-                .map(tabular)
-                .map_err(|e| AppError::Invalid(format!("the grid world is invalid: {e}"))),
-            EnvironmentSpec::Mdp { mdp } => ibps::mdp::parse_mdp(&mdp.to_string())
-                .map(tabular)
-                .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}"))),
-            EnvironmentSpec::Reaching {} => {
-                let mut rng = stream(seed, &role::MODEL);
-                let ReachingWorld { robot, model } = ReachingRobot::paper()
-                    .world(reaching::MODEL_SAMPLES, &mut rng)
-                    .map_err(AppError::internal)?;
-                let model = model
-                    .with_layout(reaching_layout())
-                    .map_err(AppError::internal)?;
-                Ok(World {
-                    model,
-                    robot: Some(robot),
-                })
-            }
-        }
+        let spec = match self {
+            EnvironmentSpec::Gridworld { size, tiles } => WorldSpec::Gridworld {
+                size: size.unwrap_or(5),
+                tiles: *tiles,
+            },
+            EnvironmentSpec::Mdp { mdp } => WorldSpec::Model(
+                ibps::mdp::parse_mdp(&mdp.to_string())
+                    .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}")))?,
+            ),
+            EnvironmentSpec::Reaching {} => WorldSpec::reaching(),
+        };
+        spec.build(&mut stream(seed, &role::MODEL))
+            .map_err(|e| match self {
+                EnvironmentSpec::Gridworld { .. } => {
+                    AppError::Invalid(format!("the grid world is invalid: {e}"))
+                }
+                _ => AppError::internal(e),
+            })
     }
+}
+
+/// The camera frames of a run of poses in the reaching simulator.
+pub(crate) fn frames(robot: &ReachingRobot, poses: &[Pose]) -> Vec<Frame> {
+    poses
+        .iter()
+        .map(|p| Frame {
+            pose: *p,
+            pixels: robot.led_pixels(p),
+        })
+        .collect()
 }
 
 /// Upper bounds on what one session may ask of the server.
@@ -323,19 +279,8 @@ pub(crate) fn render_next(learner: &Learner, seed: u64, world: &World) -> AppRes
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
     let mut rng = stream(seed, &[role::WORLD, step as u64]);
     let horizon = learner.settings().horizon;
-    let (states, frames) = match &world.robot {
-        None => (
-            sample_trajectory(learner.mdp(), &behaviour, horizon, &mut rng),
-            None,
-        ),
-        Some(robot) => {
-            let poses = robot.demonstrate_poses(&behaviour, horizon, &mut rng);
-            (
-                poses.iter().map(|p| robot.state(p)).collect(),
-                world.frames(&poses),
-            )
-        }
-    };
+    let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
+    let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
     let features = learner.features(&states).map_err(AppError::internal)?;
     Ok(Next {
         step,
@@ -792,10 +737,10 @@ impl Session {
         (v.len() - cant, cant)
     }
 
-    /// The layout to draw the states on: the MDP's, or one row.
+    /// The layout to draw the states on: the world's, or one row.
     pub fn layout(&self) -> Layout {
         let mdp = self.learner.mdp();
-        mdp.layout().cloned().unwrap_or_else(|| Layout {
+        self.world.layout().unwrap_or_else(|| Layout {
             rows: 1,
             cols: mdp.n_states(),
             cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),

@@ -21,7 +21,9 @@ use ibps::posterior::UpdateReport;
 use ibps::{Learner, Verdict};
 
 use crate::error::{AppError, AppResult};
-use crate::session::{Next, World, render_next};
+use ibps::World;
+
+use crate::session::{Next, render_next};
 
 /// The learner after one verdict, and what it shows next.
 #[derive(Debug)]

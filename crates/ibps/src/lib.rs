@@ -41,7 +41,7 @@ pub mod select;
 pub mod sphere;
 pub mod teacher;
 
-pub use env::{GridWorld, ReachingRobot, ReachingWorld};
+pub use env::{GridWorld, ReachingRobot, ReachingWorld, World, WorldSpec};
 pub use error::{Error, Result};
 pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{

@@ -1,8 +1,11 @@
-//! The paper's environments, each a constructor that returns an [`crate::Mdp`].
+//! The environments: the paper's grid world and reaching robot, Taxi, and [`world`], the one
+//! catalogue that names a world and builds it.
 
 pub mod gridworld;
 pub mod reaching;
+pub mod taxi;
+pub mod world;
 
 pub use gridworld::GridWorld;
 pub use reaching::{ReachingRobot, ReachingWorld};
-pub mod taxi;
+pub use world::{World, WorldSpec};

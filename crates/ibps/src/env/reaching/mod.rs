@@ -40,9 +40,9 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::mdp::Behaviour;
 #[cfg(doc)]
 use crate::mdp::Environment;
+use crate::mdp::{Behaviour, Layout};
 
 mod camera;
 mod model;
@@ -170,6 +170,25 @@ impl ReachingRobot {
             .map(|_| Self::goal_fraction(&self.demonstrate_states(behaviour, horizon, rng)))
             .sum::<f64>()
             / rollouts as f64
+    }
+}
+
+/// The reaching robot's states on a grid, to draw them: the distance bins as rows (closest at
+/// the top), the orientation bins as columns, "no target in sight" below.
+pub fn layout() -> Layout {
+    let cells = (0..N_STATES)
+        .map(|s| {
+            if s == NO_TARGET {
+                (5, 1)
+            } else {
+                (4 - s / 3, s % 3)
+            }
+        })
+        .collect();
+    Layout {
+        rows: 6,
+        cols: 3,
+        cells,
     }
 }
 

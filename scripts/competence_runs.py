@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""Per run of every setting that learns the teacher's competence: the estimate of M over a session.
+
+Reads an `ibps sweep` results file (complete runs only; rows of unfinished runs are ignored, as
+`ibps table` ignores them) and prints, for each setting whose rows carry `competence`, one line
+per run: the posterior mean of M after the given interactions, the 90% interval at the last one,
+and whether that interval contains the teacher's M (the setting's `teacher.noise.param`). Then
+the count of runs whose final interval contains it and the median ratio of the final interval's
+ends. Python standard library only.
+
+    python3 scripts/competence_runs.py results/competence.jsonl --at 10 --at 30
+"""
+
+import argparse
+import json
+import statistics
+import sys
+from collections import defaultdict
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("results")
+    p.add_argument("--at", type=int, action="append", default=[], help="also show the mean after this interaction (repeatable)")
+    a = p.parse_args()
+
+    header, rows = None, defaultdict(dict)
+    with open(a.results) as f:
+        for line in f:
+            try:
+                d = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a half-written last line
+            if "header" in d:
+                header = d["header"]
+            elif "competence" in d:
+                rows[(d["setting"], d["run"])][d["interaction"]] = d["competence"]
+    if header is None:
+        raise SystemExit(f"{a.results}: no header")
+    t_last = header["interactions"]
+    for s in header["settings"]:
+        label = s["label"]
+        m_e = (s.get("teacher", {}).get("noise") or {}).get("param")
+        runs = sorted(r for (lab, r), v in rows.items() if lab == label and len(v) == t_last)
+        if not runs:
+            continue
+        print(f"{label} (teacher's M = {m_e}): {len(runs)} complete runs")
+        inside, ratios = 0, []
+        for r in runs:
+            c = rows[(label, r)]
+            path = " -> ".join(f"{c[t]['mean']:.2f}" for t in sorted(a.at) if t in c)
+            last = c[t_last]
+            ok = m_e is not None and last["lo"] <= m_e <= last["hi"]
+            inside += ok
+            ratios.append(last["hi"] / last["lo"])
+            print(
+                f"  run {r:2d}: {path + ' -> ' if path else ''}{last['mean']:.2f} "
+                f"[{last['lo']:.2f}, {last['hi']:.2f}] at t = {t_last}{'' if ok else '  (excludes M_E)'}"
+            )
+        print(
+            f"  final 90% interval contains M_E in {inside} of {len(runs)} runs; "
+            f"median hi/lo {statistics.median(ratios):.1f}; "
+            f"mean of the final means {statistics.mean(rows[(label, r)][t_last]['mean'] for r in runs):.3f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -4,7 +4,7 @@
 Reads an `ibps sweep` results file (complete runs only; rows of unfinished runs are ignored, as
 `ibps table` ignores them) and prints, for each setting whose rows carry `competence`, one line
 per run: the posterior mean of M after the given interactions, the 90% interval at the last one,
-and whether that interval contains the teacher's M (the setting's `teacher.noise.param`). Then
+the number of the expert's mistakes, and whether that interval contains the teacher's M (the setting's `teacher.noise.param`). Then
 the count of runs whose final interval contains it and the median ratio of the final interval's
 ends. Python standard library only.
 
@@ -24,7 +24,7 @@ def main():
     p.add_argument("--at", type=int, action="append", default=[], help="also show the mean after this interaction (repeatable)")
     a = p.parse_args()
 
-    header, rows = None, defaultdict(dict)
+    header, rows, errors = None, defaultdict(dict), defaultdict(int)
     with open(a.results) as f:
         for line in f:
             try:
@@ -35,6 +35,7 @@ def main():
                 header = d["header"]
             elif "competence" in d:
                 rows[(d["setting"], d["run"])][d["interaction"]] = d["competence"]
+                errors[(d["setting"], d["run"])] += bool(d.get("expert_error"))
     if header is None:
         raise SystemExit(f"{a.results}: no header")
     t_last = header["interactions"]
@@ -55,12 +56,19 @@ def main():
             ratios.append(last["hi"] / last["lo"])
             print(
                 f"  run {r:2d}: {path + ' -> ' if path else ''}{last['mean']:.2f} "
-                f"[{last['lo']:.2f}, {last['hi']:.2f}] at t = {t_last}{'' if ok else '  (excludes M_E)'}"
+                f"[{last['lo']:.2f}, {last['hi']:.2f}] at t = {t_last}, {errors[(label, r)]} expert errors"
+                f"{'' if ok else '  (excludes M_E)'}"
             )
+        means = ", ".join(
+            f"t = {t}: {statistics.mean(rows[(label, r)][t]['mean'] for r in runs):.2f}"
+            for t in sorted(set(a.at) | {t_last})
+            if all(t in rows[(label, r)] for r in runs)
+        )
+        print(f"  mean over runs of the posterior mean of M: {means}")
+        print(f"  expert errors per run: mean {statistics.mean(errors[(label, r)] for r in runs):.1f} of {t_last}")
         print(
             f"  final 90% interval contains M_E in {inside} of {len(runs)} runs; "
-            f"median hi/lo {statistics.median(ratios):.1f}; "
-            f"mean of the final means {statistics.mean(rows[(label, r)][t_last]['mean'] for r in runs):.3f}"
+            f"median hi/lo {statistics.median(ratios):.1f}"
         )
     return 0
 

@@ -7,8 +7,9 @@ MDP as a session's environment, and plays a simulated expert who answers at once
 the new demonstration's features score higher than the best one's under the true utility,
 "worse" otherwise. Each line is one judgment: the wall time of the whole POST (posterior update,
 durable commit, the choice of the next policy, its rendition, the JSON view) as the client sees
-it, the server's own `server_ms`, the update and selection times it reports, and whether the
-update rejuvenated the particles. At the end: p50/p90/max over the judgments, the server's peak
+it, the server's own `server_ms`, the update and selection times it reports (computed in the
+background when speculating), whether the update rejuvenated the particles and whether the
+server only installed a speculated result. At the end: p50/p90/max over the judgments, the server's peak
 resident memory (VmHWM in /proc/PID/status, Linux) and the load average.
 
     cargo build --release -p ibps-cli
@@ -125,7 +126,7 @@ def main():
             f"{'speculating, think ' + str(a.think_ms) + ' ms' if a.think_ms else 'no speculation'}"
         )
         print(f"create session {create_ms:.0f} ms; baseline -> first demonstration {first_ms:.0f} ms")
-        print(f"{'t':>3} {'verdict':>7} {'client_ms':>10} {'server_ms':>10} {'update_ms':>10} {'select_ms':>10} rejuvenated")
+        print(f"{'t':>3} {'verdict':>7} {'client_ms':>10} {'server_ms':>10} {'update_ms':>10} {'select_ms':>10} rejuvenated speculated")
         times, rejuvenating = [], []
         for t in range(1, a.judgments + 1):
             u = view["next"]["features"]
@@ -143,7 +144,7 @@ def main():
             rejuv = bool((b.get("last_update") or {}).get("rejuvenated", False))
             print(
                 f"{t:>3} {verdict:>7} {ms:>10.1f} {r['recorded']['server_ms']:>10.1f} "
-                f"{b.get('update_ms') or 0:>10.1f} {view['next'].get('select_ms') or 0:>10.1f} {rejuv}"
+                f"{b.get('update_ms') or 0:>10.1f} {view['next'].get('select_ms') or 0:>10.1f} {rejuv!s:>11} {r['recorded'].get('speculated')}"
             )
             (rejuvenating if rejuv else times).append(ms)
         for name, v in (("judgment -> next demonstration, no rejuvenation", times), ("with a rejuvenation", rejuvenating)):

@@ -1,12 +1,12 @@
 //! `ibps run`: seeded sessions of one setting against a simulated expert, written as JSON Lines
-//! (SPEC 9) in the format of `ibps sweep` (it is a one-setting sweep: same header, same rows,
-//! same seeds, same resume).
+//! (docs/algorithm.md §9) in the format of `ibps sweep` (it is a one-setting sweep: same
+//! header, same rows, same seeds, same resume).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use ibps::{Noise, Settings, Teacher};
+use ibps::{Noise, Settings, TeacherSpec};
 use ibps_lab::config::{EnvSpec, Plan, PosteriorRecording, Setting};
 use ibps_lab::{ResultsFile, SweepOptions};
 
@@ -41,7 +41,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// The simulated expert's noise model, MODEL or MODEL:PARAM.
-    #[arg(long, default_value = "ridge-integrated:0.25")]
+    #[arg(long, default_value_t = Noise::DEFAULT)]
     pub expert_noise: Noise,
     /// A label for this setting in the records.
     #[arg(long)]
@@ -93,7 +93,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         settings: vec![Setting {
             label,
             environment,
-            teacher: Teacher::Noisy {
+            teacher: TeacherSpec::Noisy {
                 noise: expert_noise,
             },
             learner: settings,

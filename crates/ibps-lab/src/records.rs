@@ -1,5 +1,5 @@
-//! Results files (SPEC 9): JSON Lines, one header line `{"header": {...}}` that records every
-//! parameter, then one [`Row`] per run and interaction.
+//! Results files (docs/algorithm.md §9): JSON Lines, one header line `{"header": {...}}` that
+//! records every parameter, then one [`Row`] per run and interaction.
 //!
 //! `ibps run` and `ibps sweep` write this one format. A file is *canonical* when its rows are in
 //! the order (setting index in the header, run, interaction); a finished sweep and `ibps merge`
@@ -22,7 +22,7 @@ use std::str::FromStr;
 
 use anyhow::{Context, Result, bail, ensure};
 use ibps::mdp::Layout;
-use ibps::{InteractionRecord, Settings, Teacher};
+use ibps::{InteractionRecord, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{EnvSpec, PosteriorRecording};
@@ -40,7 +40,7 @@ pub struct SettingHeader {
     /// A human-readable name of the environment.
     pub environment_name: String,
     /// The simulated teacher.
-    pub teacher: Teacher,
+    pub teacher: TeacherSpec,
     /// Every learner setting, the strategy included.
     pub learner: Settings,
     /// The teacher's true utility `w*`, unit-normalised.

@@ -1,4 +1,5 @@
-//! Selection criteria (paper section 2.2, SPEC 4), estimated with the weighted particles.
+//! Selection criteria (paper section 2.2, docs/algorithm.md §4), estimated with the weighted
+//! particles.
 //!
 //! - `EU(u) = sum omega_i <w_i, u> = <w_bar, u>`;
 //! - `EUS_NL(u; u_best) = sum omega_i max(<w_i, u>, <w_i, u_best>)`;
@@ -23,7 +24,7 @@
 //! `max EUS_N >= max EPU_N - L_N`.
 
 use crate::mdp::{Mdp, PiOptions, expected_features, policy_iteration};
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 use crate::posterior::Posterior;
 use crate::sphere::dot;
 

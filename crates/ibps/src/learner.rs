@@ -1,4 +1,4 @@
-//! The learner: an ask/tell engine that owns no loop (paper section 2.5, SPEC 6).
+//! The learner: an ask/tell engine that owns no loop (paper section 2.5, docs/algorithm.md §6).
 //!
 //! - [`Learner::ask`] says what to demonstrate next and changes nothing: first a uniformly random
 //!   behaviour, then the policy chosen by [`crate::select::select`]. Its randomness comes from a
@@ -71,31 +71,51 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        let p = PosteriorConfig::default();
-        let s = SelectOptions::default();
-        Settings {
-            agent_noise: Noise::default(),
-            strategy: Strategy::default(),
-            particles: p.particles,
-            ess_ratio: p.ess_ratio,
-            thin: p.thin,
-            d_min: p.d_min,
-            d_max: p.d_max,
-            chains: p.chains,
-            rejuvenate: p.rejuvenate,
-            competence_prior: p.competence_prior,
-            cant_tell: p.cant_tell,
-            restarts: s.restarts,
-            k_max: s.k_max,
-            samples: s.samples,
-            horizon: s.horizon,
-            gamma: s.gamma,
-            normalize: s.normalize,
-        }
+        Settings::DEFAULT
     }
 }
 
 impl Settings {
+    /// The one place a learner's defaults live: [`PosteriorConfig::default`],
+    /// [`SelectOptions::default`], the command line's flags, sweep files and the web API's
+    /// settings are views of it. The paper's grid-world study with `M_A = 1/4`.
+    pub const DEFAULT: Settings = Settings {
+        agent_noise: Noise::DEFAULT,
+        strategy: Strategy::Eus,
+        particles: 10_000,
+        ess_ratio: 5.0,
+        thin: 500,
+        d_min: 0.4,
+        d_max: 3.0,
+        chains: 1,
+        rejuvenate: true,
+        competence_prior: None,
+        cant_tell: 0.0,
+        restarts: 50,
+        k_max: 20,
+        samples: 10,
+        horizon: 300,
+        gamma: 0.95,
+        normalize: true,
+    };
+
+    /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
+    /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
+    /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human
+    /// expert is read with `M = 1/2`; a simulated study gives its expert `M_E = 1/2` too and makes
+    /// 5 runs.
+    pub fn reaching() -> Settings {
+        Settings {
+            agent_noise: Noise::RidgeIntegrated(0.5),
+            particles: 50_000,
+            rejuvenate: false,
+            restarts: 50,
+            gamma: 0.95,
+            horizon: 80,
+            ..Settings::default()
+        }
+    }
+
     /// The posterior's part.
     pub fn posterior(&self) -> PosteriorConfig {
         PosteriorConfig {
@@ -521,7 +541,7 @@ impl Learner {
     }
 }
 
-/// One row of a simulated run (SPEC 7), written after the `interaction`-th judgment.
+/// One row of a simulated run (docs/algorithm.md §7), written after the `interaction`-th judgment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InteractionRecord {
     /// 1-based interaction number.

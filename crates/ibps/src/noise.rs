@@ -1,4 +1,4 @@
-//! Preference noise models (paper section 2.1, SPEC section 2).
+//! Preference noise models (paper section 2.1, docs/algorithm.md §2).
 //!
 //! Every model gives the probability that a judge prefers `u` to `u'` as a function of the true
 //! utility margin `z = <w, u - u'>` alone, with `P(-z) = 1 - P(z)`:
@@ -25,19 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// A model of how a fallible judge answers a comparison.
-pub trait NoiseModel {
-    /// `P(u > u' | z)` with `z = <w, u - u'>`.
-    fn p(&self, z: f64) -> f64;
-    /// `ln P(u > u' | z)`, accurate far into the tails; `-inf` exactly where `p` is 0, never NaN
-    /// for a non-NaN `z`.
-    fn ln_p(&self, z: f64) -> f64;
-    /// The margin below which the probability is exactly zero: `p(z) > 0` iff `z > -margin`
-    /// (`Some(0.0)` for the noiseless model means `z >= 0`); `None` when `p > 0` everywhere.
-    fn zero_below(&self) -> Option<f64>;
-}
-
-/// The five noise models of the SPEC, as one serialisable value.
+/// The five models of how a fallible judge answers a comparison, as one serialisable value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(
     tag = "model",
@@ -58,9 +46,14 @@ pub enum Noise {
     Noiseless,
 }
 
+impl Noise {
+    /// The default model of learners and teachers: `ridge-integrated` with `M = 1/4`.
+    pub const DEFAULT: Noise = Noise::RidgeIntegrated(0.25);
+}
+
 impl Default for Noise {
     fn default() -> Self {
-        Noise::RidgeIntegrated(0.25)
+        Noise::DEFAULT
     }
 }
 
@@ -118,7 +111,7 @@ impl FromStr for Noise {
     type Err = Error;
 
     /// Parses `MODEL[:PARAM]`, for example `ridge-integrated:0.25`, `logistic:0.05`, `noiseless`.
-    /// A bare `ridge-integrated` takes the SPEC's default `M = 1/4`. Fractions like `1/4` are accepted.
+    /// A bare `ridge-integrated` takes the default `M = 1/4`. Fractions like `1/4` are accepted.
     fn from_str(s: &str) -> Result<Self> {
         let (name, param) = match s.split_once(':') {
             Some((n, p)) => (n.trim(), Some(p.trim())),
@@ -210,8 +203,9 @@ fn ln_half_erfc(t: f64) -> f64 {
     }
 }
 
-impl NoiseModel for Noise {
-    fn p(&self, z: f64) -> f64 {
+impl Noise {
+    /// `P(u > u' | z)` with `z = <w, u - u'>`.
+    pub fn p(&self, z: f64) -> f64 {
         match *self {
             Noise::RidgeIntegrated(m) => {
                 if z >= m {
@@ -248,7 +242,9 @@ impl NoiseModel for Noise {
         }
     }
 
-    fn ln_p(&self, z: f64) -> f64 {
+    /// `ln P(u > u' | z)`, accurate far into the tails; `-inf` exactly where `p` is 0, never NaN
+    /// for a non-NaN `z`.
+    pub fn ln_p(&self, z: f64) -> f64 {
         match *self {
             Noise::RidgeIntegrated(m) => {
                 if z >= m {
@@ -268,7 +264,9 @@ impl NoiseModel for Noise {
         }
     }
 
-    fn zero_below(&self) -> Option<f64> {
+    /// The margin below which the probability is exactly zero: `p(z) > 0` iff `z > -margin`
+    /// (`Some(0.0)` for the noiseless model means `z >= 0`); `None` when `p > 0` everywhere.
+    pub fn zero_below(&self) -> Option<f64> {
         match *self {
             Noise::RidgeIntegrated(m) => Some(m),
             Noise::Ridge(d) => Some(d),
@@ -278,7 +276,7 @@ impl NoiseModel for Noise {
     }
 }
 
-/// The three answers of a judge who may say "can't tell" (SPEC 2, the three-answer extension).
+/// The three answers of a judge who may say "can't tell" (docs/algorithm.md §2).
 ///
 /// A threshold model (`ridge-integrated`, `ridge`) says the judge cannot discriminate two
 /// demonstrations whose margin `|z|` is below its threshold `delta` (uniform on `[0, M]`, or fixed).
@@ -322,7 +320,7 @@ impl Noise {
     }
 
     /// `P(better | z)` in the three-answer model with abstention propensity `c` in `[0, 1)`
-    /// (`c = 0`: the binary [`NoiseModel::p`]).
+    /// (`c = 0`: the binary [`Noise::p`]).
     pub fn p_better(&self, z: f64, c: f64) -> f64 {
         if c == 0.0 || !self.has_threshold() {
             return self.p(z);

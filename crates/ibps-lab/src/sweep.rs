@@ -123,7 +123,11 @@ pub fn run_one(
     )?;
     let mut world_rng = stream(seed, &[role::WORLD]);
     let record_mean = plan.posterior.records(run);
-    let recorder = Recorder::new(&learner, &world.w_star)?;
+    // The expert's own (normalised) `w*` scores the answers, as the expert judges by it.
+    let w_star = expert
+        .true_utility()
+        .map_or_else(|| world.w_star.clone(), <[f64]>::to_vec);
+    let recorder = Recorder::new(&learner, &w_star)?;
     let mut rows = Vec::with_capacity(plan.interactions);
     let mut observer = |l: &Learner, step: &Step<'_>| {
         let mut record = recorder.record(l, step);

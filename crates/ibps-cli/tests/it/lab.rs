@@ -3,31 +3,7 @@
 use std::path::Path;
 use std::process::Command;
 
-const SMALL: &str = r#"
-seed = 3
-runs = 3
-interactions = 8
-
-[learner]
-particles = 200
-thin = 5
-restarts = 5
-horizon = 50
-samples = 2
-
-[teacher]
-kind = "noisy"
-
-[[setting]]
-label = "ME=1/4 MA=1"
-teacher = { noise = "ridge-integrated:1/4" }
-learner = { agent_noise = "ridge-integrated:1" }
-
-[[setting]]
-label = "ME=1/4 MA=1/4"
-teacher = { noise = "ridge-integrated:1/4" }
-learner = { agent_noise = "ridge-integrated:1/4" }
-"#;
+const SMALL: &str = concat!("seed = 3\n", include_str!("../../../ibps-lab/tests/small-sweep.toml"));
 
 fn ibps(dir: &Path, args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_ibps"))

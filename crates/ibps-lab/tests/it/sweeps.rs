@@ -6,31 +6,7 @@ use ibps_lab::records::Shard;
 use ibps_lab::{SweepOptions, sweep};
 
 /// Two settings x 3 runs x 8 interactions at small sizes.
-pub const SMALL: &str = r#"
-seed = 7
-runs = 3
-interactions = 8
-
-[learner]
-particles = 200
-thin = 5
-restarts = 5
-horizon = 50
-samples = 2
-
-[teacher]
-kind = "noisy"
-
-[[setting]]
-label = "ME=1/4 MA=1"
-teacher = { noise = "ridge-integrated:1/4" }
-learner = { agent_noise = "ridge-integrated:1" }
-
-[[setting]]
-label = "ME=1/4 MA=1/4"
-teacher = { noise = "ridge-integrated:1/4" }
-learner = { agent_noise = "ridge-integrated:1/4" }
-"#;
+pub const SMALL: &str = concat!("seed = 7\n", include_str!("../small-sweep.toml"));
 
 fn plan(text: &str) -> Plan {
     Plan::parse(text, "small.toml", PathBuf::from("."), &[]).expect("valid plan")

@@ -439,8 +439,10 @@ pub struct QueryCache<'a> {
     next: HashMap<Policy, Option<Policy>>,
     /// Every solve so far: the unit reward weights and the optimal policy, for warm starts.
     solved: Vec<(Vec<f64>, Policy)>,
-    /// The first policy of each `w_0` met so far (restarts often draw the same particle).
-    first: HashMap<Vec<u64>, Policy>,
+    /// The answer for each reward weight vector solved so far, by its bits: restarts often draw
+    /// the same particle `w_0`, and policies whose utilities pick the same particles give the
+    /// same `w_{k+1}`.
+    answers: HashMap<Vec<u64>, Policy>,
     solves: usize,
 }
 
@@ -454,7 +456,7 @@ impl<'a> QueryCache<'a> {
             nodes: HashMap::new(),
             next: HashMap::new(),
             solved: Vec::new(),
-            first: HashMap::new(),
+            answers: HashMap::new(),
             solves: 0,
         }
     }
@@ -462,8 +464,12 @@ impl<'a> QueryCache<'a> {
     /// Policy Iteration for the reward `<w, phi>`, warm-started from the policy solved so far
     /// for the reward weights closest in direction to `w` (or from `fallback`). The answer does
     /// not depend on the start (ties go to the lowest action), only the number of improvement
-    /// steps does.
+    /// steps does; weights solved before (bit for bit) get their answer from the cache.
     fn solve(&mut self, w: &[f64], fallback: Option<&Policy>) -> Result<Policy> {
+        let key: Vec<u64> = w.iter().map(|x| x.to_bits()).collect();
+        if let Some(p) = self.answers.get(&key) {
+            return Ok(p.clone());
+        }
         self.solves += 1;
         let norm = crate::sphere::norm(w);
         let unit: Vec<f64> = w.iter().map(|x| x / norm).collect();
@@ -479,6 +485,7 @@ impl<'a> QueryCache<'a> {
             None => policy_iteration(self.mdp, &reward, &self.opts.pi())?,
         };
         self.solved.push((unit, pi.clone()));
+        self.answers.insert(key, pi.clone());
         Ok(pi)
     }
 
@@ -530,15 +537,7 @@ impl<'a> QueryCache<'a> {
     /// # Errors
     /// Errors of Policy Iteration (a dimension mismatch).
     pub fn iterate(&mut self, w0: &[f64], stop_when_flat: bool) -> Result<Vec<(Policy, f64)>> {
-        let key: Vec<u64> = w0.iter().map(|x| x.to_bits()).collect();
-        let mut pi = match self.first.get(&key) {
-            Some(p) => p.clone(),
-            None => {
-                let p = self.solve(w0, None)?;
-                self.first.insert(key, p.clone());
-                p
-            }
-        };
+        let mut pi = self.solve(w0, None)?;
         let mut trace = vec![(pi.clone(), self.node(&pi).eus)];
         for _ in 1..self.opts.k_max {
             let Some(next) = self.successor(&pi)? else {

@@ -51,12 +51,37 @@ pub const SUM_TOLERANCE: f64 = 1e-6;
 pub const MAX_FEATURE: f64 = 1e100;
 
 /// A deterministic stationary policy: `actions[s]` is the action taken in state `s`.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct Policy(pub Vec<usize>);
 
+impl std::hash::Hash for Policy {
+    /// Folds the actions into four words (multiply-rotate, four independent lanes) before handing
+    /// them to the hasher: the selection step keys its caches by policies of thousands of
+    /// states, and the fold costs a fraction of a general-purpose hash of every action. Equal
+    /// policies fold equally, as `Eq` requires.
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        const K: u64 = 0x517c_c1b7_2722_0a95;
+        let mix = |h: u64, a: usize| (h.rotate_left(5) ^ a as u64).wrapping_mul(K);
+        let mut lanes = [self.0.len() as u64; 4];
+        let mut chunks = self.0.chunks_exact(4);
+        for c in &mut chunks {
+            for (h, &a) in lanes.iter_mut().zip(c) {
+                *h = mix(*h, a);
+            }
+        }
+        for (h, &a) in lanes.iter_mut().zip(chunks.remainder()) {
+            *h = mix(*h, a);
+        }
+        for h in lanes {
+            state.write_u64(h);
+        }
+    }
+}
+
 impl Policy {
     /// The action in state `s`.
+    #[inline]
     pub fn action(&self, s: usize) -> usize {
         self.0[s]
     }
@@ -399,10 +424,25 @@ impl Mdp {
     }
 
     /// The sparse row `P(. | s, a)`: next states and their probabilities.
+    #[inline]
     pub fn transitions(&self, s: usize, a: usize) -> (&[usize], &[f64]) {
         let i = s * self.n_actions + a;
         let (lo, hi) = (self.row_start[i], self.row_start[i + 1]);
         (&self.next[lo..hi], &self.prob[lo..hi])
+    }
+
+    /// The CSR offsets of state `s`'s rows: the row of action `a` is `entries()` at
+    /// `rows[a]..rows[a + 1]` (`A + 1` offsets).
+    #[inline]
+    pub(crate) fn rows_of(&self, s: usize) -> &[usize] {
+        let i = s * self.n_actions;
+        &self.row_start[i..=i + self.n_actions]
+    }
+
+    /// Every row's next states and probabilities, back to back (see [`Mdp::rows_of`]).
+    #[inline]
+    pub(crate) fn entries(&self) -> (&[usize], &[f64]) {
+        (&self.next, &self.prob)
     }
 
     /// How many states can be reached from the start distribution under some sequence of actions.

@@ -101,20 +101,25 @@ fn expect_next(mdp: &Mdp, s: usize, a: usize, v: &[f64]) -> f64 {
     next.iter().zip(prob).map(|(&t, &p)| p * v[t]).sum()
 }
 
-/// The strongly connected components of the graph of `P_pi` (an edge `s -> t` for every successor
-/// `t` of `s` under `policy`), successors first: the states of component `k` are
-/// `order[starts[k]..starts[k + 1]]`, and every edge leaving a component goes to an earlier one.
-/// Tarjan's algorithm, iterative, `O(S + nnz)`.
-fn components(mdp: &Mdp, policy: &Policy) -> (Vec<usize>, Vec<usize>) {
+/// Calls `visit` on every strongly connected component of the graph of `P_pi` (an edge `s -> t`
+/// for every successor `t` of `s` under `policy`), successors first: every edge leaving a
+/// component goes to a component visited before it. Each component's states come in the order
+/// Tarjan's algorithm pops them. Iterative, `O(S + nnz)`, each state's row looked up once.
+fn for_each_component(mdp: &Mdp, policy: &Policy, mut visit: impl FnMut(&[usize])) {
     const UNSEEN: usize = usize::MAX;
+    // a state whose component has been visited (and so is off the stack)
+    const DONE: usize = usize::MAX - 1;
     let n = mdp.n_states();
+    let (next, _) = mdp.entries();
+    let row = |s: usize| {
+        let (rows, a) = (mdp.rows_of(s), policy.action(s));
+        (rows[a], rows[a + 1])
+    };
     let mut index = vec![UNSEEN; n];
     let mut low = vec![0usize; n];
-    let mut on_stack = vec![false; n];
     let mut stack: Vec<usize> = Vec::new();
-    let mut call: Vec<(usize, usize)> = Vec::new();
-    let mut order = Vec::with_capacity(n);
-    let mut starts = vec![0];
+    // (state, its next successor's place in `next`, the end of its row)
+    let mut call: Vec<(usize, usize, usize)> = Vec::new();
     let mut counter = 0;
     for root in 0..n {
         if index[root] != UNSEEN {
@@ -124,43 +129,60 @@ fn components(mdp: &Mdp, policy: &Policy) -> (Vec<usize>, Vec<usize>) {
         low[root] = counter;
         counter += 1;
         stack.push(root);
-        on_stack[root] = true;
-        call.push((root, 0));
-        while let Some(&(v, e)) = call.last() {
-            let (next, _) = mdp.transitions(v, policy.action(v));
-            if e < next.len() {
-                let top = call.len() - 1;
-                call[top].1 += 1;
-                let t = next[e];
-                if index[t] == UNSEEN {
-                    index[t] = counter;
-                    low[t] = counter;
-                    counter += 1;
-                    stack.push(t);
-                    on_stack[t] = true;
-                    call.push((t, 0));
-                } else if on_stack[t] {
-                    low[v] = low[v].min(index[t]);
+        let (lo, hi) = row(root);
+        call.push((root, lo, hi));
+        while let Some(top) = call.last_mut() {
+            let (v, pos, end) = *top;
+            if pos < end {
+                top.1 = pos + 1;
+                let t = next[pos];
+                match index[t] {
+                    UNSEEN => {
+                        index[t] = counter;
+                        low[t] = counter;
+                        counter += 1;
+                        stack.push(t);
+                        let (lo, hi) = row(t);
+                        call.push((t, lo, hi));
+                    }
+                    DONE => {}
+                    i => low[v] = low[v].min(i),
                 }
             } else {
                 call.pop();
-                if let Some(&(u, _)) = call.last() {
-                    low[u] = low[u].min(low[v]);
+                let lv = low[v];
+                if let Some(&(u, _, _)) = call.last() {
+                    low[u] = low[u].min(lv);
                 }
-                if low[v] == index[v] {
-                    loop {
-                        let t = stack.pop().expect("v is on the stack");
-                        on_stack[t] = false;
-                        order.push(t);
-                        if t == v {
-                            break;
-                        }
+                if lv == index[v] {
+                    let at = stack
+                        .iter()
+                        .rposition(|&t| t == v)
+                        .expect("v is on the stack");
+                    // popped order: the top of the stack first
+                    stack[at..].reverse();
+                    visit(&stack[at..]);
+                    for &t in &stack[at..] {
+                        index[t] = DONE;
                     }
-                    starts.push(order.len());
+                    stack.truncate(at);
                 }
             }
         }
     }
+}
+
+/// The strongly connected components of the graph of `P_pi`, successors first: the states of
+/// component `k` are `order[starts[k]..starts[k + 1]]`, and every edge leaving a component goes
+/// to an earlier one ([`for_each_component`] collected).
+#[cfg(test)]
+fn components(mdp: &Mdp, policy: &Policy) -> (Vec<usize>, Vec<usize>) {
+    let mut order = Vec::with_capacity(mdp.n_states());
+    let mut starts = vec![0];
+    for_each_component(mdp, policy, |block| {
+        order.extend_from_slice(block);
+        starts.push(order.len());
+    });
     (order, starts)
 }
 
@@ -186,7 +208,6 @@ fn evaluate_sparse(
     warm: Option<&[f64]>,
 ) -> (Vec<f64>, f64) {
     let n = mdp.n_states();
-    let (order, starts) = components(mdp, policy);
     let mut v = match warm {
         Some(w) => w.to_vec(),
         None => vec![0.0; n],
@@ -195,8 +216,7 @@ fn evaluate_sparse(
     let tol = ITERATIVE_TOLERANCE * scale;
     let mut error: f64 = 0.0;
     let mut local = vec![usize::MAX; 0];
-    for k in 0..starts.len() - 1 {
-        let block = &order[starts[k]..starts[k + 1]];
+    for_each_component(mdp, policy, |block| {
         if let [s] = *block {
             let (next, prob) = mdp.transitions(s, policy.action(s));
             let (mut acc, mut stay) = (0.0, 0.0);
@@ -261,7 +281,7 @@ fn evaluate_sparse(
             // an error downstream reaches this component damped, never amplified
             error += tol;
         }
-    }
+    });
     (v, error)
 }
 
@@ -303,14 +323,17 @@ pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions
 /// Actions within `slack` more of the best (twice the Q error of an iterated evaluation) count as
 /// tied too.
 fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Policy {
+    let (next, prob) = mdp.entries();
     let mut q = vec![0.0; mdp.n_actions()];
     Policy(
         (0..mdp.n_states())
             .map(|s| {
-                q.iter_mut()
-                    .enumerate()
-                    .for_each(|(a, x)| *x = gamma * expect_next(mdp, s, a, v));
-                let best = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mut best = f64::NEG_INFINITY;
+                for (x, r) in q.iter_mut().zip(mdp.rows_of(s).windows(2)) {
+                    let (ts, ps) = (&next[r[0]..r[1]], &prob[r[0]..r[1]]);
+                    *x = gamma * ts.iter().zip(ps).map(|(&t, &p)| p * v[t]).sum::<f64>();
+                    best = best.max(*x);
+                }
                 let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE) + slack;
                 q.iter()
                     .position(|&x| x >= best - tol)
@@ -324,25 +347,39 @@ fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Policy {
 const WARM_SWEEPS: usize = 4;
 
 /// One Gauss-Seidel sweep of the Bellman optimality operator over the states in increasing (or,
-/// with `backward`, decreasing) index order, each state's self-loop solved exactly.
-fn bellman_sweep(mdp: &Mdp, reward: &[f64], gamma: f64, v: &mut [f64], backward: bool) {
+/// with `backward`, decreasing) index order, each state's self-loop solved exactly. With `choice`,
+/// also records in each state the first action attaining its new value.
+fn bellman_sweep(
+    mdp: &Mdp,
+    reward: &[f64],
+    gamma: f64,
+    v: &mut [f64],
+    backward: bool,
+    mut choice: Option<&mut [usize]>,
+) {
     let n = mdp.n_states();
+    let (next, prob) = mdp.entries();
     for i in 0..n {
         let s = if backward { n - 1 - i } else { i };
-        let mut best = f64::NEG_INFINITY;
-        for a in 0..mdp.n_actions() {
-            let (next, prob) = mdp.transitions(s, a);
+        let (mut best, mut arg) = (f64::NEG_INFINITY, 0);
+        for (a, r) in mdp.rows_of(s).windows(2).enumerate() {
             let (mut acc, mut stay) = (0.0, 0.0);
-            for (&t, &p) in next.iter().zip(prob) {
+            for (&t, &p) in next[r[0]..r[1]].iter().zip(&prob[r[0]..r[1]]) {
                 if t == s {
                     stay += p;
                 } else {
                     acc += p * v[t];
                 }
             }
-            best = best.max((reward[s] + gamma * acc) / (1.0 - gamma * stay));
+            let x = (reward[s] + gamma * acc) / (1.0 - gamma * stay);
+            if x > best {
+                (best, arg) = (x, a);
+            }
         }
         v[s] = best;
+        if let Some(c) = choice.as_deref_mut() {
+            c[s] = arg;
+        }
     }
 }
 
@@ -400,13 +437,14 @@ pub fn policy_iteration_from(
     let mut warm: Option<Vec<f64>> = None;
     if opts.gamma < 1.0 && mdp.n_states() > DENSE_LIMIT {
         // A few Gauss-Seidel value-iteration sweeps from the start policy's value carry the
-        // reward across the state space in both index orders, so that Policy Iteration starts
-        // close to its answer; the answer itself is still Policy Iteration's fixed point.
+        // reward across the state space in both index orders, and the last sweep's maximising
+        // actions are where Policy Iteration starts: close to its answer, which is still Policy
+        // Iteration's fixed point.
         let (mut v, _) = evaluate(mdp, &policy, reward, opts, None);
         for k in 0..WARM_SWEEPS {
-            bellman_sweep(mdp, reward, opts.gamma, &mut v, k % 2 == 1);
+            let last = (k + 1 == WARM_SWEEPS).then_some(&mut policy.0[..]);
+            bellman_sweep(mdp, reward, opts.gamma, &mut v, k % 2 == 1, last);
         }
-        policy = greedy(mdp, &v, opts.gamma, 0.0);
         warm = Some(v);
     }
     for _ in 0..opts.max_iterations.max(1) {

@@ -1,10 +1,15 @@
-//! Times one selection step on an N x N grid world with K x K tile features.
-//! `cargo run --release -p ibps --example scale_profile -- N K [particles] [warmup]`
+//! Times the selection step of the scale bench (`benches/scale.rs`) in CPU time: an N x N grid
+//! world with K x K tile features (K = 0: one-hot cells), the paper's EUS settings with the given
+//! particle count, the posterior after T interactions of the bench's seeded simulated session.
+//! Prints this thread's CPU time, immune to the machine's load, for three selections.
+//!
+//! `cargo run --release -p ibps --example scale_profile -- N K [particles] [T]`
+//! (defaults: 2,000 particles, T = 10, as the bench)
 
 use std::time::Instant;
 
 use ibps::rng::{role, stream};
-use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, Strategy, run_simulated};
+use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 
 /// CPU time of this thread (ns), immune to the machine's load.
 fn cpu_ns() -> u64 {
@@ -14,77 +19,57 @@ fn cpu_ns() -> u64 {
         .unwrap_or(0)
 }
 
-fn main() {
-    let args: Vec<usize> = std::env::args()
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<usize> = match std::env::args()
         .skip(1)
-        .map(|a| a.parse().unwrap())
-        .collect();
+        .map(|a| a.parse())
+        .collect::<Result<_, _>>()
+    {
+        Ok(a) if (2..=4).contains(&Vec::len(&a)) => a,
+        _ => {
+            eprintln!("usage: scale_profile N K [particles] [interactions]   (K = 0: one-hot)");
+            std::process::exit(2);
+        }
+    };
     let (n, k) = (args[0], args[1]);
     let particles = args.get(2).copied().unwrap_or(2000);
-    let warm = args.get(3).copied().unwrap_or(10);
-    let g = GridWorld {
-        rows: n,
-        cols: n,
-        start: (n / 2, n / 2),
-        goal: (0, n - 1),
-        success: 0.5,
-    };
-    let mut mdp = g.build().unwrap();
-    let w_star_cells = g.true_utility();
-    if k > 0 {
-        let rows: Vec<Vec<f64>> = (0..n * n)
-            .map(|s| {
-                let (r, c) = (s / n, s % n);
-                let mut f = vec![0.0; k * k];
-                f[(r * k / n) * k + c * k / n] = 1.0;
-                f
-            })
-            .collect();
-        mdp = mdp.with_features(&rows).unwrap();
-    }
-    let dim = mdp.dim();
-    // true utility: 2^-d of each tile's centre cell... simply: the goal's tile best
-    let w_star: Vec<f64> = if k > 0 {
-        let mut w = vec![0.0; dim];
-        for s in 0..n * n {
-            let (r, c) = (s / n, s % n);
-            w[(r * k / n) * k + c * k / n] += w_star_cells[s];
-        }
-        let nn = w.iter().map(|x| x * x).sum::<f64>().sqrt();
-        w.into_iter().map(|x| x / nn).collect()
-    } else {
-        w_star_cells
-    };
+    let interactions = args.get(3).copied().unwrap_or(10);
+    let tiles = (k > 0).then_some(k);
+    let g = GridWorld::square(n);
+    let mdp = g.build_tiled(tiles)?;
     let settings = Settings {
         particles,
-        strategy: Strategy::Thompson,
         ..Settings::default()
     };
-    let mut learner = Learner::new(mdp.clone(), settings, 1).unwrap();
+    let mut learner = Learner::new(mdp.clone(), settings, 1)?;
     let mut expert = SimulatedExpert::new(
-        &w_star,
+        &g.true_utility_tiled(tiles)?,
         Noise::RidgeIntegrated(0.25),
         stream(1, &[role::EXPERT]),
-    )
-    .unwrap();
+    )?;
     let mut world = stream(1, &[role::WORLD]);
     let t = Instant::now();
-    run_simulated(&mdp, &mut learner, &mut expert, warm, &mut world, &mut ()).unwrap();
-    eprintln!("warmup {:.2?}", t.elapsed());
-    let eus = Learner::replay(
-        mdp.clone(),
-        Settings {
-            strategy: Strategy::Eus,
-            ..settings
-        },
-        1,
-        &learner.history(),
-    )
-    .unwrap();
+    run_simulated(
+        &mdp,
+        &mut learner,
+        &mut expert,
+        interactions,
+        &mut world,
+        &mut (),
+    )?;
+    eprintln!(
+        "{} states, D = {}: {interactions} interactions in {:.2?}",
+        n * n,
+        mdp.dim(),
+        t.elapsed()
+    );
     for _ in 0..3 {
         let t = Instant::now();
         let c = cpu_ns();
-        let sel = eus.selection().unwrap().unwrap();
+        let Some(sel) = learner.selection()? else {
+            eprintln!("no selection before the first demonstration");
+            return Ok(());
+        };
         eprintln!(
             "cpu {:.1} ms, wall {:.2?}: {} solves, {} candidates, score {}",
             (cpu_ns() - c) as f64 / 1e6,
@@ -94,4 +79,5 @@ fn main() {
             sel.score
         );
     }
+    Ok(())
 }

@@ -591,6 +591,23 @@ mod tests {
     }
 
     #[test]
+    fn policies_hash_by_every_action() {
+        use std::hash::{BuildHasher, BuildHasherDefault, DefaultHasher};
+        let hash = |p: &Policy| BuildHasherDefault::<DefaultHasher>::default().hash_one(p);
+        for n in [1, 3, 4, 5, 9, 2500] {
+            let base = Policy((0..n).map(|s| (s * 7 + 3) % 5).collect());
+            assert_eq!(hash(&base), hash(&base.clone()));
+            // the fold is a bijection of each lane, so any one changed action changes the words
+            for s in 0..n {
+                let mut other = base.clone();
+                other.0[s] = (other.0[s] + 1) % 5;
+                assert_ne!(hash(&base), hash(&other), "n {n}, state {s}");
+            }
+            assert_ne!(hash(&base), hash(&Policy(vec![0; n + 1])), "length counts");
+        }
+    }
+
+    #[test]
     fn repeated_next_states_add_up() {
         let m = two_state();
         assert_eq!(m.transitions(1, 0), (&[1usize][..], &[1.0][..]));

@@ -3,7 +3,10 @@
 use std::path::Path;
 use std::process::Command;
 
-const SMALL: &str = concat!("seed = 3\n", include_str!("../../../ibps-lab/tests/small-sweep.toml"));
+const SMALL: &str = concat!(
+    "seed = 3\n",
+    include_str!("../../../ibps-lab/tests/small-sweep.toml")
+);
 
 fn ibps(dir: &Path, args: &[&str]) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_ibps"))

@@ -92,7 +92,7 @@ impl ReachingRobot {
         }
     }
 
-    /// The pose after macro-action `action` (see [`ACTIONS`]) from `pose`.
+    /// The pose after macro-action `action` (see [`super::ACTIONS`]) from `pose`.
     ///
     /// # Panics
     /// When `action >= 5`.

@@ -28,6 +28,10 @@ use crate::noise::Noise;
 use crate::posterior::Posterior;
 use crate::sphere::dot;
 
+pub mod scorer;
+
+pub use scorer::{Criterion, Scorer};
+
 /// The noise model of particle `i`: `noise`, with the particle's own parameter when it is learnt.
 fn particle_noise(post: &Posterior, noise: &Noise, i: usize) -> Noise {
     post.params().map_or(*noise, |p| noise.with_param(p[i]))

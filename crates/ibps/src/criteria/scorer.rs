@@ -1,0 +1,158 @@
+//! The criteria of [`super`] re-implemented for speed on the particles: the live particles in
+//! columns, `<w_i, u_best>` computed once, so scoring many candidates against one posterior
+//! costs a few AXPYs each.
+
+use crate::posterior::Posterior;
+
+/// What scores the candidates of query iteration for the final choice (averaged over the `m`
+/// sampled trajectories, or taken at `u_bar` when `m = 0`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Criterion {
+    /// `EUS_NL(u; u_best)` (the paper's).
+    EusNl,
+    /// `EUS_N(u; u_best)` under the agent's noise model.
+    EusN,
+    /// Mutual information (bits) between the verdict on `(u, u_best)` and `w`.
+    MutualInformation,
+    /// Expected volume removal `2 p_bar (1 - p_bar)`.
+    VolumeRemoval,
+}
+
+/// Scores feature vectors against the posterior with `<w_i, u_best>` precomputed, skipping
+/// particles of zero weight. The live particles are stored column by column (`D` columns of
+/// `n` numbers), so `<w_i, u>` for every particle is a sum of `nnz(u)` vectorisable AXPYs.
+pub struct Scorer<'a> {
+    post: &'a Posterior,
+    /// Normalised weights of the live particles.
+    weights: Vec<f64>,
+    /// `columns[j * n_alive + k]` = coordinate `j` of the `k`-th live particle.
+    columns: Vec<f64>,
+    n_alive: usize,
+    /// Indices of the live particles in the posterior.
+    alive: Vec<usize>,
+    /// Each live particle's noise model (its own parameter when the competence is learnt).
+    noises: Vec<crate::noise::Noise>,
+    best: Vec<f64>,
+}
+
+impl<'a> Scorer<'a> {
+    /// Prepares scoring against `u_best`.
+    pub fn new(post: &'a Posterior, u_best: &[f64]) -> Self {
+        let alive: Vec<usize> = (0..post.n_particles())
+            .filter(|&i| post.weights()[i] > 0.0)
+            .collect();
+        let n_alive = alive.len();
+        let dim = post.dim();
+        let mut columns = vec![0.0; dim * n_alive];
+        for (k, &i) in alive.iter().enumerate() {
+            for (j, &x) in post.point(i).iter().enumerate() {
+                columns[j * n_alive + k] = x;
+            }
+        }
+        let weights = alive.iter().map(|&i| post.weights()[i]).collect();
+        let noises = alive.iter().map(|&i| post.noise_at(i)).collect();
+        let mut scorer = Scorer {
+            post,
+            weights,
+            columns,
+            n_alive,
+            alive,
+            noises,
+            best: Vec::new(),
+        };
+        scorer.best = scorer.utilities(u_best);
+        scorer
+    }
+
+    /// `<w_i, u>` for the live particles.
+    pub fn utilities(&self, u: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.n_alive];
+        for (j, &uj) in u.iter().enumerate() {
+            if uj != 0.0 {
+                let col = &self.columns[j * self.n_alive..(j + 1) * self.n_alive];
+                out.iter_mut().zip(col).for_each(|(o, &x)| *o += uj * x);
+            }
+        }
+        out
+    }
+
+    /// `EUS_NL(u; u_best)`.
+    pub fn eus_nl(&self, u: &[f64]) -> f64 {
+        self.utilities(u)
+            .iter()
+            .zip(&self.best)
+            .zip(&self.weights)
+            .map(|((&b, &a), &w)| w * b.max(a))
+            .sum()
+    }
+
+    /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise
+    /// model (each particle's own parameter when it is learnt).
+    fn answer_probabilities(&self, u: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.utilities(u)
+            .into_iter()
+            .zip(&self.best)
+            .zip(&self.weights)
+            .zip(&self.noises)
+            .map(move |(((a, &b), &w), noise)| (w, noise.p(a - b)))
+    }
+
+    /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model, each particle with its
+    /// own parameter when it is learnt, `P(better)` of the three-answer model when `cant_tell > 0`.
+    pub fn eus_n(&self, u: &[f64]) -> f64 {
+        let c = self.post.cant_tell();
+        self.utilities(u)
+            .iter()
+            .zip(&self.best)
+            .zip(&self.weights)
+            .zip(&self.noises)
+            .map(|(((&a, &b), &w), noise)| {
+                let p = noise.p_better(a - b, c);
+                w * (a * p + b * (1.0 - p))
+            })
+            .sum()
+    }
+
+    /// `criterion` at `u`.
+    pub fn score(&self, criterion: Criterion, u: &[f64]) -> f64 {
+        match criterion {
+            Criterion::EusNl => self.eus_nl(u),
+            Criterion::EusN => self.eus_n(u),
+            Criterion::MutualInformation => {
+                crate::criteria::mutual_information_of(self.answer_probabilities(u))
+            }
+            Criterion::VolumeRemoval => {
+                crate::criteria::volume_removal_of(self.answer_probabilities(u))
+            }
+        }
+    }
+
+    /// `EUS_NL` from the live particles' utilities `b_i = <w_i, u>`.
+    pub(crate) fn eus_nl_of(&self, b: &[f64]) -> f64 {
+        b.iter()
+            .zip(&self.best)
+            .zip(&self.weights)
+            .map(|((&b, &a), &w)| w * b.max(a))
+            .sum()
+    }
+
+    /// `w_next = sum omega_i w_i 1{b_i > <w_i, u_best>}` from the utilities `b_i = <w_i, u>`,
+    /// summing only the rows that count.
+    pub(crate) fn next_of(&self, b: &[f64]) -> Vec<f64> {
+        let mut next = vec![0.0; self.post.dim()];
+        for (((&b, &a), &w), &i) in b.iter().zip(&self.best).zip(&self.weights).zip(&self.alive) {
+            if b > a {
+                next.iter_mut()
+                    .zip(self.post.point(i))
+                    .for_each(|(n, &x)| *n += w * x);
+            }
+        }
+        next
+    }
+
+    /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
+    pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
+        let b = self.utilities(u);
+        (self.eus_nl_of(&b), self.next_of(&b))
+    }
+}

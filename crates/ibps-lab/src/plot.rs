@@ -204,7 +204,8 @@ pub fn plot_all(study: &Study, dir: &Path, opts: &PlotOptions) -> Result<Vec<Pat
                     y_range: Some((0.0, 1.04)),
                     nonnegative: true,
                     max: None,
-                    legend: SeriesLabelPosition::LowerRight,
+                    // Goal visits rise from 0: the upper left stays empty longest.
+                    legend: SeriesLabelPosition::UpperLeft,
                 },
             )
         })?;

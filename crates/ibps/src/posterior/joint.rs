@@ -117,20 +117,7 @@ impl<'a> Chain<'a> {
 
     /// A Metropolis move of `w` with `m` held.
     fn step_w<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        let dim = self.w.len();
-        let d = self.cfg.d_min + (self.cfg.d_max - self.cfg.d_min) * rng.random::<f64>();
-        let mut sq = 0.0;
-        for x in self.proposal.iter_mut() {
-            let g: f64 = StandardNormal.sample(rng);
-            *x = g;
-            sq += g * g;
-        }
-        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sq.sqrt();
-        let mut norm2 = 0.0;
-        for (p, &w) in self.proposal.iter_mut().zip(&self.w) {
-            *p = w + radius * *p;
-            norm2 += *p * *p;
-        }
+        let norm2 = mcmc::propose(&self.w, &mut self.proposal, self.cfg, rng);
         let threshold = self.ln_p + rng.random::<f64>().ln();
         if norm2.is_nan() || norm2 <= 0.0 {
             return;

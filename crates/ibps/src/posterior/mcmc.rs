@@ -51,21 +51,7 @@ impl<'a> Chain<'a> {
 
     /// One Metropolis step; returns whether the proposal was accepted.
     fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
-        let dim = self.w.len();
-        // Proposal: uniform in the ball B(w, d), d ~ U[d_min, d_max], then normalised.
-        let d = self.cfg.d_min + (self.cfg.d_max - self.cfg.d_min) * rng.random::<f64>();
-        let mut sq = 0.0;
-        for x in self.proposal.iter_mut() {
-            let g: f64 = StandardNormal.sample(rng);
-            *x = g;
-            sq += g * g;
-        }
-        let radius = d * rng.random::<f64>().powf(1.0 / dim as f64) / sq.sqrt();
-        let mut norm2 = 0.0;
-        for (p, &w) in self.proposal.iter_mut().zip(&self.w) {
-            *p = w + radius * *p;
-            norm2 += *p * *p;
-        }
+        let norm2 = propose(&self.w, &mut self.proposal, self.cfg, rng);
         if norm2.is_nan() || norm2 <= 0.0 {
             return false;
         }
@@ -108,6 +94,31 @@ impl<'a> Chain<'a> {
         self.ln_p = total;
         true
     }
+}
+
+/// The paper's proposal around `w`: a point uniform in the ball `B(w, d)`, `d ~ U[d_min, d_max]`,
+/// written into `proposal` before its projection on the sphere; returns its squared norm (the
+/// caller normalises). Draws the radius, `D` Gaussians and one uniform, in that order.
+pub(crate) fn propose<R: Rng + ?Sized>(
+    w: &[f64],
+    proposal: &mut [f64],
+    cfg: &PosteriorConfig,
+    rng: &mut R,
+) -> f64 {
+    let d = cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>();
+    let mut sq = 0.0;
+    for x in proposal.iter_mut() {
+        let g: f64 = StandardNormal.sample(rng);
+        *x = g;
+        sq += g * g;
+    }
+    let radius = d * rng.random::<f64>().powf(1.0 / w.len() as f64) / sq.sqrt();
+    let mut norm2 = 0.0;
+    for (p, &x) in proposal.iter_mut().zip(w) {
+        *p = x + radius * *p;
+        norm2 += *p * *p;
+    }
+    norm2
 }
 
 /// Runs the chains from `start` and returns the `n` kept states (`n * D` coordinates).

@@ -2,7 +2,7 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{AgentNoise, Settings, Strategy};
+use ibps::{AgentNoise, Sampler, Settings, Strategy};
 
 /// Settings of the learner (defaults: the paper's grid-world study).
 #[derive(Args, Debug, Clone)]
@@ -34,6 +34,10 @@ pub struct LearnArgs {
     /// Independent MCMC chains (results depend on this, never on the thread count).
     #[arg(long, default_value_t = 1)]
     pub chains: usize,
+    /// How the posterior is computed: scalar (the paper's chain) or lanes (the same chain
+    /// vectorised, several times faster, with other random streams).
+    #[arg(long, default_value = "scalar")]
+    pub sampler: Sampler,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
@@ -73,6 +77,7 @@ impl TryFrom<&LearnArgs> for Settings {
             rejuvenate: !a.no_rejuvenate,
             competence_prior: None,
             cant_tell: a.cant_tell,
+            sampler: a.sampler,
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,

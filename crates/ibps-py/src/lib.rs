@@ -196,6 +196,7 @@ fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
     let full = Settings {
         competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
         cant_tell: 0.5,
+        sampler: ibps::Sampler::Lanes,
         ..Settings::default()
     };
     match serde_json::to_value(full).expect("settings serialise") {

@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, mcmc};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, mcmc};
 use ibps::rng::{role, stream};
 use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 
@@ -74,6 +74,25 @@ fn benches(c: &mut Criterion) {
             })
         },
     );
+    let lane_cfg = PosteriorConfig {
+        sampler: Sampler::Lanes,
+        ..cfg
+    };
+    group.bench_function(
+        format!("rejuvenate_lanes_n10000_thin500_{}judgments", diffs.len()),
+        |b| {
+            b.iter(|| {
+                black_box(mcmc::rejuvenate_with_threads(
+                    &start,
+                    &diffs,
+                    &noise,
+                    &lane_cfg,
+                    |c| stream(9, &[c as u64]),
+                    1,
+                ))
+            })
+        },
+    );
     group.bench_function("metropolis_full_sum_100k_steps", |b| {
         b.iter(|| {
             black_box(mcmc::reference_chain(
@@ -106,6 +125,24 @@ fn benches(c: &mut Criterion) {
     group.bench_function("importance_update_n10000", |b| {
         b.iter_batched(
             || fresh.clone(),
+            |mut p| black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update")),
+            BatchSize::LargeInput,
+        )
+    });
+    let fresh_lanes = Posterior::prior(
+        25,
+        PosteriorConfig {
+            rejuvenate: false,
+            sampler: Sampler::Lanes,
+            ..cfg
+        },
+        noise,
+        &mut stream(2, &[]),
+    )
+    .expect("prior");
+    group.bench_function("importance_update_lanes_n10000", |b| {
+        b.iter_batched(
+            || fresh_lanes.clone(),
             |mut p| black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update")),
             BatchSize::LargeInput,
         )

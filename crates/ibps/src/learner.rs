@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict, is_error};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{Competence, Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::posterior::{Competence, Diffs, Posterior, PosteriorConfig, Sampler, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 use crate::sphere::dot;
@@ -55,6 +55,10 @@ pub struct Settings {
     /// 0 (the default): "can't tell" answers are recorded but carry no information.
     #[serde(skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
+    /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
+    /// same chain vectorised, several times faster, with its own random streams).
+    #[serde(skip_serializing_if = "Sampler::is_scalar")]
+    pub sampler: Sampler,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -85,6 +89,7 @@ impl Default for Settings {
             rejuvenate: p.rejuvenate,
             competence_prior: p.competence_prior,
             cant_tell: p.cant_tell,
+            sampler: p.sampler,
             restarts: s.restarts,
             k_max: s.k_max,
             samples: s.samples,
@@ -108,6 +113,7 @@ impl Settings {
             rejuvenate: self.rejuvenate,
             competence_prior: self.competence_prior,
             cant_tell: self.cant_tell,
+            sampler: self.sampler,
         }
     }
 

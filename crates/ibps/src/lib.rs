@@ -49,7 +49,7 @@ pub use learner::{
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use noise::{AgentNoise, Noise, NoiseModel, lemma1_constant};
-pub use posterior::{Posterior, PosteriorConfig};
+pub use posterior::{Posterior, PosteriorConfig, Sampler};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
 pub use teacher::{FallibleExpert, Teacher};
 

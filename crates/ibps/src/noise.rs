@@ -170,7 +170,7 @@ pub fn parse_number(s: &str) -> Option<f64> {
 
 /// `f(x) = 1 - x + x ln x` for `x` in `(0, 1]`, accurate near `x = 1` where it vanishes like
 /// `(1 - x)^2 / 2`: there it is summed as `sum_{k >= 2} e^k / (k (k - 1))` with `e = 1 - x`.
-fn one_minus_x_plus_x_ln_x(x: f64) -> f64 {
+pub(crate) fn one_minus_x_plus_x_ln_x(x: f64) -> f64 {
     let e = 1.0 - x;
     if e < 0.125 {
         let mut term = e;
@@ -184,6 +184,9 @@ fn one_minus_x_plus_x_ln_x(x: f64) -> f64 {
             }
         }
         sum
+    } else if x == 0.0 {
+        // a margin so small that |z| / M underflows: 0 ln 0 is 0, not NaN
+        1.0
     } else {
         1.0 - x + x * x.ln()
     }

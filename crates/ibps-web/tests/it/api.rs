@@ -755,6 +755,7 @@ fn the_documented_settings_are_the_servers_settings() {
     let mut all = serde_json::to_value(ibps::Settings {
         competence_prior: Some([0.1, 1.0]),
         cant_tell: 0.5,
+        sampler: ibps::Sampler::Lanes,
         ..ibps::Settings::default()
     })
     .unwrap();

@@ -13,7 +13,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, Posterior, PosteriorConfig};
+use super::{Diffs, Posterior, PosteriorConfig, Sampler, kernel};
 use crate::error::{Error, Result};
 use crate::noise::{Noise, NoiseModel};
 use crate::sphere;
@@ -139,6 +139,9 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     let keep = |i: usize| n / c + usize::from(i < n % c);
     let run = |i: usize| -> Vec<f64> {
         let mut rng = rng_for_chain(i);
+        if cfg.sampler == Sampler::Lanes {
+            return kernel::run_chain(start, diffs, noise, cfg, keep(i), &mut rng);
+        }
         let mut chain = Chain::new(start, diffs, noise, cfg);
         let mut out = Vec::with_capacity(keep(i) * start.len());
         for _ in 0..keep(i) {

@@ -19,6 +19,8 @@
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
 pub mod joint;
+pub mod kernel;
+pub mod lanes;
 pub mod mcmc;
 
 use rand::{Rng, RngExt};
@@ -52,6 +54,59 @@ pub struct PosteriorConfig {
     /// Abstention propensity `c` of the three-answer model, in `[0, 1)`; 0: "can't tell" answers
     /// carry no information (the binary model).
     pub cant_tell: f64,
+    /// How the chain and the importance update are computed ([`Sampler`]).
+    #[serde(skip_serializing_if = "Sampler::is_scalar")]
+    pub sampler: Sampler,
+}
+
+/// How the posterior is computed. Every choice samples the same posterior; they differ in speed
+/// and in their random streams, so a study's results are reproduced only with the sampler that
+/// made them (a results header without the field means `scalar`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampler {
+    /// The paper's chain, one scalar step at a time ([`mcmc`]); the default.
+    #[default]
+    Scalar,
+    /// The same chain and proposal vectorised ([`kernel`]): judgments in blocks of eight lanes,
+    /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update.
+    /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
+    /// tell" answers run the joint chain of [`joint`] as with `scalar`.
+    Lanes,
+}
+
+impl Sampler {
+    /// Whether this is the default, the scalar chain.
+    pub fn is_scalar(&self) -> bool {
+        *self == Sampler::Scalar
+    }
+    /// The name used on the command line and in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Sampler::Scalar => "scalar",
+            Sampler::Lanes => "lanes",
+        }
+    }
+}
+
+impl std::fmt::Display for Sampler {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Sampler {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "scalar" => Ok(Sampler::Scalar),
+            "lanes" => Ok(Sampler::Lanes),
+            other => Err(Error::Config {
+                name: "sampler",
+                message: format!("unknown sampler `{other}`; expected scalar or lanes"),
+            }),
+        }
+    }
 }
 
 impl Default for PosteriorConfig {
@@ -66,6 +121,7 @@ impl Default for PosteriorConfig {
             rejuvenate: true,
             competence_prior: None,
             cant_tell: 0.0,
+            sampler: Sampler::Scalar,
         }
     }
 }
@@ -354,6 +410,9 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
+        if self.config.sampler == Sampler::Lanes {
+            return kernel::normalize(&self.ln_weights, &mut self.weights);
+        }
         let max = self
             .ln_weights
             .iter()
@@ -549,6 +608,10 @@ impl Posterior {
                         self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
                     }
                 }
+                continue;
+            }
+            if self.config.sampler == Sampler::Lanes {
+                kernel::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
                 continue;
             }
             for (p, lw) in self

@@ -26,7 +26,7 @@ use rand::Rng;
 
 use super::lanes::{self, Normals, V, W};
 use super::{Diffs, PosteriorConfig};
-use crate::noise::{Noise, NoiseModel};
+use crate::noise::Noise;
 
 /// Below this `ln p(w)` the chain works with logarithms (the probability may not be representable).
 const LN_TINY: f64 = -650.0;

@@ -621,7 +621,7 @@ impl Normals {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::noise::{Noise, NoiseModel};
+    use crate::noise::Noise;
 
     fn lanes(xs: &[f64]) -> Vec<f64> {
         xs.to_vec()

@@ -270,3 +270,87 @@ fn bad_sweep_files_are_errors_naming_file_and_line() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("r.jsonl:4"));
 }
+
+/// The repository's `scripts/` folder.
+fn scripts() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts")
+}
+
+#[test]
+fn the_cluster_recipes_merge_to_the_unsharded_sweep() {
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let dir = tmp.path();
+    // with the lane sampler too, so the recipe is tested on the fast chain
+    let small = SMALL.replace("samples = 2", "samples = 2\nsampler = \"lanes\"");
+    std::fs::write(dir.join("small.toml"), &small).expect("write");
+    ibps(
+        dir,
+        &[
+            "sweep",
+            "small.toml",
+            "--out",
+            "full.jsonl",
+            "--no-timing",
+            "-q",
+        ],
+    );
+    let full = read(dir.join("full.jsonl"));
+    assert!(full.contains("\"sampler\":\"lanes\""));
+    let bin = env!("CARGO_BIN_EXE_ibps");
+    // One host: N shards side by side (GNU parallel, or xargs -P without it), then merged.
+    let out = Command::new("bash")
+        .arg(scripts().join("sweep-parallel.sh"))
+        .args(["small.toml", "parallel.jsonl", "4", "--no-timing", "-q"])
+        .env("IBPS", bin)
+        .current_dir(dir)
+        .output()
+        .expect("bash runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(read(dir.join("parallel.jsonl")), full);
+    // Slurm: each array task as sbatch would start it (an array 0-2, so task i runs shard
+    // i + 1 of 3), then the merge the submit script queues after them.
+    for task in 0..3 {
+        let out = Command::new("bash")
+            .arg(scripts().join("slurm-sweep.sbatch"))
+            .args(["small.toml", "shards", "--no-timing", "-q"])
+            .env("IBPS", bin)
+            .env("SLURM_ARRAY_TASK_ID", task.to_string())
+            .env("SLURM_ARRAY_TASK_MIN", "0")
+            .env("SLURM_ARRAY_TASK_COUNT", "3")
+            .env("SLURM_CPUS_PER_TASK", "1")
+            .current_dir(dir)
+            .output()
+            .expect("bash runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    ibps(
+        dir,
+        &[
+            "merge",
+            "shards/shard-1.jsonl",
+            "shards/shard-2.jsonl",
+            "shards/shard-3.jsonl",
+            "--out",
+            "slurm.jsonl",
+        ],
+    );
+    assert_eq!(read(dir.join("slurm.jsonl")), full);
+    // outside an array the task script refuses to run
+    let out = Command::new("bash")
+        .arg(scripts().join("slurm-sweep.sbatch"))
+        .args(["small.toml", "shards"])
+        .env("IBPS", bin)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .current_dir(dir)
+        .output()
+        .expect("bash runs");
+    assert!(!out.status.success());
+}

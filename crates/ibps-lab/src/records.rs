@@ -1,5 +1,5 @@
-//! Results files (SPEC 9): JSON Lines, one header line `{"header": {...}}` that records every
-//! parameter, then one [`Row`] per run and interaction.
+//! Results files (docs/algorithm.md §9): JSON Lines, one header line `{"header": {...}}` that
+//! records every parameter, then one [`Row`] per run and interaction.
 //!
 //! `ibps run` and `ibps sweep` write this one format. A file is *canonical* when its rows are in
 //! the order (setting index in the header, run, interaction); a finished sweep and `ibps merge`
@@ -25,7 +25,8 @@ use ibps::mdp::Layout;
 use ibps::{InteractionRecord, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{EnvSpec, PosteriorRecording};
+use crate::config::PosteriorRecording;
+use crate::world::EnvSpec;
 
 /// The `format` of every results file this crate writes.
 pub const FORMAT: &str = "ibps-results/1";

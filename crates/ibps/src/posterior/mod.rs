@@ -1,4 +1,5 @@
-//! The posterior over the expert's utility `w` on the unit sphere (paper section 2.4, SPEC 3).
+//! The posterior over the expert's utility `w` on the unit sphere (paper section 2.4,
+//! docs/algorithm.md §3).
 //!
 //! `n` particles `w_i` with log-weights. The prior is uniform on the sphere. After a judgment
 //! `winner > loser` every log-weight gains `ln P_A(<w_i, winner - loser>)`. When the effective
@@ -30,7 +31,7 @@ use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
 
-/// Settings of the particle posterior; `Default` is the paper's.
+/// Settings of the particle posterior: a view of [`crate::Settings`], whose `Default` is the paper's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PosteriorConfig {
@@ -110,19 +111,9 @@ impl std::str::FromStr for Sampler {
 }
 
 impl Default for PosteriorConfig {
+    /// The posterior's part of [`crate::Settings::default`].
     fn default() -> Self {
-        PosteriorConfig {
-            particles: 10_000,
-            ess_ratio: 5.0,
-            thin: 500,
-            d_min: 0.4,
-            d_max: 3.0,
-            chains: 1,
-            rejuvenate: true,
-            competence_prior: None,
-            cant_tell: 0.0,
-            sampler: Sampler::Scalar,
-        }
+        crate::learner::Settings::default().posterior()
     }
 }
 

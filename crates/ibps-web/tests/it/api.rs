@@ -782,6 +782,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     let mut defaults = serde_json::to_value(ibps::Settings::default()).unwrap();
     // Serialisation leaves out `cant_tell` at its default.
     defaults["cant_tell"] = json!(ibps::Settings::default().cant_tell);
+    // and `sampler` at its default
+    defaults["sampler"] = json!(ibps::Settings::default().sampler);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

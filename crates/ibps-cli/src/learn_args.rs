@@ -2,7 +2,7 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{AgentNoise, Settings, Strategy};
+use ibps::{AgentNoise, Sampler, Settings, Strategy};
 
 /// The defaults of every flag: the learner's one source of defaults.
 const DEFAULT: Settings = Settings::DEFAULT;
@@ -37,6 +37,10 @@ pub struct LearnArgs {
     /// Independent MCMC chains (results depend on this, never on the thread count).
     #[arg(long, default_value_t = DEFAULT.chains)]
     pub chains: usize,
+    /// How the posterior is computed: scalar (the paper's chain) or lanes (the same chain
+    /// vectorised, with its own random streams; see BENCHMARKS.md for what it gains).
+    #[arg(long, default_value_t = DEFAULT.sampler)]
+    pub sampler: Sampler,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
@@ -76,6 +80,7 @@ impl TryFrom<&LearnArgs> for Settings {
             rejuvenate: !a.no_rejuvenate,
             competence_prior: None,
             cant_tell: a.cant_tell,
+            sampler: a.sampler,
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,

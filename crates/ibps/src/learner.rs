@@ -19,7 +19,7 @@ use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{Diffs, Posterior, PosteriorConfig, UpdateReport};
+use crate::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 
@@ -55,6 +55,10 @@ pub struct Settings {
     /// 0 (the default): "can't tell" answers are recorded but carry no information.
     #[serde(skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
+    /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
+    /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
+    #[serde(skip_serializing_if = "Sampler::is_scalar")]
+    pub sampler: Sampler,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -91,6 +95,7 @@ impl Settings {
         rejuvenate: true,
         competence_prior: None,
         cant_tell: 0.0,
+        sampler: Sampler::Scalar,
         restarts: 50,
         k_max: 20,
         samples: 10,
@@ -128,6 +133,7 @@ impl Settings {
             rejuvenate: self.rejuvenate,
             competence_prior: self.competence_prior,
             cant_tell: self.cant_tell,
+            sampler: self.sampler,
         }
     }
 

@@ -236,14 +236,10 @@ fn the_shipped_server_speculates_while_the_person_watches() {
             recorded["speculated"], true,
             "step {step}: the verdict installs the result computed while the person watched: {recorded}"
         );
+        // A rejuvenated posterior installed from the speculation: the verdict's request did not
+        // run the chain (how fast that is is measured by the latency example, not here).
         if r["session"]["belief"]["last_update"]["rejuvenated"] == true {
             rejuvenations += 1;
-            let update_ms = r["session"]["belief"]["update_ms"].as_f64().unwrap();
-            let server_ms = recorded["server_ms"].as_f64().unwrap();
-            assert!(
-                server_ms < 100.0 && server_ms < update_ms,
-                "step {step}: a rejuvenation of {update_ms:.0} ms was answered in {server_ms:.0} ms"
-            );
         }
     }
     assert!(rejuvenations > 0, "no judgment rejuvenated the particles");

@@ -5,7 +5,9 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, mcmc};
+#[cfg(feature = "lanes")]
+use ibps::posterior::Sampler;
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, mcmc};
 use ibps::rng::{role, stream};
 use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 
@@ -74,25 +76,29 @@ fn benches(c: &mut Criterion) {
             })
         },
     );
-    let lane_cfg = PosteriorConfig {
-        sampler: Sampler::Lanes,
-        ..cfg
-    };
-    group.bench_function(
-        format!("rejuvenate_lanes_n10000_thin500_{}judgments", diffs.len()),
-        |b| {
-            b.iter(|| {
-                black_box(mcmc::rejuvenate_with_threads(
-                    &start,
-                    &diffs,
-                    &noise,
-                    &lane_cfg,
-                    |c| stream(9, &[c as u64]),
-                    1,
-                ))
-            })
-        },
-    );
+    // The vectorised chain, when built with `--features lanes`.
+    #[cfg(feature = "lanes")]
+    {
+        let lane_cfg = PosteriorConfig {
+            sampler: Sampler::Lanes,
+            ..cfg
+        };
+        group.bench_function(
+            format!("rejuvenate_lanes_n10000_thin500_{}judgments", diffs.len()),
+            |b| {
+                b.iter(|| {
+                    black_box(mcmc::rejuvenate_with_threads(
+                        &start,
+                        &diffs,
+                        &noise,
+                        &lane_cfg,
+                        |c| stream(9, &[c as u64]),
+                        1,
+                    ))
+                })
+            },
+        );
+    }
     group.bench_function("metropolis_full_sum_100k_steps", |b| {
         b.iter(|| {
             black_box(mcmc::reference_chain(
@@ -129,24 +135,27 @@ fn benches(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
-    let fresh_lanes = Posterior::prior(
-        25,
-        PosteriorConfig {
-            rejuvenate: false,
-            sampler: Sampler::Lanes,
-            ..cfg
-        },
-        noise,
-        &mut stream(2, &[]),
-    )
-    .expect("prior");
-    group.bench_function("importance_update_lanes_n10000", |b| {
-        b.iter_batched(
-            || fresh_lanes.clone(),
-            |mut p| black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update")),
-            BatchSize::LargeInput,
+    #[cfg(feature = "lanes")]
+    {
+        let fresh_lanes = Posterior::prior(
+            25,
+            PosteriorConfig {
+                rejuvenate: false,
+                sampler: Sampler::Lanes,
+                ..cfg
+            },
+            noise,
+            &mut stream(2, &[]),
         )
-    });
+        .expect("prior");
+        group.bench_function("importance_update_lanes_n10000", |b| {
+            b.iter_batched(
+                || fresh_lanes.clone(),
+                |mut p| black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update")),
+                BatchSize::LargeInput,
+            )
+        });
+    }
     group.finish();
 }
 

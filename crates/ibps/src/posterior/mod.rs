@@ -20,7 +20,9 @@
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
 pub mod joint;
+#[cfg(feature = "lanes")]
 pub mod kernel;
+#[cfg(feature = "lanes")]
 pub mod lanes;
 pub mod mcmc;
 
@@ -69,7 +71,7 @@ pub enum Sampler {
     /// The paper's chain, one scalar step at a time ([`mcmc`]); the default.
     #[default]
     Scalar,
-    /// The same chain and proposal vectorised ([`kernel`]): judgments in blocks of eight lanes,
+    /// The same chain and proposal vectorised (the module `kernel`, built with the `lanes` feature): judgments in blocks of eight lanes,
     /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update.
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
     /// tell" answers run the joint chain of [`joint`] as with `scalar`.
@@ -124,6 +126,14 @@ impl PosteriorConfig {
     /// [`Error::Config`] naming the first field out of range.
     pub fn validate(&self) -> Result<()> {
         let bad = |name, message: String| Err(Error::Config { name, message });
+        if self.sampler == Sampler::Lanes && !cfg!(feature = "lanes") {
+            return bad(
+                "sampler",
+                "`lanes` needs the ibps crate built with its `lanes` feature (the `ibps` command, \
+                 the web app and the Python package have it)"
+                    .into(),
+            );
+        }
         if self.particles == 0 {
             return bad("particles", "needs at least one particle".into());
         }
@@ -401,6 +411,7 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
+        #[cfg(feature = "lanes")]
         if self.config.sampler == Sampler::Lanes {
             return kernel::normalize(&self.ln_weights, &mut self.weights);
         }
@@ -601,6 +612,7 @@ impl Posterior {
                 }
                 continue;
             }
+            #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
                 kernel::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
                 continue;

@@ -489,312 +489,325 @@ fn learnt_m_converges_to_the_experts_on_a_long_session() {
 }
 
 // ---- the vectorised chain (`sampler = "lanes"`) ----
+#[cfg(feature = "lanes")]
+mod lane {
+    use super::*;
 
-fn lanes(cfg: PosteriorConfig) -> PosteriorConfig {
-    PosteriorConfig {
-        sampler: Sampler::Lanes,
-        ..cfg
-    }
-}
-
-#[test]
-fn lane_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
-    let noise = Noise::RidgeIntegrated(0.5);
-    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
-    let cfg = lanes(PosteriorConfig {
-        ess_ratio: 1.0 + 1e-12,
-        thin: 10,
-        chains: 4,
-        ..config(20_000)
-    });
-    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
-    let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
-    assert!(report.rejuvenated);
-    for (j, &m) in post.mean().iter().enumerate() {
-        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
-        assert!((m - exact).abs() < 0.03, "circle w[{j}]: {m} vs {exact}");
-    }
-    // every lane model, on the 2-sphere, with many judgments (several blocks)
-    let rows: Vec<[f64; 3]> = (0..19)
-        .map(|i| {
-            let t = i as f64 * 0.7;
-            [0.3 + 0.2 * t.cos(), 0.25 * t.sin(), 0.1 * (2.0 * t).cos()]
-        })
-        .collect();
-    let rows: Vec<&[f64]> = rows.iter().map(|r| &r[..]).collect();
-    let diffs = diffs_of(3, &rows);
-    for noise in [
-        Noise::RidgeIntegrated(0.8),
-        Noise::Gaussian(0.2),
-        Noise::Logistic(0.1),
-        Noise::Ridge(0.6),
-    ] {
-        let mut post = Posterior::prior(3, cfg, noise, &mut stream(5, &[])).unwrap();
-        post.observe(&diffs, |c| stream(6, &[c as u64])).unwrap();
-        let mean = post.mean();
-        for (j, &m) in mean.iter().enumerate() {
-            let exact = sphere_expectation(&diffs, &noise, |w| w[j]);
-            assert!((m - exact).abs() < 0.03, "{noise}: w[{j}] {m} vs {exact}");
-        }
-        let m00: f64 = (0..post.n_particles())
-            .map(|i| post.weights()[i] * post.point(i)[0].powi(2))
-            .sum();
-        let exact = sphere_expectation(&diffs, &noise, |w| w[0] * w[0]);
-        assert!(
-            (m00 - exact).abs() < 0.03,
-            "{noise}: E[w0^2] {m00} vs {exact}"
-        );
-    }
-}
-
-#[test]
-fn lane_importance_weights_match_quadrature_and_the_scalar_update() {
-    let noise = Noise::RidgeIntegrated(0.5);
-    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5], &[-0.3, 0.35]]);
-    let cfg = PosteriorConfig {
-        rejuvenate: false,
-        ..config(40_000)
-    };
-    let mut scalar = Posterior::prior(2, cfg, noise, &mut stream(1, &[])).unwrap();
-    let mut fast = Posterior::prior(2, lanes(cfg), noise, &mut stream(1, &[])).unwrap();
-    scalar.observe(&diffs, |c| stream(2, &[c as u64])).unwrap();
-    fast.observe(&diffs, |c| stream(2, &[c as u64])).unwrap();
-    assert_eq!(scalar.points(), fast.points());
-    for i in 0..fast.n_particles() {
-        let (a, b) = (fast.ln_weights()[i], scalar.ln_weights()[i]);
-        assert!(
-            a == b || (a - b).abs() < 1e-12 * (1.0 + b.abs()),
-            "{a} vs {b}"
-        );
-        let (a, b) = (fast.weights()[i], scalar.weights()[i]);
-        assert!((a - b).abs() <= 1e-12 * b, "{a} vs {b}");
-    }
-    for (j, &m) in fast.mean().iter().enumerate() {
-        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
-        assert!((m - exact).abs() < 0.01, "w[{j}]: {m} vs {exact}");
-    }
-}
-
-#[test]
-fn lane_early_rejection_gives_the_same_chain_as_the_full_sum() {
-    // 20 judgments: three blocks, the last one partly empty.
-    let rows: Vec<Vec<f64>> = (0..20)
-        .map(|i| {
-            let t = i as f64;
-            vec![
-                0.4 * (1.3 * t).cos(),
-                0.3 * (0.7 * t).sin(),
-                0.2,
-                -0.1 * (t * 0.3).cos(),
-            ]
-        })
-        .collect();
-    let rows: Vec<&[f64]> = rows.iter().map(Vec::as_slice).collect();
-    let diffs = diffs_of(4, &rows);
-    let start = [0.5, 0.5, 0.5, 0.5];
-    for noise in [Noise::RidgeIntegrated(0.3), Noise::Logistic(0.05)] {
-        let cfg = lanes(PosteriorConfig {
-            thin: 1,
-            ..config(1)
-        });
-        let fast = kernel::run_chain_with(
-            &start,
-            &diffs,
-            &noise,
-            &cfg,
-            5000,
-            &mut stream(1, &[]),
-            true,
-        );
-        let full = kernel::run_chain_with(
-            &start,
-            &diffs,
-            &noise,
-            &cfg,
-            5000,
-            &mut stream(1, &[]),
-            false,
-        );
-        let moved = fast.chunks(4).filter(|w| w[0] != 0.5).count();
-        assert!(moved > 100, "{noise}: the chain hardly moved ({moved})");
-        for (a, b) in fast.iter().zip(&full) {
-            assert!(
-                (a - b).abs() < 1e-12,
-                "{noise}: early rejection changed the chain"
-            );
-        }
-    }
-}
-
-#[test]
-fn lane_chains_do_not_depend_on_the_thread_count() {
-    let noise = Noise::RidgeIntegrated(0.5);
-    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4]]);
-    let cfg = lanes(PosteriorConfig {
-        chains: 3,
-        thin: 7,
-        ..config(100)
-    });
-    let start = [0.0, 0.0, 1.0];
-    let f = |c: usize| stream(11, &[c as u64]);
-    let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
-    let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
-    let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
-    assert_eq!(one.len(), 300);
-    assert_eq!(one, two);
-    assert_eq!(one, three);
-    let scalar = mcmc::rejuvenate_with_threads(
-        &start,
-        &diffs,
-        &noise,
-        &PosteriorConfig {
-            sampler: Sampler::Scalar,
-            ..cfg
-        },
-        f,
-        1,
-    );
-    assert_ne!(one, scalar, "the lane chain has its own random stream");
-}
-
-/// A fixed archive of `n` judgments in `R^25` from a simulated teacher (ridge-integrated, M =
-/// 1/4) on non-negative L1-normalised feature vectors, as the grid world's are.
-fn archive(n: usize) -> Diffs {
-    use crate::expert::{SimulatedExpert, Verdict};
-    use rand::RngExt;
-    let w_star = crate::GridWorld::paper().true_utility();
-    let w_star = crate::sphere::unit(&w_star, 25, "w").unwrap();
-    let mut rng = stream(77, &[]);
-    let teacher = Noise::RidgeIntegrated(0.25);
-    let mut diffs = Diffs::new(25);
-    let feature = |rng: &mut crate::rng::Rng64| {
-        let mut u: Vec<f64> = (0..25).map(|_| rng.random::<f64>().powi(3)).collect();
-        let s: f64 = u.iter().sum();
-        u.iter_mut().for_each(|x| *x /= s);
-        u
-    };
-    let mut best = feature(&mut rng);
-    while diffs.len() < n {
-        let u = feature(&mut rng);
-        let z = crate::sphere::dot(&w_star, &u) - crate::sphere::dot(&w_star, &best);
-        match SimulatedExpert::answer(&teacher, z, &mut rng) {
-            Verdict::Better => {
-                diffs.push(&u, &best);
-                best = u;
-            }
-            _ => diffs.push(&best, &u),
-        }
-    }
-    diffs
-}
-
-/// The two-sample Kolmogorov-Smirnov statistic.
-fn ks(mut a: Vec<f64>, mut b: Vec<f64>) -> f64 {
-    a.sort_by(f64::total_cmp);
-    b.sort_by(f64::total_cmp);
-    let (mut i, mut j, mut d) = (0, 0, 0.0f64);
-    while i < a.len() && j < b.len() {
-        if a[i] <= b[j] {
-            i += 1;
-        } else {
-            j += 1;
-        }
-        d = d.max((i as f64 / a.len() as f64 - j as f64 / b.len() as f64).abs());
-    }
-    d
-}
-
-#[test]
-fn the_lane_chain_matches_the_scalar_chain_in_distribution_on_a_fixed_archive() {
-    // 600 independent chains from one start, the last state of each after 1,000 steps: both
-    // samplers run the same Markov chain, so these states have the same law (converged or not),
-    // and they are independent, so textbook two-sample tests apply.
-    let diffs = archive(40);
-    let noise = Noise::RidgeIntegrated(0.25);
-    let cfg = PosteriorConfig {
-        particles: 600,
-        chains: 600,
-        thin: 1000,
-        ..PosteriorConfig::default()
-    };
-    let start = {
-        let mut s = vec![0.0; 25];
-        s[4] = 1.0;
-        s
-    };
-    let draw = |sampler, seed| {
-        let cfg = PosteriorConfig { sampler, ..cfg };
-        mcmc::rejuvenate_with_threads(
-            &start,
-            &diffs,
-            &noise,
-            &cfg,
-            |c| stream(seed, &[c as u64]),
-            2,
-        )
-    };
-    let a = draw(Sampler::Scalar, 1);
-    let b = draw(Sampler::Lanes, 2);
-    let n = 600.0;
-    let col = |x: &[f64], f: &dyn Fn(&[f64]) -> f64| -> Vec<f64> { x.chunks(25).map(f).collect() };
-    let mean_sd = |v: &[f64]| {
-        let m = v.iter().sum::<f64>() / n;
-        (
-            m,
-            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt(),
-        )
-    };
-    // marginal means and second moments of every coordinate: |difference| < 4.5 standard errors
-    let mut worst: f64 = 0.0;
-    for k in 0..25 {
-        for power in [1, 2] {
-            let fa = col(&a, &|w| w[k].powi(power));
-            let fb = col(&b, &|w| w[k].powi(power));
-            let ((ma, sa), (mb, sb)) = (mean_sd(&fa), mean_sd(&fb));
-            let z = (ma - mb) / ((sa * sa + sb * sb) / n).sqrt().max(1e-12);
-            worst = worst.max(z.abs());
-            assert!(
-                z.abs() < 4.5,
-                "E[w_{k}^{power}]: scalar {ma} vs lanes {mb} (z = {z})"
-            );
-        }
-    }
-    // Kolmogorov-Smirnov on the projections onto the scalar sample's mean direction and onto
-    // the first five coordinates: critical value at level 1e-4 per test, 1.95 sqrt(2/n) at 1e-3
-    let mut dir = vec![0.0; 25];
-    for w in a.chunks(25) {
-        dir.iter_mut().zip(w).for_each(|(d, x)| *d += x);
-    }
-    let dir = crate::sphere::unit(&dir, 25, "mean").unwrap();
-    let critical = 2.15 * (2.0 / n).sqrt();
-    type Projection<'a> = Box<dyn Fn(&[f64]) -> f64 + 'a>;
-    let mut projections: Vec<Projection> = vec![Box::new(|w: &[f64]| crate::sphere::dot(w, &dir))];
-    for k in 0..5 {
-        projections.push(Box::new(move |w: &[f64]| w[k]));
-    }
-    for (i, f) in projections.iter().enumerate() {
-        let d = ks(col(&a, f), col(&b, f));
-        assert!(
-            d < critical,
-            "projection {i}: KS distance {d} >= {critical}"
-        );
-    }
-    // the test has power: the posterior under M = 0.35 instead of 0.25 is told apart
-    let other = {
-        let cfg = PosteriorConfig {
+    fn lanes(cfg: PosteriorConfig) -> PosteriorConfig {
+        PosteriorConfig {
             sampler: Sampler::Lanes,
             ..cfg
+        }
+    }
+
+    #[test]
+    fn lane_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
+        let noise = Noise::RidgeIntegrated(0.5);
+        let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+        let cfg = lanes(PosteriorConfig {
+            ess_ratio: 1.0 + 1e-12,
+            thin: 10,
+            chains: 4,
+            ..config(20_000)
+        });
+        let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
+        let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
+        assert!(report.rejuvenated);
+        for (j, &m) in post.mean().iter().enumerate() {
+            let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+            assert!((m - exact).abs() < 0.03, "circle w[{j}]: {m} vs {exact}");
+        }
+        // every lane model, on the 2-sphere, with many judgments (several blocks)
+        let rows: Vec<[f64; 3]> = (0..19)
+            .map(|i| {
+                let t = i as f64 * 0.7;
+                [0.3 + 0.2 * t.cos(), 0.25 * t.sin(), 0.1 * (2.0 * t).cos()]
+            })
+            .collect();
+        let rows: Vec<&[f64]> = rows.iter().map(|r| &r[..]).collect();
+        let diffs = diffs_of(3, &rows);
+        for noise in [
+            Noise::RidgeIntegrated(0.8),
+            Noise::Gaussian(0.2),
+            Noise::Logistic(0.1),
+            Noise::Ridge(0.6),
+        ] {
+            let mut post = Posterior::prior(3, cfg, noise, &mut stream(5, &[])).unwrap();
+            post.observe(&diffs, |c| stream(6, &[c as u64])).unwrap();
+            let mean = post.mean();
+            for (j, &m) in mean.iter().enumerate() {
+                let exact = sphere_expectation(&diffs, &noise, |w| w[j]);
+                assert!((m - exact).abs() < 0.03, "{noise}: w[{j}] {m} vs {exact}");
+            }
+            let m00: f64 = (0..post.n_particles())
+                .map(|i| post.weights()[i] * post.point(i)[0].powi(2))
+                .sum();
+            let exact = sphere_expectation(&diffs, &noise, |w| w[0] * w[0]);
+            assert!(
+                (m00 - exact).abs() < 0.03,
+                "{noise}: E[w0^2] {m00} vs {exact}"
+            );
+        }
+    }
+
+    #[test]
+    fn lane_importance_weights_match_quadrature_and_the_scalar_update() {
+        let noise = Noise::RidgeIntegrated(0.5);
+        let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5], &[-0.3, 0.35]]);
+        let cfg = PosteriorConfig {
+            rejuvenate: false,
+            ..config(40_000)
         };
-        let noise = Noise::RidgeIntegrated(0.35);
-        mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, |c| stream(3, &[c as u64]), 2)
-    };
-    let seen = projections
-        .iter()
-        .map(|f| ks(col(&a, f), col(&other, f)))
-        .fold(0.0, f64::max);
-    assert!(
-        seen > critical,
-        "the KS test cannot tell M = 0.25 from 0.35 ({seen})"
-    );
-    assert!(worst < 4.5);
+        let mut scalar = Posterior::prior(2, cfg, noise, &mut stream(1, &[])).unwrap();
+        let mut fast = Posterior::prior(2, lanes(cfg), noise, &mut stream(1, &[])).unwrap();
+        scalar.observe(&diffs, |c| stream(2, &[c as u64])).unwrap();
+        fast.observe(&diffs, |c| stream(2, &[c as u64])).unwrap();
+        assert_eq!(scalar.points(), fast.points());
+        for i in 0..fast.n_particles() {
+            let (a, b) = (fast.ln_weights()[i], scalar.ln_weights()[i]);
+            assert!(
+                a == b || (a - b).abs() < 1e-12 * (1.0 + b.abs()),
+                "{a} vs {b}"
+            );
+            let (a, b) = (fast.weights()[i], scalar.weights()[i]);
+            assert!((a - b).abs() <= 1e-12 * b, "{a} vs {b}");
+        }
+        for (j, &m) in fast.mean().iter().enumerate() {
+            let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+            assert!((m - exact).abs() < 0.01, "w[{j}]: {m} vs {exact}");
+        }
+    }
+
+    #[test]
+    fn lane_early_rejection_gives_the_same_chain_as_the_full_sum() {
+        // 20 judgments: three blocks, the last one partly empty.
+        let rows: Vec<Vec<f64>> = (0..20)
+            .map(|i| {
+                let t = i as f64;
+                vec![
+                    0.4 * (1.3 * t).cos(),
+                    0.3 * (0.7 * t).sin(),
+                    0.2,
+                    -0.1 * (t * 0.3).cos(),
+                ]
+            })
+            .collect();
+        let rows: Vec<&[f64]> = rows.iter().map(Vec::as_slice).collect();
+        let diffs = diffs_of(4, &rows);
+        let start = [0.5, 0.5, 0.5, 0.5];
+        for noise in [Noise::RidgeIntegrated(0.3), Noise::Logistic(0.05)] {
+            let cfg = lanes(PosteriorConfig {
+                thin: 1,
+                ..config(1)
+            });
+            let fast = kernel::run_chain_with(
+                &start,
+                &diffs,
+                &noise,
+                &cfg,
+                5000,
+                &mut stream(1, &[]),
+                true,
+            );
+            let full = kernel::run_chain_with(
+                &start,
+                &diffs,
+                &noise,
+                &cfg,
+                5000,
+                &mut stream(1, &[]),
+                false,
+            );
+            let moved = fast.chunks(4).filter(|w| w[0] != 0.5).count();
+            assert!(moved > 100, "{noise}: the chain hardly moved ({moved})");
+            for (a, b) in fast.iter().zip(&full) {
+                assert!(
+                    (a - b).abs() < 1e-12,
+                    "{noise}: early rejection changed the chain"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lane_chains_do_not_depend_on_the_thread_count() {
+        let noise = Noise::RidgeIntegrated(0.5);
+        let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4]]);
+        let cfg = lanes(PosteriorConfig {
+            chains: 3,
+            thin: 7,
+            ..config(100)
+        });
+        let start = [0.0, 0.0, 1.0];
+        let f = |c: usize| stream(11, &[c as u64]);
+        let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+        let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+        let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+        assert_eq!(one.len(), 300);
+        assert_eq!(one, two);
+        assert_eq!(one, three);
+        let scalar = mcmc::rejuvenate_with_threads(
+            &start,
+            &diffs,
+            &noise,
+            &PosteriorConfig {
+                sampler: Sampler::Scalar,
+                ..cfg
+            },
+            f,
+            1,
+        );
+        assert_ne!(one, scalar, "the lane chain has its own random stream");
+    }
+
+    /// A fixed archive of `n` judgments in `R^25` from a simulated teacher (ridge-integrated, M =
+    /// 1/4) on non-negative L1-normalised feature vectors, as the grid world's are.
+    fn archive(n: usize) -> Diffs {
+        use crate::expert::{SimulatedExpert, Verdict};
+        use rand::RngExt;
+        let w_star = crate::GridWorld::paper().true_utility();
+        let w_star = crate::sphere::unit(&w_star, 25, "w").unwrap();
+        let mut rng = stream(77, &[]);
+        let teacher = Noise::RidgeIntegrated(0.25);
+        let mut diffs = Diffs::new(25);
+        let feature = |rng: &mut crate::rng::Rng64| {
+            let mut u: Vec<f64> = (0..25).map(|_| rng.random::<f64>().powi(3)).collect();
+            let s: f64 = u.iter().sum();
+            u.iter_mut().for_each(|x| *x /= s);
+            u
+        };
+        let mut best = feature(&mut rng);
+        while diffs.len() < n {
+            let u = feature(&mut rng);
+            let z = crate::sphere::dot(&w_star, &u) - crate::sphere::dot(&w_star, &best);
+            match SimulatedExpert::answer(&teacher, z, &mut rng) {
+                Verdict::Better => {
+                    diffs.push(&u, &best);
+                    best = u;
+                }
+                _ => diffs.push(&best, &u),
+            }
+        }
+        diffs
+    }
+
+    /// The two-sample Kolmogorov-Smirnov statistic.
+    fn ks(mut a: Vec<f64>, mut b: Vec<f64>) -> f64 {
+        a.sort_by(f64::total_cmp);
+        b.sort_by(f64::total_cmp);
+        let (mut i, mut j, mut d) = (0, 0, 0.0f64);
+        while i < a.len() && j < b.len() {
+            if a[i] <= b[j] {
+                i += 1;
+            } else {
+                j += 1;
+            }
+            d = d.max((i as f64 / a.len() as f64 - j as f64 / b.len() as f64).abs());
+        }
+        d
+    }
+
+    #[test]
+    fn the_lane_chain_matches_the_scalar_chain_in_distribution_on_a_fixed_archive() {
+        // 600 independent chains from one start, the last state of each after 1,000 steps: both
+        // samplers run the same Markov chain, so these states have the same law (converged or not),
+        // and they are independent, so textbook two-sample tests apply.
+        let diffs = archive(40);
+        let noise = Noise::RidgeIntegrated(0.25);
+        let cfg = PosteriorConfig {
+            particles: 600,
+            chains: 600,
+            thin: 1000,
+            ..PosteriorConfig::default()
+        };
+        let start = {
+            let mut s = vec![0.0; 25];
+            s[4] = 1.0;
+            s
+        };
+        let draw = |sampler, seed| {
+            let cfg = PosteriorConfig { sampler, ..cfg };
+            mcmc::rejuvenate_with_threads(
+                &start,
+                &diffs,
+                &noise,
+                &cfg,
+                |c| stream(seed, &[c as u64]),
+                2,
+            )
+        };
+        let a = draw(Sampler::Scalar, 1);
+        let b = draw(Sampler::Lanes, 2);
+        let n = 600.0;
+        let col =
+            |x: &[f64], f: &dyn Fn(&[f64]) -> f64| -> Vec<f64> { x.chunks(25).map(f).collect() };
+        let mean_sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / n;
+            (
+                m,
+                (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt(),
+            )
+        };
+        // marginal means and second moments of every coordinate: |difference| < 4.5 standard errors
+        let mut worst: f64 = 0.0;
+        for k in 0..25 {
+            for power in [1, 2] {
+                let fa = col(&a, &|w| w[k].powi(power));
+                let fb = col(&b, &|w| w[k].powi(power));
+                let ((ma, sa), (mb, sb)) = (mean_sd(&fa), mean_sd(&fb));
+                let z = (ma - mb) / ((sa * sa + sb * sb) / n).sqrt().max(1e-12);
+                worst = worst.max(z.abs());
+                assert!(
+                    z.abs() < 4.5,
+                    "E[w_{k}^{power}]: scalar {ma} vs lanes {mb} (z = {z})"
+                );
+            }
+        }
+        // Kolmogorov-Smirnov on the projections onto the scalar sample's mean direction and onto
+        // the first five coordinates: critical value at level 1e-4 per test, 1.95 sqrt(2/n) at 1e-3
+        let mut dir = vec![0.0; 25];
+        for w in a.chunks(25) {
+            dir.iter_mut().zip(w).for_each(|(d, x)| *d += x);
+        }
+        let dir = crate::sphere::unit(&dir, 25, "mean").unwrap();
+        let critical = 2.15 * (2.0 / n).sqrt();
+        type Projection<'a> = Box<dyn Fn(&[f64]) -> f64 + 'a>;
+        let mut projections: Vec<Projection> =
+            vec![Box::new(|w: &[f64]| crate::sphere::dot(w, &dir))];
+        for k in 0..5 {
+            projections.push(Box::new(move |w: &[f64]| w[k]));
+        }
+        for (i, f) in projections.iter().enumerate() {
+            let d = ks(col(&a, f), col(&b, f));
+            assert!(
+                d < critical,
+                "projection {i}: KS distance {d} >= {critical}"
+            );
+        }
+        // the test has power: the posterior under M = 0.35 instead of 0.25 is told apart
+        let other = {
+            let cfg = PosteriorConfig {
+                sampler: Sampler::Lanes,
+                ..cfg
+            };
+            let noise = Noise::RidgeIntegrated(0.35);
+            mcmc::rejuvenate_with_threads(
+                &start,
+                &diffs,
+                &noise,
+                &cfg,
+                |c| stream(3, &[c as u64]),
+                2,
+            )
+        };
+        let seen = projections
+            .iter()
+            .map(|f| ks(col(&a, f), col(&other, f)))
+            .fold(0.0, f64::max);
+        assert!(
+            seen > critical,
+            "the KS test cannot tell M = 0.25 from 0.35 ({seen})"
+        );
+        assert!(worst < 4.5);
+    }
 }

@@ -16,6 +16,7 @@ IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
 Behaviour = Union[None, str, Sequence[int], npt.NDArray[np.integer[Any]]]
 Verdict = Literal["better", "worse", "cant_tell"]
+Sampler = Literal["scalar", "lanes"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
 Strategy = Literal[
@@ -116,6 +117,7 @@ class Learner:
         horizon: int = 300,
         gamma: float = 0.95,
         normalize: bool = True,
+        sampler: Sampler = "scalar",
     ) -> None: ...
     def ask(self) -> Union[str, IntArray]:
         """"random" for the first demonstration, then a policy (one action per state)."""
@@ -180,6 +182,7 @@ def run(
     horizon: int = 300,
     gamma: float = 0.95,
     normalize: bool = True,
+    sampler: Sampler = "scalar",
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes."""
 

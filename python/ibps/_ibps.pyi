@@ -17,6 +17,7 @@ FloatArray = npt.NDArray[np.float64]
 Behaviour = Union[None, str, Sequence[int], npt.NDArray[np.integer[Any]]]
 Verdict = Literal["better", "worse", "cant_tell"]
 Sampler = Literal["scalar", "lanes"]
+Proposal = Literal["paper", "adaptive"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
 Strategy = Literal[
@@ -118,6 +119,7 @@ class Learner:
         gamma: float = 0.95,
         normalize: bool = True,
         sampler: Sampler = "scalar",
+        proposal: Proposal = "paper",
     ) -> None: ...
     def ask(self) -> Union[str, IntArray]:
         """"random" for the first demonstration, then a policy (one action per state)."""
@@ -183,6 +185,7 @@ def run(
     gamma: float = 0.95,
     normalize: bool = True,
     sampler: Sampler = "scalar",
+    proposal: Proposal = "paper",
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes."""
 

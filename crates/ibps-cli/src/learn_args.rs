@@ -2,7 +2,7 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{AgentNoise, Sampler, Settings, Strategy};
+use ibps::{AgentNoise, Proposal, Sampler, Settings, Strategy};
 
 /// The defaults of every flag: the learner's one source of defaults.
 const DEFAULT: Settings = Settings::DEFAULT;
@@ -41,6 +41,10 @@ pub struct LearnArgs {
     /// vectorised, with its own random streams; see BENCHMARKS.md for what it gains).
     #[arg(long, default_value_t = DEFAULT.sampler)]
     pub sampler: Sampler,
+    /// The Metropolis proposal: paper (the radius d ~ U[d_min, d_max]) or adaptive (the radius
+    /// scaled per chain towards an acceptance rate of 0.234 before sampling; scalar sampler only).
+    #[arg(long, default_value_t = DEFAULT.proposal)]
+    pub proposal: Proposal,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
@@ -81,6 +85,7 @@ impl TryFrom<&LearnArgs> for Settings {
             competence_prior: None,
             cant_tell: a.cant_tell,
             sampler: a.sampler,
+            proposal: a.proposal,
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,
@@ -128,6 +133,7 @@ mod tests {
             "--d-min=0.5",
             "--d-max=2",
             "--chains=2",
+            "--proposal=adaptive",
             "--no-rejuvenate",
             "--restarts=4",
             "--k-max=6",
@@ -144,6 +150,7 @@ mod tests {
             d_min: 0.5,
             d_max: 2.0,
             chains: 2,
+            proposal: Proposal::Adaptive,
             rejuvenate: false,
             restarts: 4,
             k_max: 6,
@@ -157,5 +164,14 @@ mod tests {
         assert_eq!(s, expected);
         let c = parse(&["--cant-tell=0.5"]);
         assert_eq!(c.cant_tell, 0.5);
+    }
+
+    #[test]
+    fn an_adaptive_proposal_with_the_lane_sampler_is_refused_by_name() {
+        let cli = Cli::try_parse_from(["ibps", "--sampler=lanes", "--proposal=adaptive"])
+            .expect("flags parse");
+        let err = Settings::try_from(&cli.learn).expect_err("not available yet");
+        assert!(err.to_string().contains("proposal"), "{err}");
+        assert!(Cli::try_parse_from(["ibps", "--proposal=wide"]).is_err());
     }
 }

@@ -198,6 +198,7 @@ fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
         competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
+        proposal: ibps::Proposal::Adaptive,
         ..Settings::default()
     };
     match serde_json::to_value(full).expect("settings serialise") {

@@ -19,7 +19,7 @@ use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, UpdateReport};
+use crate::posterior::{Diffs, Posterior, PosteriorConfig, Proposal, Sampler, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 
@@ -59,6 +59,11 @@ pub struct Settings {
     /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
     #[serde(skip_serializing_if = "Sampler::is_scalar")]
     pub sampler: Sampler,
+    /// The Metropolis proposal: `paper` (the radius `d ~ U[d_min, d_max]`, the default) or
+    /// `adaptive` (the radius scaled by a factor tuned per chain towards an acceptance rate of
+    /// 0.234 before sampling; docs/algorithm.md §3).
+    #[serde(skip_serializing_if = "Proposal::is_paper")]
+    pub proposal: Proposal,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -96,6 +101,7 @@ impl Settings {
         competence_prior: None,
         cant_tell: 0.0,
         sampler: Sampler::Scalar,
+        proposal: Proposal::Paper,
         restarts: 50,
         k_max: 20,
         samples: 10,
@@ -134,6 +140,7 @@ impl Settings {
             competence_prior: self.competence_prior,
             cant_tell: self.cant_tell,
             sampler: self.sampler,
+            proposal: self.proposal,
         }
     }
 

@@ -51,7 +51,7 @@ pub use learner::{
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
-pub use posterior::{Posterior, PosteriorConfig, Sampler};
+pub use posterior::{Posterior, PosteriorConfig, Proposal, Sampler};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
 pub use teacher::{FallibleExpert, TeacherSpec};
 

@@ -756,6 +756,7 @@ fn the_documented_settings_are_the_servers_settings() {
         competence_prior: Some([0.1, 1.0]),
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
+        proposal: ibps::Proposal::Adaptive,
         ..ibps::Settings::default()
     })
     .unwrap();
@@ -784,6 +785,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["cant_tell"] = json!(ibps::Settings::default().cant_tell);
     // and `sampler` at its default
     defaults["sampler"] = json!(ibps::Settings::default().sampler);
+    // and `proposal` at its default
+    defaults["proposal"] = json!(ibps::Settings::default().proposal);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

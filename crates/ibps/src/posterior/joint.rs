@@ -11,6 +11,10 @@
 //!   `s ~ U[1/20, 1]` (a symmetric scale mixture, so narrow and wide posteriors both mix), rejected
 //!   outside the prior's range.
 //!
+//! With `proposal = adaptive` the radius of the move of `w` is `s d`, `s` adapted per chain on the
+//! moves of `w` before sampling, as in [`super::mcmc`] ([`mcmc::adapt_scale`]; the adaptation
+//! steps alternate both moves).
+//!
 //! Both proposals are symmetric and the prior is flat in the moved coordinates, so each move is
 //! accepted with probability `min(1, L(w', M') / L(w, M))`, the three-answer likelihood of every
 //! answer so far. The early rejection of [`super::mcmc`] applies: every factor is at most 1.
@@ -18,7 +22,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, Posterior, PosteriorConfig, mcmc};
+use super::{Diffs, Posterior, PosteriorConfig, Proposal, mcmc};
 use crate::error::Result;
 use crate::noise::Noise;
 use crate::sphere;
@@ -115,19 +119,31 @@ impl<'a> Chain<'a> {
         (total >= threshold).then_some(total)
     }
 
-    /// A Metropolis move of `w` with `m` held.
-    fn step_w<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        let norm2 = mcmc::propose(&self.w, &mut self.proposal, self.cfg, rng);
+    /// A Metropolis move of `w` with `m` held, radius `scale * d`; returns whether it accepted.
+    fn step_w<R: Rng + ?Sized>(&mut self, scale: f64, rng: &mut R) -> bool {
+        let norm2 = mcmc::propose(&self.w, &mut self.proposal, self.cfg, scale, rng);
         let threshold = self.ln_p + rng.random::<f64>().ln();
         if norm2.is_nan() || norm2 <= 0.0 {
-            return;
+            return false;
         }
         let inv = 1.0 / norm2.sqrt();
         self.proposal.iter_mut().for_each(|p| *p *= inv);
         if let Some(total) = self.ln_likelihood_above(true, self.m, threshold) {
             std::mem::swap(&mut self.w, &mut self.proposal);
             self.ln_p = total;
+            return true;
         }
+        false
+    }
+
+    /// One step of the chain: a move of `w`, then one of `ln m` when it is learnt; returns
+    /// whether the move of `w` accepted.
+    fn step<R: Rng + ?Sized>(&mut self, scale: f64, rng: &mut R) -> bool {
+        let accepted = self.step_w(scale, rng);
+        if let Some(prior) = self.cfg.competence_prior {
+            self.step_m(prior, rng);
+        }
+        accepted
     }
 
     /// A Metropolis move of `ln m` with `w` held, inside the prior's range.
@@ -164,14 +180,15 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     let run = |i: usize| -> (Vec<f64>, Vec<f64>) {
         let mut rng = rng_for_chain(i);
         let mut chain = Chain::new(start, m, diffs, *template, cfg);
+        let scale = match cfg.proposal {
+            Proposal::Paper => 1.0,
+            Proposal::Adaptive => mcmc::adapt_scale(mcmc::ADAPT_STEPS, |s| chain.step(s, &mut rng)),
+        };
         let mut points = Vec::with_capacity(keep(i) * start.len());
         let mut params = Vec::with_capacity(keep(i));
         for _ in 0..keep(i) {
             for _ in 0..cfg.thin {
-                chain.step_w(&mut rng);
-                if let Some(prior) = cfg.competence_prior {
-                    chain.step_m(prior, &mut rng);
-                }
+                chain.step(scale, &mut rng);
             }
             points.extend_from_slice(&chain.w);
             params.push(chain.m);

@@ -5,6 +5,12 @@
 //! accepted with probability `min(1, p(w') / p(w))`. Each chain runs `thin * n_c` steps and keeps
 //! every `thin`-th state.
 //!
+//! With `proposal = adaptive` ([`super::Proposal`]) the radius is `s d`: each chain first runs
+//! [`ADAPT_STEPS`] steps in which `ln s` follows a Robbins-Monro recursion towards the acceptance
+//! rate [`TARGET_ACCEPTANCE`] ([`adapt_scale`]), then freezes `s` and continues as an ordinary
+//! Metropolis chain with the fixed proposal of radius `s d` (still symmetric), from which the
+//! states are kept. The adaptation phase is also the chain's burn-in.
+//!
 //! Every term `ln P(<w', d_i>)` is `<= 0`, so the log-density of a proposal can only fall as the
 //! judgments are summed: a proposal is rejected as soon as the partial sum drops below the
 //! acceptance threshold `ln p(w) + ln U`. Judgments that cause rejections move towards the front of
@@ -13,12 +19,50 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, Posterior, PosteriorConfig};
+use super::{Diffs, Posterior, PosteriorConfig, Proposal};
 #[cfg(feature = "lanes")]
 use super::{Sampler, kernel};
 use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
+
+/// Steps of each chain's adaptation phase with `proposal = adaptive` (not kept, not counted in
+/// `thin * n_c`).
+pub const ADAPT_STEPS: usize = 2_000;
+
+/// The acceptance rate the adaptation aims at (the optimum of a random walk in many dimensions,
+/// Roberts, Gelman and Gilks 1997).
+pub const TARGET_ACCEPTANCE: f64 = 0.234;
+
+/// The range of the adapted scale `s`: never larger than the paper's proposal, whose radii already
+/// reach across the sphere.
+pub const SCALE_RANGE: [f64; 2] = [1e-4, 1.0];
+
+/// The adaptation phase: runs `steps` steps of a chain, calling `step(s)` with the current scale
+/// `s` (which must make one Metropolis step with the radius `s d` and return whether it accepted),
+/// and returns the frozen scale. From `ln s = 0`, after step `t` (1-based)
+/// `ln s += t^-0.6 (accepted - TARGET_ACCEPTANCE)`, clamped to [`SCALE_RANGE`]; the frozen scale
+/// is `exp` of the mean of `ln s` over the second half of the steps (1 when `steps` is 0). It
+/// draws nothing itself, so the result is a deterministic function of the chain's generator.
+pub(crate) fn adapt_scale(steps: usize, mut step: impl FnMut(f64) -> bool) -> f64 {
+    let [lo, hi] = SCALE_RANGE.map(f64::ln);
+    let mut ln_s = 0.0_f64;
+    let mut sum = 0.0;
+    let mut count = 0usize;
+    for t in 1..=steps {
+        let accepted = f64::from(u8::from(step(ln_s.exp())));
+        ln_s = (ln_s + (t as f64).powf(-0.6) * (accepted - TARGET_ACCEPTANCE)).clamp(lo, hi);
+        if 2 * t > steps {
+            sum += ln_s;
+            count += 1;
+        }
+    }
+    if count == 0 {
+        1.0
+    } else {
+        (sum / count as f64).exp()
+    }
+}
 
 /// One Metropolis chain's state and scratch space.
 struct Chain<'a> {
@@ -51,9 +95,9 @@ impl<'a> Chain<'a> {
         }
     }
 
-    /// One Metropolis step; returns whether the proposal was accepted.
-    fn step<R: Rng + ?Sized>(&mut self, rng: &mut R) -> bool {
-        let norm2 = propose(&self.w, &mut self.proposal, self.cfg, rng);
+    /// One Metropolis step with the radius `scale * d`; returns whether the proposal was accepted.
+    fn step<R: Rng + ?Sized>(&mut self, scale: f64, rng: &mut R) -> bool {
+        let norm2 = propose(&self.w, &mut self.proposal, self.cfg, scale, rng);
         if norm2.is_nan() || norm2 <= 0.0 {
             return false;
         }
@@ -96,18 +140,29 @@ impl<'a> Chain<'a> {
         self.ln_p = total;
         true
     }
+
+    /// The scale of the chain's proposal: 1 with `proposal = paper`; with `adaptive`, runs the
+    /// adaptation phase ([`adapt_scale`]) from the current state and returns the frozen scale.
+    fn scale<R: Rng + ?Sized>(&mut self, rng: &mut R) -> f64 {
+        match self.cfg.proposal {
+            Proposal::Paper => 1.0,
+            Proposal::Adaptive => adapt_scale(ADAPT_STEPS, |s| self.step(s, rng)),
+        }
+    }
 }
 
-/// The paper's proposal around `w`: a point uniform in the ball `B(w, d)`, `d ~ U[d_min, d_max]`,
-/// written into `proposal` before its projection on the sphere; returns its squared norm (the
-/// caller normalises). Draws the radius, `D` Gaussians and one uniform, in that order.
+/// The paper's proposal around `w`: a point uniform in the ball `B(w, scale * d)`,
+/// `d ~ U[d_min, d_max]` (`scale` is 1 for the paper's chain), written into `proposal` before its
+/// projection on the sphere; returns its squared norm (the caller normalises). Draws the radius,
+/// `D` Gaussians and one uniform, in that order.
 pub(crate) fn propose<R: Rng + ?Sized>(
     w: &[f64],
     proposal: &mut [f64],
     cfg: &PosteriorConfig,
+    scale: f64,
     rng: &mut R,
 ) -> f64 {
-    let d = cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>();
+    let d = scale * (cfg.d_min + (cfg.d_max - cfg.d_min) * rng.random::<f64>());
     let mut sq = 0.0;
     for x in proposal.iter_mut() {
         let g: f64 = StandardNormal.sample(rng);
@@ -157,10 +212,11 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
             return kernel::run_chain(start, diffs, noise, cfg, keep(i), &mut rng);
         }
         let mut chain = Chain::new(start, diffs, noise, cfg);
+        let scale = chain.scale(&mut rng);
         let mut out = Vec::with_capacity(keep(i) * start.len());
         for _ in 0..keep(i) {
             for _ in 0..cfg.thin {
-                chain.step(&mut rng);
+                chain.step(scale, &mut rng);
             }
             out.extend_from_slice(&chain.w);
         }
@@ -206,7 +262,8 @@ pub(crate) fn run_chains<T: Send>(
 }
 
 /// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
-/// state. It draws random numbers exactly as [`rejuvenate`] does, so the two chains must agree.
+/// state. It draws random numbers exactly as [`rejuvenate`] does with `proposal = paper`, so the
+/// two chains must agree.
 pub fn reference_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -238,7 +295,8 @@ pub fn reference_chain<R: Rng + ?Sized>(
     w
 }
 
-/// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic).
+/// The fraction of accepted proposals over `steps` steps from `start` (a diagnostic); with
+/// `proposal = adaptive`, of the steps after the adaptation phase, at the frozen scale.
 pub fn acceptance_rate<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -248,7 +306,20 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> f64 {
     let mut chain = Chain::new(start, diffs, noise, cfg);
-    (0..steps).filter(|_| chain.step(rng)).count() as f64 / steps.max(1) as f64
+    let scale = chain.scale(rng);
+    (0..steps).filter(|_| chain.step(scale, rng)).count() as f64 / steps.max(1) as f64
+}
+
+/// The scale a chain started at `start` uses: 1 with `proposal = paper`, the result of the
+/// adaptation phase with `adaptive` (a diagnostic; [`rejuvenate`] computes it per chain).
+pub fn chain_scale<R: Rng + ?Sized>(
+    start: &[f64],
+    diffs: &Diffs,
+    noise: &Noise,
+    cfg: &PosteriorConfig,
+    rng: &mut R,
+) -> f64 {
+    Chain::new(start, diffs, noise, cfg).scale(rng)
 }
 
 /// A point of positive posterior density, for the degenerate case where every particle has

@@ -60,6 +60,58 @@ pub struct PosteriorConfig {
     /// How the chain and the importance update are computed ([`Sampler`]).
     #[serde(skip_serializing_if = "Sampler::is_scalar")]
     pub sampler: Sampler,
+    /// The Metropolis proposal's radius ([`Proposal`]).
+    #[serde(skip_serializing_if = "Proposal::is_paper")]
+    pub proposal: Proposal,
+}
+
+/// The radius of the Metropolis proposal of [`mcmc`] and [`joint`]. A results header without the
+/// field means `paper`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Proposal {
+    /// The paper's radius `d ~ U[d_min, d_max]` at every step; the default.
+    #[default]
+    Paper,
+    /// The radius `s d`, `d ~ U[d_min, d_max]`, with a scale `s` in `(0, 1]` adapted per chain
+    /// before sampling: each chain first runs [`mcmc::ADAPT_STEPS`] steps in which `ln s` follows a
+    /// Robbins-Monro recursion towards the acceptance rate [`mcmc::TARGET_ACCEPTANCE`], then
+    /// freezes `s` and keeps states of the ordinary Metropolis chain with that proposal.
+    Adaptive,
+}
+
+impl Proposal {
+    /// Whether this is the default, the paper's proposal.
+    pub fn is_paper(&self) -> bool {
+        *self == Proposal::Paper
+    }
+    /// The name used on the command line and in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Proposal::Paper => "paper",
+            Proposal::Adaptive => "adaptive",
+        }
+    }
+}
+
+impl std::fmt::Display for Proposal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Proposal {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "paper" => Ok(Proposal::Paper),
+            "adaptive" => Ok(Proposal::Adaptive),
+            other => Err(Error::Config {
+                name: "proposal",
+                message: format!("unknown proposal `{other}`; expected paper or adaptive"),
+            }),
+        }
+    }
 }
 
 /// How the posterior is computed. Every choice samples the same posterior; they differ in speed
@@ -132,6 +184,12 @@ impl PosteriorConfig {
                 "`lanes` needs the ibps crate built with its `lanes` feature (the `ibps` command, \
                  the web app and the Python package have it)"
                     .into(),
+            );
+        }
+        if self.sampler == Sampler::Lanes && self.proposal == Proposal::Adaptive {
+            return bad(
+                "proposal",
+                "`adaptive` is not available with sampler = lanes yet; use sampler = scalar".into(),
             );
         }
         if self.particles == 0 {

@@ -488,6 +488,37 @@ fn learnt_m_converges_to_the_experts_on_a_long_session() {
     }
 }
 
+/// A fixed archive of `n` judgments in `R^25` from a simulated teacher (ridge-integrated, M =
+/// 1/4) on non-negative L1-normalised feature vectors, as the grid world's are.
+fn archive(n: usize) -> Diffs {
+    use crate::expert::{SimulatedExpert, Verdict};
+    use rand::RngExt;
+    let w_star = crate::GridWorld::paper().true_utility();
+    let w_star = crate::sphere::unit(&w_star, 25, "w").unwrap();
+    let mut rng = stream(77, &[]);
+    let teacher = Noise::RidgeIntegrated(0.25);
+    let mut diffs = Diffs::new(25);
+    let feature = |rng: &mut crate::rng::Rng64| {
+        let mut u: Vec<f64> = (0..25).map(|_| rng.random::<f64>().powi(3)).collect();
+        let s: f64 = u.iter().sum();
+        u.iter_mut().for_each(|x| *x /= s);
+        u
+    };
+    let mut best = feature(&mut rng);
+    while diffs.len() < n {
+        let u = feature(&mut rng);
+        let z = crate::sphere::dot(&w_star, &u) - crate::sphere::dot(&w_star, &best);
+        match SimulatedExpert::answer(&teacher, z, &mut rng) {
+            Verdict::Better => {
+                diffs.push(&u, &best);
+                best = u;
+            }
+            _ => diffs.push(&best, &u),
+        }
+    }
+    diffs
+}
+
 // ---- the vectorised chain (`sampler = "lanes"`) ----
 #[cfg(feature = "lanes")]
 mod lane {
@@ -660,37 +691,6 @@ mod lane {
         assert_ne!(one, scalar, "the lane chain has its own random stream");
     }
 
-    /// A fixed archive of `n` judgments in `R^25` from a simulated teacher (ridge-integrated, M =
-    /// 1/4) on non-negative L1-normalised feature vectors, as the grid world's are.
-    fn archive(n: usize) -> Diffs {
-        use crate::expert::{SimulatedExpert, Verdict};
-        use rand::RngExt;
-        let w_star = crate::GridWorld::paper().true_utility();
-        let w_star = crate::sphere::unit(&w_star, 25, "w").unwrap();
-        let mut rng = stream(77, &[]);
-        let teacher = Noise::RidgeIntegrated(0.25);
-        let mut diffs = Diffs::new(25);
-        let feature = |rng: &mut crate::rng::Rng64| {
-            let mut u: Vec<f64> = (0..25).map(|_| rng.random::<f64>().powi(3)).collect();
-            let s: f64 = u.iter().sum();
-            u.iter_mut().for_each(|x| *x /= s);
-            u
-        };
-        let mut best = feature(&mut rng);
-        while diffs.len() < n {
-            let u = feature(&mut rng);
-            let z = crate::sphere::dot(&w_star, &u) - crate::sphere::dot(&w_star, &best);
-            match SimulatedExpert::answer(&teacher, z, &mut rng) {
-                Verdict::Better => {
-                    diffs.push(&u, &best);
-                    best = u;
-                }
-                _ => diffs.push(&best, &u),
-            }
-        }
-        diffs
-    }
-
     /// The two-sample Kolmogorov-Smirnov statistic.
     fn ks(mut a: Vec<f64>, mut b: Vec<f64>) -> f64 {
         a.sort_by(f64::total_cmp);
@@ -810,4 +810,209 @@ mod lane {
         );
         assert!(worst < 4.5);
     }
+}
+
+// ---- the adapted proposal (`proposal = "adaptive"`) ----
+
+fn adaptive(cfg: PosteriorConfig) -> PosteriorConfig {
+    PosteriorConfig {
+        proposal: Proposal::Adaptive,
+        ..cfg
+    }
+}
+
+#[test]
+fn adaptive_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
+    // As the paper proposal's test, and on a concentrated posterior where the adaptation shrinks
+    // the radius: the kept states still follow the posterior computed by quadrature.
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+    let cfg = adaptive(PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 4,
+        ..config(20_000)
+    });
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    for (j, &m) in post.mean().iter().enumerate() {
+        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+        assert!(
+            (m - exact).abs() < 0.03,
+            "circle coordinate {j}: chain {m} vs quadrature {exact}"
+        );
+    }
+    // Twelve judgments on the 2-sphere under a sharp Gaussian model.
+    let noise = Noise::Gaussian(0.05);
+    let rows: Vec<[f64; 3]> = (0..12)
+        .map(|i| {
+            let t = i as f64;
+            [
+                (1.3 * t).sin() + 0.6,
+                (0.7 * t + 1.0).cos() - 0.2,
+                (2.1 * t).sin() * 0.8 + 0.3,
+            ]
+        })
+        .collect();
+    let rows: Vec<&[f64]> = rows.iter().map(|r| &r[..]).collect();
+    let diffs = diffs_of(3, &rows);
+    let start = {
+        // the quadrature's mean direction, a point of high density
+        let m: Vec<f64> = (0..3)
+            .map(|j| sphere_expectation(&diffs, &noise, |w| w[j]))
+            .collect();
+        crate::sphere::unit(&m, 3, "mean").unwrap()
+    };
+    let scale = mcmc::chain_scale(&start, &diffs, &noise, &cfg, &mut stream(7, &[]));
+    assert!(
+        scale < 0.5,
+        "the adaptation did not shrink the radius: {scale}"
+    );
+    let paper = PosteriorConfig {
+        proposal: Proposal::Paper,
+        ..cfg
+    };
+    let acc_paper =
+        mcmc::acceptance_rate(&start, &diffs, &noise, &paper, 4000, &mut stream(8, &[]));
+    let acc = mcmc::acceptance_rate(&start, &diffs, &noise, &cfg, 4000, &mut stream(8, &[]));
+    assert!(
+        acc > acc_paper,
+        "acceptance {acc} (adaptive) vs {acc_paper} (paper)"
+    );
+    let points =
+        mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, |c| stream(6, &[c as u64]), 2);
+    let n = cfg.particles as f64;
+    let moment = |f: &dyn Fn(&[f64]) -> f64| points.chunks(3).map(f).sum::<f64>() / n;
+    for j in 0..3 {
+        let (m, exact) = (
+            moment(&|w| w[j]),
+            sphere_expectation(&diffs, &noise, |w| w[j]),
+        );
+        assert!(
+            (m - exact).abs() < 0.01,
+            "sphere coordinate {j}: chain {m} vs quadrature {exact}"
+        );
+        let (m, exact) = (
+            moment(&|w| (w[j] - start[j]).powi(2)),
+            sphere_expectation(&diffs, &noise, |w| (w[j] - start[j]).powi(2)),
+        );
+        assert!(
+            (m - exact).abs() < 0.1 * exact + 1e-4,
+            "sphere E[(w{j} - m{j})^2]: chain {m} vs quadrature {exact}"
+        );
+    }
+}
+
+#[test]
+fn adaptive_joint_rejuvenation_samples_the_joint_posterior() {
+    let (diffs, cfg) = joint_case();
+    let cfg = adaptive(PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 4,
+        ..cfg
+    });
+    let noise = Noise::RidgeIntegrated(0.25);
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(13, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(14, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    assert_matches_joint_quadrature(&post, &diffs, 0.03, 0.03);
+}
+
+#[test]
+fn adaptive_chains_do_not_depend_on_the_thread_count() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4]]);
+    let cfg = adaptive(PosteriorConfig {
+        chains: 3,
+        thin: 7,
+        ..config(100)
+    });
+    let start = [0.0, 0.0, 1.0];
+    let f = |c: usize| stream(11, &[c as u64]);
+    let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+    let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+    let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+    assert_eq!(one.len(), 300);
+    assert_eq!(one, two);
+    assert_eq!(one, three);
+    let paper = PosteriorConfig {
+        proposal: Proposal::Paper,
+        ..cfg
+    };
+    let other = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &paper, f, 1);
+    assert_ne!(one, other, "the adaptation phase changes the chain");
+}
+
+#[test]
+fn the_adaptation_reaches_the_target_acceptance_on_a_60_judgment_archive() {
+    let diffs = archive(60);
+    let noise = Noise::RidgeIntegrated(0.25);
+    let cfg = PosteriorConfig::default();
+    let w_star = crate::GridWorld::paper().true_utility();
+    let start = crate::sphere::unit(&w_star, 25, "w").unwrap();
+    // burn in with the paper's chain, so both chains start inside the posterior's mass
+    let burn = PosteriorConfig {
+        particles: 1,
+        thin: 20_000,
+        ..cfg
+    };
+    let start = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
+    let paper = mcmc::acceptance_rate(&start, &diffs, &noise, &cfg, 20_000, &mut stream(6, &[]));
+    let cfg = adaptive(cfg);
+    let acc = mcmc::acceptance_rate(&start, &diffs, &noise, &cfg, 20_000, &mut stream(6, &[]));
+    let scale = mcmc::chain_scale(&start, &diffs, &noise, &cfg, &mut stream(6, &[]));
+    // the paper's radii are too large here (about 0.1), and the adapted ones are not
+    assert!(
+        paper < mcmc::TARGET_ACCEPTANCE / 2.0,
+        "the paper's proposal accepts {paper}"
+    );
+    assert!(
+        (acc - mcmc::TARGET_ACCEPTANCE).abs() < 0.06,
+        "acceptance {acc} at the adapted scale {scale}, target {}",
+        mcmc::TARGET_ACCEPTANCE
+    );
+    assert!(scale < 1.0 && scale > mcmc::SCALE_RANGE[0], "{scale}");
+}
+
+#[test]
+fn the_adaptation_follows_the_acceptance_it_is_given() {
+    // A step that accepts exactly when its scale is below 0.1: the recursion settles there.
+    let s = mcmc::adapt_scale(4000, |s| s < 0.1);
+    assert!((0.07..0.13).contains(&s), "{s}");
+    // always accepted: the scale stays at its upper bound; never: it falls towards its lower one
+    assert_eq!(mcmc::adapt_scale(500, |_| true), mcmc::SCALE_RANGE[1]);
+    assert!(mcmc::adapt_scale(4000, |_| false) < 1e-3);
+    assert_eq!(mcmc::adapt_scale(0, |_| false), 1.0);
+}
+
+#[test]
+fn the_paper_proposal_is_the_default_and_a_header_without_the_field_reads_as_it() {
+    assert_eq!(PosteriorConfig::default().proposal, Proposal::Paper);
+    assert_eq!(crate::Settings::DEFAULT.proposal, Proposal::Paper);
+    let json = serde_json::to_string(&crate::Settings::default()).unwrap();
+    assert!(!json.contains("proposal"), "{json}");
+    let read: crate::Settings = serde_json::from_str("{}").unwrap();
+    assert_eq!(read.proposal, Proposal::Paper);
+    let a = crate::Settings {
+        proposal: Proposal::Adaptive,
+        ..crate::Settings::default()
+    };
+    let json = serde_json::to_string(&a).unwrap();
+    assert!(json.contains(r#""proposal":"adaptive""#), "{json}");
+    assert_eq!(serde_json::from_str::<crate::Settings>(&json).unwrap(), a);
+    assert_eq!("adaptive".parse::<Proposal>().unwrap(), Proposal::Adaptive);
+    let e = "wide".parse::<Proposal>().unwrap_err();
+    assert!(e.to_string().contains("proposal"), "{e}");
+    let lanes = PosteriorConfig {
+        sampler: Sampler::Lanes,
+        proposal: Proposal::Adaptive,
+        ..PosteriorConfig::default()
+    };
+    let e = lanes.validate().unwrap_err();
+    assert!(
+        e.to_string().contains("proposal") || e.to_string().contains("sampler"),
+        "{e}"
+    );
 }

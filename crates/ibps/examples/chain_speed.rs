@@ -54,9 +54,14 @@ fn main() {
         if only.is_some_and(|o| o != sampler) {
             continue;
         }
+        // The lane sampler's one chain is `LANES` Markov chains: as many steps in all.
+        let per = match sampler {
+            Sampler::Scalar => 1,
+            Sampler::Lanes => kernel::LANES,
+        };
         let cfg = PosteriorConfig {
-            particles: 1,
-            thin: steps,
+            particles: per,
+            thin: steps / per,
             sampler,
             ..PosteriorConfig::default()
         };

@@ -23,6 +23,8 @@
 
 use rand::Rng;
 
+use super::backend::{Backend, Xoshiro8};
+
 /// The logical lane count.
 pub const W: usize = 8;
 
@@ -123,7 +125,7 @@ fn horner(x: f64, c: &[f64]) -> f64 {
 }
 
 /// `1 / (2n + 1)` for `n = 0..=10`: the series of `atanh(s) / s` in `s^2`.
-const ATANH: [f64; 11] = [
+pub(crate) const ATANH: [f64; 11] = [
     1.0,
     1.0 / 3.0,
     1.0 / 5.0,
@@ -138,30 +140,44 @@ const ATANH: [f64; 11] = [
 ];
 
 /// `ln 2` split in a part exact in few bits and the rest.
-const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
-const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
+pub(crate) const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+pub(crate) const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
 /// `2^52 + 2^51`: adding it rounds to an integer held in the low mantissa bits.
-const MAGIC: f64 = 6_755_399_441_055_744.0;
+pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 
-/// Natural logarithm, lane by lane: the computation of [`ln1`] written as operations on whole
-/// lane vectors (which the compiler vectorises better here than a loop over [`ln1`]).
+/// Natural logarithm, lane by lane: the computation of [`ln1`] written as simple passes over
+/// whole lane vectors (selects between computed values rather than branches between constants),
+/// which the compiler turns into vector instructions.
 #[inline(always)]
 pub fn ln(x: V) -> V {
-    let mut k = [0.0; W];
-    let mut m = [0.0; W];
+    let mut xs = [0.0; W];
+    let mut tiny = [0.0; W];
     for l in 0..W {
-        let tiny = x[l] < f64::MIN_POSITIVE;
-        let xs = if tiny {
+        let t = x[l] < f64::MIN_POSITIVE;
+        xs[l] = if t {
             x[l] * 18_014_398_509_481_984.0
         } else {
             x[l]
         };
-        let bits = xs.to_bits();
-        let e = f64::from_bits(0x4330_0000_0000_0000 | (bits >> 52)) - 4_503_599_627_370_496.0;
-        let mant = f64::from_bits((bits & 0x000F_FFFF_FFFF_FFFF) | 0x3FF0_0000_0000_0000);
-        let big = mant > std::f64::consts::SQRT_2;
-        m[l] = if big { mant * 0.5 } else { mant };
-        k[l] = e - if big { 1022.0 } else { 1023.0 } - if tiny { 54.0 } else { 0.0 };
+        tiny[l] = if t { 54.0 } else { 0.0 };
+    }
+    let mut bits = [0u64; W];
+    for l in 0..W {
+        bits[l] = xs[l].to_bits();
+    }
+    let mut e = [0.0; W];
+    let mut mant = [0.0; W];
+    for l in 0..W {
+        e[l] = f64::from_bits(0x4330_0000_0000_0000 | (bits[l] >> 52)) - 4_503_599_627_370_496.0;
+        mant[l] = f64::from_bits((bits[l] & 0x000F_FFFF_FFFF_FFFF) | 0x3FF0_0000_0000_0000);
+    }
+    let mut m = [0.0; W];
+    let mut k = [0.0; W];
+    for l in 0..W {
+        let big = mant[l] > std::f64::consts::SQRT_2;
+        m[l] = if big { mant[l] * 0.5 } else { mant[l] };
+        let bias = if big { 1022.0 } else { 1023.0 };
+        k[l] = (e[l] - bias) - tiny[l];
     }
     let s = map(m, |v| (v - 1.0) / (v + 1.0));
     let s2 = map2(s, s, |a, b| a * b);
@@ -243,7 +259,7 @@ pub fn exp1(x: f64) -> f64 {
 }
 
 /// `(-1)^n / (2n + 1)!` for `n = 0..=8`: `sin(a) / a` in `a^2`.
-const SIN: [f64; 9] = [
+pub(crate) const SIN: [f64; 9] = [
     1.0,
     -1.0 / 6.0,
     1.0 / 120.0,
@@ -255,7 +271,7 @@ const SIN: [f64; 9] = [
     1.0 / 355_687_428_096_000.0,
 ];
 /// `(-1)^n / (2n)!` for `n = 0..=9`: `cos(a)` in `a^2`.
-const COS: [f64; 10] = [
+pub(crate) const COS: [f64; 10] = [
     1.0,
     -1.0 / 2.0,
     1.0 / 24.0,
@@ -311,7 +327,7 @@ pub fn sin_cos_turns1(t: f64) -> (f64, f64) {
 }
 
 /// The series of `atanh(t) / t - 1` divided by `t^2`, in `t^2`: `1/3, 1/5, ..., 1/23`.
-const ATANH_TAIL: [f64; 11] = [
+pub(crate) const ATANH_TAIL: [f64; 11] = [
     1.0 / 3.0,
     1.0 / 5.0,
     1.0 / 7.0,
@@ -494,7 +510,7 @@ pub fn noiseless_p(z: V) -> V {
 /// Eight xoshiro256++ generators in lock-step, one per lane.
 #[derive(Debug, Clone)]
 pub struct LaneRng {
-    s: [[u64; W]; 4],
+    s: Xoshiro8,
 }
 
 impl LaneRng {
@@ -514,32 +530,17 @@ impl LaneRng {
 
     /// Eight 64-bit outputs.
     #[inline(always)]
-    pub fn next_u64s(&mut self) -> [u64; W] {
-        let [s0, s1, s2, s3] = &mut self.s;
-        let mut out = [0u64; W];
-        for l in 0..W {
-            out[l] = s0[l]
-                .wrapping_add(s3[l])
-                .rotate_left(23)
-                .wrapping_add(s0[l]);
-            let t = s1[l] << 17;
-            s2[l] ^= s0[l];
-            s3[l] ^= s1[l];
-            s1[l] ^= s2[l];
-            s0[l] ^= s3[l];
-            s2[l] ^= t;
-            s3[l] = s3[l].rotate_left(45);
-        }
-        out
+    pub fn next_u64s<B: Backend>(&mut self, b: B) -> [u64; W] {
+        b.xoshiro(&mut self.s)
     }
 
     /// Eight uniform draws in `[0, 1)`, multiples of `2^-52`.
     #[inline(always)]
-    pub fn uniform(&mut self) -> V {
-        let b = self.next_u64s();
+    pub fn uniform<B: Backend>(&mut self, b: B) -> V {
+        let bits = self.next_u64s(b);
         let mut o = [0.0; W];
         for l in 0..W {
-            o[l] = f64::from_bits((b[l] >> 12) | 0x3FF0_0000_0000_0000) - 1.0;
+            o[l] = f64::from_bits((bits[l] >> 12) | 0x3FF0_0000_0000_0000) - 1.0;
         }
         o
     }
@@ -570,33 +571,38 @@ impl Normals {
         }
     }
 
+    /// `BATCH` Box-Muller transforms of eight lanes: the cosines fill the first half of the
+    /// buffer, the sines the second.
     #[inline(always)]
-    fn refill_normals(&mut self) {
+    fn refill_normals<B: Backend>(&mut self, b: B) {
         const N: usize = W * BATCH;
-        let mut u1 = [0.0; N];
-        let mut u2 = [0.0; N];
-        for b in 0..BATCH {
-            u1[W * b..W * (b + 1)].copy_from_slice(&self.rng.uniform());
-            u2[W * b..W * (b + 1)].copy_from_slice(&self.rng.uniform());
-        }
         let (cos_half, sin_half) = self.normals.split_at_mut(N);
-        for i in 0..N {
+        for i in 0..BATCH {
+            let u1 = self.rng.uniform(b);
+            let u2 = self.rng.uniform(b);
             // u1 in (0, 1], u2 in [0, 1)
-            let rho = (-2.0 * ln1(1.0 - u1[i])).sqrt();
-            let (s, c) = sin_cos_turns1(u2[i]);
-            cos_half[i] = rho * c;
-            sin_half[i] = rho * s;
+            let mut one_minus = [0.0; W];
+            for l in 0..W {
+                one_minus[l] = 1.0 - u1[l];
+            }
+            let lnv = b.ln(one_minus);
+            let (s, c) = b.sin_cos_turns(u2);
+            for l in 0..W {
+                let rho = (-2.0 * lnv[l]).sqrt();
+                cos_half[W * i + l] = rho * c[l];
+                sin_half[W * i + l] = rho * s[l];
+            }
         }
         self.next_normal = 0;
     }
 
     /// Fills `out` with standard Gaussian draws.
     #[inline(always)]
-    pub fn fill(&mut self, out: &mut [f64]) {
+    pub fn fill<B: Backend>(&mut self, b: B, out: &mut [f64]) {
         let mut done = 0;
         while done < out.len() {
             if self.next_normal == self.normals.len() {
-                self.refill_normals();
+                self.refill_normals(b);
             }
             let take = (out.len() - done).min(self.normals.len() - self.next_normal);
             out[done..done + take]
@@ -608,9 +614,9 @@ impl Normals {
 
     /// One uniform draw in `[0, 1)`.
     #[inline(always)]
-    pub fn uniform(&mut self) -> f64 {
+    pub fn uniform<B: Backend>(&mut self, b: B) -> f64 {
         if self.next_uniform == W {
-            self.uniforms = self.rng.uniform();
+            self.uniforms = self.rng.uniform(b);
             self.next_uniform = 0;
         }
         self.next_uniform += 1;
@@ -622,6 +628,7 @@ impl Normals {
 mod tests {
     use super::*;
     use crate::noise::Noise;
+    use crate::posterior::backend::Portable;
 
     fn lanes(xs: &[f64]) -> Vec<f64> {
         xs.to_vec()
@@ -814,7 +821,7 @@ mod tests {
         let mut src = Normals::from_rng(&mut rng);
         let n = 400_000;
         let mut g = vec![0.0; n];
-        src.fill(&mut g);
+        src.fill(Portable, &mut g);
         let mean = g.iter().sum::<f64>() / n as f64;
         let var = g.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         let kurt = g.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / n as f64 / (var * var);
@@ -824,7 +831,7 @@ mod tests {
         // tail mass beyond 3 sigma: 0.0027
         let tail = g.iter().filter(|x| x.abs() > 3.0).count() as f64 / n as f64;
         assert!((tail - 0.0027).abs() < 0.0005, "tail {tail}");
-        let u: Vec<f64> = (0..100_000).map(|_| src.uniform()).collect();
+        let u: Vec<f64> = (0..100_000).map(|_| src.uniform(Portable)).collect();
         assert!(u.iter().all(|x| (0.0..1.0).contains(x)));
         assert!((u.iter().sum::<f64>() / 1e5 - 0.5).abs() < 0.005);
     }
@@ -839,8 +846,15 @@ mod tests {
         let mut b = a.clone();
         let mut ga = vec![0.0; 1000];
         let mut gb = vec![0.0; 1000];
-        a.fill(&mut ga);
-        dispatch(Closure(|| b.fill(&mut gb)));
+        a.fill(Portable, &mut ga);
+        dispatch(Closure(|| b.fill(Portable, &mut gb)));
         assert_eq!(ga, gb);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(fast) = super::super::backend::Avx2::detect() {
+            let mut c = Normals::from_rng(&mut crate::rng::stream(1, &[]));
+            let mut gc = vec![0.0; 1000];
+            fast.run(|fast| c.fill(fast, &mut gc));
+            assert_eq!(ga, gc);
+        }
     }
 }

@@ -19,6 +19,8 @@
 //! tolerates) the posterior is recovered from a point of positive density found by
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
+#[cfg(feature = "lanes")]
+pub mod backend;
 pub mod joint;
 #[cfg(feature = "lanes")]
 pub mod kernel;

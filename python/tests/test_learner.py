@@ -97,6 +97,19 @@ def test_settings_are_keywords(small):
     d = ibps.Learner(mdp).settings
     assert "competence_prior" not in d
     assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (10000, 500, 50, 300)
+    assert "proposal" not in d  # the paper's proposal, left out of the records at its default
+
+
+def test_the_adapted_proposal_is_a_keyword_and_not_for_the_lane_sampler(small):
+    mdp = ibps.Mdp.gridworld()
+    learner = ibps.Learner(mdp, seed=1, proposal="adaptive", **small)
+    assert learner.settings["proposal"] == "adaptive"
+    teach(learner, mdp, ibps.gridworld_utility(), 3)
+    assert learner.n_judgments == 3 and np.isfinite(learner.posterior_mean()).all()
+    with pytest.raises(ValueError, match="proposal"):
+        ibps.Learner(mdp, proposal="adaptive", sampler="lanes", **small)
+    with pytest.raises(ValueError, match="adaptive"):
+        ibps.Learner(mdp, proposal="wide", **small)
 
 
 def test_every_setting_is_in_the_type_stubs():

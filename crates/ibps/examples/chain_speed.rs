@@ -1,7 +1,11 @@
 //! CPU time per Metropolis step of the scalar and the lane chain on a synthetic archive of
 //! judgments in `R^25` (a quick check; the benchmark of record is `benches/engine.rs`).
 //!
-//! `cargo run --release -p ibps --example chain_speed -- [JUDGMENTS] [STEPS]`
+//! `cargo run --release -p ibps --features lanes --example chain_speed -- [JUDGMENTS] [STEPS]`
+//!
+//! With `ARCHIVE=file.json`, the archive is instead the benchmark's: the judgments of a seeded
+//! 60-interaction session at 10,000 particles on the paper's grid world (made once, about a
+//! minute, then read from the file).
 
 use std::time::Instant;
 
@@ -29,9 +33,12 @@ fn main() {
         u.iter_mut().for_each(|x| *x /= s);
         u
     };
+    let cached = std::env::var("ARCHIVE")
+        .ok()
+        .map(|path| session_archive(&path));
     let mut diffs = Diffs::new(25);
     let mut best = feature(&mut rng);
-    while diffs.len() < judgments {
+    while cached.is_none() && diffs.len() < judgments {
         let u = feature(&mut rng);
         let z = ibps::sphere::dot(&w_star, &u) - ibps::sphere::dot(&w_star, &best);
         match ibps::SimulatedExpert::answer(&teacher, z, &mut rng) {
@@ -42,6 +49,7 @@ fn main() {
             _ => diffs.push(&best, &u),
         }
     }
+    let diffs = cached.unwrap_or(diffs);
     if std::env::var("PARTS").is_ok() {
         let [a, b, c] = kernel::profile_parts(25, 2_000_000);
         println!(
@@ -54,14 +62,9 @@ fn main() {
         if only.is_some_and(|o| o != sampler) {
             continue;
         }
-        // The lane sampler's one chain is `LANES` Markov chains: as many steps in all.
-        let per = match sampler {
-            Sampler::Scalar => 1,
-            Sampler::Lanes => kernel::LANES,
-        };
         let cfg = PosteriorConfig {
-            particles: per,
-            thin: steps / per,
+            particles: 1,
+            thin: steps,
             sampler,
             ..PosteriorConfig::default()
         };
@@ -101,4 +104,35 @@ fn cpu_ns() -> u64 {
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse().ok())
         .unwrap_or(0)
+}
+
+/// The judgments of the engine benchmark's 60-interaction session, read from `path` or made and
+/// written there.
+fn session_archive(path: &str) -> Diffs {
+    if let Ok(text) = std::fs::read_to_string(path) {
+        return serde_json::from_str(&text).expect("an archive file");
+    }
+    use ibps::rng::role;
+    let g = ibps::GridWorld::paper();
+    let mdp = g.build().expect("paper grid");
+    let settings = ibps::Settings {
+        particles: 10_000,
+        ..ibps::Settings::default()
+    };
+    let mut learner = ibps::Learner::new(mdp.clone(), settings, 1).expect("settings");
+    let mut expert = ibps::SimulatedExpert::new(
+        &g.true_utility(),
+        Noise::RidgeIntegrated(0.25),
+        stream(1, &[role::EXPERT]),
+    )
+    .expect("expert");
+    let mut world = stream(1, &[role::WORLD]);
+    ibps::run_simulated(&mdp, &mut learner, &mut expert, 60, &mut world, &mut ()).expect("session");
+    let a = learner.archive();
+    let mut d = Diffs::new(learner.mdp().dim());
+    for j in &a.judgments {
+        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
+    }
+    std::fs::write(path, serde_json::to_string(&d).expect("json")).expect("write the archive");
+    d
 }

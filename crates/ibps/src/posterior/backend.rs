@@ -32,6 +32,35 @@ pub trait Backend: Copy {
     fn ridge_integrated_p(self, z: F8, m: f64, inv_m: f64) -> F8;
     /// One step of eight xoshiro256++ generators: their eight outputs.
     fn xoshiro(self, s: &mut Xoshiro8) -> [u64; 8];
+    /// Eight uniform draws in `[0, 1)`, multiples of `2^-52`, from one step of the generators.
+    #[inline(always)]
+    fn uniform(self, s: &mut Xoshiro8) -> F8 {
+        let bits = self.xoshiro(s);
+        let mut o = [0.0; 8];
+        for l in 0..8 {
+            o[l] = f64::from_bits((bits[l] >> 12) | 0x3FF0_0000_0000_0000) - 1.0;
+        }
+        o
+    }
+    /// The Box-Muller transform of `u1` in `[0, 1)` and `u2` in `[0, 1)`:
+    /// `rho = sqrt(-2 ln(1 - u1))`, returns `(rho cos 2 pi u2, rho sin 2 pi u2)`.
+    #[inline(always)]
+    fn box_muller(self, u1: F8, u2: F8) -> (F8, F8) {
+        let mut one_minus = [0.0; 8];
+        for l in 0..8 {
+            one_minus[l] = 1.0 - u1[l];
+        }
+        let lnv = self.ln(one_minus);
+        let (s, c) = self.sin_cos_turns(u2);
+        let mut x = [0.0; 8];
+        let mut y = [0.0; 8];
+        for l in 0..8 {
+            let rho = (-2.0 * lnv[l]).sqrt();
+            x[l] = rho * c[l];
+            y[l] = rho * s[l];
+        }
+        (x, y)
+    }
     /// `a * b + c` fused, lane by lane.
     fn fma(self, a: F8, b: F8, c: F8) -> F8;
     /// `a * b + c` fused, with `a` one value for every lane.
@@ -440,6 +469,21 @@ mod x86 {
         }
 
         #[inline(always)]
+        fn uniform(self, st: &mut Xoshiro8) -> F8 {
+            let bits: U = cast(self.xoshiro(st));
+            let f = self.float(self.or_u(self.shr::<12>(bits), self.ku(0x3FF0_0000_0000_0000)));
+            store(self.sub(f, self.k(1.0)))
+        }
+
+        #[inline(always)]
+        fn box_muller(self, u1: F8, u2: F8) -> (F8, F8) {
+            let lnv = self.ln8(self.sub(self.k(1.0), load(u1)));
+            let rho = both!(self.0, sqrt_f64x4, self.mul(self.k(-2.0), lnv));
+            let (s, c) = self.sin_cos_turns(u2);
+            (store(self.mul(rho, load(c))), store(self.mul(rho, load(s))))
+        }
+
+        #[inline(always)]
         fn xoshiro(self, st: &mut Xoshiro8) -> [u64; 8] {
             let [s0, s1, s2, s3] = (*st).map(cast::<[u64; 8], U>);
             let out = self.add_u(self.rotl::<23, 41>(self.add_u(s0, s3)), s0);
@@ -551,6 +595,9 @@ mod tests {
                     );
                 }
                 let c = x.map(|v| v * 0.5);
+                let (a, b) = (fast.box_muller(t, c), Portable.box_muller(t, c));
+                same(a.0, b.0, "box-muller x", t);
+                same(a.1, b.1, "box-muller y", t);
                 same(fast.fma(x, t, c), Portable.fma(x, t, c), "fma", x);
                 same(
                     fast.fma_splat(0.3, x, c),
@@ -568,6 +615,8 @@ mod tests {
             let mut b = a;
             for _ in 0..10_000 {
                 assert_eq!(fast.xoshiro(&mut a), Portable.xoshiro(&mut b));
+                let (x, y) = (fast.uniform(&mut a), Portable.uniform(&mut b));
+                assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits));
             }
             assert_eq!(a, b);
         });

@@ -1,36 +1,31 @@
 //! The vectorised Metropolis chain (`sampler = "lanes"`) and the vectorised importance update.
 //!
-//! The chain is the paper's (the proposal and acceptance rule of [`super::mcmc`]), run as
-//! [`LANES`] independent Markov chains advanced in lock-step, one per vector lane:
+//! The chain is the paper's (the proposal and acceptance rule of [`super::mcmc`]), computed
+//! differently:
 //!
-//! - Every lane draws its own proposal at each step. The coordinates of the states and
-//!   proposals are stored lane-major (`w[k][l]` is coordinate `k` of lane `l`'s state), so that
-//!   building the proposals, their norms and the margins `z_j = <w', d_j>` are operations on whole
-//!   vectors of lanes.
-//! - The judgments are laid out in blocks of [`BLOCK`], coordinate-major, so that one pass of `D`
-//!   steps gives the margins of a block's judgments for every lane (a small matrix product:
-//!   `BLOCK` broadcast judgment coordinates times one vector of lane coordinates per step), and
-//!   the model's lane function gives their `P(z_j)` ([`lanes::ridge_integrated_p`] and others).
-//! - Early rejection: each lane multiplies its factors into a running product and is done as soon
-//!   as the product falls below its acceptance bound `U p(w)`. The group stops summing judgments
-//!   when every lane is done (checked after each block). When that happens in a later block, the
-//!   block's most rejecting judgment trades places with the previous block's least rejecting one,
-//!   so the judgments that reject most move to the front.
+//! - The judgments are laid out in blocks of eight, coordinate-major, so that one pass of `D`
+//!   fused multiply-adds over eight lanes gives eight margins `z_j = <w', d_j>`, and
+//!   [`lanes::ridge_integrated_p`] (or the model's own lane function) gives their eight `P(z_j)`.
+//! - Early rejection is kept at the granularity of a block: the proposal is rejected as soon as
+//!   the running product of the blocks falls below the acceptance bound `U p(w)`. A rejection in
+//!   a later block swaps that block's smallest factor with the previous block's largest, so the
+//!   judgments that reject most move to the front.
 //! - The Gaussian and uniform draws come in batches from eight xoshiro256++ generators seeded
-//!   from the chain's stream ([`lanes::Normals`], a vectorised Box-Muller transform). A point
-//!   uniform in the ball `B(w, d)` is `w + d g_{1..D} / |g|` with `g` a standard Gaussian vector of
-//!   `D + 2` coordinates (the first `D` coordinates of a point uniform on the sphere `S^{D+1}` are
-//!   uniform in the ball), so no power `U^{1/D}` is needed.
-//! - A lane keeps `p(w)` as a probability while `ln p(w) > -650`, so a step takes no logarithm
-//!   unless it accepts; a lane below that (rare: a state of tiny density) sums `ln P` with the
-//!   scalar model instead.
+//!   from the chain's stream ([`lanes::Normals`]). A point uniform in the ball `B(w, d)` is
+//!   `w + d g_{1..D} / |g|` with `g` a standard Gaussian vector of `D + 2` coordinates (the
+//!   first `D` coordinates of a point uniform on the sphere `S^{D+1}` are uniform in the ball),
+//!   so no power `U^{1/D}` is needed.
+//! - The chain keeps `p(w)` as a probability while `ln p(w) > -650`, so a step takes no logarithm
+//!   unless it accepts; below that it sums `ln P` lane by lane with the scalar model.
 //!
-//! One `chain` of the configuration is therefore [`LANES`] Markov chains here: chain `c` keeps
-//! `n_c` states, `n_c / LANES` from each lane (the first `n_c % LANES` lanes one more). The random
-//! stream and the chain layout differ from the scalar chain's, so a study run with
-//! `sampler = "lanes"` gives other (equally distributed) results than with `"scalar"`; the tests
-//! check the distribution against quadrature and against the scalar chain. The results depend on
-//! the number of chains, never on the number of threads or on the processor's instruction set.
+//! The hot functions (the margins' multiply-adds, `P` of `ridge-integrated`, the generators and
+//! the Box-Muller transform) come from a [`super::backend::Backend`]: explicit AVX2 + FMA
+//! instructions where the processor has them, else portable code with the same results bit for
+//! bit. Other models use their lane functions in [`lanes`].
+//!
+//! The random stream differs from the scalar chain's, so a study run with `sampler = "lanes"`
+//! gives other (equally distributed) results than with `"scalar"`; the tests check the
+//! distribution against quadrature and against the scalar chain.
 
 use rand::Rng;
 
@@ -39,39 +34,30 @@ use super::lanes::{self, Normals, V, W};
 use super::{Diffs, PosteriorConfig};
 use crate::noise::Noise;
 
-/// Markov chains advanced in lock-step by one chain of the lane sampler.
-pub const LANES: usize = 8;
-
-/// Judgments per block of the margin computation.
-pub const BLOCK: usize = 4;
-
-/// One value per lane.
-type C = [f64; LANES];
-
-/// Below this `ln p(w)` a lane works with logarithms (the probability may not be representable).
+/// Below this `ln p(w)` the chain works with logarithms (the probability may not be representable).
 const LN_TINY: f64 = -650.0;
 
-/// The judgments in blocks of [`BLOCK`], coordinate-major: `data[b * dim + k][q]` is coordinate
-/// `k` of the judgment in slot `q` of block `b`.
+/// The judgments in blocks of [`W`], coordinate-major: `data[b * dim + k][slot]` is coordinate
+/// `k` of the judgment in `slot` of block `b`.
 #[derive(Debug, Clone)]
 struct Blocks {
     dim: usize,
-    data: Vec<[f64; BLOCK]>,
+    data: Vec<V>,
     /// Whether a slot holds a judgment (the last block may be partly empty).
-    live: Vec<[bool; BLOCK]>,
+    live: Vec<[bool; W]>,
 }
 
 impl Blocks {
     fn new(diffs: &Diffs) -> Self {
         let dim = diffs.dim;
-        let nb = diffs.len().div_ceil(BLOCK);
-        let mut data = vec![[0.0; BLOCK]; nb * dim];
-        let mut live = vec![[false; BLOCK]; nb];
+        let nb = diffs.len().div_ceil(W);
+        let mut data = vec![[0.0; W]; nb * dim];
+        let mut live = vec![[false; W]; nb];
         for j in 0..diffs.len() {
-            let (b, q) = (j / BLOCK, j % BLOCK);
-            live[b][q] = true;
+            let (b, s) = (j / W, j % W);
+            live[b][s] = true;
             for (k, &x) in diffs.get(j).iter().enumerate() {
-                data[b * dim + k][q] = x;
+                data[b * dim + k][s] = x;
             }
         }
         Blocks { dim, data, live }
@@ -81,41 +67,64 @@ impl Blocks {
         self.live.len()
     }
 
-    /// The margins `<p_l, d_j>` of block `b`'s judgments for every lane `l`: `z[q][l]`, summed
-    /// over the coordinates in order.
+    /// The margins `<p, d_j>` of block `b`'s judgments (four partial sums per lane).
     #[inline(always)]
-    fn z<B: Backend>(&self, be: B, b: usize, p: &[C]) -> [C; BLOCK] {
+    fn z<B: Backend>(&self, be: B, b: usize, p: &[f64]) -> V {
         let col = &self.data[b * self.dim..(b + 1) * self.dim];
-        let mut z = [[0.0; LANES]; BLOCK];
-        for (c, pk) in col.iter().zip(p) {
-            for q in 0..BLOCK {
-                z[q] = be.fma_splat(c[q], *pk, z[q]);
+        let mut a = [[0.0; W]; 4];
+        let (cols, col_rest) = col.as_chunks::<4>();
+        let (ps, p_rest) = p.as_chunks::<4>();
+        for (c, q) in cols.iter().zip(ps) {
+            for i in 0..4 {
+                a[i] = be.fma_splat(q[i], c[i], a[i]);
             }
+        }
+        for (c, &q) in col_rest.iter().zip(p_rest) {
+            a[0] = be.fma_splat(q, *c, a[0]);
+        }
+        let mut z = [0.0; W];
+        for l in 0..W {
+            z[l] = (a[0][l] + a[1][l]) + (a[2][l] + a[3][l]);
         }
         z
     }
 
-    /// `<p, d_j>` for the judgment in slot `q` of block `b` and one point `p`.
-    fn z1(&self, b: usize, q: usize, p: impl Fn(usize) -> f64) -> f64 {
-        let col = &self.data[b * self.dim..(b + 1) * self.dim];
-        col.iter()
-            .enumerate()
-            .fold(0.0, |acc, (k, c)| c[q].mul_add(p(k), acc))
-    }
-
-    /// Swaps slot `q` of block `b` with slot `t` of block `b - 1`.
-    fn swap_forward(&mut self, b: usize, q: usize, t: usize) {
+    /// Swaps slot `s` of block `b` with slot `t` of block `b - 1`.
+    fn swap_forward(&mut self, b: usize, s: usize, t: usize) {
         let dim = self.dim;
         for k in 0..dim {
-            let x = self.data[b * dim + k][q];
-            self.data[b * dim + k][q] = self.data[(b - 1) * dim + k][t];
+            let x = self.data[b * dim + k][s];
+            self.data[b * dim + k][s] = self.data[(b - 1) * dim + k][t];
             self.data[(b - 1) * dim + k][t] = x;
         }
     }
 }
 
-/// [`LANES`] Markov chains of the paper's sampler, advanced in lock-step.
-struct Group<'a> {
+/// `sum x_i^2` with eight partial sums (a fixed order, so every instruction set agrees).
+#[inline(always)]
+fn sum_sq(x: &[f64]) -> f64 {
+    let mut acc = [0.0; W];
+    let (chunks, rest) = x.as_chunks::<W>();
+    for c in chunks {
+        for l in 0..W {
+            acc[l] = c[l].mul_add(c[l], acc[l]);
+        }
+    }
+    let mut tail = 0.0;
+    for &v in rest {
+        tail = v.mul_add(v, tail);
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
+/// The product of the eight lanes, in a fixed tree order.
+#[inline(always)]
+fn product(v: V) -> f64 {
+    ((v[0] * v[1]) * (v[2] * v[3])) * ((v[4] * v[5]) * (v[6] * v[7]))
+}
+
+/// One chain of the blocked Metropolis sampler.
+struct BlockChain<'a> {
     blocks: Blocks,
     noise: &'a Noise,
     d_min: f64,
@@ -123,19 +132,17 @@ struct Group<'a> {
     /// Multiplies the proposal radius (1: the paper's proposal).
     scale: f64,
     early: bool,
-    /// The states, lane-major: `w[k][l]`.
-    w: Vec<C>,
-    /// `ln p(w)` per lane.
-    lp: C,
-    /// `p(w)` per lane while `lp > LN_TINY`, else 0.
-    pc: C,
-    proposal: Vec<C>,
-    /// `D + 2` Gaussian coordinates per lane, `g[k * LANES + l]`.
+    w: Vec<f64>,
+    /// `ln p(w)`.
+    lp: f64,
+    /// `p(w)` while `lp > LN_TINY`.
+    pc: f64,
+    proposal: Vec<f64>,
     g: Vec<f64>,
     src: Normals,
 }
 
-impl<'a> Group<'a> {
+impl<'a> BlockChain<'a> {
     fn new<R: Rng + ?Sized>(
         start: &[f64],
         diffs: &Diffs,
@@ -144,183 +151,106 @@ impl<'a> Group<'a> {
         rng: &mut R,
     ) -> Self {
         let lp = diffs.ln_likelihood(noise, start, 0);
-        let pc = if lp > LN_TINY { lp.exp() } else { 0.0 };
-        Group {
+        BlockChain {
             blocks: Blocks::new(diffs),
             noise,
             d_min: cfg.d_min,
             d_max: cfg.d_max,
             scale: 1.0,
             early: true,
-            w: start.iter().map(|&x| [x; LANES]).collect(),
-            lp: [lp; LANES],
-            pc: [pc; LANES],
-            proposal: vec![[0.0; LANES]; start.len()],
-            g: vec![0.0; (start.len() + 2) * LANES],
+            w: start.to_vec(),
+            lp,
+            pc: if lp > LN_TINY { lp.exp() } else { 0.0 },
+            proposal: vec![0.0; start.len()],
+            g: vec![0.0; start.len() + 2],
             src: Normals::from_rng(rng),
         }
     }
 
-    /// Lane `l`'s state.
-    fn state(&self, l: usize) -> impl Iterator<Item = f64> + '_ {
-        self.w.iter().map(move |x| x[l])
-    }
-
-    /// One Metropolis step of every lane; returns which lanes accepted. Every step draws the
-    /// same random numbers: per lane a radius and an acceptance uniform, then `D + 2` Gaussians
-    /// per lane.
+    /// One Metropolis step; returns whether the proposal was accepted. Every step draws the same
+    /// number of random numbers: a radius, an acceptance uniform and `D + 2` Gaussians.
     #[inline(always)]
-    fn step<B: Backend>(&mut self, be: B, lane_p: &LaneP) -> [bool; LANES] {
-        let mut radius = [0.0; LANES];
-        for r in &mut radius {
-            *r = self.scale * (self.d_min + (self.d_max - self.d_min) * self.src.uniform(be));
-        }
-        let mut u = [0.0; LANES];
-        for x in &mut u {
-            *x = 1.0 - self.src.uniform(be); // in (0, 1]
-        }
+    fn step<B: Backend>(&mut self, be: B, lane_p: &LaneP) -> bool {
+        let d = self.scale * (self.d_min + (self.d_max - self.d_min) * self.src.uniform(be));
+        let u = 1.0 - self.src.uniform(be); // in (0, 1]
         self.src.fill(be, &mut self.g);
-        let (g, _) = self.g.as_chunks::<LANES>();
-        let mut sq = [0.0; LANES];
-        for gk in g {
-            sq = be.fma(*gk, *gk, sq);
+        let r = d / sum_sq(&self.g).sqrt();
+        for (p, (&w, &g)) in self.proposal.iter_mut().zip(self.w.iter().zip(&self.g)) {
+            *p = r.mul_add(g, w);
         }
-        let mut r = [0.0; LANES];
-        for l in 0..LANES {
-            r[l] = radius[l] / sq[l].sqrt();
-        }
-        let mut n2 = [0.0; LANES];
-        for ((p, w), gk) in self.proposal.iter_mut().zip(&self.w).zip(g) {
-            *p = be.fma(r, *gk, *w);
-            n2 = be.fma(*p, *p, n2);
-        }
-        let mut inv = [0.0; LANES];
-        // The acceptance bound of each lane; +inf for a lane that cannot accept here (a
-        // degenerate proposal, or a state of tiny density, handled below in logarithms).
-        let mut bound = [0.0; LANES];
-        let mut tiny = [false; LANES];
-        for l in 0..LANES {
-            let ok = n2[l] > 0.0 && n2[l].is_finite();
-            inv[l] = if ok { 1.0 / n2[l].sqrt() } else { 0.0 };
-            tiny[l] = ok && self.lp[l] <= LN_TINY;
-            bound[l] = if ok && !tiny[l] {
-                self.pc[l] * u[l]
-            } else {
-                f64::INFINITY
-            };
-        }
-        for p in &mut self.proposal {
-            for l in 0..LANES {
-                p[l] *= inv[l];
-            }
-        }
-        let nb = self.blocks.n_blocks();
-        let mut prod = [1.0; LANES];
-        let mut prev = [0.0; BLOCK];
-        let mut all_done = false;
-        for b in 0..nb {
-            let z = self.blocks.z(be, b, &self.proposal);
-            let pv = self.block_p(be, b, z, lane_p);
-            let mut done = true;
-            let mut score = [0.0; BLOCK];
-            for q in 0..BLOCK {
-                for l in 0..LANES {
-                    prod[l] *= pv[q][l];
-                    score[q] += pv[q][l];
-                }
-            }
-            for l in 0..LANES {
-                done &= prod[l] < bound[l];
-            }
-            if self.early && done {
-                if b > 0 {
-                    self.demote(b, &score, &prev);
-                }
-                all_done = true;
-                break;
-            }
-            prev = score;
-        }
-        let mut accepted = [false; LANES];
-        if !all_done {
-            for l in 0..LANES {
-                if prod[l] >= bound[l] {
-                    accepted[l] = true;
-                    self.pc[l] = prod[l];
-                    self.lp[l] = prod[l].ln();
-                    if self.lp[l] <= LN_TINY {
-                        self.pc[l] = 0.0;
-                    }
-                }
-            }
-        }
-        for l in 0..LANES {
-            if tiny[l] && self.accept_in_logs(l, u[l]) {
-                accepted[l] = true;
-            }
-        }
-        for (w, p) in self.w.iter_mut().zip(&self.proposal) {
-            for l in 0..LANES {
-                if accepted[l] {
-                    w[l] = p[l];
-                }
-            }
-        }
-        accepted
-    }
-
-    /// The factors `P(z)` of block `b` (1 in its empty slots).
-    #[inline(always)]
-    fn block_p<B: Backend>(&self, be: B, b: usize, z: [C; BLOCK], lane_p: &LaneP) -> [C; BLOCK] {
-        let mut out = [[1.0; LANES]; BLOCK];
-        for q in 0..BLOCK {
-            if self.blocks.live[b][q] {
-                out[q] = lane_p.p8(be, z[q]);
-            }
-        }
-        out
-    }
-
-    /// Lane `l`'s acceptance test summed in logarithms with the scalar model (its state's density
-    /// is below `exp(LN_TINY)`); updates its `ln p(w)` when it accepts.
-    fn accept_in_logs(&mut self, l: usize, u: f64) -> bool {
-        let threshold = self.lp[l] + u.ln();
-        let proposal = &self.proposal;
-        let mut total = 0.0;
-        for b in 0..self.blocks.n_blocks() {
-            for q in 0..BLOCK {
-                if self.blocks.live[b][q] {
-                    let z = self.blocks.z1(b, q, |k| proposal[k][l]);
-                    total += self.noise.ln_p(z);
-                }
-            }
-            if self.early && total < threshold {
-                return false;
-            }
-        }
-        if total < threshold {
+        let n2 = sum_sq(&self.proposal);
+        if !(n2 > 0.0 && n2.is_finite()) {
             return false;
         }
-        self.lp[l] = total;
-        self.pc[l] = if total > LN_TINY { total.exp() } else { 0.0 };
-        true
+        let inv = 1.0 / n2.sqrt();
+        self.proposal.iter_mut().for_each(|p| *p *= inv);
+        let nb = self.blocks.n_blocks();
+        if self.lp > LN_TINY {
+            let bound = self.pc * u;
+            let mut prod = 1.0;
+            let mut prev = [1.0; W];
+            for b in 0..nb {
+                let z = self.blocks.z(be, b, &self.proposal);
+                let raw = lane_p.p8(be, z);
+                let live = self.blocks.live[b];
+                let mut pv = [1.0; W];
+                for l in 0..W {
+                    pv[l] = if live[l] { raw[l] } else { 1.0 };
+                }
+                prod *= product(pv);
+                if self.early && prod < bound {
+                    if b > 0 {
+                        self.demote(b, &pv, &prev);
+                    }
+                    return false;
+                }
+                prev = pv;
+            }
+            if prod < bound {
+                return false;
+            }
+            std::mem::swap(&mut self.w, &mut self.proposal);
+            self.pc = prod;
+            self.lp = prod.ln();
+            true
+        } else {
+            let threshold = self.lp + u.ln();
+            let mut total = 0.0;
+            for b in 0..nb {
+                let z = self.blocks.z(be, b, &self.proposal);
+                for l in 0..W {
+                    if self.blocks.live[b][l] {
+                        total += self.noise.ln_p(z[l]);
+                    }
+                }
+                if self.early && total < threshold {
+                    return false;
+                }
+            }
+            if total < threshold {
+                return false;
+            }
+            std::mem::swap(&mut self.w, &mut self.proposal);
+            self.lp = total;
+            self.pc = if total > LN_TINY { total.exp() } else { 0.0 };
+            true
+        }
     }
 
-    /// After every lane was rejected in block `b > 0`: the judgment with the smallest summed
-    /// factor trades places with the previous block's judgment with the largest.
-    fn demote(&mut self, b: usize, score: &[f64; BLOCK], prev: &[f64; BLOCK]) {
-        let live = self.blocks.live[b];
+    /// After a rejection in block `b > 0`: its smallest factor trades places with the largest
+    /// factor of block `b - 1`.
+    fn demote(&mut self, b: usize, pv: &V, prev: &V) {
         let mut s = 0;
         let mut t = 0;
-        for q in 1..BLOCK {
-            if live[q] && score[q] < score[s] {
-                s = q;
+        for l in 1..W {
+            if pv[l] < pv[s] {
+                s = l;
             }
-            if prev[q] > prev[t] {
-                t = q;
+            if prev[l] > prev[t] {
+                t = l;
             }
         }
-        if score[s] < prev[t] {
+        if pv[s] < prev[t] {
             self.blocks.swap_forward(b, s, t);
         }
     }
@@ -348,9 +278,9 @@ impl LaneP {
         }
     }
 
-    /// `P(z)` for every lane.
+    /// `P(z)` for the eight lanes, with the backend's `ridge-integrated` model.
     #[inline(always)]
-    fn p8<B: Backend>(&self, be: B, z: C) -> C {
+    fn p8<B: Backend>(&self, be: B, z: V) -> V {
         if let LaneP::RidgeIntegrated { m, inv_m } = *self {
             return be.ridge_integrated_p(z, m, inv_m);
         }
@@ -375,14 +305,9 @@ impl LaneP {
     }
 }
 
-/// How many of a chain's `keep` states lane `l` keeps.
-fn lane_keep(keep: usize, l: usize) -> usize {
-    keep / LANES + usize::from(l < keep % LANES)
-}
-
-/// `keep` kept states of a group, every `thin` steps, lane by lane.
+/// `keep` kept states of a chain, every `thin` steps.
 struct ChainJob<'c, 'a> {
-    group: &'c mut Group<'a>,
+    chain: &'c mut BlockChain<'a>,
     keep: usize,
     thin: usize,
 }
@@ -391,28 +316,21 @@ impl BackendJob for ChainJob<'_, '_> {
     type Output = Vec<f64>;
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> Vec<f64> {
-        let lane_p = LaneP::new(self.group.noise);
-        let dim = self.group.w.len();
-        let mut kept: Vec<Vec<f64>> = (0..LANES)
-            .map(|l| Vec::with_capacity(lane_keep(self.keep, l) * dim))
-            .collect();
-        for round in 0..self.keep.div_ceil(LANES) {
+        let lane_p = LaneP::new(self.chain.noise);
+        let mut out = Vec::with_capacity(self.keep * self.chain.w.len());
+        for _ in 0..self.keep {
             for _ in 0..self.thin {
-                self.group.step(be, &lane_p);
+                self.chain.step(be, &lane_p);
             }
-            for (l, out) in kept.iter_mut().enumerate() {
-                if round < lane_keep(self.keep, l) {
-                    out.extend(self.group.state(l));
-                }
-            }
+            out.extend_from_slice(&self.chain.w);
         }
-        kept.concat()
+        out
     }
 }
 
-/// Steps a group `steps` times and counts the accepted proposals over its lanes.
+/// Steps a chain `steps` times and counts the accepted proposals.
 struct CountJob<'c, 'a> {
-    group: &'c mut Group<'a>,
+    chain: &'c mut BlockChain<'a>,
     steps: usize,
 }
 
@@ -420,18 +338,17 @@ impl BackendJob for CountJob<'_, '_> {
     type Output = usize;
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> usize {
-        let lane_p = LaneP::new(self.group.noise);
+        let lane_p = LaneP::new(self.chain.noise);
         let mut accepted = 0;
         for _ in 0..self.steps {
-            accepted += self.group.step(be, &lane_p).iter().filter(|&&a| a).count();
+            accepted += usize::from(self.chain.step(be, &lane_p));
         }
         accepted
     }
 }
 
-/// Runs one chain of the lane sampler ([`LANES`] Markov chains in lock-step) from `start`, with
-/// `keep.div_ceil(LANES) * cfg.thin` steps per lane; returns the `keep` kept states (`keep * D`
-/// coordinates): lane 0's states in order, then lane 1's, and so on.
+/// Runs one blocked chain from `start` for `keep * cfg.thin` steps and returns the `keep` states
+/// kept after every `thin` steps (`keep * D` coordinates).
 pub fn run_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -454,17 +371,16 @@ pub fn run_chain_with<R: Rng + ?Sized>(
     rng: &mut R,
     early: bool,
 ) -> Vec<f64> {
-    let mut group = Group::new(start, diffs, noise, cfg, rng);
-    group.early = early;
+    let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
+    chain.early = early;
     run_fastest(ChainJob {
-        group: &mut group,
+        chain: &mut chain,
         keep,
         thin: cfg.thin,
     })
 }
 
-/// The fraction of accepted proposals of the lane sampler over `steps` steps of each of its
-/// lanes (a diagnostic).
+/// The fraction of accepted proposals of the blocked chain over `steps` steps (a diagnostic).
 pub fn acceptance_rate<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -473,12 +389,12 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
     steps: usize,
     rng: &mut R,
 ) -> f64 {
-    let mut group = Group::new(start, diffs, noise, cfg, rng);
+    let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
     let accepted = run_fastest(CountJob {
-        group: &mut group,
+        chain: &mut chain,
         steps,
     });
-    accepted as f64 / (steps.max(1) * LANES) as f64
+    accepted as f64 / steps.max(1) as f64
 }
 
 struct AddLnP<'a> {
@@ -572,9 +488,8 @@ pub fn normalize(ln_w: &[f64], weights: &mut [f64]) -> bool {
     true
 }
 
-/// Parts of a step timed alone (nanoseconds of CPU per call), for profiling: the Gaussian draws
-/// of one lock-step (every lane's proposal), one block's margins for every lane, one block's `P`
-/// for every lane.
+/// Parts of a step timed alone (nanoseconds of CPU per call), for profiling: Gaussian draws for
+/// one proposal, one block's margins, one block's `P`.
 #[doc(hidden)]
 pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
     struct Parts {
@@ -592,7 +507,7 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
                     .unwrap_or(0)
             };
             let mut src = Normals::from_rng(&mut crate::rng::stream(1, &[]));
-            let mut g = vec![0.0; (self.dim + 2) * LANES];
+            let mut g = vec![0.0; self.dim + 2];
             let t = cpu();
             let mut sink = 0.0;
             for _ in 0..self.calls {
@@ -601,38 +516,30 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
             }
             let a = (cpu() - t) as f64 / self.calls as f64;
             let mut diffs = Diffs::new(self.dim);
-            diffs.data = (0..BLOCK * self.dim)
+            diffs.data = (0..8 * self.dim)
                 .map(|i| (i as f64 * 0.37).sin() * 0.1)
                 .collect();
             let blocks = Blocks::new(&diffs);
-            let mut p: Vec<C> = (0..self.dim)
-                .map(|i| [(i as f64).cos() * 0.2; LANES])
-                .collect();
+            let mut p: Vec<f64> = (0..self.dim).map(|i| (i as f64).cos() * 0.2).collect();
             let t = cpu();
-            let mut zs = [[0.0; LANES]; BLOCK];
+            let mut zs = [0.0; W];
             for i in 0..self.calls {
-                p[0][0] = i as f64 * 1e-9;
+                p[0] = i as f64 * 1e-9;
                 let z = blocks.z(be, 0, &p);
-                for q in 0..BLOCK {
-                    for l in 0..LANES {
-                        zs[q][l] += z[q][l];
-                    }
+                for l in 0..W {
+                    zs[l] += z[l];
                 }
             }
             let b = (cpu() - t) as f64 / self.calls as f64;
             let lane_p = LaneP::new(&Noise::RidgeIntegrated(0.25));
             let t = cpu();
-            let mut acc = [0.0; LANES];
+            let mut acc = [0.0; W];
             for i in 0..self.calls {
-                for q in 0..BLOCK {
-                    let mut v = zs[q];
-                    for (l, x) in v.iter_mut().enumerate() {
-                        *x = (*x * 1e-6 + (i % 1000) as f64 * 2e-4 - 0.1) + 0.01 * l as f64;
-                    }
-                    let pv = lane_p.p8(be, v);
-                    for l in 0..LANES {
-                        acc[l] += pv[l];
-                    }
+                let mut z = zs;
+                z[0] = i as f64 * 1e-9 - 0.1;
+                let pv = lane_p.p8(be, z);
+                for l in 0..W {
+                    acc[l] += pv[l];
                 }
             }
             let c = (cpu() - t) as f64 / self.calls as f64;

@@ -537,12 +537,7 @@ impl LaneRng {
     /// Eight uniform draws in `[0, 1)`, multiples of `2^-52`.
     #[inline(always)]
     pub fn uniform<B: Backend>(&mut self, b: B) -> V {
-        let bits = self.next_u64s(b);
-        let mut o = [0.0; W];
-        for l in 0..W {
-            o[l] = f64::from_bits((bits[l] >> 12) | 0x3FF0_0000_0000_0000) - 1.0;
-        }
-        o
+        b.uniform(&mut self.s)
     }
 }
 
@@ -580,18 +575,9 @@ impl Normals {
         for i in 0..BATCH {
             let u1 = self.rng.uniform(b);
             let u2 = self.rng.uniform(b);
-            // u1 in (0, 1], u2 in [0, 1)
-            let mut one_minus = [0.0; W];
-            for l in 0..W {
-                one_minus[l] = 1.0 - u1[l];
-            }
-            let lnv = b.ln(one_minus);
-            let (s, c) = b.sin_cos_turns(u2);
-            for l in 0..W {
-                let rho = (-2.0 * lnv[l]).sqrt();
-                cos_half[W * i + l] = rho * c[l];
-                sin_half[W * i + l] = rho * s[l];
-            }
+            let (x, y) = b.box_muller(u1, u2);
+            cos_half[W * i..W * (i + 1)].copy_from_slice(&x);
+            sin_half[W * i..W * (i + 1)].copy_from_slice(&y);
         }
         self.next_normal = 0;
     }

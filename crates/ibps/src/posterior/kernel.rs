@@ -489,17 +489,18 @@ pub fn normalize(ln_w: &[f64], weights: &mut [f64]) -> bool {
 }
 
 /// Parts of a step timed alone (nanoseconds of CPU per call), for profiling: Gaussian draws for
-/// one proposal, one block's margins, one block's `P`.
+/// one proposal, one block's margins, one block's `P`; and, for scale, one eight-lane fused
+/// multiply-add among independent ones (the machine's peak rate).
 #[doc(hidden)]
-pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
+pub fn profile_parts(dim: usize, calls: usize) -> [f64; 4] {
     struct Parts {
         dim: usize,
         calls: usize,
     }
     impl BackendJob for Parts {
-        type Output = [f64; 3];
+        type Output = [f64; 4];
         #[inline(always)]
-        fn run<B: Backend>(self, be: B) -> [f64; 3] {
+        fn run<B: Backend>(self, be: B) -> [f64; 4] {
             let cpu = || {
                 std::fs::read_to_string("/proc/thread-self/schedstat")
                     .ok()
@@ -543,8 +544,18 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
                 }
             }
             let c = (cpu() - t) as f64 / self.calls as f64;
-            std::hint::black_box((sink, acc, zs));
-            [a, b, c]
+            // the machine's rate of independent eight-lane multiply-adds, for scale
+            let mut chains = [[1.0; W]; 4];
+            let (m, k) = (std::hint::black_box([0.999_999; W]), [1e-9; W]);
+            let t = cpu();
+            for _ in 0..self.calls {
+                for x in &mut chains {
+                    *x = be.fma(*x, m, k);
+                }
+            }
+            let d = (cpu() - t) as f64 / (4 * self.calls) as f64;
+            std::hint::black_box((sink, acc, zs, chains));
+            [a, b, c, d]
         }
     }
     run_fastest(Parts { dim, calls })

@@ -25,6 +25,8 @@ pub mod kernel;
 #[cfg(feature = "lanes")]
 pub mod lanes;
 pub mod mcmc;
+#[cfg(feature = "lanes")]
+pub mod update;
 
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -72,7 +74,8 @@ pub enum Sampler {
     #[default]
     Scalar,
     /// The same chain and proposal vectorised (the module `kernel`, built with the `lanes` feature): judgments in blocks of eight lanes,
-    /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update.
+    /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update
+    /// (the module `update`).
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
     /// tell" answers run the joint chain of [`joint`] as with `scalar`.
     Lanes,
@@ -413,7 +416,7 @@ impl Posterior {
     fn normalize(&mut self) -> bool {
         #[cfg(feature = "lanes")]
         if self.config.sampler == Sampler::Lanes {
-            return kernel::normalize(&self.ln_weights, &mut self.weights);
+            return update::normalize(&self.ln_weights, &mut self.weights);
         }
         let max = self
             .ln_weights
@@ -614,7 +617,7 @@ impl Posterior {
             }
             #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
-                kernel::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
+                update::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
                 continue;
             }
             for (p, lw) in self

@@ -414,9 +414,15 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
+        self.normalize_with_max(None)
+    }
+
+    /// [`Self::normalize`], given the largest log-weight when it is known (the lane update's
+    /// first pass finds it; the scalar code always computes it).
+    fn normalize_with_max(&mut self, _max: Option<f64>) -> bool {
         #[cfg(feature = "lanes")]
         if self.config.sampler == Sampler::Lanes {
-            return update::normalize(&self.ln_weights, &mut self.weights);
+            return update::normalize(&self.ln_weights, &mut self.weights, _max);
         }
         let max = self
             .ln_weights
@@ -533,8 +539,13 @@ impl Posterior {
         self.n_seen
     }
 
-    /// Effective sample size `1 / sum omega_i^2`, in `[1, n]`.
+    /// Effective sample size `1 / sum omega_i^2`, in `[1, n]` (with `sampler = "lanes"` the sum
+    /// is taken over eight partial sums).
     pub fn ess(&self) -> f64 {
+        #[cfg(feature = "lanes")]
+        if self.config.sampler == Sampler::Lanes {
+            return 1.0 / update::sum_sq(&self.weights);
+        }
         1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
     }
 
@@ -603,6 +614,9 @@ impl Posterior {
             });
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
+        // The largest log-weight, when the lane update has found it.
+        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
+        let mut max = None;
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
             if joint {
@@ -617,7 +631,13 @@ impl Posterior {
             }
             #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
-                update::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
+                max = Some(update::add_ln_p(
+                    &self.points,
+                    self.dim,
+                    d,
+                    &self.noise,
+                    &mut self.ln_weights,
+                ));
                 continue;
             }
             for (p, lw) in self
@@ -631,7 +651,7 @@ impl Posterior {
             }
         }
         self.n_seen = diffs.len();
-        let alive = self.normalize();
+        let alive = self.normalize_with_max(max);
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {

@@ -579,6 +579,87 @@ mod lane {
     }
 
     #[test]
+    fn lane_update_in_r25_matches_the_scalar_update() {
+        // n not a multiple of the block or the lane width; judgments of the paper's scale
+        let noise = Noise::RidgeIntegrated(0.25);
+        let mut rng = stream(4, &[]);
+        let mut diffs = Diffs::new(25);
+        for _ in 0..6 {
+            let a: Vec<f64> = (0..25).map(|_| rng.random::<f64>() / 5.0).collect();
+            let b: Vec<f64> = (0..25).map(|_| rng.random::<f64>() / 5.0).collect();
+            diffs.push(&a, &b);
+        }
+        let cfg = PosteriorConfig {
+            rejuvenate: false,
+            ..config(1003)
+        };
+        let mut scalar = Posterior::prior(25, cfg, noise, &mut stream(1, &[])).unwrap();
+        let mut fast = Posterior::prior(25, lanes(cfg), noise, &mut stream(1, &[])).unwrap();
+        // one particle already ruled out
+        scalar.ln_weights[5] = f64::NEG_INFINITY;
+        fast.ln_weights[5] = f64::NEG_INFINITY;
+        // the judgments one by one, then two at once
+        for upto in [1, 2, 3, 4, 6] {
+            let mut part = Diffs::new(25);
+            part.data.extend_from_slice(&diffs.data[..upto * 25]);
+            let a = scalar.observe(&part, |c| stream(2, &[c as u64])).unwrap();
+            let b = fast.observe(&part, |c| stream(2, &[c as u64])).unwrap();
+            assert!(!a.rejuvenated && !b.rejuvenated);
+            assert!(
+                (a.ess - b.ess).abs() <= 1e-12 * a.ess,
+                "{} vs {}",
+                a.ess,
+                b.ess
+            );
+        }
+        assert_eq!(fast.ln_weights()[5], f64::NEG_INFINITY);
+        assert_eq!(fast.weights()[5], 0.0);
+        let dead = scalar
+            .ln_weights()
+            .iter()
+            .filter(|l| l.is_infinite())
+            .count();
+        assert!(
+            dead > 10,
+            "the judgments should rule out some particles ({dead})"
+        );
+        for i in 0..fast.n_particles() {
+            let (a, b) = (fast.ln_weights()[i], scalar.ln_weights()[i]);
+            assert!(
+                a == b || (a - b).abs() < 1e-12 * (1.0 + b.abs()),
+                "{i}: {a} vs {b}"
+            );
+            let (a, b) = (fast.weights()[i], scalar.weights()[i]);
+            assert!((a - b).abs() <= 1e-12 * b, "{i}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn lane_degenerate_and_contradictory_updates_are_reported_as_with_scalar() {
+        let noise = Noise::RidgeIntegrated(0.25);
+        let points = vec![-1.0, 0.0, 0.0, -0.8, 0.6, 0.0, -0.8, 0.0, 0.6];
+        let mut post = Posterior::from_points(3, points, vec![0.0; 3], noise).unwrap();
+        post.config = lanes(PosteriorConfig {
+            thin: 50,
+            ..post.config
+        });
+        let diffs = diffs_of(3, &[&[1.0, 0.0, 0.0]]);
+        let report = post.observe(&diffs, |c| stream(9, &[c as u64])).unwrap();
+        assert!(report.degenerate && report.rejuvenated);
+        assert!(post.weights().iter().all(|w| w.is_finite()));
+        assert!((post.weights().iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        let mut post = Posterior::prior(1, lanes(config(10)), noise, &mut stream(1, &[])).unwrap();
+        let diffs = diffs_of(1, &[&[1.0], &[-1.0]]);
+        let e = post
+            .observe(&diffs, |c| stream(9, &[c as u64]))
+            .unwrap_err();
+        assert!(
+            matches!(e, Error::Inconsistent { n_judgments: 2, .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn lane_early_rejection_gives_the_same_chain_as_the_full_sum() {
         // 20 judgments: three blocks, the last one partly empty.
         let rows: Vec<Vec<f64>> = (0..20)

@@ -1,8 +1,163 @@
 //! The vectorised importance update (`sampler = "lanes"`): `ln P(<w_i, d>)` added to every
-//! particle's log-weight and the weights renormalised, eight particles at a time.
+//! particle's log-weight, the weights renormalised, and the effective sample size.
+//!
+//! Three passes over the particles, each compiled for the widest instruction set by
+//! [`lanes::dispatch`]:
+//!
+//! 1. [`add_ln_p`], by blocks of [`BLOCK`] particles: the margins `z_i = <w_i, d>`, four rows
+//!    at a time on 256-bit vectors with the products and sums of [`crate::sphere::dot`] in its
+//!    order, so the margins are the scalar update's to the bit; then, in one branch-free loop
+//!    over the block that the compiler runs on vector lanes, `ln P(z_i)` added to the
+//!    log-weights; then the running maximum. For `ridge-integrated`,
+//!    `ln P = `[`lanes::ln1`]`(`[`lanes::ridge_integrated_p1`]`(z))`: one logarithm of `P`
+//!    (relative error below `1e-14`, tails included) instead of a second series for
+//!    `ln(1 - f/2)`; what the weights need is the absolute error of `ln P`, which is that
+//!    relative error of `P` plus a rounding (`P = 1 - f/2` is rounded above 0, as the scalar
+//!    model rounds it).
+//! 2. [`normalize`]: `exp(ln_w_i - max)` by [`lanes::exp1`] (relative error below `4e-16`;
+//!    0 below `exp(-708)` of the largest, where the scalar code keeps subnormals), the sum over
+//!    eight partial sums, and the division.
+//! 3. [`sum_sq`]: `sum omega_i^2` over eight partial sums, for the ESS.
+//!
+//! Every sum has a fixed order and every element the same sequence of correctly rounded
+//! operations, so the results do not depend on the instruction set.
 
 use super::lanes::{self, W};
 use crate::noise::Noise;
+
+/// Particles per block of the first pass: the block's margins stay in the L1 cache between the
+/// dot products and the `ln P` loop.
+pub const BLOCK: usize = 256;
+
+/// The sum of eight partial sums, in a fixed tree order.
+#[inline(always)]
+fn total(acc: &[f64; W]) -> f64 {
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+/// `<a, b>` with the operations of [`crate::sphere::dot`] in the same order (four partial sums
+/// over chunks of four, then the tail), inlined into the vectorised loop.
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, ra) = a.as_chunks::<4>();
+    let (cb, rb) = b.as_chunks::<4>();
+    for (x, y) in ca.iter().zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// `z_i = <row_i, d>` for the rows of `rows` (`z.len() * dim` numbers), each as [`dot`] computes
+/// it: four rows at a time on 256-bit vectors when the processor has them (AVX2), one at a time
+/// otherwise.
+#[inline(always)]
+fn dots(rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        done = avx2::dots(simd, rows, dim, d, z);
+    }
+    for (zi, p) in z[done..]
+        .iter_mut()
+        .zip(rows[done * dim..].chunks_exact(dim))
+    {
+        *zi = dot(p, d);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use core::arch::x86_64::__m256d;
+    use pulp::x86::V3;
+
+    #[inline(always)]
+    fn load(x: &[f64; 4]) -> __m256d {
+        pulp::cast(*x)
+    }
+
+    /// The margins of the first `4 * (z.len() / 4)` rows, four rows at a time; returns how many
+    /// it computed. Lane `k` of row `i`'s accumulator is [`super::dot`]'s `acc[k]`: the same
+    /// products and sums in the same order, then `(acc[0] + acc[1]) + (acc[2] + acc[3])` for four
+    /// rows at once by a horizontal add and a swap of halves, then the scalar tail.
+    #[inline(always)]
+    pub(super) fn dots(simd: V3, rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) -> usize {
+        let avx = simd.avx;
+        let (dc, d_rest) = d.as_chunks::<4>();
+        let (z4, _) = z.as_chunks_mut::<4>();
+        for (q, zq) in z4.iter_mut().enumerate() {
+            let block = &rows[4 * q * dim..4 * (q + 1) * dim];
+            let (r0, rest) = block.split_at(dim);
+            let (r1, rest) = rest.split_at(dim);
+            let (r2, r3) = rest.split_at(dim);
+            let rs = [r0, r1, r2, r3];
+            let chunks = rs.map(|r| r.as_chunks::<4>().0);
+            let zero: __m256d = pulp::cast([0.0f64; 4]);
+            let mut acc = [zero; 4];
+            for (c, dv) in dc.iter().enumerate() {
+                let dv = load(dv);
+                for i in 0..4 {
+                    let x = load(&chunks[i][c]);
+                    acc[i] = avx._mm256_add_pd(acc[i], avx._mm256_mul_pd(x, dv));
+                }
+            }
+            let h01 = avx._mm256_hadd_pd(acc[0], acc[1]);
+            let h23 = avx._mm256_hadd_pd(acc[2], acc[3]);
+            let lo = avx._mm256_permute2f128_pd::<0x20>(h01, h23);
+            let hi = avx._mm256_permute2f128_pd::<0x31>(h01, h23);
+            let s: [f64; 4] = pulp::cast(avx._mm256_add_pd(lo, hi));
+            for i in 0..4 {
+                let tail: f64 = rs[i][4 * dc.len()..]
+                    .iter()
+                    .zip(d_rest)
+                    .map(|(x, y)| x * y)
+                    .sum();
+                zq[i] = s[i] + tail;
+            }
+        }
+        4 * z4.len()
+    }
+}
+
+/// `ln_w_i += ln P(z_i)` where `ln_w_i` is not `-inf`: for `ridge-integrated`
+/// `ln P = `[`lanes::ln1`]`(`[`lanes::ridge_integrated_p1`]`(z))`, the other models their scalar
+/// `ln P`.
+#[inline(always)]
+fn add_ln_p_block(noise: &Noise, z: &[f64], ln_w: &mut [f64]) {
+    match *noise {
+        Noise::RidgeIntegrated(m) => {
+            let inv_m = 1.0 / m;
+            for (w, &z) in ln_w.iter_mut().zip(z) {
+                let v = *w + lanes::ln1(lanes::ridge_integrated_p1(z, m, inv_m));
+                *w = if *w == f64::NEG_INFINITY { *w } else { v };
+            }
+        }
+        other => {
+            for (w, &z) in ln_w.iter_mut().zip(z) {
+                if *w != f64::NEG_INFINITY {
+                    *w += other.ln_p(z);
+                }
+            }
+        }
+    }
+}
+
+/// `max_l = max(max_l, x_i)` for `i = l mod 8`, NaN ignored.
+#[inline(always)]
+fn max_into(x: &[f64], max: &mut [f64; W]) {
+    let (x8, rest) = x.as_chunks::<W>();
+    for x in x8 {
+        for l in 0..W {
+            max[l] = if x[l] > max[l] { x[l] } else { max[l] };
+        }
+    }
+    for (m, &x) in max.iter_mut().zip(rest) {
+        *m = if x > *m { x } else { *m };
+    }
+}
 
 struct AddLnP<'a> {
     points: &'a [f64],
@@ -13,46 +168,54 @@ struct AddLnP<'a> {
 }
 
 impl lanes::Job for AddLnP<'_> {
-    type Output = ();
+    type Output = f64;
     #[inline(always)]
-    fn run(self) {
+    fn run(self) -> f64 {
         let dim = self.dim;
-        for (c, lw) in self.ln_w.chunks_mut(W).enumerate() {
-            let mut z = [0.0; W];
-            for l in 0..lw.len() {
-                let i = c * W + l;
-                z[l] = crate::sphere::dot(&self.points[i * dim..(i + 1) * dim], self.d);
-            }
-            let lp = match *self.noise {
-                Noise::RidgeIntegrated(m) => lanes::ridge_integrated_ln_p(z, m, 1.0 / m),
-                other => {
-                    let mut o = [0.0; W];
-                    for l in 0..W {
-                        o[l] = other.ln_p(z[l]);
-                    }
-                    o
-                }
-            };
-            for l in 0..lw.len() {
-                if lw[l] != f64::NEG_INFINITY {
-                    lw[l] += lp[l];
-                }
-            }
+        let mut buf = [0.0; BLOCK];
+        let mut max = [f64::NEG_INFINITY; W];
+        for (rows, lw) in self
+            .points
+            .chunks(BLOCK * dim)
+            .zip(self.ln_w.chunks_mut(BLOCK))
+        {
+            let z = &mut buf[..lw.len()];
+            dots(rows, dim, self.d, z);
+            add_ln_p_block(self.noise, z, lw);
+            max_into(lw, &mut max);
         }
+        max.into_iter().fold(f64::NEG_INFINITY, f64::max)
     }
 }
 
-/// Adds `ln P(<w_i, d>)` to every finite log-weight, eight particles at a time (`points` is
-/// `n * dim`, row-major). `ridge-integrated` uses [`lanes::ridge_integrated_ln_p`]; the other
-/// models their scalar `ln P`.
-pub fn add_ln_p(points: &[f64], dim: usize, d: &[f64], noise: &Noise, ln_w: &mut [f64]) {
+/// Adds `ln P(<w_i, d>)` to every log-weight that is not `-inf` (`points` is `n * dim`,
+/// row-major) and returns the largest log-weight afterwards (`-inf` when all are, or `n = 0`).
+/// `ridge-integrated` is computed on vector lanes; the other models use their scalar `ln P`.
+pub fn add_ln_p(points: &[f64], dim: usize, d: &[f64], noise: &Noise, ln_w: &mut [f64]) -> f64 {
     lanes::dispatch(AddLnP {
         points,
         dim,
         d,
         noise,
         ln_w,
-    });
+    })
+}
+
+struct Max<'a>(&'a [f64]);
+
+impl lanes::Job for Max<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn run(self) -> f64 {
+        let mut max = [f64::NEG_INFINITY; W];
+        max_into(self.0, &mut max);
+        max.into_iter().fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+/// The largest element, NaN ignored (`-inf` for an empty slice), eight at a time.
+pub fn max(x: &[f64]) -> f64 {
+    lanes::dispatch(Max(x))
 }
 
 struct Normalize<'a> {
@@ -65,32 +228,223 @@ impl lanes::Job for Normalize<'_> {
     type Output = ();
     #[inline(always)]
     fn run(self) {
-        let mut acc = [0.0; W];
-        for (lw, w) in self.ln_w.chunks(W).zip(self.weights.chunks_mut(W)) {
-            let mut x = [f64::NEG_INFINITY; W];
-            for l in 0..lw.len() {
-                x[l] = lw[l] - self.max;
-            }
-            let e = lanes::exp(x);
-            w.copy_from_slice(&e[..lw.len()]);
-            for l in 0..lw.len() {
-                acc[l] += e[l];
-            }
+        let max = self.max;
+        for (w, &lw) in self.weights.iter_mut().zip(self.ln_w) {
+            *w = lanes::exp1(lw - max);
         }
-        let sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-        let inv = 1.0 / sum;
-        self.weights.iter_mut().for_each(|w| *w *= inv);
+        let inv = 1.0 / sum(self.weights);
+        for w in self.weights.iter_mut() {
+            *w *= inv;
+        }
     }
 }
 
-/// `weights_i = exp(ln_w_i - max) / sum`, eight at a time; returns false when every weight is
-/// zero. Weights below `exp(-708)` of the largest are 0 (the scalar code keeps subnormals).
-pub fn normalize(ln_w: &[f64], weights: &mut [f64]) -> bool {
-    let max = ln_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if max == f64::NEG_INFINITY {
+/// `sum x_i` over eight partial sums (element `i` goes to sum `i % 8`), in a fixed order.
+#[inline(always)]
+fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; W];
+    let (x8, rest) = x.as_chunks::<W>();
+    for x in x8 {
+        for l in 0..W {
+            acc[l] += x[l];
+        }
+    }
+    for (a, &x) in acc.iter_mut().zip(rest) {
+        *a += x;
+    }
+    total(&acc)
+}
+
+/// `weights_i = exp(ln_w_i - max) / sum`, with `max` the largest log-weight when known
+/// (as [`add_ln_p`] returns it) or `None`; returns false when every weight is zero (they are
+/// then all set to 0). Weights below `exp(-708)` of the largest are 0.
+pub fn normalize(ln_w: &[f64], weights: &mut [f64], max: Option<f64>) -> bool {
+    let max = max.unwrap_or_else(|| self::max(ln_w));
+    if max == f64::NEG_INFINITY || max.is_nan() {
         weights.iter_mut().for_each(|w| *w = 0.0);
         return false;
     }
     lanes::dispatch(Normalize { ln_w, weights, max });
     true
+}
+
+struct SumSq<'a>(&'a [f64]);
+
+impl lanes::Job for SumSq<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn run(self) -> f64 {
+        let mut acc = [0.0; W];
+        let (x8, rest) = self.0.as_chunks::<W>();
+        for x in x8 {
+            for l in 0..W {
+                acc[l] = x[l].mul_add(x[l], acc[l]);
+            }
+        }
+        for &x in rest {
+            acc[0] = x.mul_add(x, acc[0]);
+        }
+        total(&acc)
+    }
+}
+
+/// `sum x_i^2` over eight partial sums (for the ESS `1 / sum omega_i^2`).
+pub fn sum_sq(x: &[f64]) -> f64 {
+    lanes::dispatch(SumSq(x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+    use rand::RngExt;
+
+    struct Dots<'a>(&'a [f64], usize, &'a [f64], &'a mut [f64]);
+
+    impl lanes::Job for Dots<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run(self) {
+            dots(self.0, self.1, self.2, self.3);
+        }
+    }
+
+    /// The margins a scalar loop over [`crate::sphere::dot`] gives.
+    fn scalar_margins(points: &[f64], dim: usize, d: &[f64]) -> Vec<f64> {
+        points
+            .chunks_exact(dim)
+            .map(|p| crate::sphere::dot(p, d))
+            .collect()
+    }
+
+    #[test]
+    fn margins_are_the_scalar_dot_products_bit_for_bit() {
+        let mut rng = stream(11, &[]);
+        for dim in [1, 2, 3, 4, 5, 7, 8, 9, 16, 25, 31] {
+            for n in [1, 3, 4, 5, 8, 13, 600] {
+                let points: Vec<f64> = (0..n * dim).map(|_| rng.random::<f64>() - 0.5).collect();
+                let d: Vec<f64> = (0..dim).map(|_| 3.0 * rng.random::<f64>() - 1.5).collect();
+                let want = scalar_margins(&points, dim, &d);
+                let mut got = vec![f64::NAN; n];
+                lanes::dispatch(Dots(&points, dim, &d, &mut got));
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "dim {dim}, n {n}");
+                // and without vector instructions
+                let mut plain = vec![f64::NAN; n];
+                for (z, p) in plain.iter_mut().zip(points.chunks_exact(dim)) {
+                    *z = dot(p, &d);
+                }
+                assert_eq!(bits(&plain), bits(&want), "dim {dim}, n {n}");
+            }
+        }
+    }
+
+    /// Margins of every region of a threshold `m`, tails included.
+    fn margins(m: f64) -> Vec<f64> {
+        let mut zs = vec![0.0, -0.0, m, -m, 2.0 * m, -2.0 * m, 1e-300, -1e-300, 5e-324];
+        for k in 1..60 {
+            let e = 0.5f64.powi(k);
+            zs.extend([m * (1.0 - e), -m * (1.0 - e), m * e, -m * e]);
+        }
+        for i in 0..3001 {
+            zs.push(m * (-1.2 + 2.4 * i as f64 / 3000.0));
+        }
+        zs
+    }
+
+    #[test]
+    fn ln_p_matches_the_scalar_model_and_keeps_dead_particles_dead() {
+        let models = [
+            Noise::RidgeIntegrated(0.25),
+            Noise::RidgeIntegrated(0.5),
+            Noise::RidgeIntegrated(1.0),
+            Noise::Logistic(0.05),
+            Noise::Gaussian(0.1),
+            Noise::Ridge(0.2),
+            Noise::Noiseless,
+        ];
+        for noise in models {
+            // one coordinate, d = 1: the margins are the points themselves
+            let z = margins(noise.zero_below().filter(|&m| m > 0.0).unwrap_or(0.25));
+            let n = z.len();
+            let start: Vec<f64> = (0..n)
+                .map(|i| match i % 7 {
+                    0 => f64::NEG_INFINITY,
+                    1 => -3.5,
+                    _ => 0.0,
+                })
+                .collect();
+            let mut got = start.clone();
+            let max = add_ln_p(&z, 1, &[1.0], &noise, &mut got);
+            let mut worst: f64 = 0.0;
+            for i in 0..n {
+                let want = if start[i] == f64::NEG_INFINITY {
+                    f64::NEG_INFINITY
+                } else {
+                    start[i] + noise.ln_p(z[i])
+                };
+                if want.is_finite() {
+                    let err = (got[i] - want).abs();
+                    worst = worst.max(err);
+                    assert!(err <= 1e-14, "{noise}: z = {}: {} vs {want}", z[i], got[i]);
+                } else {
+                    assert_eq!(got[i], want, "{noise}: z = {}", z[i]);
+                }
+                if !matches!(noise, Noise::RidgeIntegrated(_)) {
+                    assert_eq!(got[i].to_bits(), want.to_bits(), "{noise}: the scalar ln P");
+                }
+            }
+            assert!(worst <= 1e-14, "{noise}: {worst}");
+            assert_eq!(max, got.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+        }
+        // nothing alive: the largest log-weight is -inf
+        let mut dead = vec![f64::NEG_INFINITY; 9];
+        let max = add_ln_p(
+            &[0.1; 9],
+            1,
+            &[1.0],
+            &Noise::RidgeIntegrated(0.25),
+            &mut dead,
+        );
+        assert_eq!(max, f64::NEG_INFINITY);
+        assert!(dead.iter().all(|&x| x == f64::NEG_INFINITY));
+    }
+
+    #[test]
+    fn normalize_matches_the_scalar_formula() {
+        let mut rng = stream(12, &[]);
+        for n in [1, 7, 8, 9, 100, 1001] {
+            let ln_w: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i % 5 == 3 {
+                        f64::NEG_INFINITY
+                    } else {
+                        -40.0 * rng.random::<f64>()
+                    }
+                })
+                .collect();
+            let mut w = vec![f64::NAN; n];
+            let max = ln_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if max == f64::NEG_INFINITY {
+                assert!(!normalize(&ln_w, &mut w, None));
+                assert!(w.iter().all(|&x| x == 0.0));
+                continue;
+            }
+            for known in [None, Some(max)] {
+                assert!(normalize(&ln_w, &mut w, known));
+                let sum: f64 = ln_w.iter().map(|l| (l - max).exp()).sum();
+                for (&l, &got) in ln_w.iter().zip(&w) {
+                    let want = (l - max).exp() / sum;
+                    assert!((got - want).abs() <= 1e-14 * want, "n {n}: {got} vs {want}");
+                }
+                let ss: f64 = w.iter().map(|x| x * x).sum();
+                assert!((sum_sq(&w) - ss).abs() <= 1e-14 * ss);
+            }
+        }
+        // every weight zero
+        let mut w = vec![f64::NAN; 3];
+        assert!(!normalize(&[f64::NEG_INFINITY; 3], &mut w, None));
+        assert_eq!(w, vec![0.0; 3]);
+        assert_eq!(max(&[]), f64::NEG_INFINITY);
+    }
 }

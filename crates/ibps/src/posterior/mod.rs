@@ -296,7 +296,9 @@ pub struct Posterior {
     /// `n * dim` coordinates.
     points: Vec<f64>,
     ln_weights: Vec<f64>,
-    /// Normalised weights, kept in step with `ln_weights`.
+    /// Normalised weights, kept in step with `ln_weights` (with `sampler = "lanes"` they are
+    /// updated by multiplying with each judgment's `P` between recomputations, see
+    /// `update::add_ln_p_and_scale`).
     weights: Vec<f64>,
     /// Each particle's noise parameter, when it is learnt.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -614,9 +616,14 @@ impl Posterior {
             });
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
-        // The largest log-weight, when the lane update has found it.
+        // The largest log-weight, when the lane update has found it, and the sum of the weights
+        // when it has updated them multiplicatively.
         #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
         let mut max = None;
+        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
+        let mut lane_sum: Option<f64> = None;
+        #[cfg(feature = "lanes")]
+        let multiply = self.n_seen / update::REFRESH == diffs.len() / update::REFRESH;
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
             if joint {
@@ -631,13 +638,25 @@ impl Posterior {
             }
             #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
-                max = Some(update::add_ln_p(
-                    &self.points,
-                    self.dim,
-                    d,
-                    &self.noise,
-                    &mut self.ln_weights,
-                ));
+                if multiply {
+                    let (m, sum) = update::add_ln_p_and_scale(
+                        &self.points,
+                        self.dim,
+                        d,
+                        &self.noise,
+                        &mut self.ln_weights,
+                        &mut self.weights,
+                    );
+                    (max, lane_sum) = (Some(m), sum);
+                } else {
+                    max = Some(update::add_ln_p(
+                        &self.points,
+                        self.dim,
+                        d,
+                        &self.noise,
+                        &mut self.ln_weights,
+                    ));
+                }
                 continue;
             }
             for (p, lw) in self
@@ -651,7 +670,14 @@ impl Posterior {
             }
         }
         self.n_seen = diffs.len();
-        let alive = self.normalize_with_max(max);
+        let alive = match lane_sum {
+            #[cfg(feature = "lanes")]
+            Some(sum) if sum >= update::MIN_SUM && sum.is_finite() => {
+                update::scale(&mut self.weights, 1.0 / sum);
+                true
+            }
+            _ => self.normalize_with_max(max),
+        };
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {

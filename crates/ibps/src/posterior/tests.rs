@@ -584,7 +584,7 @@ mod lane {
         let noise = Noise::RidgeIntegrated(0.25);
         let mut rng = stream(4, &[]);
         let mut diffs = Diffs::new(25);
-        for _ in 0..6 {
+        for _ in 0..40 {
             let a: Vec<f64> = (0..25).map(|_| rng.random::<f64>() / 5.0).collect();
             let b: Vec<f64> = (0..25).map(|_| rng.random::<f64>() / 5.0).collect();
             diffs.push(&a, &b);
@@ -598,8 +598,10 @@ mod lane {
         // one particle already ruled out
         scalar.ln_weights[5] = f64::NEG_INFINITY;
         fast.ln_weights[5] = f64::NEG_INFINITY;
-        // the judgments one by one, then two at once
-        for upto in [1, 2, 3, 4, 6] {
+        // the judgments one by one (the weights multiplied by P, recomputed from the
+        // log-weights at 16 and 32), then some at once (recomputed)
+        let steps: Vec<usize> = (1..=30).chain([33, 40]).collect();
+        for upto in steps {
             let mut part = Diffs::new(25);
             part.data.extend_from_slice(&diffs.data[..upto * 25]);
             let a = scalar.observe(&part, |c| stream(2, &[c as u64])).unwrap();
@@ -611,6 +613,13 @@ mod lane {
                 a.ess,
                 b.ess
             );
+            for i in 0..fast.n_particles() {
+                let (a, b) = (fast.weights()[i], scalar.weights()[i]);
+                assert!(
+                    (a - b).abs() <= 1e-12 * b,
+                    "{upto} judgments, {i}: {a} vs {b}"
+                );
+            }
         }
         assert_eq!(fast.ln_weights()[5], f64::NEG_INFINITY);
         assert_eq!(fast.weights()[5], 0.0);
@@ -631,6 +640,34 @@ mod lane {
             );
             let (a, b) = (fast.weights()[i], scalar.weights()[i]);
             assert!((a - b).abs() <= 1e-12 * b, "{i}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn lane_weights_lost_to_underflow_are_recovered_from_the_log_weights() {
+        // A dominates; B's weight is 0 (exp(-800) of A's) and C's exp(-69); the judgment rules
+        // out A, and the multiplied weights no longer hold the posterior: they are recomputed.
+        let noise = Noise::RidgeIntegrated(0.25);
+        let points = vec![-1.0, 0.0, 1.0, 0.0, 0.6, 0.8];
+        let diffs = diffs_of(2, &[&[1.0, 0.0]]);
+        for (ln_w, want) in [
+            (vec![0.0, -800.0, -69.0], [0.0, 0.0, 1.0]),
+            (vec![0.0, -800.0, f64::NEG_INFINITY], [0.0, 1.0, 0.0]),
+        ] {
+            let mut post = Posterior::from_points(2, points.clone(), ln_w, noise).unwrap();
+            post.config = lanes(PosteriorConfig {
+                rejuvenate: false,
+                ..post.config
+            });
+            post.normalize();
+            assert_eq!(post.weights()[1], 0.0);
+            let report = post.observe(&diffs, |c| stream(9, &[c as u64])).unwrap();
+            assert!(!report.degenerate && !report.rejuvenated);
+            assert_eq!(post.ln_weights()[0], f64::NEG_INFINITY);
+            for (got, want) in post.weights().iter().zip(want) {
+                assert!((got - want).abs() < 1e-15, "{:?}", post.weights());
+            }
+            assert!((report.ess - 1.0).abs() < 1e-12);
         }
     }
 

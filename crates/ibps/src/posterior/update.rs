@@ -14,9 +14,12 @@
 //!    `ln(1 - f/2)`; what the weights need is the absolute error of `ln P`, which is that
 //!    relative error of `P` plus a rounding (`P = 1 - f/2` is rounded above 0, as the scalar
 //!    model rounds it).
-//! 2. [`normalize`]: `exp(ln_w_i - max)` by [`lanes::exp1`] (relative error below `4e-16`;
-//!    0 below `exp(-708)` of the largest, where the scalar code keeps subnormals), the sum over
-//!    eight partial sums, and the division.
+//!    For `ridge-integrated` the same pass also multiplies the normalised weights by `P`
+//!    ([`add_ln_p_and_scale`]), so that most updates need no exponential: the weights are then
+//!    divided by their sum ([`scale`]).
+//! 2. Otherwise, and every [`REFRESH`] judgments, [`normalize`]: `exp(ln_w_i - max)` by
+//!    [`lanes::exp1`] (relative error below `4e-16`; 0 below `exp(-708)` of the largest, where
+//!    the scalar code keeps subnormals), the sum over eight partial sums, and the division.
 //! 3. [`sum_sq`]: `sum omega_i^2` over eight partial sums, for the ESS.
 //!
 //! Every sum has a fixed order and every element the same sequence of correctly rounded
@@ -159,32 +162,58 @@ fn max_into(x: &[f64], max: &mut [f64; W]) {
     }
 }
 
+/// A judgment's pass may update the normalised weights multiplicatively only while the sum of
+/// the new weights is at least this (see [`add_ln_p_and_scale`]).
+pub const MIN_SUM: f64 = 1e-16;
+
+/// The weights are recomputed from the log-weights (by [`normalize`]) whenever the number of
+/// judgments crosses a multiple of this, so that the multiplicative updates between two such
+/// recomputations are at most this many.
+pub const REFRESH: usize = 16;
+
 struct AddLnP<'a> {
     points: &'a [f64],
     dim: usize,
     d: &'a [f64],
     noise: &'a Noise,
     ln_w: &'a mut [f64],
+    weights: Option<&'a mut [f64]>,
 }
 
 impl lanes::Job for AddLnP<'_> {
-    type Output = f64;
+    type Output = (f64, Option<f64>);
     #[inline(always)]
-    fn run(self) -> f64 {
+    fn run(self) -> (f64, Option<f64>) {
         let dim = self.dim;
         let mut buf = [0.0; BLOCK];
         let mut max = [f64::NEG_INFINITY; W];
-        for (rows, lw) in self
+        let mut acc = [0.0; W];
+        let ridge = match *self.noise {
+            Noise::RidgeIntegrated(m) => Some(m),
+            _ => None,
+        };
+        let mut weights = self.weights.filter(|_| ridge.is_some());
+        let scaled = weights.is_some();
+        for (b, (rows, lw)) in self
             .points
             .chunks(BLOCK * dim)
             .zip(self.ln_w.chunks_mut(BLOCK))
+            .enumerate()
         {
             let z = &mut buf[..lw.len()];
             dots(rows, dim, self.d, z);
-            add_ln_p_block(self.noise, z, lw);
+            match (ridge, weights.as_deref_mut()) {
+                (Some(m), Some(all)) => {
+                    let om = &mut all[b * BLOCK..b * BLOCK + lw.len()];
+                    ridge_integrated_block_scaled(z, m, lw, om);
+                    sum_into(om, &mut acc);
+                }
+                _ => add_ln_p_block(self.noise, z, lw),
+            }
             max_into(lw, &mut max);
         }
-        max.into_iter().fold(f64::NEG_INFINITY, f64::max)
+        let max = max.into_iter().fold(f64::NEG_INFINITY, f64::max);
+        (max, scaled.then(|| total(&acc)))
     }
 }
 
@@ -198,7 +227,67 @@ pub fn add_ln_p(points: &[f64], dim: usize, d: &[f64], noise: &Noise, ln_w: &mut
         d,
         noise,
         ln_w,
+        weights: None,
     })
+    .0
+}
+
+/// [`add_ln_p`], and for `ridge-integrated` also `weights_i <- weights_i P(<w_i, d>)` (0 where
+/// the log-weight was `-inf`) in the same pass: returns the largest log-weight and, for
+/// `ridge-integrated`, the sum of the new weights (other models leave the weights alone and
+/// give `None`).
+///
+/// When the weights were the normalised `exp(ln_w)` before, the new weights divided by their sum
+/// are the normalised weights after the judgment, with no exponential: that is what
+/// [`super::Posterior::observe`] does while the sum is at least [`MIN_SUM`] and fewer than
+/// [`REFRESH`] judgments have been applied so since [`normalize`] last ran. A weight that has
+/// fallen to 0 (or become subnormal) stays so, where [`normalize`] would recover it from its
+/// log-weight; with those two bounds such a weight is below `1e-300 / MIN_SUM^REFRESH`
+/// (`1e-44`) of the total when it would matter. The rounding errors of the successive products
+/// add up to a few units in the last place per judgment (tested against the scalar update).
+pub fn add_ln_p_and_scale(
+    points: &[f64],
+    dim: usize,
+    d: &[f64],
+    noise: &Noise,
+    ln_w: &mut [f64],
+    weights: &mut [f64],
+) -> (f64, Option<f64>) {
+    lanes::dispatch(AddLnP {
+        points,
+        dim,
+        d,
+        noise,
+        ln_w,
+        weights: Some(weights),
+    })
+}
+
+/// [`ridge_integrated`](add_ln_p_block)'s log-weight update, and `omega_i *= P(z_i)`.
+#[inline(always)]
+fn ridge_integrated_block_scaled(z: &[f64], m: f64, ln_w: &mut [f64], omega: &mut [f64]) {
+    let inv_m = 1.0 / m;
+    for ((w, om), &z) in ln_w.iter_mut().zip(omega.iter_mut()).zip(z) {
+        let p = lanes::ridge_integrated_p1(z, m, inv_m);
+        let dead = *w == f64::NEG_INFINITY;
+        let v = *w + lanes::ln1(p);
+        *w = if dead { *w } else { v };
+        let o = *om * p;
+        *om = if dead { 0.0 } else { o };
+    }
+}
+
+/// `weights_i *= factor`.
+pub fn scale(weights: &mut [f64], factor: f64) {
+    struct Scale<'a>(&'a mut [f64], f64);
+    impl lanes::Job for Scale<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn run(self) {
+            self.0.iter_mut().for_each(|w| *w *= self.1);
+        }
+    }
+    lanes::dispatch(Scale(weights, factor));
 }
 
 struct Max<'a>(&'a [f64]);
@@ -239,10 +328,9 @@ impl lanes::Job for Normalize<'_> {
     }
 }
 
-/// `sum x_i` over eight partial sums (element `i` goes to sum `i % 8`), in a fixed order.
+/// `acc_l += x_i` for `i = l mod 8`.
 #[inline(always)]
-fn sum(x: &[f64]) -> f64 {
-    let mut acc = [0.0; W];
+fn sum_into(x: &[f64], acc: &mut [f64; W]) {
     let (x8, rest) = x.as_chunks::<W>();
     for x in x8 {
         for l in 0..W {
@@ -252,6 +340,13 @@ fn sum(x: &[f64]) -> f64 {
     for (a, &x) in acc.iter_mut().zip(rest) {
         *a += x;
     }
+}
+
+/// `sum x_i` over eight partial sums (element `i` goes to sum `i mod 8`), in a fixed order.
+#[inline(always)]
+fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0; W];
+    sum_into(x, &mut acc);
     total(&acc)
 }
 

@@ -1,35 +1,36 @@
-//! CPU time of the importance update (one judgment on a fresh prior in `R^25`,
+//! Time of the importance update (one judgment on a fresh prior of 10,000 particles in `R^25`,
 //! `ridge-integrated`, `M = 1/4`) with the scalar and the lane sampler, and of the lane update's
-//! passes on warm buffers (a quick check under load, where wall times say little; the benchmark
-//! of record is `benches/engine.rs`, `importance_update`).
+//! passes on warm buffers: medians of the wall-clock time of single calls, which leave out the
+//! calls the scheduler interrupted (on a loaded machine the criterion benchmark's samples of many
+//! calls each do not). The benchmark of record is `benches/engine.rs`, `importance_update`.
 //!
 //! `cargo run --release -p ibps --features lanes --example update_speed -- [PARTICLES] [REPEATS]`
 //!
-//! With `ONLY=add` or `ONLY=normalize` it runs that pass alone (for a profiler).
+//! `BENCH_JUDGMENT=1` takes the benchmark's judgment (the first of a simulated session, which
+//! takes some seconds to make) instead of a random one; `ONLY=add` or `ONLY=normalize` runs that
+//! pass alone (for a profiler).
 
 use std::hint::black_box;
+use std::time::Instant;
 
 use ibps::Noise;
 use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, update};
 use ibps::rng::stream;
 use rand::RngExt;
 
-/// CPU time of this thread in nanoseconds (the scheduler's account: exact over many calls, not
-/// for one short call).
-fn cpu_ns() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-        .unwrap_or(0) as f64
-}
-
-/// Mean CPU time of `f` over `repeats` calls, in microseconds.
-fn cpu_us(repeats: usize, mut f: impl FnMut()) -> f64 {
-    let t = cpu_ns();
-    for _ in 0..repeats {
-        f();
-    }
-    (cpu_ns() - t) / 1e3 / repeats as f64
+/// The median wall-clock time of `f` over `repeats` calls, in microseconds (the median leaves
+/// out the calls that the scheduler interrupted, so on a loaded machine it is close to the time
+/// on one free core).
+fn median_us(repeats: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..repeats)
+        .map(|_| {
+            let start = Instant::now();
+            f();
+            start.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[repeats / 2]
 }
 
 fn main() {
@@ -76,7 +77,7 @@ fn main() {
     let mut lw = vec![0.0; n];
     let mut w = vec![0.0; n];
     if let Ok(part) = std::env::var("ONLY") {
-        let us = cpu_us(repeats, || match part.as_str() {
+        let us = median_us(repeats, || match part.as_str() {
             "add" => {
                 black_box(update::add_ln_p(points, dim, d, &noise, &mut lw));
             }
@@ -89,17 +90,6 @@ fn main() {
     }
     for sampler in [Sampler::Scalar, Sampler::Lanes] {
         let fresh = Posterior::prior(dim, cfg(sampler), noise, &mut stream(2, &[])).expect("prior");
-        let clone = cpu_us(repeats, || {
-            black_box(fresh.clone());
-        });
-        let both = cpu_us(repeats, || {
-            let mut p = fresh.clone();
-            black_box(p.observe(&one, |c| stream(3, &[c as u64])).expect("update"));
-        });
-        println!(
-            "{sampler}: observe {:.1} us (clone and observe {both:.1} us, clone {clone:.1} us)",
-            both - clone
-        );
         // As the criterion benchmark times it: a fresh clone, then the update and the drop.
         let mut wall = Vec::with_capacity(repeats);
         let mut wall_kept = Vec::with_capacity(repeats);
@@ -123,23 +113,33 @@ fn main() {
             wall_kept[repeats / 2]
         );
     }
-    let add = cpu_us(repeats, || {
-        lw.iter_mut().for_each(|x| *x = 0.0);
+    let mut z = vec![0.0; n];
+    let dots = median_us(repeats, || update::margins(points, dim, d, &mut z));
+    let add = median_us(repeats, || {
         black_box(update::add_ln_p(points, dim, d, &noise, &mut lw));
     });
     let max = update::max(&lw);
-    let norm = cpu_us(repeats, || {
+    let mut w = vec![1.0 / n as f64; n];
+    let add_scale = median_us(repeats, || {
+        black_box(update::add_ln_p_and_scale(
+            points, dim, d, &noise, &mut lw, &mut w,
+        ));
+        update::scale(&mut w, n as f64);
+    });
+    let norm = median_us(repeats, || {
         black_box(update::normalize(&lw, &mut w, Some(max)));
     });
-    let max_us = cpu_us(repeats, || {
+    let scale = median_us(repeats, || update::scale(&mut w, 1.0));
+    let max_us = median_us(repeats, || {
         black_box(update::max(&lw));
     });
-    let ess = cpu_us(repeats, || {
+    let ess = median_us(repeats, || {
         black_box(update::sum_sq(&w));
     });
     println!(
-        "lanes passes, warm: add_ln_p {add:.1} us, normalize {norm:.1} us, max {max_us:.1} us, \
-         sum of squares {ess:.1} us"
+        "lanes passes, warm buffers: margins alone {dots:.1} us, add_ln_p {add:.1} us, \
+         add_ln_p_and_scale {add_scale:.1} us, \
+         normalize {norm:.1} us, scale {scale:.1} us, max {max_us:.1} us, sum of squares {ess:.1} us"
     );
 }
 

@@ -72,6 +72,22 @@ fn dots(rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
     }
 }
 
+struct Margins<'a>(&'a [f64], usize, &'a [f64], &'a mut [f64]);
+
+impl lanes::Job for Margins<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run(self) {
+        dots(self.0, self.1, self.2, self.3);
+    }
+}
+
+/// `z_i = <w_i, d>` for the `z.len()` rows of `points` (`dim` numbers each), bit for bit the
+/// scalar [`crate::sphere::dot`]: the first step of [`add_ln_p`], alone (for tests and timing).
+pub fn margins(points: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
+    lanes::dispatch(Margins(points, dim, d, z));
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use core::arch::x86_64::__m256d;
@@ -394,16 +410,6 @@ mod tests {
     use crate::rng::stream;
     use rand::RngExt;
 
-    struct Dots<'a>(&'a [f64], usize, &'a [f64], &'a mut [f64]);
-
-    impl lanes::Job for Dots<'_> {
-        type Output = ();
-        #[inline(always)]
-        fn run(self) {
-            dots(self.0, self.1, self.2, self.3);
-        }
-    }
-
     /// The margins a scalar loop over [`crate::sphere::dot`] gives.
     fn scalar_margins(points: &[f64], dim: usize, d: &[f64]) -> Vec<f64> {
         points
@@ -421,7 +427,7 @@ mod tests {
                 let d: Vec<f64> = (0..dim).map(|_| 3.0 * rng.random::<f64>() - 1.5).collect();
                 let want = scalar_margins(&points, dim, &d);
                 let mut got = vec![f64::NAN; n];
-                lanes::dispatch(Dots(&points, dim, &d, &mut got));
+                margins(&points, dim, &d, &mut got);
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&got), bits(&want), "dim {dim}, n {n}");
                 // and without vector instructions
@@ -435,7 +441,7 @@ mod tests {
     }
 
     /// Margins of every region of a threshold `m`, tails included.
-    fn margins(m: f64) -> Vec<f64> {
+    fn regions(m: f64) -> Vec<f64> {
         let mut zs = vec![0.0, -0.0, m, -m, 2.0 * m, -2.0 * m, 1e-300, -1e-300, 5e-324];
         for k in 1..60 {
             let e = 0.5f64.powi(k);
@@ -460,7 +466,7 @@ mod tests {
         ];
         for noise in models {
             // one coordinate, d = 1: the margins are the points themselves
-            let z = margins(noise.zero_below().filter(|&m| m > 0.0).unwrap_or(0.25));
+            let z = regions(noise.zero_below().filter(|&m| m > 0.0).unwrap_or(0.25));
             let n = z.len();
             let start: Vec<f64> = (0..n)
                 .map(|i| match i % 7 {

@@ -19,12 +19,18 @@
 //! - The chain keeps `p(w)` as a probability while `ln p(w) > -650`, so a step takes no logarithm
 //!   unless it accepts; below that it sums `ln P` lane by lane with the scalar model.
 //!
+//! The hot functions (the margins' multiply-adds, `P` of `ridge-integrated`, the generators and
+//! the Box-Muller transform) come from a [`super::backend::Backend`]: explicit AVX2 + FMA
+//! instructions where the processor has them, else portable code with the same results bit for
+//! bit. Other models use their lane functions in [`lanes`].
+//!
 //! The random stream differs from the scalar chain's, so a study run with `sampler = "lanes"`
 //! gives other (equally distributed) results than with `"scalar"`; the tests check the
 //! distribution against quadrature and against the scalar chain.
 
 use rand::Rng;
 
+use super::backend::{Backend, BackendJob, run_fastest};
 use super::lanes::{self, Normals, V, W};
 use super::{Diffs, PosteriorConfig};
 use crate::noise::Noise;
@@ -64,22 +70,18 @@ impl Blocks {
 
     /// The margins `<p, d_j>` of block `b`'s judgments (four partial sums per lane).
     #[inline(always)]
-    fn z(&self, b: usize, p: &[f64]) -> V {
+    fn z<B: Backend>(&self, be: B, b: usize, p: &[f64]) -> V {
         let col = &self.data[b * self.dim..(b + 1) * self.dim];
         let mut a = [[0.0; W]; 4];
         let (cols, col_rest) = col.as_chunks::<4>();
         let (ps, p_rest) = p.as_chunks::<4>();
         for (c, q) in cols.iter().zip(ps) {
             for i in 0..4 {
-                for l in 0..W {
-                    a[i][l] = c[i][l].mul_add(q[i], a[i][l]);
-                }
+                a[i] = be.fma_splat(q[i], c[i], a[i]);
             }
         }
         for (c, &q) in col_rest.iter().zip(p_rest) {
-            for l in 0..W {
-                a[0][l] = c[l].mul_add(q, a[0][l]);
-            }
+            a[0] = be.fma_splat(q, *c, a[0]);
         }
         let mut z = [0.0; W];
         for l in 0..W {
@@ -169,10 +171,10 @@ impl<'a> BlockChain<'a> {
     /// One Metropolis step; returns whether the proposal was accepted. Every step draws the same
     /// number of random numbers: a radius, an acceptance uniform and `D + 2` Gaussians.
     #[inline(always)]
-    fn step(&mut self, lane_p: &LaneP) -> bool {
-        let d = self.scale * (self.d_min + (self.d_max - self.d_min) * self.src.uniform());
-        let u = 1.0 - self.src.uniform(); // in (0, 1]
-        self.src.fill(&mut self.g);
+    fn step<B: Backend>(&mut self, be: B, lane_p: &LaneP) -> bool {
+        let d = self.scale * (self.d_min + (self.d_max - self.d_min) * self.src.uniform(be));
+        let u = 1.0 - self.src.uniform(be); // in (0, 1]
+        self.src.fill(be, &mut self.g);
         let r = d / sum_sq(&self.g).sqrt();
         for (p, (&w, &g)) in self.proposal.iter_mut().zip(self.w.iter().zip(&self.g)) {
             *p = r.mul_add(g, w);
@@ -189,8 +191,8 @@ impl<'a> BlockChain<'a> {
             let mut prod = 1.0;
             let mut prev = [1.0; W];
             for b in 0..nb {
-                let z = self.blocks.z(b, &self.proposal);
-                let raw = lane_p.p(z);
+                let z = self.blocks.z(be, b, &self.proposal);
+                let raw = lane_p.p8(be, z);
                 let live = self.blocks.live[b];
                 let mut pv = [1.0; W];
                 for l in 0..W {
@@ -216,7 +218,7 @@ impl<'a> BlockChain<'a> {
             let threshold = self.lp + u.ln();
             let mut total = 0.0;
             for b in 0..nb {
-                let z = self.blocks.z(b, &self.proposal);
+                let z = self.blocks.z(be, b, &self.proposal);
                 for l in 0..W {
                     if self.blocks.live[b][l] {
                         total += self.noise.ln_p(z[l]);
@@ -277,6 +279,15 @@ impl LaneP {
         }
     }
 
+    /// `P(z)` for the eight lanes, with the backend's `ridge-integrated` model.
+    #[inline(always)]
+    fn p8<B: Backend>(&self, be: B, z: V) -> V {
+        if let LaneP::RidgeIntegrated { m, inv_m } = *self {
+            return be.ridge_integrated_p(z, m, inv_m);
+        }
+        self.p(z)
+    }
+
     #[inline(always)]
     fn p(&self, z: V) -> V {
         match *self {
@@ -302,15 +313,15 @@ struct ChainJob<'c, 'a> {
     thin: usize,
 }
 
-impl lanes::Job for ChainJob<'_, '_> {
+impl BackendJob for ChainJob<'_, '_> {
     type Output = Vec<f64>;
     #[inline(always)]
-    fn run(self) -> Vec<f64> {
+    fn run<B: Backend>(self, be: B) -> Vec<f64> {
         let lane_p = LaneP::new(self.chain.noise);
         let mut out = Vec::with_capacity(self.keep * self.chain.w.len());
         for _ in 0..self.keep {
             for _ in 0..self.thin {
-                self.chain.step(&lane_p);
+                self.chain.step(be, &lane_p);
             }
             out.extend_from_slice(&self.chain.w);
         }
@@ -324,14 +335,14 @@ struct CountJob<'c, 'a> {
     steps: usize,
 }
 
-impl lanes::Job for CountJob<'_, '_> {
+impl BackendJob for CountJob<'_, '_> {
     type Output = usize;
     #[inline(always)]
-    fn run(self) -> usize {
+    fn run<B: Backend>(self, be: B) -> usize {
         let lane_p = LaneP::new(self.chain.noise);
         let mut accepted = 0;
         for _ in 0..self.steps {
-            accepted += usize::from(self.chain.step(&lane_p));
+            accepted += usize::from(self.chain.step(be, &lane_p));
         }
         accepted
     }
@@ -363,7 +374,7 @@ pub fn run_chain_with<R: Rng + ?Sized>(
 ) -> Vec<f64> {
     let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
     chain.early = early;
-    lanes::dispatch(ChainJob {
+    run_fastest(ChainJob {
         chain: &mut chain,
         keep,
         thin: cfg.thin,
@@ -380,7 +391,7 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> f64 {
     let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
-    let accepted = lanes::dispatch(CountJob {
+    let accepted = run_fastest(CountJob {
         chain: &mut chain,
         steps,
     });
@@ -388,17 +399,18 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
 }
 
 /// Parts of a step timed alone (nanoseconds of CPU per call), for profiling: Gaussian draws for
-/// one proposal, one block's margins, one block's `P`.
+/// one proposal, one block's margins, one block's `P`; and, for scale, one eight-lane fused
+/// multiply-add among independent ones (the machine's peak rate).
 #[doc(hidden)]
-pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
+pub fn profile_parts(dim: usize, calls: usize) -> [f64; 4] {
     struct Parts {
         dim: usize,
         calls: usize,
     }
-    impl lanes::Job for Parts {
-        type Output = [f64; 3];
+    impl BackendJob for Parts {
+        type Output = [f64; 4];
         #[inline(always)]
-        fn run(self) -> [f64; 3] {
+        fn run<B: Backend>(self, be: B) -> [f64; 4] {
             let cpu = || {
                 std::fs::read_to_string("/proc/thread-self/schedstat")
                     .ok()
@@ -410,7 +422,7 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
             let t = cpu();
             let mut sink = 0.0;
             for _ in 0..self.calls {
-                src.fill(&mut g);
+                src.fill(be, &mut g);
                 sink += g[0];
             }
             let a = (cpu() - t) as f64 / self.calls as f64;
@@ -424,7 +436,7 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
             let mut zs = [0.0; W];
             for i in 0..self.calls {
                 p[0] = i as f64 * 1e-9;
-                let z = blocks.z(0, &p);
+                let z = blocks.z(be, 0, &p);
                 for l in 0..W {
                     zs[l] += z[l];
                 }
@@ -436,15 +448,25 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 3] {
             for i in 0..self.calls {
                 let mut z = zs;
                 z[0] = i as f64 * 1e-9 - 0.1;
-                let pv = lane_p.p(z);
+                let pv = lane_p.p8(be, z);
                 for l in 0..W {
                     acc[l] += pv[l];
                 }
             }
             let c = (cpu() - t) as f64 / self.calls as f64;
-            std::hint::black_box((sink, acc, zs));
-            [a, b, c]
+            // the machine's rate of independent eight-lane multiply-adds, for scale
+            let mut chains = [[1.0; W]; 4];
+            let (m, k) = (std::hint::black_box([0.999_999; W]), [1e-9; W]);
+            let t = cpu();
+            for _ in 0..self.calls {
+                for x in &mut chains {
+                    *x = be.fma(*x, m, k);
+                }
+            }
+            let d = (cpu() - t) as f64 / (4 * self.calls) as f64;
+            std::hint::black_box((sink, acc, zs, chains));
+            [a, b, c, d]
         }
     }
-    lanes::dispatch(Parts { dim, calls })
+    run_fastest(Parts { dim, calls })
 }

@@ -17,7 +17,8 @@
 //!    For `ridge-integrated` the same pass also multiplies the normalised weights by `P`
 //!    ([`add_ln_p_and_scale`]), so that most updates need no exponential: the weights are then
 //!    divided by their sum ([`scale`]).
-//! 2. Otherwise, and every [`REFRESH`] judgments, [`normalize`]: `exp(ln_w_i - max)` by
+//! 2. For the other models, every [`REFRESH`] judgments and whenever the sum of the multiplied
+//!    weights is below [`MIN_SUM`], [`normalize`] instead: `exp(ln_w_i - max)` by
 //!    [`lanes::exp1`] (relative error below `4e-16`; 0 below `exp(-708)` of the largest, where
 //!    the scalar code keeps subnormals), the sum over eight partial sums, and the division.
 //! 3. [`sum_sq`]: `sum omega_i^2` over eight partial sums, for the ESS.

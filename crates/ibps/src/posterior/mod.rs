@@ -27,6 +27,8 @@ pub mod kernel;
 #[cfg(feature = "lanes")]
 pub mod lanes;
 pub mod mcmc;
+#[cfg(feature = "lanes")]
+pub mod update;
 
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -126,7 +128,8 @@ pub enum Sampler {
     #[default]
     Scalar,
     /// The same chain and proposal vectorised (the module `kernel`, built with the `lanes` feature): judgments in blocks of eight lanes,
-    /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update.
+    /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update
+    /// (the module `update`).
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
     /// tell" answers run the joint chain of [`joint`] as with `scalar`.
     Lanes,
@@ -353,7 +356,9 @@ pub struct Posterior {
     /// `n * dim` coordinates.
     points: Vec<f64>,
     ln_weights: Vec<f64>,
-    /// Normalised weights, kept in step with `ln_weights`.
+    /// Normalised weights, kept in step with `ln_weights` (with `sampler = "lanes"` they are
+    /// updated by multiplying with each judgment's `P` between recomputations, see
+    /// `update::add_ln_p_and_scale`).
     weights: Vec<f64>,
     /// Each particle's noise parameter, when it is learnt.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -471,9 +476,15 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
+        self.normalize_with_max(None)
+    }
+
+    /// [`Self::normalize`], given the largest log-weight when it is known (the lane update's
+    /// first pass finds it; the scalar code always computes it).
+    fn normalize_with_max(&mut self, _max: Option<f64>) -> bool {
         #[cfg(feature = "lanes")]
         if self.config.sampler == Sampler::Lanes {
-            return kernel::normalize(&self.ln_weights, &mut self.weights);
+            return update::normalize(&self.ln_weights, &mut self.weights, _max);
         }
         let max = self
             .ln_weights
@@ -590,8 +601,13 @@ impl Posterior {
         self.n_seen
     }
 
-    /// Effective sample size `1 / sum omega_i^2`, in `[1, n]`.
+    /// Effective sample size `1 / sum omega_i^2`, in `[1, n]` (with `sampler = "lanes"` the sum
+    /// is taken over eight partial sums).
     pub fn ess(&self) -> f64 {
+        #[cfg(feature = "lanes")]
+        if self.config.sampler == Sampler::Lanes {
+            return 1.0 / update::sum_sq(&self.weights);
+        }
         1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
     }
 
@@ -660,6 +676,14 @@ impl Posterior {
             });
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
+        // The largest log-weight, when the lane update has found it, and the sum of the weights
+        // when it has updated them multiplicatively.
+        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
+        let mut max = None;
+        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
+        let mut lane_sum: Option<f64> = None;
+        #[cfg(feature = "lanes")]
+        let multiply = self.n_seen / update::REFRESH == diffs.len() / update::REFRESH;
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
             if joint {
@@ -674,7 +698,25 @@ impl Posterior {
             }
             #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
-                kernel::add_ln_p(&self.points, self.dim, d, &self.noise, &mut self.ln_weights);
+                if multiply {
+                    let (m, sum) = update::add_ln_p_and_scale(
+                        &self.points,
+                        self.dim,
+                        d,
+                        &self.noise,
+                        &mut self.ln_weights,
+                        &mut self.weights,
+                    );
+                    (max, lane_sum) = (Some(m), sum);
+                } else {
+                    max = Some(update::add_ln_p(
+                        &self.points,
+                        self.dim,
+                        d,
+                        &self.noise,
+                        &mut self.ln_weights,
+                    ));
+                }
                 continue;
             }
             for (p, lw) in self
@@ -688,7 +730,14 @@ impl Posterior {
             }
         }
         self.n_seen = diffs.len();
-        let alive = self.normalize();
+        let alive = match lane_sum {
+            #[cfg(feature = "lanes")]
+            Some(sum) if sum >= update::MIN_SUM && sum.is_finite() => {
+                update::scale(&mut self.weights, 1.0 / sum);
+                true
+            }
+            _ => self.normalize_with_max(max),
+        };
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {

@@ -100,14 +100,15 @@ def test_settings_are_keywords(small):
     assert "proposal" not in d  # the paper's proposal, left out of the records at its default
 
 
-def test_the_adapted_proposal_is_a_keyword_and_not_for_the_lane_sampler(small):
+def test_the_adapted_proposal_is_a_keyword_for_both_samplers(small):
     mdp = ibps.Mdp.gridworld()
     learner = ibps.Learner(mdp, seed=1, proposal="adaptive", **small)
     assert learner.settings["proposal"] == "adaptive"
     teach(learner, mdp, ibps.gridworld_utility(), 3)
     assert learner.n_judgments == 3 and np.isfinite(learner.posterior_mean()).all()
-    with pytest.raises(ValueError, match="proposal"):
-        ibps.Learner(mdp, proposal="adaptive", sampler="lanes", **small)
+    lanes = ibps.Learner(mdp, seed=1, proposal="adaptive", sampler="lanes", **small)
+    teach(lanes, mdp, ibps.gridworld_utility(), 3)
+    assert lanes.n_judgments == 3 and np.isfinite(lanes.posterior_mean()).all()
     with pytest.raises(ValueError, match="adaptive"):
         ibps.Learner(mdp, proposal="wide", **small)
 

@@ -167,11 +167,12 @@ mod tests {
     }
 
     #[test]
-    fn an_adaptive_proposal_with_the_lane_sampler_is_refused_by_name() {
+    fn the_adaptive_proposal_reaches_either_sampler_and_a_wrong_name_is_refused() {
         let cli = Cli::try_parse_from(["ibps", "--sampler=lanes", "--proposal=adaptive"])
             .expect("flags parse");
-        let err = Settings::try_from(&cli.learn).expect_err("not available yet");
-        assert!(err.to_string().contains("proposal"), "{err}");
+        let s = Settings::try_from(&cli.learn).expect("adaptive with lanes");
+        assert_eq!(s.proposal, Proposal::Adaptive);
+        assert_eq!(s.sampler, Sampler::Lanes);
         assert!(Cli::try_parse_from(["ibps", "--proposal=wide"]).is_err());
     }
 }

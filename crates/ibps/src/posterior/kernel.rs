@@ -32,7 +32,7 @@ use rand::Rng;
 
 use super::backend::{Backend, BackendJob, run_fastest};
 use super::lanes::{self, Normals, V, W};
-use super::{Diffs, PosteriorConfig};
+use super::{Diffs, PosteriorConfig, Proposal, mcmc};
 use crate::noise::Noise;
 
 /// Below this `ln p(w)` the chain works with logarithms (the probability may not be representable).
@@ -132,6 +132,8 @@ struct BlockChain<'a> {
     d_max: f64,
     /// Multiplies the proposal radius (1: the paper's proposal).
     scale: f64,
+    /// `proposal = adaptive`: the scale is adapted before the chain's states are kept.
+    adaptive: bool,
     early: bool,
     w: Vec<f64>,
     /// `ln p(w)`.
@@ -158,6 +160,7 @@ impl<'a> BlockChain<'a> {
             d_min: cfg.d_min,
             d_max: cfg.d_max,
             scale: 1.0,
+            adaptive: cfg.proposal == Proposal::Adaptive,
             early: true,
             w: start.to_vec(),
             lp,
@@ -235,6 +238,19 @@ impl<'a> BlockChain<'a> {
             self.lp = total;
             self.pc = if total > LN_TINY { total.exp() } else { 0.0 };
             true
+        }
+    }
+
+    /// With `proposal = adaptive`, the adaptation phase of [`mcmc::adapt_scale`] from the current
+    /// state (the scalar chain's recursion, on this chain's steps); then the scale stays frozen.
+    #[inline(always)]
+    fn adapt<B: Backend>(&mut self, be: B, lane_p: &LaneP) {
+        if self.adaptive {
+            let scale = mcmc::adapt_scale(mcmc::ADAPT_STEPS, |s| {
+                self.scale = s;
+                self.step(be, lane_p)
+            });
+            self.scale = scale;
         }
     }
 
@@ -318,6 +334,7 @@ impl BackendJob for ChainJob<'_, '_> {
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> Vec<f64> {
         let lane_p = LaneP::new(self.chain.noise);
+        self.chain.adapt(be, &lane_p);
         let mut out = Vec::with_capacity(self.keep * self.chain.w.len());
         for _ in 0..self.keep {
             for _ in 0..self.thin {
@@ -340,6 +357,7 @@ impl BackendJob for CountJob<'_, '_> {
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> usize {
         let lane_p = LaneP::new(self.chain.noise);
+        self.chain.adapt(be, &lane_p);
         let mut accepted = 0;
         for _ in 0..self.steps {
             accepted += usize::from(self.chain.step(be, &lane_p));
@@ -381,7 +399,8 @@ pub fn run_chain_with<R: Rng + ?Sized>(
     })
 }
 
-/// The fraction of accepted proposals of the blocked chain over `steps` steps (a diagnostic).
+/// The fraction of accepted proposals of the blocked chain over `steps` steps (a diagnostic); with
+/// `proposal = adaptive`, of the steps after the adaptation phase, at the frozen scale.
 pub fn acceptance_rate<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,

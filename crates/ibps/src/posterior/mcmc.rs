@@ -44,6 +44,7 @@ pub const SCALE_RANGE: [f64; 2] = [1e-4, 1.0];
 /// `ln s += t^-0.6 (accepted - TARGET_ACCEPTANCE)`, clamped to [`SCALE_RANGE`]; the frozen scale
 /// is `exp` of the mean of `ln s` over the second half of the steps (1 when `steps` is 0). It
 /// draws nothing itself, so the result is a deterministic function of the chain's generator.
+#[inline(always)]
 pub(crate) fn adapt_scale(steps: usize, mut step: impl FnMut(f64) -> bool) -> f64 {
     let [lo, hi] = SCALE_RANGE.map(f64::ln);
     let mut ln_s = 0.0_f64;

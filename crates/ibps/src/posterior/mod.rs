@@ -191,12 +191,6 @@ impl PosteriorConfig {
                     .into(),
             );
         }
-        if self.sampler == Sampler::Lanes && self.proposal == Proposal::Adaptive {
-            return bad(
-                "proposal",
-                "`adaptive` is not available with sampler = lanes yet; use sampler = scalar".into(),
-            );
-        }
         if self.particles == 0 {
             return bad("particles", "needs at least one particle".into());
         }

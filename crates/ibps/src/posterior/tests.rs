@@ -1128,9 +1128,65 @@ fn the_paper_proposal_is_the_default_and_a_header_without_the_field_reads_as_it(
         proposal: Proposal::Adaptive,
         ..PosteriorConfig::default()
     };
-    let e = lanes.validate().unwrap_err();
+    // the lane chain adapts too; without the `lanes` feature the sampler is what is refused
+    let built_with_lanes = cfg!(feature = "lanes");
+    match lanes.validate() {
+        Ok(()) => assert!(built_with_lanes, "lanes accepted without the feature"),
+        Err(e) => {
+            assert!(!built_with_lanes, "{e}");
+            assert!(e.to_string().contains("sampler"), "{e}");
+        }
+    }
+}
+
+#[cfg(feature = "lanes")]
+#[test]
+fn the_lane_chain_adapts_like_the_scalar_one() {
+    // on the circle, the adapted lane chain's kept states follow the quadrature
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
+    let cfg = adaptive(PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        thin: 10,
+        chains: 4,
+        sampler: Sampler::Lanes,
+        ..config(20_000)
+    });
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
     assert!(
-        e.to_string().contains("proposal") || e.to_string().contains("sampler"),
-        "{e}"
+        post.observe(&diffs, |c| stream(4, &[c as u64]))
+            .unwrap()
+            .rejuvenated
     );
+    for (j, &m) in post.mean().iter().enumerate() {
+        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
+        assert!((m - exact).abs() < 0.03, "w[{j}]: {m} vs {exact}");
+    }
+    // on a 60-judgment archive in R^25 it reaches the target acceptance, as the scalar chain does
+    let diffs = archive(60);
+    let noise = Noise::RidgeIntegrated(0.25);
+    let w_star = crate::GridWorld::paper().true_utility();
+    let start = crate::sphere::unit(&w_star, 25, "w").unwrap();
+    let burn = PosteriorConfig {
+        particles: 1,
+        thin: 20_000,
+        ..PosteriorConfig::default()
+    };
+    let start = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
+    let lanes = adaptive(PosteriorConfig {
+        sampler: Sampler::Lanes,
+        ..PosteriorConfig::default()
+    });
+    let paper = PosteriorConfig {
+        proposal: Proposal::Paper,
+        ..lanes
+    };
+    let acc = kernel::acceptance_rate(&start, &diffs, &noise, &lanes, 20_000, &mut stream(6, &[]));
+    let acc_paper =
+        kernel::acceptance_rate(&start, &diffs, &noise, &paper, 20_000, &mut stream(6, &[]));
+    assert!(
+        (acc - mcmc::TARGET_ACCEPTANCE).abs() < 0.06,
+        "lane acceptance {acc} adapted, {acc_paper} with the paper's radius"
+    );
+    assert!(acc_paper < mcmc::TARGET_ACCEPTANCE / 2.0, "{acc_paper}");
 }

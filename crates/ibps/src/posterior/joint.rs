@@ -12,7 +12,7 @@
 //!   outside the prior's range.
 //!
 //! With `proposal = adaptive` the radius of the move of `w` is `s d`, `s` adapted per chain on the
-//! moves of `w` before sampling, as in [`super::mcmc`] ([`mcmc::adapt_scale`]; the adaptation
+//! moves of `w` before sampling, as in [`super::mcmc`] (`mcmc::adapt_scale`; the adaptation
 //! steps alternate both moves).
 //!
 //! Both proposals are symmetric and the prior is flat in the moved coordinates, so each move is

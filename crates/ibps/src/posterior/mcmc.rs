@@ -7,7 +7,7 @@
 //!
 //! With `proposal = adaptive` ([`super::Proposal`]) the radius is `s d`: each chain first runs
 //! [`ADAPT_STEPS`] steps in which `ln s` follows a Robbins-Monro recursion towards the acceptance
-//! rate [`TARGET_ACCEPTANCE`] ([`adapt_scale`]), then freezes `s` and continues as an ordinary
+//! rate [`TARGET_ACCEPTANCE`] (`adapt_scale`), then freezes `s` and continues as an ordinary
 //! Metropolis chain with the fixed proposal of radius `s d` (still symmetric), from which the
 //! states are kept. The adaptation phase is also the chain's burn-in.
 //!

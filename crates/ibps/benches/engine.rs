@@ -32,15 +32,6 @@ fn learner_after(t: usize, particles: usize) -> Learner {
 }
 
 /// The judgments of a 60-interaction session as difference vectors.
-fn archive_diffs(learner: &Learner) -> Diffs {
-    let a = learner.archive();
-    let mut d = Diffs::new(learner.mdp().dim());
-    for j in &a.judgments {
-        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
-    }
-    d
-}
-
 fn benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("paper_scale");
     group.sample_size(20);
@@ -51,7 +42,7 @@ fn benches(c: &mut Criterion) {
     });
 
     let small = learner_after(60, 10_000);
-    let diffs = archive_diffs(&small);
+    let diffs = small.diffs().clone();
     let noise = Noise::RidgeIntegrated(0.25);
     let post = small.posterior().clone();
     let start = post.point(post.best_index()).to_vec();

@@ -129,11 +129,7 @@ fn session_archive(path: &str) -> Diffs {
     .expect("expert");
     let mut world = stream(1, &[role::WORLD]);
     ibps::run_simulated(&mdp, &mut learner, &mut expert, 60, &mut world, &mut ()).expect("session");
-    let a = learner.archive();
-    let mut d = Diffs::new(learner.mdp().dim());
-    for j in &a.judgments {
-        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
-    }
+    let d = learner.diffs().clone();
     std::fs::write(path, serde_json::to_string(&d).expect("json")).expect("write the archive");
     d
 }

@@ -230,12 +230,7 @@ fn session_archive(t: usize) -> Diffs {
     .expect("expert");
     let mut world = stream(1, &[role::WORLD]);
     run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).expect("session");
-    let a = learner.archive();
-    let mut d = Diffs::new(learner.mdp().dim());
-    for j in &a.judgments {
-        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
-    }
-    d
+    learner.diffs().clone()
 }
 
 /// The angle between two unit vectors, in degrees.

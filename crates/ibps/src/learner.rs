@@ -338,6 +338,11 @@ impl Learner {
     pub fn archive(&self) -> &Archive {
         &self.archive
     }
+    /// The judgments so far as the posterior sees them: difference vectors `winner - loser` (and
+    /// `new - best` for "can't tell" answers), in the order they were given.
+    pub fn diffs(&self) -> &Diffs {
+        &self.diffs
+    }
     /// What the last judgment's update did.
     pub fn last_update(&self) -> Option<UpdateReport> {
         self.last_update

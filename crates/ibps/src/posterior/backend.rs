@@ -235,12 +235,6 @@ mod x86 {
             pulp::Simd::vectorize(self.0, Op(job, self))
         }
 
-        /// Runs `f` with this backend (for tests: a closure's body may not inline, so it may
-        /// run slowly; the results are the same).
-        pub fn run<R>(self, f: impl FnOnce(Self) -> R) -> R {
-            f(self)
-        }
-
         #[inline(always)]
         fn k(self, x: f64) -> D {
             let v = self.0.splat_f64x4(x);
@@ -577,7 +571,7 @@ mod tests {
             eprintln!("this processor has no AVX2: nothing to compare");
             return;
         };
-        fast.run(|fast| {
+        {
             for x in inputs() {
                 let pos = x.map(f64::abs);
                 same(fast.ln(pos), Portable.ln(pos), "ln", pos);
@@ -619,7 +613,7 @@ mod tests {
                 assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits));
             }
             assert_eq!(a, b);
-        });
+        }
     }
 
     #[test]

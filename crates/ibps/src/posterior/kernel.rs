@@ -6,7 +6,7 @@
 //!
 //! - The judgments are laid out in blocks of eight, coordinate-major, so that one pass of `D`
 //!   fused multiply-adds over eight lanes gives eight margins `z_j = <w', d_j>`, and
-//!   [`lanes::ridge_integrated_p`] (or the model's own lane function) gives their eight `P(z_j)`.
+//!   the backend's `ridge_integrated_p` (or the model's own lane function) gives their eight `P(z_j)`.
 //! - Early rejection is kept at the granularity of a block: the proposal is rejected as soon as
 //!   the running product of the blocks falls below the acceptance bound `U p(w)`. A rejection in
 //!   a later block swaps that block's smallest factor with the previous block's largest, so the
@@ -307,7 +307,9 @@ impl LaneP {
     #[inline(always)]
     fn p(&self, z: V) -> V {
         match *self {
-            LaneP::RidgeIntegrated { m, inv_m } => lanes::ridge_integrated_p(z, m, inv_m),
+            LaneP::RidgeIntegrated { m, inv_m } => {
+                lanes::map(z, |v| lanes::ridge_integrated_p1(v, m, inv_m))
+            }
             LaneP::Ridge(d) => lanes::ridge_p(z, d),
             LaneP::Logistic { inv_t } => lanes::logistic_p(z, inv_t),
             LaneP::Noiseless => lanes::noiseless_p(z),

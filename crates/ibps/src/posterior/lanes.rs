@@ -8,12 +8,14 @@
 //! instruction set, so the results are the same on every x86-64 processor, with or without
 //! vector units.
 //!
-//! The functions here replace library calls that do not vectorise:
+//! The functions here replace library calls that do not vectorise. Each is written for one value,
+//! without branches; [`super::backend`] runs them on eight lanes (portably, lane by lane, or as
+//! explicit AVX2 instructions with the same results bit for bit):
 //!
-//! - [`ln`]: relative error below `1e-15` on every positive normal or subnormal number; `-inf` at 0.
-//! - [`exp`]: relative error below `4e-16` on `[-708, 0]`; 0 below `-745`.
-//! - [`sin_cos_turns`]: `sin` and `cos` of `2 pi t` with absolute error below `1e-15`.
-//! - [`ridge_integrated_p`] and [`ridge_integrated_ln_p`]: the paper's `P(z)` and `ln P(z)` with
+//! - [`ln1`]: relative error below `1e-15` on every positive normal or subnormal number; `-inf` at 0.
+//! - [`exp1`] (and [`exp`] on lanes): relative error below `4e-16` on `[-708, 0]`; 0 below `-745`.
+//! - [`sin_cos_turns1`]: `sin` and `cos` of `2 pi t` with absolute error below `1e-15`.
+//! - [`ridge_integrated_p1`] and [`ridge_integrated_ln_p1`]: the paper's `P(z)` and `ln P(z)` with
 //!   relative error below `1e-14` for every `z`, including the lower tail near `z = -M` where
 //!   `P` vanishes like `(1 - |z|/M)^2 / 4` (see the tests).
 //!
@@ -68,12 +70,6 @@ impl<R, F: FnOnce() -> R> Job for Closure<F> {
     }
 }
 
-/// A vector of one value.
-#[inline(always)]
-pub fn splat(x: f64) -> V {
-    [x; W]
-}
-
 /// `f` lane by lane.
 #[inline(always)]
 pub fn map(a: V, f: impl Fn(f64) -> f64) -> V {
@@ -82,36 +78,6 @@ pub fn map(a: V, f: impl Fn(f64) -> f64) -> V {
         o[l] = f(a[l]);
     }
     o
-}
-
-/// `f` lane by lane on two vectors.
-#[inline(always)]
-pub fn map2(a: V, b: V, f: impl Fn(f64, f64) -> f64) -> V {
-    let mut o = [0.0; W];
-    for l in 0..W {
-        o[l] = f(a[l], b[l]);
-    }
-    o
-}
-
-/// `a * b + c`, fused (one rounding), lane by lane.
-#[inline(always)]
-pub fn fma(a: V, b: V, c: V) -> V {
-    let mut o = [0.0; W];
-    for l in 0..W {
-        o[l] = a[l].mul_add(b[l], c[l]);
-    }
-    o
-}
-
-/// [`horner`] lane by lane, as one vector recurrence.
-#[inline(always)]
-fn horner_v(x: V, c: &[f64]) -> V {
-    let mut acc = splat(c[c.len() - 1]);
-    for &k in c[..c.len() - 1].iter().rev() {
-        acc = fma(acc, x, splat(k));
-    }
-    acc
 }
 
 /// A polynomial `c[0] + c[1] x + ...` by Horner's rule with fused steps.
@@ -144,53 +110,6 @@ pub(crate) const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
 pub(crate) const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
 /// `2^52 + 2^51`: adding it rounds to an integer held in the low mantissa bits.
 pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
-
-/// Natural logarithm, lane by lane: the computation of [`ln1`] written as simple passes over
-/// whole lane vectors (selects between computed values rather than branches between constants),
-/// which the compiler turns into vector instructions.
-#[inline(always)]
-pub fn ln(x: V) -> V {
-    let mut xs = [0.0; W];
-    let mut tiny = [0.0; W];
-    for l in 0..W {
-        let t = x[l] < f64::MIN_POSITIVE;
-        xs[l] = if t {
-            x[l] * 18_014_398_509_481_984.0
-        } else {
-            x[l]
-        };
-        tiny[l] = if t { 54.0 } else { 0.0 };
-    }
-    let mut bits = [0u64; W];
-    for l in 0..W {
-        bits[l] = xs[l].to_bits();
-    }
-    let mut e = [0.0; W];
-    let mut mant = [0.0; W];
-    for l in 0..W {
-        e[l] = f64::from_bits(0x4330_0000_0000_0000 | (bits[l] >> 52)) - 4_503_599_627_370_496.0;
-        mant[l] = f64::from_bits((bits[l] & 0x000F_FFFF_FFFF_FFFF) | 0x3FF0_0000_0000_0000);
-    }
-    let mut m = [0.0; W];
-    let mut k = [0.0; W];
-    for l in 0..W {
-        let big = mant[l] > std::f64::consts::SQRT_2;
-        m[l] = if big { mant[l] * 0.5 } else { mant[l] };
-        let bias = if big { 1022.0 } else { 1023.0 };
-        k[l] = (e[l] - bias) - tiny[l];
-    }
-    let s = map(m, |v| (v - 1.0) / (v + 1.0));
-    let s2 = map2(s, s, |a, b| a * b);
-    let p = horner_v(s2, &ATANH);
-    let mut o = [0.0; W];
-    for l in 0..W {
-        let r = k[l].mul_add(LN2_LO, 2.0 * s[l] * p[l]) + k[l] * LN2_HI;
-        let r = if x[l] == f64::INFINITY { x[l] } else { r };
-        let r = if x[l] > 0.0 { r } else { f64::NAN };
-        o[l] = if x[l] == 0.0 { f64::NEG_INFINITY } else { r };
-    }
-    o
-}
 
 /// Natural logarithm: `ln x = k ln 2 + 2 atanh((m - 1) / (m + 1))` with `x = 2^k m`, `m` in
 /// `[sqrt(1/2), sqrt 2)`, the series summed to `s^21` (`|s| < 0.1716`). `-inf` at 0, NaN for
@@ -284,29 +203,6 @@ pub(crate) const COS: [f64; 10] = [
     -1.0 / 6_402_373_705_728_000.0,
 ];
 
-/// `(sin 2 pi t, cos 2 pi t)` for `t` in `[0, 1]`, lane by lane: the operations of
-/// [`sin_cos_turns1`] on whole lane vectors.
-#[inline(always)]
-pub fn sin_cos_turns(t: V) -> (V, V) {
-    let q = map(t, |v| (4.0 * v + MAGIC) - MAGIC);
-    let a = map2(t, q, |v, q| q.mul_add(-0.25, v) * std::f64::consts::TAU);
-    let a2 = map2(a, a, |x, y| x * y);
-    let sp = horner_v(a2, &SIN);
-    let ca = horner_v(a2, &COS);
-    let mut so = [0.0; W];
-    let mut co = [0.0; W];
-    for l in 0..W {
-        let sa = a[l] * sp[l];
-        let s = if q[l] == 1.0 { ca[l] } else { sa };
-        let s = if q[l] == 2.0 { -sa } else { s };
-        so[l] = if q[l] == 3.0 { -ca[l] } else { s };
-        let c = if q[l] == 1.0 { -sa } else { ca[l] };
-        let c = if q[l] == 2.0 { -ca[l] } else { c };
-        co[l] = if q[l] == 3.0 { sa } else { c };
-    }
-    (so, co)
-}
-
 /// `(sin 2 pi t, cos 2 pi t)` for `t` in `[0, 1]`: `t = q/4 + r`, `|r| <= 1/8`, Taylor series
 /// in `a = 2 pi r`, `|a| <= pi/4`, rotated by the quadrant `q`.
 #[inline(always)]
@@ -361,53 +257,6 @@ fn one_minus_u_plus_u_ln_u(u: f64, e: f64) -> f64 {
     if f > 0.0 { f } else { 0.0 }
 }
 
-/// [`one_minus_u_plus_u_ln_u`] on lane vectors.
-#[inline(always)]
-fn one_minus_u_plus_u_ln_u_v(u: V, e: V) -> V {
-    let uc = map(u, |v| if v < 1e-300 { 1e-300 } else { v });
-    let lu = ln(uc);
-    let mut far = [0.0; W];
-    let mut t = [0.0; W];
-    let mut r = [0.0; W];
-    for l in 0..W {
-        far[l] = uc[l].mul_add(lu[l], 1.0 - u[l]);
-        r[l] = 1.0 / (2.0 - e[l]);
-        t[l] = e[l] * r[l];
-    }
-    let t2 = map2(t, t, |a, b| a * b);
-    let q = horner_v(t2, &ATANH_TAIL);
-    let mut o = [0.0; W];
-    for l in 0..W {
-        let e2 = e[l] * e[l];
-        let big_r = (2.0 * t[l] * t2[l]).mul_add(q[l], e2 * r[l]);
-        let near = (-(1.0 - e[l])).mul_add(big_r, e2);
-        let f = if e[l] <= 0.3 { near } else { far[l] };
-        o[l] = if f > 0.0 { f } else { 0.0 };
-    }
-    o
-}
-
-/// The `ridge-integrated` model's `P(z)` (eq. 1), lane by lane; `m` is `M`, `inv_m` is `1 / M`.
-/// The same operations as [`ridge_integrated_p1`] on whole lane vectors.
-#[inline(always)]
-pub fn ridge_integrated_p(z: V, m: f64, inv_m: f64) -> V {
-    let a = map(z, f64::abs);
-    let u = map(a, |v| v * inv_m);
-    let e = map(a, |v| (m - v) * inv_m);
-    let f = one_minus_u_plus_u_ln_u_v(u, e);
-    let mut o = [0.0; W];
-    for l in 0..W {
-        let inside = if z[l] > 0.0 {
-            (-0.5f64).mul_add(f[l], 1.0)
-        } else {
-            0.5 * f[l]
-        };
-        let outside = if z[l] > 0.0 { 1.0 } else { 0.0 };
-        o[l] = if a[l] >= m { outside } else { inside };
-    }
-    o
-}
-
 /// The `ridge-integrated` model's `P(z)` for one `z`.
 #[inline(always)]
 pub fn ridge_integrated_p1(z: f64, m: f64, inv_m: f64) -> f64 {
@@ -420,28 +269,6 @@ pub fn ridge_integrated_p1(z: f64, m: f64, inv_m: f64) -> f64 {
     };
     let outside = if z > 0.0 { 1.0 } else { 0.0 };
     if a >= m { outside } else { inside }
-}
-
-/// The `ridge-integrated` model's `ln P(z)`, lane by lane: the operations of
-/// [`ridge_integrated_ln_p1`] on whole lane vectors.
-#[inline(always)]
-pub fn ridge_integrated_ln_p(z: V, m: f64, inv_m: f64) -> V {
-    let a = map(z, f64::abs);
-    let u = map(a, |v| v * inv_m);
-    let e = map(a, |v| (m - v) * inv_m);
-    let f = one_minus_u_plus_u_ln_u_v(u, e);
-    let lo = map(ln(f), |v| v - std::f64::consts::LN_2);
-    let s = map(f, |v| v / (4.0 - v));
-    let s2 = map2(s, s, |a, b| a * b);
-    let hi_poly = horner_v(s2, &ATANH_LONG);
-    let mut o = [0.0; W];
-    for l in 0..W {
-        let hi = -2.0 * s[l] * hi_poly[l];
-        let inside = if z[l] > 0.0 { hi } else { lo[l] };
-        let outside = if z[l] > 0.0 { 0.0 } else { f64::NEG_INFINITY };
-        o[l] = if a[l] >= m { outside } else { inside };
-    }
-    o
 }
 
 /// The `ridge-integrated` model's `ln P(z)`, accurate in both tails: `ln(f / 2)` below 0, and
@@ -660,7 +487,7 @@ mod tests {
         for i in 0..2000 {
             xs.push(0.5 + i as f64 / 1000.0);
         }
-        let got = apply(&xs, ln);
+        let got = apply(&xs, |v| Portable.ln(v));
         for (&x, &g) in xs.iter().zip(&got) {
             let want = x.ln();
             assert!(
@@ -668,7 +495,7 @@ mod tests {
                 "ln({x}) = {g}, want {want}"
             );
         }
-        let special = ln([0.0, -1.0, f64::NAN, f64::INFINITY, 1.0, 1.0, 1.0, 1.0]);
+        let special = Portable.ln([0.0, -1.0, f64::NAN, f64::INFINITY, 1.0, 1.0, 1.0, 1.0]);
         assert_eq!(special[0], f64::NEG_INFINITY);
         assert!(special[1].is_nan() && special[2].is_nan());
         assert_eq!(special[3], f64::INFINITY);
@@ -692,8 +519,8 @@ mod tests {
     #[test]
     fn sin_cos_turns_are_accurate() {
         let ts: Vec<f64> = (0..=40_000).map(|i| i as f64 / 40_000.0).collect();
-        let s = apply(&ts, |t| sin_cos_turns(t).0);
-        let c = apply(&ts, |t| sin_cos_turns(t).1);
+        let s = apply(&ts, |t| Portable.sin_cos_turns(t).0);
+        let c = apply(&ts, |t| Portable.sin_cos_turns(t).1);
         for i in 0..ts.len() {
             let a = std::f64::consts::TAU * ts[i];
             assert!((s[i] - a.sin()).abs() < 1e-15, "sin at {}", ts[i]);
@@ -720,8 +547,8 @@ mod tests {
             let noise = Noise::RidgeIntegrated(m);
             let pow2 = m.log2().fract() == 0.0;
             let z = zs(m);
-            let p = apply(&z, |v| ridge_integrated_p(v, m, 1.0 / m));
-            let lp = apply(&z, |v| ridge_integrated_ln_p(v, m, 1.0 / m));
+            let p = apply(&z, |v| Portable.ridge_integrated_p(v, m, 1.0 / m));
+            let lp = apply(&z, |v| v.map(|z| ridge_integrated_ln_p1(z, m, 1.0 / m)));
             for i in 0..z.len() {
                 // With M a power of two z / M is exact and both sides agree to rounding. Otherwise
                 // the scalar model rounds z / M before taking 1 - |z| / M, an error of relative size
@@ -761,9 +588,9 @@ mod tests {
         for k in [10, 20, 30, 40, 50] {
             let e = 0.5f64.powi(k);
             let f: f64 = (2..30).map(|j| e.powi(j) / (j * (j - 1)) as f64).sum();
-            let v = ridge_integrated_ln_p([-(1.0 - e); W], 1.0, 1.0)[0];
+            let v = ridge_integrated_ln_p1(-(1.0 - e), 1.0, 1.0);
             assert!((v - (f / 2.0).ln()).abs() < 1e-14 * v.abs(), "e = {e}: {v}");
-            let p = ridge_integrated_p([-(1.0 - e); W], 1.0, 1.0)[0];
+            let p = Portable.ridge_integrated_p([-(1.0 - e); W], 1.0, 1.0)[0];
             assert!(rel(p, f / 2.0) < 1e-14, "e = {e}: {p}");
         }
     }
@@ -825,8 +652,10 @@ mod tests {
     #[test]
     fn dispatched_and_plain_code_agree_bit_for_bit() {
         let z = zs(0.25);
-        let plain = apply(&z, |v| ridge_integrated_p(v, 0.25, 4.0));
-        let fast = dispatch(Closure(|| apply(&z, |v| ridge_integrated_p(v, 0.25, 4.0))));
+        let plain = apply(&z, |v| Portable.ridge_integrated_p(v, 0.25, 4.0));
+        let fast = dispatch(Closure(|| {
+            apply(&z, |v| Portable.ridge_integrated_p(v, 0.25, 4.0))
+        }));
         assert_eq!(plain, fast);
         let mut a = Normals::from_rng(&mut crate::rng::stream(1, &[]));
         let mut b = a.clone();
@@ -839,7 +668,7 @@ mod tests {
         if let Some(fast) = super::super::backend::Avx2::detect() {
             let mut c = Normals::from_rng(&mut crate::rng::stream(1, &[]));
             let mut gc = vec![0.0; 1000];
-            fast.run(|fast| c.fill(fast, &mut gc));
+            c.fill(fast, &mut gc);
             assert_eq!(ga, gc);
         }
     }

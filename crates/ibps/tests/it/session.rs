@@ -176,3 +176,15 @@ fn contradictory_verdicts_under_a_noiseless_agent_are_reported_and_lose_nothing(
     l.tell(&a, Some(ibps::Verdict::Worse)).unwrap();
     assert_eq!(l.archive().judgments.len(), 2);
 }
+
+#[test]
+fn the_learners_judgments_are_its_archive_as_differences() {
+    let (learner, _) = session(4, small(), 8);
+    let a = learner.archive();
+    assert_eq!(a.judgments.len(), 8);
+    let mut d = ibps::posterior::Diffs::new(learner.mdp().dim());
+    for j in &a.judgments {
+        d.push(&a.trajectories[j.winner], &a.trajectories[j.loser]);
+    }
+    assert_eq!(learner.diffs(), &d);
+}

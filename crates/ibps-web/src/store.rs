@@ -290,21 +290,23 @@ impl Store {
             .optional()?)
     }
 
-    /// Every session id, oldest first.
+    /// Every session id, oldest first (sessions made in the same millisecond in the order they
+    /// were stored: SQLite's rowid, not the random id).
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
     pub fn session_ids(&self) -> AppResult<Vec<String>> {
         let mut st = self
             .conn
-            .prepare("SELECT id FROM sessions ORDER BY created_ms, id")?;
+            .prepare("SELECT id FROM sessions ORDER BY created_ms, rowid")?;
         let ids = st
             .query_map([], |r| r.get(0))?
             .collect::<Result<Vec<String>, _>>()?;
         Ok(ids)
     }
 
-    /// Every session's summary, oldest first, read from the tables alone.
+    /// Every session's summary, oldest first (ties in the order stored), read from the tables
+    /// alone.
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
@@ -315,7 +317,7 @@ impl Store {
                     COUNT(d.step),
                     COALESCE(SUM(d.verdict IN ('better', 'worse')), 0)
              FROM sessions s LEFT JOIN demonstrations d ON d.session_id = s.id
-             GROUP BY s.id ORDER BY s.created_ms, s.id",
+             GROUP BY s.id ORDER BY s.created_ms, s.rowid",
         )?;
         let rows = st
             .query_map([], |r| {

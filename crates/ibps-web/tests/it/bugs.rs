@@ -554,3 +554,37 @@ fn a_damaged_row_is_reported_by_id_and_the_others_are_served() {
         assert_eq!(status, StatusCode::NO_CONTENT);
     });
 }
+
+#[tokio::test]
+async fn sessions_created_in_the_same_millisecond_are_listed_in_the_order_made() {
+    // Creating a small session on a fast disk takes less than a millisecond, so several share
+    // a `created_ms`; the listing (and a restart's registry) must still keep creation order,
+    // not the order of their random ids.
+    let app = test_app(Config::default());
+    let mut made = Vec::new();
+    for seed in 0..24 {
+        let body = json!({
+            "name": format!("s{seed}"),
+            "environment": { "kind": "gridworld" },
+            "settings": { "particles": 10, "restarts": 1, "samples": 1, "horizon": 5 },
+            "seed": seed,
+        })
+        .to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED, "{v}");
+        made.push(v["id"].as_str().unwrap().to_string());
+    }
+    let (status, v) = send(&app, request("GET", "/api/sessions", None, None, None)).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    let rows = v.as_array().unwrap();
+    let listed: Vec<&str> = rows.iter().map(|s| s["id"].as_str().unwrap()).collect();
+    let times: Vec<i64> = rows
+        .iter()
+        .map(|s| s["created_ms"].as_i64().unwrap())
+        .collect();
+    assert_eq!(listed, made, "creation times {times:?}");
+}

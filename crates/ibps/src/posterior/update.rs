@@ -419,6 +419,10 @@ mod tests {
             .collect()
     }
 
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
     #[test]
     fn margins_are_the_scalar_dot_products_bit_for_bit() {
         let mut rng = stream(11, &[]);
@@ -429,7 +433,6 @@ mod tests {
                 let want = scalar_margins(&points, dim, &d);
                 let mut got = vec![f64::NAN; n];
                 margins(&points, dim, &d, &mut got);
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&got), bits(&want), "dim {dim}, n {n}");
                 // and without vector instructions
                 let mut plain = vec![f64::NAN; n];
@@ -452,6 +455,54 @@ mod tests {
             zs.push(m * (-1.2 + 2.4 * i as f64 / 3000.0));
         }
         zs
+    }
+
+    #[test]
+    fn ridge_integrated_lanes_are_the_lane_formula_bit_for_bit() {
+        // Every block (3,246 margins: 12 full blocks and a part) gives `ln1(ridge_integrated_p1(z))`
+        // exactly, and `omega * P` in the scaled pass.
+        for m in [0.25, 0.5, 1.0] {
+            let z = regions(m);
+            let n = z.len();
+            assert_ne!(n % W, 0, "the test needs a partial group of eight");
+            let start: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i % 5 == 0 {
+                        f64::NEG_INFINITY
+                    } else {
+                        -0.5 * (i % 3) as f64
+                    }
+                })
+                .collect();
+            let omega0: Vec<f64> = (0..n).map(|i| 1.0 / (1 + i % 11) as f64).collect();
+            let p = |z: f64| lanes::ridge_integrated_p1(z, m, 1.0 / m);
+            let want_ln: Vec<u64> = (0..n)
+                .map(|i| match start[i] {
+                    f64::NEG_INFINITY => f64::NEG_INFINITY,
+                    w => w + lanes::ln1(p(z[i])),
+                })
+                .map(f64::to_bits)
+                .collect();
+            let want_omega: Vec<u64> = (0..n)
+                .map(|i| match start[i] {
+                    f64::NEG_INFINITY => 0.0,
+                    _ => omega0[i] * p(z[i]),
+                })
+                .map(f64::to_bits)
+                .collect();
+            let noise = Noise::RidgeIntegrated(m);
+            let mut got = start.clone();
+            add_ln_p(&z, 1, &[1.0], &noise, &mut got);
+            assert_eq!(bits(&got), want_ln, "m {m}: add_ln_p");
+            let mut got = start.clone();
+            let mut omega = omega0.clone();
+            let (_, sum) = add_ln_p_and_scale(&z, 1, &[1.0], &noise, &mut got, &mut omega);
+            assert_eq!(bits(&got), want_ln, "m {m}: add_ln_p_and_scale");
+            assert_eq!(bits(&omega), want_omega, "m {m}: the weights");
+            let mut acc = [0.0; W];
+            sum_into(&omega, &mut acc);
+            assert_eq!(sum, Some(total(&acc)));
+        }
     }
 
     #[test]

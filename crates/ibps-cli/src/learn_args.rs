@@ -42,7 +42,7 @@ pub struct LearnArgs {
     #[arg(long, default_value_t = DEFAULT.sampler)]
     pub sampler: Sampler,
     /// The Metropolis proposal: paper (the radius d ~ U[d_min, d_max]) or adaptive (the radius
-    /// scaled per chain towards an acceptance rate of 0.234 before sampling; scalar sampler only).
+    /// scaled per chain towards an acceptance rate of 0.234 before sampling; either sampler).
     #[arg(long, default_value_t = DEFAULT.proposal)]
     pub proposal: Proposal,
     /// Never rejuvenate (importance sampling only).

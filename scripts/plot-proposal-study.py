@@ -56,7 +56,7 @@ def main():
     ax2.set_title("effective samples per CPU-second")
     fig.suptitle("60 judgments in R^25 (simulated grid-world session), 16 chains per point")
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
+    fig.savefig(out, dpi=120, bbox_inches="tight")
     print(f"wrote {out}")
 
 

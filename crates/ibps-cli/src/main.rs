@@ -85,11 +85,44 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
+            eprint!("{}", error_report(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes, a line each. A cause whose text the line above already ends with
+/// (an error that prints its source, such as a file's name before what is wrong inside it) is
+/// not repeated.
+fn error_report(e: &anyhow::Error) -> String {
+    let mut out = format!("error: {e}\n");
+    let mut last = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !last.ends_with(&text) {
+            out.push_str(&format!("  caused by: {text}\n"));
+        }
+        last = text;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_report;
+
+    #[test]
+    fn a_cause_the_line_above_already_shows_is_not_repeated() {
+        let inner = ibps::Error::Json {
+            line: 1,
+            column: 0,
+            message: "EOF while parsing a value".into(),
+        };
+        let e =
+            anyhow::Error::new(inner.in_file("/dev/null")).context("cannot load the MDP /dev/null");
+        assert_eq!(
+            error_report(&e),
+            "error: cannot load the MDP /dev/null\n  caused by: /dev/null: line 1, column 0: EOF while parsing a value\n"
+        );
     }
 }

@@ -91,10 +91,13 @@ pub struct MdpFile {
 }
 
 fn json_error(e: &serde_json::Error) -> Error {
+    // serde_json's message ends with the place, which `Error::Json` prints first.
+    let text = e.to_string();
+    let place = format!(" at line {} column {}", e.line(), e.column());
     Error::Json {
         line: e.line(),
         column: e.column(),
-        message: e.to_string(),
+        message: text.strip_suffix(&place).unwrap_or(&text).to_string(),
     }
 }
 
@@ -405,7 +408,9 @@ mod tests {
             );
         }
         // Malformed JSON and wrong types give line and column.
-        assert!(err("{\"format\": ").starts_with("line 1"));
+        let eof = err("{\"format\": ");
+        assert!(eof.starts_with("line 1"), "{eof}");
+        assert!(!eof.contains(" at line"), "the place is named once: {eof}");
         assert!(err(&with("\"num_states\": 2", "\"num_states\": \"two\"")).starts_with("line"));
         assert!(err(&with("[[1, 0.5], [0, 0.5]]", "[[1, 1e999]]")).starts_with("line"));
     }

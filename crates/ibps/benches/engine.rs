@@ -5,43 +5,26 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use ibps::Noise;
 #[cfg(feature = "lanes")]
 use ibps::posterior::Sampler;
 use ibps::posterior::{Diffs, Posterior, PosteriorConfig, mcmc};
-use ibps::rng::{role, stream};
-use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
+use ibps::rng::stream;
 
-/// A learner after `t` interactions of a simulated session, at `particles` particles.
-fn learner_after(t: usize, particles: usize) -> Learner {
-    let g = GridWorld::paper();
-    let mdp = g.build().expect("paper grid");
-    let settings = Settings {
-        particles,
-        ..Settings::default()
-    };
-    let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
-    let mut expert = SimulatedExpert::new(
-        &g.true_utility(),
-        Noise::RidgeIntegrated(0.25),
-        stream(1, &[role::EXPERT]),
-    )
-    .expect("expert");
-    let mut world = stream(1, &[role::WORLD]);
-    run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).expect("session");
-    learner
-}
+#[path = "shared/session.rs"]
+mod session;
 
 /// The judgments of a 60-interaction session as difference vectors.
 fn benches(c: &mut Criterion) {
     let mut group = c.benchmark_group("paper_scale");
     group.sample_size(20);
 
-    let learner = learner_after(10, 10_000);
+    let learner = session::learner_after(session::PAPER, 10, 10_000);
     group.bench_function("select_step_n10000_r50", |b| {
         b.iter(|| black_box(learner.selection().expect("select")))
     });
 
-    let small = learner_after(60, 10_000);
+    let small = session::learner_after(session::PAPER, 60, 10_000);
     let diffs = small.diffs().clone();
     let noise = Noise::RidgeIntegrated(0.25);
     let post = small.posterior().clone();

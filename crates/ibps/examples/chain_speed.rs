@@ -14,6 +14,9 @@ use ibps::rng::stream;
 use ibps::{Noise, Verdict};
 use rand::RngExt;
 
+#[path = "../benches/shared/session.rs"]
+mod session;
+
 fn main() {
     let only: Option<Sampler> = std::env::var("SAMPLER")
         .ok()
@@ -113,23 +116,9 @@ fn session_archive(path: &str) -> Diffs {
     if let Ok(text) = std::fs::read_to_string(path) {
         return serde_json::from_str(&text).expect("an archive file");
     }
-    use ibps::rng::role;
-    let g = ibps::GridWorld::paper();
-    let mdp = g.build().expect("paper grid");
-    let settings = ibps::Settings {
-        particles: 10_000,
-        ..ibps::Settings::default()
-    };
-    let mut learner = ibps::Learner::new(mdp.clone(), settings, 1).expect("settings");
-    let mut expert = ibps::SimulatedExpert::new(
-        &g.true_utility(),
-        Noise::RidgeIntegrated(0.25),
-        stream(1, &[role::EXPERT]),
-    )
-    .expect("expert");
-    let mut world = stream(1, &[role::WORLD]);
-    ibps::run_simulated(&mdp, &mut learner, &mut expert, 60, &mut world, &mut ()).expect("session");
-    let d = learner.diffs().clone();
+    let d = session::learner_after(session::PAPER, 60, 10_000)
+        .diffs()
+        .clone();
     std::fs::write(path, serde_json::to_string(&d).expect("json")).expect("write the archive");
     d
 }

@@ -23,9 +23,12 @@
 
 use std::io::Write;
 
-use ibps::posterior::{Diffs, PosteriorConfig, Proposal, mcmc};
-use ibps::rng::{role, stream};
-use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
+use ibps::posterior::{PosteriorConfig, Proposal, mcmc};
+use ibps::rng::stream;
+use ibps::{GridWorld, Noise};
+
+#[path = "../benches/shared/session.rs"]
+mod session;
 
 const TRUTH_CHAINS: usize = 8;
 const TRUTH_BURN: usize = 200_000;
@@ -40,7 +43,9 @@ fn main() {
     let out = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "results/proposal-study.csv".into());
-    let diffs = session_archive(60);
+    let diffs = session::learner_after(session::PAPER, 60, 2_000)
+        .diffs()
+        .clone();
     let dim = diffs.dim;
     let noise = Noise::RidgeIntegrated(0.25);
     let base = PosteriorConfig {
@@ -211,26 +216,6 @@ fn main() {
         }
     }
     println!("\nwrote {out}");
-}
-
-/// The judgments of a simulated 60-interaction grid-world session as difference vectors.
-fn session_archive(t: usize) -> Diffs {
-    let g = GridWorld::paper();
-    let mdp = g.build().expect("paper grid");
-    let settings = Settings {
-        particles: 2_000,
-        ..Settings::default()
-    };
-    let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
-    let mut expert = SimulatedExpert::new(
-        &g.true_utility(),
-        Noise::RidgeIntegrated(0.25),
-        stream(1, &[role::EXPERT]),
-    )
-    .expect("expert");
-    let mut world = stream(1, &[role::WORLD]);
-    run_simulated(&mdp, &mut learner, &mut expert, t, &mut world, &mut ()).expect("session");
-    learner.diffs().clone()
 }
 
 /// The angle between two unit vectors, in degrees.

@@ -18,6 +18,9 @@ use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, update};
 use ibps::rng::stream;
 use rand::RngExt;
 
+#[path = "../benches/shared/session.rs"]
+mod session;
+
 /// The median wall-clock time of `f` over `repeats` calls, in microseconds (the median leaves
 /// out the calls that the scheduler interrupted, so on a loaded machine it is close to the time
 /// on one free core).
@@ -46,7 +49,8 @@ fn main() {
     let mut one = Diffs::new(dim);
     if std::env::var_os("BENCH_JUDGMENT").is_some() {
         // The judgment of the criterion benchmark: the first of a simulated session's archive.
-        one.data.extend_from_slice(bench_judgment(n).get(0));
+        one.data
+            .extend_from_slice(session::learner_after(session::PAPER, 60, n).diffs().get(0));
     } else {
         let a: Vec<f64> = (0..dim).map(|_| rng.random::<f64>() / 5.0).collect();
         let b: Vec<f64> = (0..dim).map(|_| rng.random::<f64>() / 5.0).collect();
@@ -141,26 +145,4 @@ fn main() {
          add_ln_p_and_scale {add_scale:.1} us, \
          normalize {norm:.1} us, scale {scale:.1} us, max {max_us:.1} us, sum of squares {ess:.1} us"
     );
-}
-
-/// The judgments of a 60-interaction simulated session, as the benchmark makes them.
-fn bench_judgment(particles: usize) -> Diffs {
-    use ibps::rng::role;
-    use ibps::{GridWorld, Learner, Settings, SimulatedExpert, run_simulated};
-    let g = GridWorld::paper();
-    let mdp = g.build().expect("paper grid");
-    let settings = Settings {
-        particles,
-        ..Settings::default()
-    };
-    let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
-    let mut expert = SimulatedExpert::new(
-        &g.true_utility(),
-        Noise::RidgeIntegrated(0.25),
-        stream(1, &[role::EXPERT]),
-    )
-    .expect("expert");
-    let mut world = stream(1, &[role::WORLD]);
-    run_simulated(&mdp, &mut learner, &mut expert, 60, &mut world, &mut ()).expect("session");
-    learner.diffs().clone()
 }

@@ -72,29 +72,42 @@ fn importance_weights_match_quadrature_on_the_circle() {
     assert!((post.weights().iter().sum::<f64>() - 1.0).abs() < 1e-12);
 }
 
-#[test]
-fn metropolis_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
-    // Rejuvenate at every update (n / r just below n) so the particles are pure MCMC output.
-    let noise = Noise::RidgeIntegrated(0.5);
-    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
-    let cfg = PosteriorConfig {
+/// 20,000 particles rejuvenated at every update (`n / r` just below `n`), so that they are pure
+/// MCMC output: 4 chains, thin 10.
+fn pure_mcmc() -> PosteriorConfig {
+    PosteriorConfig {
         ess_ratio: 1.0 + 1e-12,
         thin: 10,
         chains: 4,
         ..config(20_000)
-    };
+    }
+}
+
+/// Two judgments on the circle under `ridge-integrated` with `M = 1/2`: the rejuvenated
+/// particles' mean is the quadrature's within 0.03 in each coordinate. Returns the posterior.
+fn assert_circle_means(cfg: PosteriorConfig) -> Posterior {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
     let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
     let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
     assert!(report.rejuvenated);
-    assert!((post.ess() - post.n_particles() as f64).abs() < 1e-6);
-    let mean = post.mean();
-    for (j, &m) in mean.iter().enumerate() {
+    for (j, &m) in post.mean().iter().enumerate() {
         let exact = circle_expectation(&diffs, &noise, |w| w[j]);
         assert!(
             (m - exact).abs() < 0.03,
-            "circle coordinate {j}: chain {m} vs quadrature {exact}"
+            "{} / {}: circle coordinate {j}: chain {m} vs quadrature {exact}",
+            cfg.sampler,
+            cfg.proposal
         );
     }
+    post
+}
+
+#[test]
+fn metropolis_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
+    let cfg = pure_mcmc();
+    let post = assert_circle_means(cfg);
+    assert!((post.ess() - post.n_particles() as f64).abs() < 1e-6);
     let noise = Noise::Gaussian(0.2);
     let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4], &[0.2, 0.2, 0.2]]);
     let mut post = Posterior::prior(3, cfg, noise, &mut stream(5, &[])).unwrap();
@@ -533,21 +546,8 @@ mod lane {
 
     #[test]
     fn lane_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
-        let noise = Noise::RidgeIntegrated(0.5);
-        let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
-        let cfg = lanes(PosteriorConfig {
-            ess_ratio: 1.0 + 1e-12,
-            thin: 10,
-            chains: 4,
-            ..config(20_000)
-        });
-        let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
-        let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
-        assert!(report.rejuvenated);
-        for (j, &m) in post.mean().iter().enumerate() {
-            let exact = circle_expectation(&diffs, &noise, |w| w[j]);
-            assert!((m - exact).abs() < 0.03, "circle w[{j}]: {m} vs {exact}");
-        }
+        let cfg = lanes(pure_mcmc());
+        assert_circle_means(cfg);
         // every lane model, on the 2-sphere, with many judgments (several blocks)
         let rows: Vec<[f64; 3]> = (0..19)
             .map(|i| {
@@ -943,24 +943,8 @@ fn adaptive(cfg: PosteriorConfig) -> PosteriorConfig {
 fn adaptive_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
     // As the paper proposal's test, and on a concentrated posterior where the adaptation shrinks
     // the radius: the kept states still follow the posterior computed by quadrature.
-    let noise = Noise::RidgeIntegrated(0.5);
-    let diffs = diffs_of(2, &[&[0.6, -0.2], &[0.1, 0.5]]);
-    let cfg = adaptive(PosteriorConfig {
-        ess_ratio: 1.0 + 1e-12,
-        thin: 10,
-        chains: 4,
-        ..config(20_000)
-    });
-    let mut post = Posterior::prior(2, cfg, noise, &mut stream(3, &[])).unwrap();
-    let report = post.observe(&diffs, |c| stream(4, &[c as u64])).unwrap();
-    assert!(report.rejuvenated);
-    for (j, &m) in post.mean().iter().enumerate() {
-        let exact = circle_expectation(&diffs, &noise, |w| w[j]);
-        assert!(
-            (m - exact).abs() < 0.03,
-            "circle coordinate {j}: chain {m} vs quadrature {exact}"
-        );
-    }
+    let cfg = adaptive(pure_mcmc());
+    assert_circle_means(cfg);
     // Twelve judgments on the 2-sphere under a sharp Gaussian model.
     let noise = Noise::Gaussian(0.05);
     let rows: Vec<[f64; 3]> = (0..12)

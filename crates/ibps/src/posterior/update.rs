@@ -28,6 +28,7 @@
 
 use super::lanes::{self, W};
 use crate::noise::Noise;
+use crate::sphere;
 
 /// Particles per block of the first pass: the block's margins stay in the L1 cache between the
 /// dot products and the `ln P` loop.
@@ -39,25 +40,9 @@ fn total(acc: &[f64; W]) -> f64 {
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
-/// `<a, b>` with the operations of [`crate::sphere::dot`] in the same order (four partial sums
-/// over chunks of four, then the tail), inlined into the vectorised loop.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, ra) = a.as_chunks::<4>();
-    let (cb, rb) = b.as_chunks::<4>();
-    for (x, y) in ca.iter().zip(cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// `z_i = <row_i, d>` for the rows of `rows` (`z.len() * dim` numbers), each as [`dot`] computes
-/// it: four rows at a time on 256-bit vectors when the processor has them (AVX2), one at a time
-/// otherwise.
+/// `z_i = <row_i, d>` for the rows of `rows` (`z.len() * dim` numbers), each as
+/// [`crate::sphere::dot`] computes it: four rows at a time on 256-bit vectors when the processor
+/// has them (AVX2), one at a time otherwise.
 #[inline(always)]
 fn dots(rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
     let mut done = 0;
@@ -69,7 +54,7 @@ fn dots(rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
         .iter_mut()
         .zip(rows[done * dim..].chunks_exact(dim))
     {
-        *zi = dot(p, d);
+        *zi = sphere::dot(p, d);
     }
 }
 
@@ -100,7 +85,7 @@ mod avx2 {
     }
 
     /// The margins of the first `4 * (z.len() / 4)` rows, four rows at a time; returns how many
-    /// it computed. Lane `k` of row `i`'s accumulator is [`super::dot`]'s `acc[k]`: the same
+    /// it computed. Lane `k` of row `i`'s accumulator is [`crate::sphere::dot`]'s `acc[k]`: the same
     /// products and sums in the same order, then `(acc[0] + acc[1]) + (acc[2] + acc[3])` for four
     /// rows at once by a horizontal add and a swap of halves, then the scalar tail.
     #[inline(always)]
@@ -434,12 +419,6 @@ mod tests {
                 let mut got = vec![f64::NAN; n];
                 margins(&points, dim, &d, &mut got);
                 assert_eq!(bits(&got), bits(&want), "dim {dim}, n {n}");
-                // and without vector instructions
-                let mut plain = vec![f64::NAN; n];
-                for (z, p) in plain.iter_mut().zip(points.chunks_exact(dim)) {
-                    *z = dot(p, &d);
-                }
-                assert_eq!(bits(&plain), bits(&want), "dim {dim}, n {n}");
             }
         }
     }

@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
 """Compares two results files of the same study setting by setting: the mean fraction of the
 optimum over t = 1..T (the area under a run's learning curve, as `ibps table` reports it), with
-the difference B - A and its 95% interval over runs, paired by run (run r of both files uses the
-same seed) and unpaired (Welch).
+the difference B - A and three 95% intervals over runs: paired by run (run r of both files uses
+the same seed) with the percentile bootstrap that `ibps table` uses for its intervals (10,000
+resamples, fixed seed, as scripts/contrast.py), paired with Student's t, and unpaired with
+Welch's t.
 
     python3 scripts/compare-auc.py results/gridworld-sensitivity.jsonl \
         results/gridworld-sensitivity-lanes.jsonl
 """
 import json
 import math
+import random
 import sys
 from collections import defaultdict
 
@@ -43,22 +46,33 @@ def t975(df):
     return T975[keys[-1]] if keys else T975[2]
 
 
+def bootstrap(xs):
+    n = len(xs)
+    rng = random.Random(0)
+    boot = sorted(sum(xs[rng.randrange(n)] for _ in range(n)) / n for _ in range(10_000))
+    return boot[249], boot[9749]
+
+
 def main():
     a, b = auc(sys.argv[1]), auc(sys.argv[2])
-    print(f"| setting | A: {sys.argv[1]} | B: {sys.argv[2]} | B - A paired | B - A Welch |")
-    print("|---|---|---|---|---|")
+    print(f"| setting | A: {sys.argv[1]} | B: {sys.argv[2]} | B - A paired, bootstrap "
+          "| B - A paired, t | B - A Welch |")
+    print("|---|---|---|---|---|---|")
     for setting in a:
         runs = sorted(set(a[setting]) & set(b.get(setting, {})))
         xa = [a[setting][r] for r in runs]
         xb = [b[setting][r] for r in runs]
         (ma, sa), (mb, sb) = mean_sd(xa), mean_sd(xb)
         n = len(runs)
-        md, sd = mean_sd([y - x for x, y in zip(xa, xb)])
+        diffs = [y - x for x, y in zip(xa, xb)]
+        md, sd = mean_sd(diffs)
+        blo, bhi = bootstrap(diffs)
         hp = t975(n - 1) * sd / math.sqrt(n)
         se = math.sqrt(sa**2 / n + sb**2 / n)
         df = se**4 / ((sa**2 / n) ** 2 / (n - 1) + (sb**2 / n) ** 2 / (n - 1))
         hw = t975(int(df)) * se
-        print(f"| {setting} | {ma:.3f} | {mb:.3f} | {md:+.3f} [{md - hp:+.3f}, {md + hp:+.3f}] "
+        print(f"| {setting} | {ma:.3f} | {mb:.3f} | {md:+.3f} [{blo:+.3f}, {bhi:+.3f}] "
+              f"| {md:+.3f} [{md - hp:+.3f}, {md + hp:+.3f}] "
               f"| {mb - ma:+.3f} [{mb - ma - hw:+.3f}, {mb - ma + hw:+.3f}] |")
 
 

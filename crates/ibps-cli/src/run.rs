@@ -20,6 +20,10 @@ pub struct RunArgs {
     /// An ibps-mdp/1 file (default: the paper's built-in 5 x 5 grid world).
     #[arg(long, requires = "utility")]
     pub mdp: Option<PathBuf>,
+    /// A pool of candidate behaviours: an ibps-pool/1 file or a .npy array of shape [N, D]
+    /// (one row of D features per candidate); the learner asks about candidates of the pool.
+    #[arg(long, requires = "utility", conflicts_with_all = ["mdp", "grid", "tiles"])]
+    pub pool: Option<PathBuf>,
     /// The built-in grid world's side N (N x N cells, start in the centre, goal in the
     /// upper-right corner; default 5, the paper's).
     #[arg(long, conflicts_with = "mdp")]
@@ -27,7 +31,7 @@ pub struct RunArgs {
     /// Describe the grid's cells by a K x K tiling (D = K^2) instead of one-hot cells.
     #[arg(long, conflicts_with = "mdp")]
     pub tiles: Option<usize>,
-    /// The expert's true utility, an ibps-utility/1 file (required with --mdp).
+    /// The expert's true utility, an ibps-utility/1 file (required with --mdp and --pool).
     #[arg(long)]
     pub utility: Option<PathBuf>,
     /// Independent runs.
@@ -67,12 +71,16 @@ pub fn run(args: RunArgs) -> Result<()> {
     let settings = Settings::try_from(&args.learn)?;
     anyhow::ensure!(args.runs > 0, "--runs must be at least 1");
     let expert_noise = args.expert_noise.checked()?;
-    let environment = match (&args.mdp, &args.utility) {
-        (Some(m), Some(u)) => EnvSpec::File {
+    let environment = match (&args.mdp, &args.pool, &args.utility) {
+        (Some(m), _, Some(u)) => EnvSpec::File {
             mdp: m.clone(),
             utility: u.clone(),
         },
-        (None, Some(_)) => anyhow::bail!("--utility needs --mdp"),
+        (None, Some(p), Some(u)) => EnvSpec::Pool {
+            pool: p.clone(),
+            utility: u.clone(),
+        },
+        (None, None, Some(_)) => anyhow::bail!("--utility needs --mdp or --pool"),
         _ => EnvSpec::Gridworld {
             utility: GridUtility::Distance,
             size: args.grid,
@@ -141,6 +149,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     if !temporary {
         // A short summary for a person at the terminal.
         let file = ResultsFile::read(&out)?;
+        let random = file
+            .header
+            .settings
+            .first()
+            .and_then(|s| s.random_true_utility);
         for r in 0..args.runs {
             let recs: Vec<_> = file
                 .lines
@@ -151,6 +164,19 @@ pub fn run(args: RunArgs) -> Result<()> {
             if let Some(last) = recs.last() {
                 let errors = recs.iter().filter(|x| x.expert_error).count();
                 let ms: f64 = recs.iter().map(|x| x.select_ms).sum::<f64>() / recs.len() as f64;
+                if let Some(random) = random {
+                    let span = last.optimal_true_utility - random;
+                    let normalised = if span > 0.0 {
+                        format!("{:.1}%", 100.0 * (last.true_utility - random) / span)
+                    } else {
+                        "n/a: every candidate is equally good".into()
+                    };
+                    eprintln!(
+                        "run {r}: true utility {:.4}, pool mean {random:.4}, best {:.4}: {normalised} of the way from the mean to the best after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
+                        last.true_utility, last.optimal_true_utility, last.interaction
+                    );
+                    continue;
+                }
                 eprintln!(
                     "run {r}: true utility {:.4} of optimal {:.4} ({:.1}%) after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
                     last.true_utility,

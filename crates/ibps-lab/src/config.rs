@@ -470,7 +470,7 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         let p = parse(&text, &[]).expect("valid");
         let world = p.settings[0].environment.build(Path::new(".")).unwrap();
         assert_eq!(
-            (world.env.model().n_states(), world.env.model().dim()),
+            (world.env.model().unwrap().n_states(), world.env.dim()),
             (400, 16)
         );
         assert_eq!(world.name, "gridworld 20x20, 4x4 tiles, w* ~ 2^-d");

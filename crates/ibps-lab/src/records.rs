@@ -46,6 +46,11 @@ pub struct SettingHeader {
     pub learner: Settings,
     /// The teacher's true utility `w*`, unit-normalised.
     pub true_utility: Vec<f64>,
+    /// The true utility of a uniformly random behaviour, where it is known (for a pool, the
+    /// mean of `<w*, u_c>` over its candidates): with `optimal_true_utility` it normalises a
+    /// curve, `(u - random) / (optimal - random)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_true_utility: Option<f64>,
     /// How to draw the states, when the environment has a layout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layout: Option<Layout>,

@@ -27,6 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
+use ibps::pool::{PoolLearner, PoolRecorder, PoolStep, run_pool_simulated};
 use ibps::rng::{derive, role, stream};
 use ibps::{InteractionRecord, Learner, Recorder, Step, run_simulated};
 use rayon::prelude::*;
@@ -36,7 +37,7 @@ use crate::records::{
     FORMAT, Failure, Header, ResultsFile, Row, SettingHeader, Shard, canonical, canonical_failures,
     complete_runs, write_atomically,
 };
-use crate::world::World;
+use crate::world::{Env, World};
 
 /// How to run a sweep.
 #[derive(Debug, Clone)]
@@ -92,9 +93,10 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 teacher: s.teacher.clone(),
                 learner: s.learner.clone(),
                 true_utility: w.w_star.clone(),
+                random_true_utility: w.random_utility,
                 layout: w.layout.clone(),
                 state_names: w.state_names.clone(),
-                warning: ibps::dimension_warning(w.env.model().dim(), s.learner.particles),
+                warning: ibps::dimension_warning(w.env.dim(), s.learner.particles),
             })
             .collect(),
     }
@@ -113,14 +115,19 @@ pub fn run_one(
     on_interaction: &(dyn Fn(&InteractionRecord) + Sync),
 ) -> Result<Vec<Row>> {
     let seed = run_seed(plan.seed, run);
-    let mut learner = Learner::new(world.env.model().clone(), setting.learner.clone(), seed)?;
+    let model = match &world.env {
+        Env::Model(env) => &**env,
+        Env::Pool(pool) => {
+            return run_one_pool(plan, setting, world, pool, run, timing, on_interaction);
+        }
+    };
+    let mut learner = Learner::new(model.model().clone(), setting.learner.clone(), seed)?;
     // The teacher's state utilities come from the model's features (a myopic teacher on tiles
     // or hand-written features weighs `<w*, phi(s)>`, not `w*[s]`).
-    let mut expert = setting.teacher.build_for(
-        world.env.model(),
-        &world.w_star,
-        stream(seed, &[role::EXPERT]),
-    )?;
+    let mut expert =
+        setting
+            .teacher
+            .build_for(model.model(), &world.w_star, stream(seed, &[role::EXPERT]))?;
     let mut world_rng = stream(seed, &[role::WORLD]);
     let record_mean = plan.posterior.records(run);
     // The expert's own (normalised) `w*` scores the answers, as the expert judges by it.
@@ -146,13 +153,60 @@ pub fn run_one(
         });
     };
     run_simulated(
-        &world.env,
+        model,
         &mut learner,
         &mut *expert,
         plan.interactions,
         &mut world_rng,
         &mut observer,
     )?;
+    Ok(rows)
+}
+
+/// [`run_one`] for a setting taught over a pool.
+fn run_one_pool(
+    plan: &Plan,
+    setting: &Setting,
+    world: &World,
+    pool: &ibps::Pool,
+    run: usize,
+    timing: bool,
+    on_interaction: &(dyn Fn(&InteractionRecord) + Sync),
+) -> Result<Vec<Row>> {
+    if matches!(setting.teacher, ibps::TeacherSpec::Myopic { .. }) {
+        bail!(
+            "a myopic teacher weighs the states of a trajectory, and a pool's candidates have none: \
+             choose another teacher"
+        );
+    }
+    let seed = run_seed(plan.seed, run);
+    let mut learner = PoolLearner::new(pool.clone(), setting.learner.clone(), seed)?;
+    let mut expert = setting
+        .teacher
+        .build(&world.w_star, stream(seed, &[role::EXPERT]))?;
+    let record_mean = plan.posterior.records(run);
+    let w_star = expert
+        .true_utility()
+        .map_or_else(|| world.w_star.clone(), <[f64]>::to_vec);
+    let recorder = PoolRecorder::new(pool, &w_star)?;
+    let mut rows = Vec::with_capacity(plan.interactions);
+    let mut observer = |l: &PoolLearner, step: &PoolStep<'_>| {
+        let mut record = recorder.record(l, step);
+        if !timing {
+            record.select_ms = 0.0;
+            record.update_ms = 0.0;
+        }
+        on_interaction(&record);
+        rows.push(Row {
+            setting: setting.label.clone(),
+            run,
+            seed,
+            posterior_mean: record_mean.then(|| l.posterior_mean()),
+            goal_visits: None,
+            record,
+        });
+    };
+    run_pool_simulated(&mut learner, &mut *expert, plan.interactions, &mut observer)?;
     Ok(rows)
 }
 

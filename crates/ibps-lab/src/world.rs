@@ -47,6 +47,16 @@ pub enum EnvSpec {
         /// The true-utility file.
         utility: PathBuf,
     },
+    /// A pool of candidate behaviours (an `ibps-pool/1` file or a `.npy` array of shape
+    /// `[N, D]`) and an `ibps-utility/1` file of `D` weights (paths relative to the sweep file):
+    /// the learner asks about candidates of the pool, and rows score the candidate it would
+    /// answer with. The header's `random_true_utility` is the pool's mean true utility.
+    Pool {
+        /// The pool file.
+        pool: PathBuf,
+        /// The true-utility file.
+        utility: PathBuf,
+    },
     /// The reaching robot of section 3.1 (`ibps::env::reaching`): demonstrations run in the
     /// simulator, the learner plans in a tabular model estimated from it once per setting, and
     /// every row carries `goal_visits` (Fig. 1.b). The teacher's `w*` is
@@ -87,10 +97,37 @@ impl Default for EnvSpec {
 /// The goal-visits metric of an environment, evaluated on the learner after each interaction.
 pub type GoalVisits = Box<dyn Fn(&ibps::Learner) -> f64 + Send + Sync>;
 
+/// What a setting's learner is taught over.
+pub enum Env {
+    /// A tabular world: the core's world rolls out demonstrations; its `model()` is what the
+    /// learner plans with.
+    Model(Box<ibps::World>),
+    /// A pool of candidate behaviours.
+    Pool(ibps::Pool),
+}
+
+impl Env {
+    /// The utility dimension `D`.
+    pub fn dim(&self) -> usize {
+        match self {
+            Env::Model(w) => w.model().dim(),
+            Env::Pool(p) => p.dim(),
+        }
+    }
+
+    /// The tabular model, for a tabular world.
+    pub fn model(&self) -> Option<&ibps::Mdp> {
+        match self {
+            Env::Model(w) => Some(w.model()),
+            Env::Pool(_) => None,
+        }
+    }
+}
+
 /// A built environment: what demonstrates, the teacher's `w*`, and how to draw it.
 pub struct World {
-    /// The core's world: rolls out demonstrations; its `model()` is what the learner plans with.
-    pub env: ibps::World,
+    /// The world the learner is taught over.
+    pub env: Env,
     /// The true utility, unit-normalised.
     pub w_star: Vec<f64>,
     /// A human-readable name.
@@ -101,6 +138,8 @@ pub struct World {
     pub state_names: Option<Vec<String>>,
     /// The goal-visits metric, for environments that have one.
     pub goal_visits: Option<GoalVisits>,
+    /// The true utility of a uniformly random behaviour, where it is known (a pool's mean).
+    pub random_utility: Option<f64>,
 }
 
 impl World {
@@ -109,7 +148,9 @@ impl World {
     /// # Errors
     /// None today; building goes through the core's [`WorldSpec`].
     pub fn from_model(model: ibps::Mdp, w_star: Vec<f64>, name: String) -> Result<World> {
-        let env = WorldSpec::Model(model).build(&mut stream(0, &[]))?;
+        let env = WorldSpec::Model(model)
+            .build(&mut stream(0, &[]))?
+            .into_model()?;
         Ok(World::new(env, w_star, name, true))
     }
 
@@ -120,10 +161,11 @@ impl World {
             state_names: (!names_if_one_hot || model.dim() == model.n_states())
                 .then(|| model.state_names().map(<[String]>::to_vec))
                 .flatten(),
-            env,
+            env: Env::Model(Box::new(env)),
             w_star,
             name,
             goal_visits: None,
+            random_utility: None,
         }
     }
 }
@@ -146,7 +188,8 @@ impl EnvSpec {
                     size: n,
                     tiles: *tiles,
                 }
-                .build(&mut stream(0, &[]))?;
+                .build(&mut stream(0, &[]))?
+                .into_model()?;
                 let g = GridWorld::square(n);
                 let (w_star, what) = match utility {
                     GridUtility::Distance => (g.true_utility_tiled(*tiles)?, "w* ~ 2^-d"),
@@ -168,6 +211,7 @@ impl EnvSpec {
                     model_samples: *model_samples,
                 }
                 .build(&mut stream(*model_seed, &[]))
+                .and_then(ibps::env::Built::into_model)
                 .context("cannot estimate the reaching robot's model")?;
                 let (robot, rollouts) = (*robot, *goal_rollouts);
                 let metric = move |l: &ibps::Learner| {
@@ -189,6 +233,28 @@ impl EnvSpec {
                 let w_star = ibps::mdp::load_utility(&u, model.dim())
                     .with_context(|| format!("cannot load the utility {}", u.display()))?;
                 World::from_model(model, w_star, mdp.display().to_string())
+            }
+            EnvSpec::Pool { pool, utility } => {
+                let (p, u) = (base_dir.join(pool), base_dir.join(utility));
+                let candidates = ibps::pool::load_pool(&p)
+                    .with_context(|| format!("cannot load the pool {}", p.display()))?;
+                let w_star = ibps::mdp::load_utility(&u, candidates.dim())
+                    .with_context(|| format!("cannot load the utility {}", u.display()))?;
+                let mean = ibps::pool::PoolRecorder::new(&candidates, &w_star)?.mean;
+                Ok(World {
+                    name: format!(
+                        "{} ({} candidates, D = {})",
+                        pool.display(),
+                        candidates.len(),
+                        candidates.dim()
+                    ),
+                    env: Env::Pool(candidates),
+                    w_star,
+                    layout: None,
+                    state_names: None,
+                    goal_visits: None,
+                    random_utility: Some(mean),
+                })
             }
         }
     }

@@ -83,6 +83,7 @@ impl EnvironmentSpec {
             EnvironmentSpec::Reaching {} => WorldSpec::reaching(),
         };
         spec.build(&mut stream(seed, &role::MODEL))
+            .and_then(ibps::env::Built::into_model)
             .map_err(|e| match self {
                 EnvironmentSpec::Gridworld { .. } => {
                     AppError::Invalid(format!("the grid world is invalid: {e}"))

@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::belief::{Archive, Belief, Judgment};
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
 use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
@@ -258,38 +259,12 @@ fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
 
-/// One judgment: `winner > loser`, as indices into the archive's trajectories.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Judgment {
-    /// The preferred trajectory.
-    pub winner: usize,
-    /// The other one.
-    pub loser: usize,
-}
-
-/// Every demonstrated trajectory and every judgment so far, in order (`U_t`).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Archive {
-    /// Feature vectors of the demonstrations, `u_0` first.
-    pub trajectories: Vec<Vec<f64>>,
-    /// The verdict given on each demonstration after `u_0` (`verdicts[k]` is on trajectory `k + 1`).
-    pub verdicts: Vec<Verdict>,
-    /// The judgments, in order.
-    pub judgments: Vec<Judgment>,
-    /// Index of the best-so-far trajectory.
-    pub best: usize,
-}
-
 /// The IBPS learner for one tabular model.
 #[derive(Debug, Clone)]
 pub struct Learner {
     mdp: Mdp,
     settings: Settings,
-    seed: u64,
-    posterior: Posterior,
-    archive: Archive,
-    diffs: Diffs,
-    last_update: Option<UpdateReport>,
+    belief: Belief,
 }
 
 impl Learner {
@@ -298,23 +273,11 @@ impl Learner {
     /// # Errors
     /// [`Error::Config`] for invalid settings.
     pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
-        settings.validate()?;
-        let dim = mdp.dim();
-        check_memory(dim, settings.particles)?;
-        let posterior = Posterior::prior(
-            dim,
-            settings.posterior(),
-            settings.agent_noise,
-            &mut stream(seed, &[role::PRIOR]),
-        )?;
+        let belief = Belief::new(mdp.dim(), &settings, seed)?;
         Ok(Learner {
             mdp,
             settings,
-            seed,
-            posterior,
-            archive: Archive::default(),
-            diffs: Diffs::new(dim),
-            last_update: None,
+            belief,
         })
     }
 
@@ -328,43 +291,41 @@ impl Learner {
     }
     /// The seed.
     pub fn seed(&self) -> u64 {
-        self.seed
+        self.belief.seed()
+    }
+    /// What the learner believes: archive, judgments, posterior.
+    pub fn belief(&self) -> &Belief {
+        &self.belief
     }
     /// The posterior.
     pub fn posterior(&self) -> &Posterior {
-        &self.posterior
+        self.belief.posterior()
     }
     /// The archive `U_t`.
     pub fn archive(&self) -> &Archive {
-        &self.archive
+        self.belief.archive()
     }
     /// The judgments so far as the posterior sees them: difference vectors `winner - loser` (and
     /// `new - best` for "can't tell" answers), in the order they were given.
     pub fn diffs(&self) -> &Diffs {
-        &self.diffs
+        self.belief.diffs()
     }
     /// What the last judgment's update did.
     pub fn last_update(&self) -> Option<UpdateReport> {
-        self.last_update
+        self.belief.last_update()
     }
     /// Number of demonstrations told so far (`u_0` included).
     pub fn n_demonstrations(&self) -> usize {
-        self.archive.trajectories.len()
+        self.belief.n_demonstrations()
     }
     /// The best-so-far trajectory's features, once there is one.
     pub fn u_best(&self) -> Option<&[f64]> {
-        self.archive
-            .trajectories
-            .get(self.archive.best)
-            .map(Vec::as_slice)
+        self.belief.u_best()
     }
 
     /// The random stream for `role` at the current step.
     fn step_stream(&self, role: u64, extra: u64) -> Rng64 {
-        stream(
-            self.seed,
-            &[role, self.archive.trajectories.len() as u64, extra],
-        )
+        stream(self.seed(), &[role, self.n_demonstrations() as u64, extra])
     }
 
     /// What to demonstrate next: a uniformly random behaviour first, then the selected policy.
@@ -391,7 +352,7 @@ impl Learner {
         select_with(
             self.settings.strategy,
             &self.mdp,
-            &self.posterior,
+            self.posterior(),
             u_best,
             &self.settings.select(),
             &mut rng,
@@ -416,92 +377,7 @@ impl Learner {
     /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u`; [`Error::Inconsistent`] when the
     /// judgments admit no utility (the learner is then left as it was before the call).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
-        if u.len() != self.mdp.dim() {
-            return Err(Error::Dimension {
-                what: "trajectory features",
-                got: u.len(),
-                expected: self.mdp.dim(),
-            });
-        }
-        if let Some(i) = u.iter().position(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                format!("u[{i}]"),
-                format!("{} is not finite", u[i]),
-            ));
-        }
-        let first = self.archive.trajectories.is_empty();
-        let verdict = match (first, verdict) {
-            (true, None) => {
-                self.archive.trajectories.push(u.to_vec());
-                return Ok(None);
-            }
-            (true, Some(_)) => {
-                return Err(Error::OutOfTurn(
-                    "the first demonstration takes no verdict".into(),
-                ));
-            }
-            (false, None) => {
-                return Err(Error::OutOfTurn(
-                    "a demonstration after the first needs a verdict".into(),
-                ));
-            }
-            (false, Some(v)) => v,
-        };
-        let new = self.archive.trajectories.len();
-        let best = self.archive.best;
-        let judgment = match verdict {
-            Verdict::Better => Some(Judgment {
-                winner: new,
-                loser: best,
-            }),
-            Verdict::Worse => Some(Judgment {
-                winner: best,
-                loser: new,
-            }),
-            Verdict::CantTell => None,
-        };
-        let report = if verdict == Verdict::CantTell && self.settings.cant_tell > 0.0 {
-            // The three-answer model: "can't tell" says the margin is small.
-            let mut diffs = self.diffs.clone();
-            diffs.push_cant_tell(u, &self.archive.trajectories[best]);
-            let mut posterior = self.posterior.clone();
-            let (seed, step) = (self.seed, new as u64);
-            let report =
-                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
-            self.posterior = posterior;
-            self.diffs = diffs;
-            Some(report)
-        } else if let Some(j) = judgment {
-            let mut diffs = self.diffs.clone();
-            let winner = if j.winner == new {
-                u
-            } else {
-                &self.archive.trajectories[j.winner]
-            };
-            let loser = if j.loser == new {
-                u
-            } else {
-                &self.archive.trajectories[j.loser]
-            };
-            diffs.push(winner, loser);
-            let mut posterior = self.posterior.clone();
-            let (seed, step) = (self.seed, new as u64);
-            let report =
-                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
-            self.posterior = posterior;
-            self.diffs = diffs;
-            self.archive.judgments.push(j);
-            Some(report)
-        } else {
-            None
-        };
-        self.archive.trajectories.push(u.to_vec());
-        self.archive.verdicts.push(verdict);
-        if verdict == Verdict::Better {
-            self.archive.best = new;
-        }
-        self.last_update = report;
-        Ok(report)
+        self.belief.tell(u, verdict)
     }
 
     /// Rebuilds a learner by replaying an archive's demonstrations and verdicts: the result is the
@@ -524,29 +400,19 @@ impl Learner {
 
     /// The (demonstration, verdict) sequence that [`Learner::replay`] takes.
     pub fn history(&self) -> Vec<(Vec<f64>, Option<Verdict>)> {
-        self.archive
-            .trajectories
-            .iter()
-            .enumerate()
-            .map(|(i, u)| {
-                (
-                    u.clone(),
-                    i.checked_sub(1).map(|k| self.archive.verdicts[k]),
-                )
-            })
-            .collect()
+        self.belief.history()
     }
 
     /// The posterior mean utility `w_bar`.
     pub fn posterior_mean(&self) -> Vec<f64> {
-        self.posterior.mean()
+        self.posterior().mean()
     }
 
     /// The current answer: the policy maximising EU (Policy Iteration on `<w_bar, phi>`).
     pub fn best_policy(&self) -> Policy {
         let reward = self
             .mdp
-            .reward(&self.posterior.mean())
+            .reward(&self.posterior().mean())
             .expect("posterior has the MDP's dimension");
         policy_iteration(&self.mdp, &reward, &self.settings.select().pi())
             .expect("validated settings")

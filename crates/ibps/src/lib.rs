@@ -27,6 +27,7 @@
 //! # Ok::<(), ibps::Error>(())
 //! ```
 
+pub mod belief;
 pub mod criteria;
 pub mod env;
 pub mod error;
@@ -35,6 +36,7 @@ pub mod learner;
 pub mod mdp;
 pub mod metrics;
 pub mod noise;
+pub mod pool;
 pub mod posterior;
 pub mod rng;
 pub mod select;
@@ -51,6 +53,7 @@ pub use learner::{
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
+pub use pool::{Pool, PoolLearner};
 pub use posterior::{Posterior, PosteriorConfig, Proposal, Sampler};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
 pub use teacher::{FallibleExpert, TeacherSpec};

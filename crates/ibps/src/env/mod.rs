@@ -8,4 +8,4 @@ pub mod world;
 
 pub use gridworld::GridWorld;
 pub use reaching::{ReachingRobot, ReachingWorld};
-pub use world::{World, WorldSpec};
+pub use world::{Built, World, WorldSpec};

@@ -8,8 +8,9 @@ use rand::Rng;
 
 use super::gridworld::GridWorld;
 use super::reaching::{self, Pose, ReachingRobot, ReachingWorld};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::mdp::{Behaviour, Environment, Layout, Mdp, sample_trajectory};
+use crate::pool::Pool;
 use crate::rng::Rng64;
 
 /// A world a learner can be taught in.
@@ -34,6 +35,35 @@ pub enum WorldSpec {
         /// Simulated transitions the model is estimated from.
         model_samples: usize,
     },
+    /// A pool of candidate behaviours given by their features (no model: the learner chooses
+    /// among them, [`crate::PoolLearner`]).
+    Pool(Pool),
+}
+
+/// What a [`WorldSpec`] builds: a tabular world, or a pool.
+#[derive(Debug, Clone)]
+pub enum Built {
+    /// A tabular world (grid world, model, reaching robot).
+    Model(Box<World>),
+    /// A pool of candidate behaviours.
+    Pool(Pool),
+}
+
+impl Built {
+    /// The tabular world.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for a pool, which has no model to plan in.
+    pub fn into_model(self) -> Result<World> {
+        match self {
+            Built::Model(w) => Ok(*w),
+            Built::Pool(_) => Err(Error::Config {
+                name: "environment",
+                message: "a pool of candidate behaviours has no model to plan in;                           teach it with a pool learner"
+                    .into(),
+            }),
+        }
+    }
 }
 
 impl WorldSpec {
@@ -50,8 +80,8 @@ impl WorldSpec {
     ///
     /// # Errors
     /// An invalid grid (size, tiles) or model estimation.
-    pub fn build(&self, model_rng: &mut Rng64) -> Result<World> {
-        Ok(match self {
+    pub fn build(&self, model_rng: &mut Rng64) -> Result<Built> {
+        Ok(Built::Model(Box::new(match self {
             WorldSpec::Gridworld { size, tiles } => {
                 let tiling = tiles.map_or_else(String::new, |k| format!(", {k}x{k} tiles"));
                 World {
@@ -76,7 +106,8 @@ impl WorldSpec {
                     name: format!("reaching robot, model from {model_samples} transitions"),
                 }
             }
-        })
+            WorldSpec::Pool(pool) => return Ok(Built::Pool(pool.clone())),
+        })))
     }
 }
 
@@ -163,6 +194,7 @@ mod tests {
             tiles: Some(3),
         }
         .build(&mut stream(1, &[]))
+        .and_then(Built::into_model)
         .unwrap();
         assert_eq!((grid.model().n_states(), grid.model().dim()), (36, 9));
         assert!(grid.robot().is_none() && grid.layout().is_some());
@@ -172,6 +204,7 @@ mod tests {
             model_samples: 2_000,
         }
         .build(&mut stream(1, &[]))
+        .and_then(Built::into_model)
         .unwrap();
         assert_eq!(reach.model().n_states(), reaching::N_STATES);
         assert!(reach.robot().is_some());

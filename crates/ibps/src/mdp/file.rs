@@ -90,7 +90,7 @@ pub struct MdpFile {
     pub layout: Option<Layout>,
 }
 
-fn json_error(e: &serde_json::Error) -> Error {
+pub(crate) fn json_error(e: &serde_json::Error) -> Error {
     // serde_json's message ends with the place, which `Error::Json` prints first.
     let text = e.to_string();
     let place = format!(" at line {} column {}", e.line(), e.column());

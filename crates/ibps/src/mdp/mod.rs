@@ -23,7 +23,7 @@
 //! states, when Gauss-Seidel sweeps bring it within [`ITERATIVE_TOLERANCE`] of the value scale
 //! (near-ties that close are then broken by the lowest action index, as exact ties are).
 
-mod file;
+pub(crate) mod file;
 mod rollout;
 mod solve;
 

@@ -1,0 +1,235 @@
+//! What a learner believes from what it was told: the archive of demonstrations and verdicts,
+//! the judgments as the posterior sees them, and the posterior itself (docs/algorithm.md §3, §6).
+//!
+//! [`Belief`] is the part every learner shares, whatever its behaviours are: the tabular
+//! [`crate::Learner`] (behaviours are policies of an MDP) and the [`crate::pool::PoolLearner`]
+//! (behaviours are the candidates of a pool) both record a demonstration by its feature vector
+//! `u` and a verdict on it against the best so far, and update one posterior the same way.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::expert::Verdict;
+use crate::learner::{Settings, check_memory};
+use crate::mdp::MAX_FEATURE;
+use crate::posterior::{Diffs, Posterior, UpdateReport};
+use crate::rng::{role, stream};
+
+/// One judgment: `winner > loser`, as indices into the archive's trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Judgment {
+    /// The preferred trajectory.
+    pub winner: usize,
+    /// The other one.
+    pub loser: usize,
+}
+
+/// Every demonstrated trajectory and every judgment so far, in order (`U_t`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Archive {
+    /// Feature vectors of the demonstrations, `u_0` first.
+    pub trajectories: Vec<Vec<f64>>,
+    /// The verdict given on each demonstration after `u_0` (`verdicts[k]` is on trajectory `k + 1`).
+    pub verdicts: Vec<Verdict>,
+    /// The judgments, in order.
+    pub judgments: Vec<Judgment>,
+    /// Index of the best-so-far trajectory.
+    pub best: usize,
+}
+
+/// The archive, the judgments and the posterior of one learning session.
+#[derive(Debug, Clone)]
+pub struct Belief {
+    seed: u64,
+    cant_tell: f64,
+    posterior: Posterior,
+    archive: Archive,
+    diffs: Diffs,
+    last_update: Option<UpdateReport>,
+}
+
+impl Belief {
+    /// The prior belief over utilities of dimension `dim`: particles drawn from the seed's prior
+    /// stream.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for invalid settings or a particle cloud too large for memory.
+    pub fn new(dim: usize, settings: &Settings, seed: u64) -> Result<Belief> {
+        settings.validate()?;
+        check_memory(dim, settings.particles)?;
+        let posterior = Posterior::prior(
+            dim,
+            settings.posterior(),
+            settings.agent_noise,
+            &mut stream(seed, &[role::PRIOR]),
+        )?;
+        Ok(Belief {
+            seed,
+            cant_tell: settings.cant_tell,
+            posterior,
+            archive: Archive::default(),
+            diffs: Diffs::new(dim),
+            last_update: None,
+        })
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// The utility dimension `D`.
+    pub fn dim(&self) -> usize {
+        self.diffs.dim
+    }
+    /// The posterior.
+    pub fn posterior(&self) -> &Posterior {
+        &self.posterior
+    }
+    /// The archive `U_t`.
+    pub fn archive(&self) -> &Archive {
+        &self.archive
+    }
+    /// The judgments as the posterior sees them: difference vectors `winner - loser` (and
+    /// `new - best` for "can't tell" answers), in the order they were given.
+    pub fn diffs(&self) -> &Diffs {
+        &self.diffs
+    }
+    /// What the last judgment's update did.
+    pub fn last_update(&self) -> Option<UpdateReport> {
+        self.last_update
+    }
+    /// Number of demonstrations told so far (`u_0` included).
+    pub fn n_demonstrations(&self) -> usize {
+        self.archive.trajectories.len()
+    }
+    /// The best-so-far trajectory's features, once there is one.
+    pub fn u_best(&self) -> Option<&[f64]> {
+        self.archive
+            .trajectories
+            .get(self.archive.best)
+            .map(Vec::as_slice)
+    }
+
+    /// Checks a demonstration's features: `D` numbers, each finite and at most
+    /// [`MAX_FEATURE`] in magnitude.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] or [`Error::Invalid`] naming `u[i]`.
+    pub fn check(&self, u: &[f64]) -> Result<()> {
+        if u.len() != self.dim() {
+            return Err(Error::Dimension {
+                what: "trajectory features",
+                got: u.len(),
+                expected: self.dim(),
+            });
+        }
+        if let Some(i) = u.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                format!("u[{i}]"),
+                format!("{} is not finite", u[i]),
+            ));
+        }
+        if let Some(i) = u.iter().position(|x| x.abs() > MAX_FEATURE) {
+            return Err(Error::invalid(
+                format!("u[{i}]"),
+                format!(
+                    "{:e} is too large: features must be at most {MAX_FEATURE:e} in magnitude",
+                    u[i]
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Records a demonstration `u` and, except for the first, the verdict on it against the best
+    /// so far; updates the posterior.
+    ///
+    /// # Errors
+    /// [`Error::OutOfTurn`] for a verdict on the first demonstration or none on a later one;
+    /// the errors of [`Belief::check`]; [`Error::Inconsistent`] when the judgments admit no
+    /// utility (the belief is then left as it was before the call).
+    pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
+        self.check(u)?;
+        let first = self.archive.trajectories.is_empty();
+        let verdict = match (first, verdict) {
+            (true, None) => {
+                self.archive.trajectories.push(u.to_vec());
+                return Ok(None);
+            }
+            (true, Some(_)) => {
+                return Err(Error::OutOfTurn(
+                    "the first demonstration takes no verdict".into(),
+                ));
+            }
+            (false, None) => {
+                return Err(Error::OutOfTurn(
+                    "a demonstration after the first needs a verdict".into(),
+                ));
+            }
+            (false, Some(v)) => v,
+        };
+        let new = self.archive.trajectories.len();
+        let best = self.archive.best;
+        let judgment = match verdict {
+            Verdict::Better => Some(Judgment {
+                winner: new,
+                loser: best,
+            }),
+            Verdict::Worse => Some(Judgment {
+                winner: best,
+                loser: new,
+            }),
+            Verdict::CantTell => None,
+        };
+        let mut diffs = self.diffs.clone();
+        if verdict == Verdict::CantTell && self.cant_tell > 0.0 {
+            // The three-answer model: "can't tell" says the margin is small.
+            diffs.push_cant_tell(u, &self.archive.trajectories[best]);
+        } else if let Some(j) = judgment {
+            let side = |k: usize| {
+                if k == new {
+                    u
+                } else {
+                    &self.archive.trajectories[k]
+                }
+            };
+            diffs.push(side(j.winner), side(j.loser));
+        }
+        let report = if diffs.len() > self.diffs.len() {
+            let mut posterior = self.posterior.clone();
+            let (seed, step) = (self.seed, new as u64);
+            let report =
+                posterior.observe(&diffs, |c| stream(seed, &[role::MCMC, step, c as u64]))?;
+            self.posterior = posterior;
+            self.diffs = diffs;
+            if let Some(j) = judgment {
+                self.archive.judgments.push(j);
+            }
+            Some(report)
+        } else {
+            None
+        };
+        self.archive.trajectories.push(u.to_vec());
+        self.archive.verdicts.push(verdict);
+        if verdict == Verdict::Better {
+            self.archive.best = new;
+        }
+        self.last_update = report;
+        Ok(report)
+    }
+
+    /// The (demonstration, verdict) sequence that replaying takes.
+    pub fn history(&self) -> Vec<(Vec<f64>, Option<Verdict>)> {
+        self.archive
+            .trajectories
+            .iter()
+            .enumerate()
+            .map(|(i, u)| {
+                (
+                    u.clone(),
+                    i.checked_sub(1).map(|k| self.archive.verdicts[k]),
+                )
+            })
+            .collect()
+    }
+}

@@ -100,6 +100,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         } else {
             PosteriorRecording::FirstRun
         },
+        record: Default::default(),
         settings: vec![Setting {
             label,
             environment,

@@ -6,6 +6,10 @@
 //! interactions = 60
 //! posterior = "first-run"          # which runs record the posterior mean: none | first-run | all
 //!
+//! [record]                         # optional metrics, all off by default (RecordOptions)
+//! alignment = true                 # rows carry `alignment`, cos(posterior mean, w*)
+//! random_baseline = true           # the header carries `random_true_utility` for tabular worlds
+//!
 //! [environment]                    # shared by every setting unless a setting overrides it
 //! kind = "gridworld"
 //! utility = "distance"             # w*(s) ~ 2^-d(s) (default) or "goal-only"
@@ -62,6 +66,29 @@ impl PosteriorRecording {
     }
 }
 
+/// Optional metrics, each off by default, so that a sweep file that names none writes the file it
+/// always wrote, byte for byte. The header records the options when any is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordOptions {
+    /// Every row carries `alignment`: the cosine between the posterior mean and the teacher's
+    /// `w*` (the peers' metric; 1 when the direction is learnt exactly).
+    #[serde(default)]
+    pub alignment: bool,
+    /// The header carries `random_true_utility` for tabular worlds too: the true utility of the
+    /// uniformly random stochastic policy (the first demonstration's behaviour), with the
+    /// setting's horizon, discount and normalisation. Pools always carry it (their mean).
+    #[serde(default)]
+    pub random_baseline: bool,
+}
+
+impl RecordOptions {
+    /// Whether every option is off (the header then leaves them out).
+    pub fn is_default(&self) -> bool {
+        *self == RecordOptions::default()
+    }
+}
+
 /// One fully resolved setting of a sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Setting {
@@ -86,6 +113,8 @@ pub struct Plan {
     pub interactions: usize,
     /// Which runs record the posterior mean.
     pub posterior: PosteriorRecording,
+    /// Optional metrics.
+    pub record: RecordOptions,
     /// The settings, in file order.
     pub settings: Vec<Setting>,
     /// Where relative paths in the file are taken from.
@@ -104,6 +133,8 @@ struct RawFile {
     interactions: usize,
     #[serde(default)]
     posterior: PosteriorRecording,
+    #[serde(default)]
+    record: RecordOptions,
     #[serde(default)]
     environment: Table,
     #[serde(default)]
@@ -365,6 +396,7 @@ impl Plan {
             runs: raw.runs,
             interactions: raw.interactions,
             posterior: raw.posterior,
+            record: raw.record,
             settings,
             base_dir,
         })

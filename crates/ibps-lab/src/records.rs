@@ -25,7 +25,7 @@ use ibps::mdp::Layout;
 use ibps::{InteractionRecord, Settings, TeacherSpec};
 use serde::{Deserialize, Serialize};
 
-use crate::config::PosteriorRecording;
+use crate::config::{PosteriorRecording, RecordOptions};
 use crate::world::EnvSpec;
 
 /// The `format` of every results file this crate writes.
@@ -47,8 +47,9 @@ pub struct SettingHeader {
     /// The teacher's true utility `w*`, unit-normalised.
     pub true_utility: Vec<f64>,
     /// The true utility of a uniformly random behaviour, where it is known (for a pool, the
-    /// mean of `<w*, u_c>` over its candidates): with `optimal_true_utility` it normalises a
-    /// curve, `(u - random) / (optimal - random)`.
+    /// mean of `<w*, u_c>` over its candidates; for a tabular world, when `[record]` asks for
+    /// `random_baseline`, the uniformly random stochastic policy's `<w*, u_bar>`): with
+    /// `optimal_true_utility` it normalises a curve, `(u - random) / (optimal - random)`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub random_true_utility: Option<f64>,
     /// How to draw the states, when the environment has a layout.
@@ -82,6 +83,9 @@ pub struct Header {
     pub timing: bool,
     /// Which runs carry `posterior_mean`.
     pub posterior: PosteriorRecording,
+    /// The optional metrics the sweep asked for (left out when none is).
+    #[serde(default, skip_serializing_if = "RecordOptions::is_default")]
+    pub record: RecordOptions,
     /// The shard this file holds, `None` for a whole sweep.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<Shard>,
@@ -163,6 +167,10 @@ pub struct Row {
     /// Goal visits of the current answer (environments with a goal-visits metric).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_visits: Option<f64>,
+    /// The cosine between the posterior mean and the teacher's `w*` after this interaction
+    /// (when the sweep's `[record]` asks for it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alignment: Option<f64>,
 }
 
 impl Row {

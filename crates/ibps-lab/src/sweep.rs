@@ -37,7 +37,7 @@ use crate::records::{
     FORMAT, Failure, Header, ResultsFile, Row, SettingHeader, Shard, canonical, canonical_failures,
     complete_runs, write_atomically,
 };
-use crate::world::{Env, World};
+use crate::world::{Env, World, uniform_random_features};
 
 /// How to run a sweep.
 #[derive(Debug, Clone)]
@@ -81,6 +81,7 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
         interactions: plan.interactions,
         timing: opts.timing,
         posterior: plan.posterior,
+        record: plan.record,
         shard: opts.shard,
         settings: plan
             .settings
@@ -93,12 +94,27 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 teacher: s.teacher.clone(),
                 learner: s.learner.clone(),
                 true_utility: w.w_star.clone(),
-                random_true_utility: w.random_utility,
+                random_true_utility: w.random_utility.or_else(|| {
+                    let model = w.env.model().filter(|_| plan.record.random_baseline)?;
+                    let l = &s.learner;
+                    let u = uniform_random_features(model, l.horizon, l.gamma, l.normalize);
+                    Some(ibps::sphere::dot(&w.w_star, &u))
+                }),
                 layout: w.layout.clone(),
                 state_names: w.state_names.clone(),
                 warning: ibps::dimension_warning(w.env.dim(), s.learner.particles),
             })
             .collect(),
+    }
+}
+
+/// The cosine between `mean` and the unit vector `w_star` (0 for a zero mean).
+pub fn alignment(mean: &[f64], w_star: &[f64]) -> f64 {
+    let norm = ibps::sphere::dot(mean, mean).sqrt();
+    if norm > 0.0 {
+        ibps::sphere::dot(mean, w_star) / norm
+    } else {
+        0.0
     }
 }
 
@@ -143,11 +159,16 @@ pub fn run_one(
             record.update_ms = 0.0;
         }
         on_interaction(&record);
+        let mean = (record_mean || plan.record.alignment).then(|| l.posterior_mean());
         rows.push(Row {
             setting: setting.label.clone(),
             run,
             seed,
-            posterior_mean: record_mean.then(|| l.posterior_mean()),
+            alignment: plan
+                .record
+                .alignment
+                .then(|| alignment(mean.as_deref().unwrap_or_default(), &w_star)),
+            posterior_mean: mean.filter(|_| record_mean),
             goal_visits: world.goal_visits.as_ref().map(|g| g(l)),
             record,
         });
@@ -197,11 +218,16 @@ fn run_one_pool(
             record.update_ms = 0.0;
         }
         on_interaction(&record);
+        let mean = (record_mean || plan.record.alignment).then(|| l.posterior_mean());
         rows.push(Row {
             setting: setting.label.clone(),
             run,
             seed,
-            posterior_mean: record_mean.then(|| l.posterior_mean()),
+            alignment: plan
+                .record
+                .alignment
+                .then(|| alignment(mean.as_deref().unwrap_or_default(), &w_star)),
+            posterior_mean: mean.filter(|_| record_mean),
             goal_visits: None,
             record,
         });

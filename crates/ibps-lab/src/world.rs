@@ -124,6 +124,48 @@ impl Env {
     }
 }
 
+/// `u_bar` of the uniformly random stochastic policy (a fresh uniform action at every step, the
+/// first demonstration's behaviour) from `mu0` over horizon `H`, exactly: the distribution over
+/// states is pushed through the action-averaged transitions, as `ibps::mdp::occupancy` does for
+/// a deterministic policy.
+pub fn uniform_random_features(
+    mdp: &ibps::Mdp,
+    horizon: usize,
+    gamma: f64,
+    normalize: bool,
+) -> Vec<f64> {
+    let (n, na) = (mdp.n_states(), mdp.n_actions());
+    let mut dist = vec![0.0; n];
+    for &(s, p) in mdp.start() {
+        dist[s] += p;
+    }
+    let mut visits = vec![0.0; n];
+    let mut g = 1.0;
+    for h in 0..horizon {
+        for (v, d) in visits.iter_mut().zip(&dist) {
+            *v += g * d;
+        }
+        if h + 1 == horizon {
+            break;
+        }
+        let mut next = vec![0.0; n];
+        for (s, &d) in dist.iter().enumerate() {
+            if d == 0.0 {
+                continue;
+            }
+            for a in 0..na {
+                let (ts, ps) = mdp.transitions(s, a);
+                for (&t, &p) in ts.iter().zip(ps) {
+                    next[t] += d * p / na as f64;
+                }
+            }
+        }
+        dist = next;
+        g *= gamma;
+    }
+    mdp.features_of_visits(&visits, normalize)
+}
+
 /// A built environment: what demonstrates, the teacher's `w*`, and how to draw it.
 pub struct World {
     /// The world the learner is taught over.

@@ -847,6 +847,7 @@ fn run<'py>(
         } else {
             PosteriorRecording::FirstRun
         },
+        record: Default::default(),
         settings: vec![Setting {
             label,
             environment: EnvSpec::default(),

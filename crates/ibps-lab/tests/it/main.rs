@@ -1,3 +1,4 @@
 //! Integration tests of ibps-lab: sweeps are reproducible, resumable and shardable.
 
+mod records;
 mod sweeps;

@@ -2,5 +2,6 @@
 
 mod lab;
 mod mdp_cmd;
+mod peers;
 mod run_cmd;
 mod teach;

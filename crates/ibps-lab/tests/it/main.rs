@@ -1,4 +1,5 @@
 //! Integration tests of ibps-lab: sweeps are reproducible, resumable and shardable.
 
+mod peers;
 mod records;
 mod sweeps;

@@ -220,6 +220,11 @@ def sweep_text(name, horizon, levels, runs, interactions, norm, strategies):
         f"# (Z_H = {z}, ||r|| = {norm:.6g}); the learner's noise model is the same logistic.",
         "#",
         f"#   ibps sweep experiments/dps-{name}.toml --out results/dps-{name}.jsonl --no-timing",
+    ] + (
+        [f"#   gzip -9 -n -k results/dps-{name}.jsonl     # the committed file is results/dps-{name}.jsonl.gz"]
+        if name == "riverswim"
+        else []
+    ) + [
         f"#   full: ibps sweep experiments/dps-{name}.toml --runs 100 --interactions 200 \\",
         "#           --set learner.particles=10000 --set learner.thin=500 --set learner.restarts=50",
         "",

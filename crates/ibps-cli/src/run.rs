@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use ibps::{Noise, Settings, TeacherSpec};
-use ibps_lab::config::{Plan, PosteriorRecording, Setting};
+use ibps::{Noise, Settings};
+use ibps_lab::config::Plan;
 use ibps_lab::world::{EnvSpec, GridUtility};
 use ibps_lab::{ResultsFile, SweepOptions};
 
@@ -79,29 +79,16 @@ pub fn run(args: RunArgs) -> Result<()> {
             tiles: args.tiles,
         },
     };
-    let label = args
-        .setting
-        .clone()
-        .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, settings.agent_noise_spec()));
-    let plan = Plan {
-        seed: args.seed,
-        runs: args.runs,
-        interactions: args.interactions,
-        posterior: if args.posterior_all {
-            PosteriorRecording::All
-        } else {
-            PosteriorRecording::FirstRun
-        },
-        settings: vec![Setting {
-            label,
-            environment,
-            teacher: TeacherSpec::Noisy {
-                noise: expert_noise,
-            },
-            learner: settings,
-        }],
-        base_dir: PathBuf::from("."),
-    };
+    let plan = Plan::single_run(
+        args.seed,
+        args.runs,
+        args.interactions,
+        args.posterior_all,
+        args.setting.clone(),
+        environment,
+        expert_noise,
+        settings,
+    );
     eprintln!(
         "ibps run: {} run(s) x {} interactions, seed {}, expert {expert_noise}, agent {}",
         args.runs,

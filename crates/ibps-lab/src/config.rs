@@ -249,6 +249,45 @@ fn setting_line(text: &str, k: usize) -> Option<usize> {
 }
 
 impl Plan {
+    /// The one-setting plan of `ibps run` (and of `ibps.run` in Python): `runs` runs of
+    /// `interactions` interactions of `learner` in `environment` against the simulated expert of
+    /// `expert_noise`, labelled `label` or, by default, `ME=<expert noise> MA=<agent noise>`;
+    /// the posterior mean recorded for run 0, or for every run with `posterior_all`. Relative
+    /// paths are taken from the working directory.
+    #[allow(clippy::too_many_arguments)]
+    pub fn single_run(
+        seed: u64,
+        runs: usize,
+        interactions: usize,
+        posterior_all: bool,
+        label: Option<String>,
+        environment: EnvSpec,
+        expert_noise: Noise,
+        learner: Settings,
+    ) -> Plan {
+        let label = label
+            .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, learner.agent_noise_spec()));
+        Plan {
+            seed,
+            runs,
+            interactions,
+            posterior: if posterior_all {
+                PosteriorRecording::All
+            } else {
+                PosteriorRecording::FirstRun
+            },
+            settings: vec![Setting {
+                label,
+                environment,
+                teacher: TeacherSpec::Noisy {
+                    noise: expert_noise,
+                },
+                learner,
+            }],
+            base_dir: PathBuf::from("."),
+        }
+    }
+
     /// Reads a sweep file and applies `overrides`.
     ///
     /// # Errors

@@ -9,6 +9,10 @@ Sebag, Souplet: *Interactive Robot Education*). The engine is native (Rust); arr
 - :class:`Learner`: the ask / tell engine (``ask``, ``features``, ``tell``, ``best_policy``).
 - :func:`run`: simulated sessions, returning the rows of the JSON Lines records.
 - :func:`read_results`: reads a results file of ``ibps run`` / ``ibps sweep``.
+- :mod:`ibps.errors`: the exceptions (:class:`Error` and its ``ValueError`` subclasses).
+
+Models and learners pickle and deep-copy exactly; ``learner.history()`` and
+:meth:`Learner.replay` export and rebuild a session; Ctrl-C interrupts every long call.
 
 A minimal loop with a simulated teacher who prefers the demonstration closer to the goal::
 
@@ -24,6 +28,7 @@ A minimal loop with a simulated teacher who prefers the demonstration closer to 
     print(learner.best_policy())
 """
 
+from . import errors
 from ._ibps import (
     UNIFORM_RANDOM,
     Learner,
@@ -34,12 +39,27 @@ from ._ibps import (
     read_results,
     run,
 )
+from .errors import (
+    Error,
+    InconsistentError,
+    InternalError,
+    InvalidInputError,
+    OutOfTurnError,
+    SettingsError,
+)
 
 __all__ = [
     "UNIFORM_RANDOM",
+    "Error",
+    "InconsistentError",
+    "InternalError",
+    "InvalidInputError",
+    "OutOfTurnError",
+    "SettingsError",
     "Learner",
     "Mdp",
     "__version__",
+    "errors",
     "gridworld_utility",
     "lemma1_constant",
     "read_results",

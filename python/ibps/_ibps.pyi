@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Literal, Optional, Sequence, Tuple, Union, overload
+from typing import Any, Literal, Optional, Sequence, Tuple, TypedDict, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -20,13 +20,21 @@ Sampler = Literal["scalar", "lanes"]
 Proposal = Literal["paper", "adaptive"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
+History = Sequence[Union["Demonstration", Tuple[FloatVector, Optional[Verdict]]]]
 Strategy = Literal[
     "eus", "eus-n", "mutual-information", "volume-removal", "thompson", "eu-optimal", "random"
 ]
 
+class Demonstration(TypedDict):
+    """One item of ``Learner.history()``."""
+
+    features: FloatArray
+    verdict: Optional[Verdict]
+    states: Optional[IntArray]
+
 class Mdp:
     """A validated tabular MDP: states, actions, sparse transitions, a start distribution and
-    state features (one-hot by default)."""
+    state features (one-hot by default). Immutable; pickles and copies exactly."""
 
     @staticmethod
     def load(path: PathLike) -> Mdp:
@@ -37,6 +45,18 @@ class Mdp:
     @staticmethod
     def from_dict(document: dict[str, Any]) -> Mdp:
         """Validates an ``ibps-mdp/1`` document given as a dict."""
+    @staticmethod
+    def from_arrays(
+        transitions: npt.ArrayLike,
+        features: Optional[npt.ArrayLike] = None,
+        start: Union[None, int, FloatVector] = None,
+        *,
+        name: Optional[str] = None,
+        state_names: Optional[Sequence[str]] = None,
+        action_names: Optional[Sequence[str]] = None,
+    ) -> Mdp:
+        """A model from ``transitions[s, a, t]`` (shape (S, A, S)), ``features`` (shape (S, D);
+        None: one-hot) and ``start`` (a state, or a distribution of shape (S,); None: state 0)."""
     @staticmethod
     def gridworld(
         rows: int = 5,
@@ -86,6 +106,9 @@ class Mdp:
     ) -> FloatArray:
         """The expected feature vector u_bar of a policy; <w, u_bar> is its utility under w."""
     def __eq__(self, other: object) -> bool: ...
+    def __copy__(self) -> Mdp: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Mdp: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
 
 def gridworld_utility(
     rows: int = 5, cols: int = 5, goal: Tuple[int, int] = (0, 4), goal_only: bool = False
@@ -121,6 +144,36 @@ class Learner:
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
     ) -> None: ...
+    @staticmethod
+    def replay(
+        mdp: Mdp,
+        history: History,
+        *,
+        seed: int = 0,
+        agent_noise: str = "ridge-integrated:0.25",
+        strategy: Strategy = "eus",
+        particles: int = 10000,
+        ess_ratio: float = 5.0,
+        thin: int = 500,
+        d_min: float = 0.4,
+        d_max: float = 3.0,
+        chains: int = 1,
+        rejuvenate: bool = True,
+        competence_prior: Optional[Tuple[float, float]] = None,
+        cant_tell: float = 0.0,
+        restarts: int = 50,
+        k_max: int = 20,
+        samples: int = 10,
+        horizon: int = 300,
+        gamma: float = 0.95,
+        normalize: bool = True,
+        sampler: Sampler = "scalar",
+        proposal: Proposal = "paper",
+    ) -> Learner:
+        """The learner a history leads to: bit for bit the one that produced it, given the same
+        model, seed and settings."""
+    def history(self) -> list[Demonstration]:
+        """Every demonstration so far: features, verdict, states (when known)."""
     def ask(self) -> Union[str, IntArray]:
         """"random" for the first demonstration, then a policy (one action per state)."""
     def features(self, states: IntVector) -> FloatArray:
@@ -148,12 +201,16 @@ class Learner:
     @property
     def seed(self) -> int: ...
     @property
-    def settings(self) -> dict[str, Any]: ...
+    def settings(self) -> dict[str, Any]:
+        """Every setting as the constructor's keywords: Learner(mdp, **l.settings) works."""
     @property
     def mdp(self) -> Mdp: ...
     @staticmethod
     def setting_names() -> list[str]:
         """The learner settings that Learner(...) and run(...) take as keywords."""
+    def __copy__(self) -> Learner: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Learner: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[dict[str, Any]]]: ...
 
 def run(
     mdp: Optional[Mdp] = None,

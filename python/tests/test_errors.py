@@ -121,7 +121,7 @@ def test_run_checks_its_arguments():
         ibps.run(mdp, [1.0, 0.0])
     with pytest.raises(ValueError, match="zero"):
         ibps.run(mdp, np.zeros(25))
-    with pytest.raises(ValueError, match="runs must be at least 1"):
+    with pytest.raises(ValueError, match="runs must be from 1 to 100000, got 0"):
         ibps.run(runs=0)
 
 

@@ -84,7 +84,7 @@ def test_settings_are_keywords(small):
         gamma=0.9, horizon=50, normalize=False, **small,
     )
     s = learner.settings
-    assert s["agent_noise"] == {"model": "logistic", "param": 0.05}
+    assert s["agent_noise"] == "logistic:0.05"
     assert s["strategy"] == "thompson"
     assert (s["rejuvenate"], s["gamma"], s["horizon"], s["normalize"]) == (False, 0.9, 50, False)
     assert s["particles"] == small["particles"]
@@ -95,9 +95,9 @@ def test_settings_are_keywords(small):
     assert ranged.settings["competence_prior"] == [0.1, 1.0]
     # Defaults are the paper's.
     d = ibps.Learner(mdp).settings
-    assert "competence_prior" not in d
+    assert d["competence_prior"] is None and d["agent_noise"] == "ridge-integrated:0.25"
     assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (10000, 500, 50, 300)
-    assert "proposal" not in d  # the paper's proposal, left out of the records at its default
+    assert (d["proposal"], d["sampler"], d["cant_tell"]) == ("paper", "scalar", 0.0)
 
 
 def test_the_adapted_proposal_is_a_keyword_for_both_samplers(small):
@@ -140,8 +140,6 @@ def test_the_type_stubs_defaults_are_the_engines():
     stub = pathlib.Path(ibps.__file__).with_name("_ibps.pyi")
     tree = ast.parse(stub.read_text())
     engine = ibps.Learner(ibps.Mdp.gridworld()).settings
-    engine["agent_noise"] = "{model}:{param}".format(**engine["agent_noise"])
-    engine.setdefault("competence_prior", None)
 
     def defaults(fn):
         return {

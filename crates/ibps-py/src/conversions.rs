@@ -1,13 +1,163 @@
 //! Conversions between Python values and the core's: indices, policies, behaviours, arrays,
 //! the learner settings (keyword arguments) and JSON.
 
-use ibps::{AgentNoise, Behaviour, Policy, Settings, Strategy};
-use numpy::PyArray1;
+use ibps::{AgentNoise, Behaviour, Noise, Policy, Settings, Strategy};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyString};
+use pyo3::types::{PyBool, PyDict, PyInt, PyList, PyString};
 
-use crate::errors::{core_error, value_error};
+use crate::errors::{Kind, core_error, error, type_error, value_error};
+
+/// The longest demonstration horizon (and `horizon` of any call) accepted: a million steps. A
+/// trajectory is held whole (8 bytes a step), and a learner samples several per candidate, so
+/// a larger horizon would allocate gigabytes before doing anything useful.
+pub(crate) const MAX_HORIZON: usize = 1_000_000;
+
+/// Checks a `horizon` argument or setting against [`MAX_HORIZON`] (and against 0).
+pub(crate) fn check_horizon(what: &str, horizon: usize) -> PyResult<()> {
+    if horizon == 0 {
+        return Err(error(
+            Kind::Settings,
+            format!("invalid setting `{what}`: must be at least 1"),
+        ));
+    }
+    if horizon > MAX_HORIZON {
+        return Err(error(
+            Kind::Settings,
+            format!(
+                "invalid setting `{what}`: {horizon} is more than the {MAX_HORIZON} steps a \
+                 demonstration may take"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A seed: a Python integer from 0 to 2**64 - 1 (numpy integers included), with a clear message
+/// for anything else.
+pub(crate) fn seed_from(what: &str, v: &Bound<'_, PyAny>) -> PyResult<u64> {
+    if v.is_instance_of::<PyBool>() {
+        return Err(type_error(format!("{what} must be an integer, got a bool")));
+    }
+    if let Ok(x) = v.extract::<u64>() {
+        return Ok(x);
+    }
+    match v.call_method0("__index__") {
+        Ok(i) if i.is_instance_of::<PyInt>() => Err(value_error(format!(
+            "{what} must be an integer from 0 to 2**64 - 1, got {i}"
+        ))),
+        _ => Err(type_error(format!(
+            "{what} must be an integer from 0 to 2**64 - 1, got {}",
+            type_name(v)
+        ))),
+    }
+}
+
+/// The name of a value's type, for messages.
+pub(crate) fn type_name(v: &Bound<'_, PyAny>) -> String {
+    v.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "another type".into())
+}
+
+/// A C-order multi-index as text: `[2]`, `[0, 3, 1]`.
+fn index_text(mut flat: usize, shape: &[usize]) -> String {
+    let mut idx = vec![0; shape.len()];
+    for (k, &n) in shape.iter().enumerate().rev() {
+        if n > 0 {
+            idx[k] = flat % n;
+            flat /= n;
+        }
+    }
+    let parts: Vec<String> = idx.iter().map(usize::to_string).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// A value as a float array of `ndim` dimensions (anything `numpy.asarray` turns into numbers:
+/// lists, tuples, arrays of any numeric dtype), in C order with its shape. The messages name
+/// `what`, the shape wanted and, for NaN or an infinity, its index.
+pub(crate) fn float_array(
+    what: &str,
+    v: &Bound<'_, PyAny>,
+    ndim: usize,
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let py = v.py();
+    let np = py.import("numpy")?;
+    let dims = match ndim {
+        1 => "a 1-D array (one number per entry)".to_string(),
+        n => format!("a {n}-D array"),
+    };
+    let array = np
+        .getattr("asarray")?
+        .call1((v, np.getattr("float64")?))
+        .map_err(|e| {
+            type_error(format!(
+                "{what} must be {dims} of numbers, got {}: {e}",
+                type_name(v)
+            ))
+        })?;
+    let array = array
+        .cast_into::<PyArrayDyn<f64>>()
+        .map_err(|_| type_error(format!("{what} must be {dims} of numbers")))?;
+    let shape = array.shape().to_vec();
+    if shape.len() != ndim {
+        return Err(value_error(format!(
+            "{what} must be {dims}, got an array of shape {}",
+            shape_text(&shape)
+        )));
+    }
+    let data: Vec<f64> = array.readonly().as_array().iter().copied().collect();
+    if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+        return Err(value_error(format!(
+            "{what}{}: {} is not finite",
+            index_text(i, &shape),
+            number_text(data[i])
+        )));
+    }
+    Ok((data, shape))
+}
+
+/// A shape as Python prints it: `(3,)`, `(2, 25)`.
+pub(crate) fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => {
+            let parts: Vec<String> = shape.iter().map(usize::to_string).collect();
+            format!("({})", parts.join(", "))
+        }
+    }
+}
+
+/// A float as Python writes it (`nan`, `inf`, `-inf` for the non-finite ones).
+pub(crate) fn number_text(x: f64) -> String {
+    if x.is_nan() {
+        "nan".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        x.to_string()
+    }
+}
+
+/// A float vector of length `len` (when given), finite.
+pub(crate) fn float_vector(
+    what: &str,
+    v: &Bound<'_, PyAny>,
+    len: Option<usize>,
+) -> PyResult<Vec<f64>> {
+    let (data, _) = float_array(what, v, 1)?;
+    if let Some(n) = len
+        && data.len() != n
+    {
+        return Err(value_error(format!(
+            "{what} has length {}, expected {n} (the model's feature dimension)",
+            data.len()
+        )));
+    }
+    Ok(data)
+}
 
 /// The behaviour `ask()` returns for the first demonstration: act uniformly at random.
 pub(crate) const UNIFORM_RANDOM: &str = "random";
@@ -162,6 +312,25 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
                 )));
             };
             let value = match name.as_str() {
+                "agent_noise" if v.is_instance_of::<PyDict>() => {
+                    // The serde form (`{"model": ..., "param": ...}`), as in a results header.
+                    let text: String = v
+                        .py()
+                        .import("json")?
+                        .call_method1("dumps", (&v,))?
+                        .extract()?;
+                    let noise: Noise = serde_json::from_str(&text).map_err(|e| {
+                        error(
+                            Kind::Settings,
+                            format!("invalid setting `agent_noise`: {e}"),
+                        )
+                    })?;
+                    agent_noise = Some(AgentNoise {
+                        noise,
+                        learn: false,
+                    });
+                    serde_json::to_value(noise).expect("noise serialises")
+                }
                 "agent_noise" => {
                     let s: String = v.extract().map_err(|_| {
                         PyTypeError::new_err("agent_noise is a string MODEL, MODEL:PARAM or MODEL:learn, as in \"ridge-integrated:0.25\"")
@@ -191,7 +360,33 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
         settings.set_agent_noise(spec);
     }
     settings.validate().map_err(core_error)?;
+    check_horizon("horizon", settings.horizon)?;
     Ok(settings)
+}
+
+/// Every setting in the form the keywords take (`Learner(mdp, **settings_to_py(s))` builds the
+/// same learner): `agent_noise` as `"MODEL[:PARAM]"`, the strategy, sampler and proposal by
+/// name, `competence_prior` as None or `[lo, hi]`, the numbers and flags as they are.
+pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bound<'py, PyAny>> {
+    let serde_json::Value::Object(mut m) = serde_json::to_value(s).expect("settings serialise")
+    else {
+        unreachable!("Settings serialises as an object")
+    };
+    m.insert("agent_noise".into(), s.agent_noise.to_string().into());
+    m.insert(
+        "competence_prior".into(),
+        serde_json::to_value(s.competence_prior).expect("a pair serialises"),
+    );
+    m.insert("cant_tell".into(), s.cant_tell.into());
+    m.insert(
+        "sampler".into(),
+        serde_json::to_value(s.sampler).expect("sampler serialises"),
+    );
+    m.insert(
+        "proposal".into(),
+        serde_json::to_value(s.proposal).expect("proposal serialises"),
+    );
+    json_load(py, &serde_json::Value::Object(m).to_string())
 }
 
 /// `json.loads` of each text.

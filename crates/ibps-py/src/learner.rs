@@ -1,16 +1,95 @@
 //! `ibps.Learner`: the ask / tell engine.
+//!
+//! The core learner sits behind a mutex, as an `Arc` that every call reads and a successful
+//! `tell` replaces: a learner used from several threads serialises its calls (and is never "Already
+//! borrowed"), a long call runs on a snapshot off the interpreter's thread (so Ctrl-C returns at
+//! once and leaves the learner as it was), and a copy shares the snapshot until one of them is
+//! told something.
 
-use ibps::Verdict;
-use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
+use std::sync::{Arc, Mutex};
+
+use ibps::{Settings, Verdict};
+use numpy::PyArray1;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyList, PyTuple};
 
 use crate::conversions::{
-    behaviour_to_py, floats_to_py, indices, json_load, policy_from, policy_to_py, setting_shapes,
-    settings_from,
+    behaviour_to_py, float_vector, floats_to_py, indices, policy_from, policy_to_py, seed_from,
+    setting_shapes, settings_from, settings_to_py, type_name,
 };
-use crate::errors::{core_error, value_error};
+use crate::errors::{Failure, Kind, error, type_error, value_error};
 use crate::mdp::Mdp;
+use crate::native;
+
+/// A verdict's name in Python.
+fn verdict_name(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Better => "better",
+        Verdict::Worse => "worse",
+        Verdict::CantTell => "cant_tell",
+    }
+}
+
+fn verdict_from(v: Option<&str>) -> PyResult<Option<Verdict>> {
+    v.map(|v| v.parse::<Verdict>().map_err(value_error))
+        .transpose()
+}
+
+/// What a Python learner holds.
+#[derive(Clone)]
+struct State {
+    learner: Arc<ibps::Learner>,
+    /// The states of each demonstration, when they are known (given to `features` just before
+    /// its `tell`, or in the history a learner was replayed from).
+    states: Vec<Option<Vec<usize>>>,
+    /// The last `features(states)` call: its states and result.
+    last_features: Option<(Vec<usize>, Vec<f64>)>,
+}
+
+/// One demonstration of a history: its features, the verdict on it, its states if known.
+type Demo = (Vec<f64>, Option<Verdict>, Option<Vec<usize>>);
+
+/// A history (what `Learner.history()` returns, or pairs `(features, verdict)`) from Python.
+fn history_from(history: &Bound<'_, PyAny>, dim: usize) -> PyResult<Vec<Demo>> {
+    let mut demos = Vec::new();
+    for (i, item) in history.try_iter()?.enumerate() {
+        let item = item?;
+        let what = format!("history[{i}]");
+        let (u, v, s) = if let Ok(d) = item.cast::<PyDict>() {
+            let u = d
+                .get_item("features")?
+                .ok_or_else(|| value_error(format!("{what} has no \"features\"")))?;
+            (u, d.get_item("verdict")?, d.get_item("states")?)
+        } else if let Ok(t) = item.extract::<(Bound<'_, PyAny>, Bound<'_, PyAny>)>() {
+            (t.0, Some(t.1), None)
+        } else {
+            return Err(type_error(format!(
+                "{what} must be a dict with \"features\" and \"verdict\" (as Learner.history() \
+                 gives) or a pair (features, verdict), got {}",
+                type_name(&item)
+            )));
+        };
+        let u = float_vector(&format!("{what}[\"features\"]"), &u, Some(dim))?;
+        let v: Option<String> = match v {
+            Some(v) if !v.is_none() => Some(v.extract().map_err(|_| {
+                type_error(format!(
+                    "{what}: a verdict is \"better\", \"worse\", \"cant_tell\" or None"
+                ))
+            })?),
+            _ => None,
+        };
+        let v = verdict_from(v.as_deref())?;
+        let s = match s {
+            Some(s) if !s.is_none() => Some(indices(
+                &format!("{what}[\"states\"]"),
+                s.extract::<Vec<i64>>()?,
+            )?),
+            _ => None,
+        };
+        demos.push((u, v, s));
+    }
+    Ok(demos)
+}
 
 /// The IBPS learner for one tabular model: it says what to demonstrate (`ask`), takes the
 /// demonstration's features and the expert's verdict (`tell`), and answers with the policy that
@@ -21,59 +100,151 @@ use crate::mdp::Mdp;
 /// `particles=10000`, `ess_ratio=5.0`, `thin=500`, `d_min=0.4`, `d_max=3.0`, `chains=1`,
 /// `rejuvenate=True`, `competence_prior=None`, `cant_tell=0.0`, `restarts=50`, `k_max=20`, `samples=10`, `horizon=300`, `gamma=0.95`,
 /// `normalize=True`); the defaults are the paper's. The same seed and the same verdicts give the
-/// same learner.
-#[pyclass(module = "ibps", name = "Learner")]
+/// same learner: `Learner.replay(mdp, learner.history(), seed=learner.seed, **learner.settings)`
+/// rebuilds it bit for bit, and so do pickling and `copy.deepcopy`.
+///
+/// Calls from several threads are serialised by a lock. Ctrl-C interrupts every long call
+/// (`KeyboardInterrupt`), leaving the learner as it was.
+#[pyclass(module = "ibps", name = "Learner", frozen)]
 pub struct Learner {
-    inner: ibps::Learner,
+    state: Mutex<State>,
+}
+
+impl Learner {
+    fn from_state(state: State) -> Learner {
+        Learner {
+            state: Mutex::new(state),
+        }
+    }
+
+    fn snapshot(&self, py: Python<'_>) -> PyResult<Arc<ibps::Learner>> {
+        Ok(Arc::clone(&native::lock(py, &self.state)?.learner))
+    }
+
+    /// Builds a learner and replays `demos` into it, off the interpreter's thread.
+    fn build(
+        py: Python<'_>,
+        mdp: &Mdp,
+        settings: Settings,
+        seed: u64,
+        demos: Vec<Demo>,
+    ) -> PyResult<Learner> {
+        let model = Arc::clone(&mdp.inner);
+        let (learner, states) = native::call(py, move |cancel| {
+            let mut l = ibps::Learner::new((*model).clone(), settings, seed)?;
+            let mut states = Vec::with_capacity(demos.len());
+            for (i, (u, v, s)) in demos.into_iter().enumerate() {
+                cancel.check();
+                l.tell(&u, v)
+                    .map_err(|e| Failure::Raise(kind_of(&e), format!("history[{i}]: {e}")))?;
+                states.push(s);
+            }
+            Ok((l, states))
+        })?;
+        Ok(Learner::from_state(State {
+            learner: Arc::new(learner),
+            states,
+            last_features: None,
+        }))
+    }
+}
+
+/// The exception kind of a core error (for messages rewritten with a place in front).
+fn kind_of(e: &ibps::Error) -> Kind {
+    match e {
+        ibps::Error::Config { .. } => Kind::Settings,
+        ibps::Error::Inconsistent { .. } => Kind::Inconsistent,
+        ibps::Error::OutOfTurn(_) => Kind::OutOfTurn,
+        _ => Kind::Invalid,
+    }
 }
 
 #[pymethods]
 impl Learner {
     #[new]
-    #[pyo3(signature = (mdp, *, seed = 0, **settings))]
-    fn new(mdp: &Mdp, seed: u64, settings: Option<&Bound<'_, PyDict>>) -> PyResult<Learner> {
+    #[pyo3(signature = (mdp, *, seed = None, **settings), text_signature = "(mdp, *, seed=0, **settings)")]
+    fn new(
+        py: Python<'_>,
+        mdp: &Mdp,
+        seed: Option<&Bound<'_, PyAny>>,
+        settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Learner> {
+        let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let settings = settings_from(settings)?;
-        let inner = ibps::Learner::new(mdp.inner.clone(), settings, seed).map_err(core_error)?;
-        Ok(Learner { inner })
+        Learner::build(py, mdp, settings, seed, Vec::new())
+    }
+
+    /// The learner that `history` (what `Learner.history()` returns, or `(features, verdict)`
+    /// pairs) leads to from a fresh `Learner(mdp, seed=seed, **settings)`: with the same model,
+    /// seed and settings, the very same learner (posterior, next ask and best policy bit for
+    /// bit). Errors name the demonstration (`history[3]: ...`).
+    #[staticmethod]
+    #[pyo3(signature = (mdp, history, *, seed = None, **settings), text_signature = "(mdp, history, *, seed=0, **settings)")]
+    fn replay(
+        py: Python<'_>,
+        mdp: &Mdp,
+        history: &Bound<'_, PyAny>,
+        seed: Option<&Bound<'_, PyAny>>,
+        settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Learner> {
+        let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
+        let settings = settings_from(settings)?;
+        let demos = history_from(history, mdp.inner.dim())?;
+        Learner::build(py, mdp, settings, seed, demos)
     }
 
     /// What to demonstrate next: `"random"` (a uniformly random behaviour) for the first
     /// demonstration, then a policy (an integer array, one action per state). Changes nothing:
     /// asking twice gives the same answer.
     fn ask<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let b = py.detach(|| self.inner.ask()).map_err(core_error)?;
+        let l = self.snapshot(py)?;
+        let b = native::call(py, move |_| Ok(l.ask()?))?;
         behaviour_to_py(py, b)
     }
 
     /// The feature vector `u` of a trajectory of model states (with the session's gamma and
-    /// normalisation).
+    /// normalisation). The states are remembered with the demonstration when the next `tell`
+    /// is given these features (see `history`).
     fn features<'py>(
         &self,
         py: Python<'py>,
         states: Vec<i64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let states = indices("states", states)?;
-        let u = self.inner.features(&states).map_err(core_error)?;
+        let mut g = native::lock(py, &self.state)?;
+        let u = native::quick(|| Ok(g.learner.features(&states)?))?;
+        g.last_features = Some((states, u.clone()));
         Ok(floats_to_py(py, u))
     }
 
     /// Records a demonstration's features and the verdict on it against the best so far: None
     /// for the first demonstration, then "better", "worse" or "cant_tell". Returns None for the
     /// first demonstration and for "cant_tell", otherwise what the posterior update did
-    /// (`{"ess", "rejuvenated", "degenerate"}`). On an error the learner is unchanged.
+    /// (`{"ess", "rejuvenated", "degenerate"}`). On an error (or Ctrl-C) the learner is unchanged.
     #[pyo3(signature = (features, verdict = None))]
     fn tell<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
-        features: PyArrayLike1<'py, f64, AllowTypeChange>,
+        features: &Bound<'py, PyAny>,
         verdict: Option<&str>,
     ) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let verdict = verdict
-            .map(|v| v.parse::<Verdict>().map_err(value_error))
-            .transpose()?;
-        let u = features.as_array().to_vec();
-        let inner = &mut self.inner;
-        let report = py.detach(|| inner.tell(&u, verdict)).map_err(core_error)?;
+        let verdict = verdict_from(verdict)?;
+        let mut g = native::lock(py, &self.state)?;
+        let u = float_vector("features", features, Some(g.learner.mdp().dim()))?;
+        let mut l = (*g.learner).clone();
+        let (l, report) = {
+            let u = u.clone();
+            native::call(py, move |_| {
+                let r = l.tell(&u, verdict)?;
+                Ok((l, r))
+            })?
+        };
+        let states = match g.last_features.take() {
+            Some((s, known)) if known == u => Some(s),
+            _ => None,
+        };
+        g.learner = Arc::new(l);
+        g.states.push(states);
         report
             .map(|r| {
                 let d = PyDict::new(py);
@@ -86,34 +257,71 @@ impl Learner {
     }
 
     /// Removes the last verdict and its demonstration: the learner becomes exactly the one it
-    /// was before that `tell` (it is rebuilt by replaying the earlier ones). ValueError when there
-    /// is no verdict to undo.
-    fn undo(&mut self, py: Python<'_>) -> PyResult<()> {
-        let mut history = self.inner.history();
+    /// was before that `tell` (it is rebuilt by replaying the earlier ones).
+    /// ibps.OutOfTurnError (a ValueError) when there is no verdict to undo.
+    fn undo(&self, py: Python<'_>) -> PyResult<()> {
+        let mut g = native::lock(py, &self.state)?;
+        let mut history = g.learner.history();
         if history.len() < 2 {
-            return Err(value_error(
+            return Err(error(
+                Kind::OutOfTurn,
                 "nothing to undo: the learner has no verdict yet",
             ));
         }
         history.pop();
-        let l = &self.inner;
-        let rebuilt = py
-            .detach(|| ibps::Learner::replay(l.mdp().clone(), *l.settings(), l.seed(), &history))
-            .map_err(core_error)?;
-        self.inner = rebuilt;
+        let l = Arc::clone(&g.learner);
+        let rebuilt = native::call(py, move |cancel| {
+            let mut r = ibps::Learner::new(l.mdp().clone(), *l.settings(), l.seed())?;
+            for (u, v) in &history {
+                cancel.check();
+                r.tell(u, *v)?;
+            }
+            Ok(r)
+        })?;
+        g.learner = Arc::new(rebuilt);
+        g.states.pop();
+        g.last_features = None;
         Ok(())
+    }
+
+    /// Every demonstration so far, in order, as dicts: `features` (the float array told),
+    /// `verdict` (None for the first, then "better", "worse" or "cant_tell") and `states` (an
+    /// integer array when the features came from `features(states)`, else None).
+    /// `Learner.replay` takes it back.
+    fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let g = native::lock(py, &self.state)?;
+        let items = g
+            .learner
+            .history()
+            .into_iter()
+            .zip(g.states.iter())
+            .map(|((u, v), s)| {
+                let d = PyDict::new(py);
+                d.set_item("features", floats_to_py(py, u))?;
+                d.set_item("verdict", v.map(verdict_name))?;
+                d.set_item(
+                    "states",
+                    s.as_ref()
+                        .map(|s| PyArray1::from_vec(py, s.iter().map(|&x| x as i64).collect())),
+                )?;
+                Ok(d)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        PyList::new(py, items)
     }
 
     /// The current answer: the policy maximising the posterior expected utility, as an integer
     /// array (one action per state).
-    fn best_policy<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
-        let p = py.detach(|| self.inner.best_policy());
-        policy_to_py(py, &p)
+    fn best_policy<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let l = self.snapshot(py)?;
+        let p = native::call(py, move |_| Ok(l.best_policy()))?;
+        Ok(policy_to_py(py, &p))
     }
 
     /// The posterior mean utility `w_bar` (a float array of length `dim`).
-    fn posterior_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        floats_to_py(py, self.inner.posterior_mean())
+    fn posterior_mean<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let l = self.snapshot(py)?;
+        Ok(floats_to_py(py, native::quick(|| Ok(l.posterior_mean()))?))
     }
 
     /// The expected feature vector `u_bar` of a policy under the session's horizon, gamma and
@@ -123,68 +331,66 @@ impl Learner {
         py: Python<'py>,
         policy: Vec<i64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let p = policy_from(self.inner.mdp(), policy)?;
-        Ok(floats_to_py(py, self.inner.expected_features(&p)))
+        let l = self.snapshot(py)?;
+        let p = policy_from(l.mdp(), policy)?;
+        let u = native::call(py, move |_| Ok(l.expected_features(&p)))?;
+        Ok(floats_to_py(py, u))
     }
 
     /// The effective sample size of the particles, `1 / sum w_i^2`.
     #[getter]
-    fn ess(&self) -> f64 {
-        self.inner.posterior().ess()
+    fn ess(&self, py: Python<'_>) -> PyResult<f64> {
+        Ok(self.snapshot(py)?.posterior().ess())
     }
 
     /// Judgments so far ("better" or "worse" verdicts; "cant_tell" adds none).
     #[getter]
-    fn n_judgments(&self) -> usize {
-        self.inner.archive().judgments.len()
+    fn n_judgments(&self, py: Python<'_>) -> PyResult<usize> {
+        Ok(self.snapshot(py)?.archive().judgments.len())
     }
 
     /// Demonstrations told so far, the first included.
     #[getter]
-    fn n_demonstrations(&self) -> usize {
-        self.inner.n_demonstrations()
+    fn n_demonstrations(&self, py: Python<'_>) -> PyResult<usize> {
+        Ok(self.snapshot(py)?.n_demonstrations())
     }
 
     /// The verdicts so far, in order ("better", "worse", "cant_tell").
     #[getter]
-    fn verdicts(&self) -> Vec<&'static str> {
-        self.inner
-            .archive()
+    fn verdicts(&self, py: Python<'_>) -> PyResult<Vec<&'static str>> {
+        let l = self.snapshot(py)?;
+        Ok(l.archive()
             .verdicts
             .iter()
-            .map(|v| match v {
-                Verdict::Better => "better",
-                Verdict::Worse => "worse",
-                Verdict::CantTell => "cant_tell",
-            })
-            .collect()
+            .map(|&v| verdict_name(v))
+            .collect())
     }
 
     /// The best-so-far demonstration's features, once there is one.
     #[getter]
-    fn u_best<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
-        self.inner.u_best().map(|u| floats_to_py(py, u.to_vec()))
+    fn u_best<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let l = self.snapshot(py)?;
+        Ok(l.u_best().map(|u| floats_to_py(py, u.to_vec())))
     }
 
     /// The seed.
     #[getter]
-    fn seed(&self) -> u64 {
-        self.inner.seed()
+    fn seed(&self, py: Python<'_>) -> PyResult<u64> {
+        Ok(self.snapshot(py)?.seed())
     }
 
-    /// Every setting, as a dict (the form of the results header's `learner`).
+    /// Every setting, as a dict of the keywords the constructor takes:
+    /// `Learner(mdp, seed=l.seed, **l.settings)` is a fresh learner with the same settings.
     #[getter]
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let text = serde_json::to_string(self.inner.settings()).expect("settings serialise");
-        json_load(py, &text)
+        let l = self.snapshot(py)?;
+        settings_to_py(py, l.settings())
     }
 
     /// The model the learner plans with.
     #[getter]
-    fn mdp(&self) -> Mdp {
-        Mdp {
-            inner: self.inner.mdp().clone(),
-        }
+    fn mdp(&self, py: Python<'_>) -> PyResult<Mdp> {
+        Ok(Mdp::new(self.snapshot(py)?.mdp().clone()))
     }
 
     /// The names of the learner settings that `Learner(...)` and `ibps.run(...)` take as keywords.
@@ -193,14 +399,53 @@ impl Learner {
         setting_shapes().keys().cloned().collect()
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    /// Pickling: the model, seed, settings and history (format `ibps-learner/1`); unpickling
+    /// replays the history, which rebuilds the learner bit for bit.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let l = self.snapshot(py)?;
+        let state = PyDict::new(py);
+        state.set_item("format", "ibps-learner/1")?;
+        let mdp = Mdp::new(l.mdp().clone());
+        state.set_item("mdp", mdp.into_pyobject(py)?.call_method0("to_json")?)?;
+        state.set_item("seed", l.seed())?;
+        state.set_item("settings", settings_to_py(py, l.settings())?)?;
+        let history = self.history(py)?;
+        // Plain lists: the state does not depend on numpy's pickle format.
+        for item in history.iter() {
+            let d = item.cast::<PyDict>()?;
+            for key in ["features", "states"] {
+                if let Some(a) = d.get_item(key)?
+                    && !a.is_none()
+                {
+                    d.set_item(key, a.call_method0("tolist")?)?;
+                }
+            }
+        }
+        state.set_item("history", history)?;
+        let restore = py.import("ibps._persist")?.getattr("restore_learner")?;
+        (restore, (state,)).into_pyobject(py)
+    }
+
+    /// A copy that shares nothing mutable with this one (the core learner is shared until one of
+    /// them is told something, then copied).
+    fn __copy__(&self, py: Python<'_>) -> PyResult<Learner> {
+        let g = native::lock(py, &self.state)?;
+        Ok(Learner::from_state(g.clone()))
+    }
+
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyDict>) -> PyResult<Learner> {
+        self.__copy__(py)
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let l = self.snapshot(py)?;
+        Ok(format!(
             "Learner(mdp={:?}, seed={}, n_demonstrations={}, n_judgments={}, ess={:.1})",
-            self.inner.mdp().name(),
-            self.inner.seed(),
-            self.inner.n_demonstrations(),
-            self.inner.archive().judgments.len(),
-            self.inner.posterior().ess()
-        )
+            l.mdp().name(),
+            l.seed(),
+            l.n_demonstrations(),
+            l.archive().judgments.len(),
+            l.posterior().ess()
+        ))
     }
 }

@@ -12,14 +12,17 @@
 //!   ([`ibps_lab::sweep::run_one`], the seeds of `ibps run`) and returns the rows of the JSON Lines
 //!   records as Python dicts; `read_results` reads a results file.
 //!
-//! Long calls release the GIL (`Python::detach`). Errors become Python exceptions: I/O errors
-//! `OSError` (a missing file `FileNotFoundError`, with the file named), invalid models,
-//! settings or calls `ValueError` with the core's message (the one the CLI prints), wrong
-//! argument types `TypeError`. Nothing here panics on user input.
-
+//! Long calls run off the interpreter's thread with the GIL released, and Ctrl-C interrupts them
+//! (`native`). Errors become Python exceptions (`errors`): I/O errors `OSError` (a missing file
+//! `FileNotFoundError`, with the file named); invalid models, arrays, settings or calls the
+//! package's own exceptions (`ibps.errors`, subclasses of `ValueError`) with the core's message
+//! (the one the CLI prints); wrong argument types `TypeError`. A panic of the native code is
+//! caught at the boundary and raised as `ibps.InternalError` (a `ValueError`), never as pyo3's
+//! `PanicException`.
 //!
-//! The modules: `errors` (Rust errors as Python exceptions), `conversions` (Python values to
-//! the core's and back, the settings keywords), `mdp`, `learner` and `run` (the Python API).
+//! The modules: `errors` (Rust errors as Python exceptions), `conversions` (Python values to the
+//! core's and back, the settings keywords, the limits on sizes), `native` (long calls: threads,
+//! signals, panics), and the API: `mdp`, `learner` and `run`.
 
 use pyo3::prelude::*;
 
@@ -27,6 +30,7 @@ mod conversions;
 mod errors;
 mod learner;
 mod mdp;
+mod native;
 mod run;
 
 use conversions::UNIFORM_RANDOM;

@@ -1,59 +1,190 @@
 //! `ibps.Mdp` and `ibps.gridworld_utility`.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use ibps::rng::{role, stream};
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike1};
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
 
-use crate::conversions::{behaviour_from, floats_to_py, json_load, policy_from, policy_to_py};
+use crate::conversions::{
+    behaviour_from, check_horizon, float_array, float_vector, floats_to_py, json_load, policy_from,
+    policy_to_py, seed_from,
+};
 use crate::errors::{core_error, os_error, value_error};
+use crate::native;
 
 /// The successors of one `(state, action)`: next states and their probabilities.
 type Successors<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>);
 
 /// A validated tabular MDP: states, actions, sparse transitions, a start distribution and state
-/// features (one-hot by default).
+/// features (one-hot by default). Immutable; it pickles and copies exactly.
 ///
 /// Build one with `Mdp.load(path)` (an `ibps-mdp/1` file), `Mdp.gridworld()` (the paper's 5 x 5
-/// grid), `Mdp.from_gymnasium(env)` (FrozenLake, CliffWalking, Taxi, ...), `Mdp.from_json(text)`
-/// or `Mdp.from_dict(d)`.
+/// grid), `Mdp.from_arrays(P, phi, start)` (numpy arrays), `Mdp.from_gymnasium(env)`
+/// (FrozenLake, CliffWalking, Taxi, ...), `Mdp.from_json(text)` or `Mdp.from_dict(d)`.
 #[pyclass(module = "ibps", frozen, eq, name = "Mdp")]
 #[derive(Clone, PartialEq)]
 pub struct Mdp {
-    pub(crate) inner: ibps::Mdp,
+    pub(crate) inner: Arc<ibps::Mdp>,
+}
+
+impl Mdp {
+    pub(crate) fn new(inner: ibps::Mdp) -> Mdp {
+        Mdp {
+            inner: Arc::new(inner),
+        }
+    }
+}
+
+/// Checks a utility's size against the horizon: the values Policy Iteration computes reach
+/// `max |r(s)|` times the horizon (or `1 / (1 - gamma)`), which must stay a finite number.
+fn check_reward_scale(reward: &[f64], gamma: f64, horizon: usize) -> PyResult<()> {
+    let top = reward.iter().fold(0.0_f64, |m, r| m.max(r.abs()));
+    let steps = if gamma < 1.0 {
+        (1.0 / (1.0 - gamma)).min(horizon as f64)
+    } else {
+        horizon as f64
+    };
+    if !(top * steps * 1e6).is_finite() {
+        return Err(value_error(format!(
+            "utility: the state rewards reach {top:e}, too large for values over {horizon} steps \
+             to stay finite; scale the utility down (the optimal policy does not depend on its scale)"
+        )));
+    }
+    Ok(())
 }
 
 #[pymethods]
 impl Mdp {
     /// Reads and validates an `ibps-mdp/1` file.
     ///
-    /// Raises FileNotFoundError (an OSError) when the file is missing, ValueError naming the
-    /// file and the place (state, action, index) when it is not a valid model.
+    /// Raises FileNotFoundError (an OSError) when the file is missing, ibps.InvalidInputError
+    /// (a ValueError) naming the file and the place (state, action, index) when it is not a valid
+    /// model.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Mdp> {
-        let inner = py
-            .detach(|| ibps::mdp::load_mdp(&path))
-            .map_err(core_error)?;
-        Ok(Mdp { inner })
+        native::call(py, move |_| Ok(ibps::mdp::load_mdp(&path)?)).map(Mdp::new)
     }
 
     /// Parses and validates an `ibps-mdp/1` JSON document.
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Mdp> {
-        let inner = ibps::mdp::parse_mdp(text).map_err(core_error)?;
-        Ok(Mdp { inner })
+        native::quick(|| Ok(ibps::mdp::parse_mdp(text)?)).map(Mdp::new)
     }
 
-    /// Validates an `ibps-mdp/1` document given as a dict (what `json.load` returns).
+    /// Validates an `ibps-mdp/1` document given as a dict (what `json.load` returns; numpy arrays
+    /// and numbers are taken as lists and numbers). NaN or an infinity is reported with its
+    /// place, as JSON has neither.
     #[staticmethod]
     fn from_dict(py: Python<'_>, document: &Bound<'_, PyAny>) -> PyResult<Mdp> {
         let text: String = py
-            .import("json")?
-            .getattr("dumps")?
+            .import("ibps._documents")?
+            .getattr("to_json")?
             .call1((document,))?
             .extract()?;
         Self::from_json(&text)
+    }
+
+    /// A model from arrays: `transitions[s, a, t]` the probability of `s -> t` under action `a`
+    /// (shape `(S, A, S)`), `features` the state features (shape `(S, D)`; None: one-hot), and
+    /// `start` the start state or its distribution (shape `(S,)`). Rows must sum to 1. Errors
+    /// name the offending index, NaN and infinities included.
+    #[staticmethod]
+    #[pyo3(signature = (transitions, features = None, start = None, *, name = None, state_names = None, action_names = None))]
+    fn from_arrays(
+        transitions: &Bound<'_, PyAny>,
+        features: Option<&Bound<'_, PyAny>>,
+        start: Option<&Bound<'_, PyAny>>,
+        name: Option<String>,
+        state_names: Option<Vec<String>>,
+        action_names: Option<Vec<String>>,
+    ) -> PyResult<Mdp> {
+        let (p, shape) = float_array("transitions", transitions, 3)?;
+        let (s, a, t) = (shape[0], shape[1], shape[2]);
+        if s == 0 || a == 0 || t != s {
+            return Err(value_error(format!(
+                "transitions must have shape (S, A, S), got ({s}, {a}, {t})"
+            )));
+        }
+        if s > ibps::mdp::MAX_STATES {
+            return Err(value_error(format!(
+                "transitions: {s} states, more than the {} this engine handles",
+                ibps::mdp::MAX_STATES
+            )));
+        }
+        if let Some(i) = p.iter().position(|&x| x < 0.0) {
+            let (si, ai, ti) = (i / (a * s), (i / s) % a, i % s);
+            return Err(value_error(format!(
+                "transitions[{si}, {ai}, {ti}]: probability {} is negative",
+                p[i]
+            )));
+        }
+        let rows: Vec<Vec<Vec<(usize, f64)>>> = (0..s)
+            .map(|si| {
+                (0..a)
+                    .map(|ai| {
+                        let row = &p[(si * a + ai) * s..(si * a + ai + 1) * s];
+                        row.iter()
+                            .enumerate()
+                            .filter(|&(_, &x)| x > 0.0)
+                            .map(|(ti, &x)| (ti, x))
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        let start: Vec<(usize, f64)> = match start {
+            None => vec![(0, 1.0)],
+            Some(v) if v.extract::<i64>().is_ok() => {
+                let i: i64 = v.extract()?;
+                match usize::try_from(i) {
+                    Ok(i) if i < s => vec![(i, 1.0)],
+                    _ => {
+                        return Err(value_error(format!(
+                            "start: state {i} out of range (0..{s})"
+                        )));
+                    }
+                }
+            }
+            Some(v) => {
+                let mu = float_vector("start", v, None)?;
+                if mu.len() != s {
+                    return Err(value_error(format!(
+                        "start has length {}, expected {s} (one probability per state)",
+                        mu.len()
+                    )));
+                }
+                mu.into_iter()
+                    .enumerate()
+                    .filter(|&(_, x)| x != 0.0)
+                    .collect()
+            }
+        };
+        let mut mdp = ibps::Mdp::new(s, a, &rows, &start).map_err(core_error)?;
+        if let Some(f) = features {
+            let (phi, fshape) = float_array("features", f, 2)?;
+            if fshape[0] != s {
+                return Err(value_error(format!(
+                    "features has {} rows, but transitions has {s} states",
+                    fshape[0]
+                )));
+            }
+            let d = fshape[1];
+            let table: Vec<Vec<f64>> = phi.chunks(d.max(1)).map(<[f64]>::to_vec).collect();
+            let table = if d == 0 { vec![Vec::new(); s] } else { table };
+            mdp = mdp.with_features(&table).map_err(core_error)?;
+        }
+        if state_names.is_some() || action_names.is_some() {
+            mdp = mdp
+                .with_names(state_names, action_names)
+                .map_err(core_error)?;
+        }
+        if let Some(n) = name {
+            mdp = mdp.with_name(n);
+        }
+        Ok(Mdp::new(mdp))
     }
 
     /// A rectangular grid world (the paper's 5 x 5 by default): actions up, down, left, right,
@@ -74,9 +205,7 @@ impl Mdp {
             goal,
             success,
         };
-        Ok(Mdp {
-            inner: g.build().map_err(core_error)?,
-        })
+        native::quick(|| Ok(g.build()?)).map(Mdp::new)
     }
 
     /// Converts a gymnasium environment that exposes its model (`env.unwrapped.P`, as the
@@ -191,22 +320,22 @@ impl Mdp {
     /// A trajectory of `horizon` states `s_0 ... s_{H-1}` of `behaviour` (None or "random": a
     /// fresh uniform action at every step; otherwise a policy, one action per state), as an
     /// integer array. `seed` names the world's random stream, as in a session with that seed.
-    #[pyo3(signature = (behaviour = None, horizon = 300, seed = 0))]
+    #[pyo3(signature = (behaviour = None, horizon = 300, seed = None), text_signature = "($self, behaviour=None, horizon=300, seed=0)")]
     fn sample<'py>(
         &self,
         py: Python<'py>,
         behaviour: Option<&Bound<'py, PyAny>>,
         horizon: usize,
-        seed: u64,
+        seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        if horizon == 0 {
-            return Err(value_error("horizon must be at least 1"));
-        }
+        check_horizon("horizon", horizon)?;
+        let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let b = behaviour_from(&self.inner, behaviour)?;
-        let states = py.detach(|| {
+        let mdp = Arc::clone(&self.inner);
+        let states = native::call(py, move |_| {
             let mut rng = stream(seed, &[role::WORLD]);
-            ibps::mdp::sample_trajectory(&self.inner, &b, horizon, &mut rng)
-        });
+            Ok(ibps::mdp::sample_trajectory(&mdp, &b, horizon, &mut rng))
+        })?;
         Ok(PyArray1::from_vec(
             py,
             states.into_iter().map(|s| s as i64).collect(),
@@ -219,23 +348,24 @@ impl Mdp {
     fn optimal_policy<'py>(
         &self,
         py: Python<'py>,
-        utility: PyArrayLike1<'py, f64, AllowTypeChange>,
+        utility: &Bound<'py, PyAny>,
         gamma: f64,
         horizon: usize,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let w = utility.as_array().to_vec();
+        let w = float_vector("utility", utility, Some(self.inner.dim()))?;
+        check_horizon("horizon", horizon)?;
         let opts = ibps::SelectOptions {
             gamma,
             horizon,
             ..ibps::SelectOptions::default()
         };
         opts.validate().map_err(core_error)?;
-        let policy = py
-            .detach(|| {
-                let reward = self.inner.reward(&w)?;
-                ibps::mdp::policy_iteration(&self.inner, &reward, &opts.pi())
-            })
-            .map_err(core_error)?;
+        let reward = self.inner.reward(&w).map_err(core_error)?;
+        check_reward_scale(&reward, gamma, horizon)?;
+        let mdp = Arc::clone(&self.inner);
+        let policy = native::call(py, move |_| {
+            Ok(ibps::mdp::policy_iteration(&mdp, &reward, &opts.pi())?)
+        })?;
         Ok(policy_to_py(py, &policy))
     }
 
@@ -251,15 +381,35 @@ impl Mdp {
         normalize: bool,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let p = policy_from(&self.inner, policy)?;
+        check_horizon("horizon", horizon)?;
         let opts = ibps::SelectOptions {
             gamma,
             horizon,
             ..ibps::SelectOptions::default()
         };
         opts.validate().map_err(core_error)?;
-        let u =
-            py.detach(|| ibps::mdp::expected_features(&self.inner, &p, gamma, horizon, normalize));
+        let mdp = Arc::clone(&self.inner);
+        let u = native::call(py, move |_| {
+            Ok(ibps::mdp::expected_features(
+                &mdp, &p, gamma, horizon, normalize,
+            ))
+        })?;
         Ok(floats_to_py(py, u))
+    }
+
+    /// Pickling: the model's `ibps-mdp/1` document, which rebuilds it exactly.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let restore = py.import("ibps._persist")?.getattr("restore_mdp")?;
+        (restore, (self.to_json()?,)).into_pyobject(py)
+    }
+
+    /// An `Mdp` is immutable: a copy shares the model.
+    fn __copy__(&self) -> Mdp {
+        self.clone()
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyDict>) -> Mdp {
+        self.clone()
     }
 
     fn __repr__(&self) -> String {
@@ -290,6 +440,12 @@ pub(crate) fn gridworld_utility<'py>(
         goal,
         ..ibps::GridWorld::paper()
     };
+    if rows.saturating_mul(cols) > ibps::mdp::MAX_STATES {
+        return Err(value_error(format!(
+            "a {rows} x {cols} grid has more than the {} states this engine handles",
+            ibps::mdp::MAX_STATES
+        )));
+    }
     if rows == 0 || cols == 0 || goal.0 >= rows || goal.1 >= cols {
         return Err(value_error(format!(
             "the goal {goal:?} is outside a {rows} x {cols} grid"

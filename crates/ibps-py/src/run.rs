@@ -1,20 +1,24 @@
 //! Simulated sessions (`ibps.run`) and results files (`ibps.read_results`).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use ibps::Noise;
-use ibps_lab::config::{PosteriorRecording, Setting};
 use ibps_lab::world::World;
 use ibps_lab::{EnvSpec, Plan};
-use numpy::{AllowTypeChange, PyArrayLike1};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
-use crate::conversions::{json_load, json_loads, settings_from};
-use crate::errors::{core_error, lab_error, value_error};
+use crate::conversions::{float_vector, json_load, json_loads, seed_from, settings_from};
+use crate::errors::{Failure, Kind, core_error, os_error, value_error};
 use crate::mdp::Mdp;
+use crate::native;
+
+/// The most runs of one call.
+const MAX_RUNS: usize = 100_000;
+/// The most interactions of one run (each one is a row held in memory).
+const MAX_INTERACTIONS: usize = 1_000_000;
 
 /// Runs seeded IBPS sessions against a simulated expert and returns the records: one dict per
 /// run and interaction, with the fields of the JSON Lines rows that `ibps run` writes (`setting`,
@@ -29,20 +33,22 @@ use crate::mdp::Mdp;
 /// same rows as the command with the same flags (`timing=False` is `--no-timing`). Runs go in
 /// parallel on `threads` threads (default: one per core) with the GIL released; the results do
 /// not depend on the number of threads. The learner settings are keywords, as for `Learner`.
+///
+/// Ctrl-C raises KeyboardInterrupt at once; the runs stop after their current interaction.
 #[pyfunction]
 #[pyo3(signature = (
-    mdp = None, utility = None, *, runs = 1, interactions = 60, seed = 0,
+    mdp = None, utility = None, *, runs = 1, interactions = 60, seed = None,
     expert_noise = "ridge-integrated:0.25", setting = None, posterior_all = false,
     timing = true, threads = None, **settings
-))]
+), text_signature = "(mdp=None, utility=None, *, runs=1, interactions=60, seed=0, expert_noise='ridge-integrated:0.25', setting=None, posterior_all=False, timing=True, threads=None, **settings)")]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run<'py>(
     py: Python<'py>,
     mdp: Option<&Mdp>,
-    utility: Option<PyArrayLike1<'py, f64, AllowTypeChange>>,
+    utility: Option<&Bound<'py, PyAny>>,
     runs: usize,
     interactions: usize,
-    seed: u64,
+    seed: Option<&Bound<'py, PyAny>>,
     expert_noise: &str,
     setting: Option<String>,
     posterior_all: bool,
@@ -50,18 +56,29 @@ pub(crate) fn run<'py>(
     threads: Option<usize>,
     settings: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyList>> {
+    let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
     let learner = settings_from(settings)?;
-    if runs == 0 {
-        return Err(value_error("runs must be at least 1"));
+    if runs == 0 || runs > MAX_RUNS {
+        return Err(value_error(format!(
+            "runs must be from 1 to {MAX_RUNS}, got {runs}"
+        )));
+    }
+    if interactions > MAX_INTERACTIONS {
+        return Err(value_error(format!(
+            "interactions must be at most {MAX_INTERACTIONS}, got {interactions}"
+        )));
     }
     if threads == Some(0) {
         return Err(value_error("threads must be at least 1"));
     }
-    let expert_noise: Noise = expert_noise.parse().map_err(core_error)?;
+    let expert_noise: Noise = expert_noise
+        .parse()
+        .and_then(Noise::checked)
+        .map_err(core_error)?;
     let world = match (mdp, utility) {
         (None, None) => EnvSpec::default()
             .build(Path::new("."))
-            .map_err(|e| value_error(format!("{e:#}")))?,
+            .map_err(|e| Failure::Lab(e).into_py())?,
         (None, Some(_)) => return Err(value_error("utility needs mdp")),
         (Some(_), None) => {
             return Err(value_error(
@@ -69,67 +86,52 @@ pub(crate) fn run<'py>(
             ));
         }
         (Some(m), Some(u)) => {
-            let model = m.inner.clone();
-            let w_star = ibps::sphere::unit(&u.as_array().to_vec(), model.dim(), "utility")
-                .map_err(core_error)?;
+            let model = (*m.inner).clone();
+            let u = float_vector("utility", u, Some(model.dim()))?;
+            let w_star = ibps::sphere::unit(&u, model.dim(), "utility").map_err(core_error)?;
             let name = model.name().to_string();
-            World::from_model(model, w_star, name)
-                .map_err(|e| PyValueError::new_err(format!("{e:#}")))?
+            World::from_model(model, w_star, name).map_err(|e| Failure::Lab(e).into_py())?
         }
     };
-    let label =
-        setting.unwrap_or_else(|| format!("ME={} MA={}", expert_noise, learner.agent_noise_spec()));
-    let plan = Plan {
+    // The environment is given as `world`; the plan's is not read.
+    let plan = Arc::new(Plan::single_run(
         seed,
         runs,
         interactions,
-        posterior: if posterior_all {
-            PosteriorRecording::All
-        } else {
-            PosteriorRecording::FirstRun
-        },
-        settings: vec![Setting {
-            label,
-            environment: EnvSpec::default(),
-            teacher: ibps::TeacherSpec::Noisy {
-                noise: expert_noise,
-            },
-            learner,
-        }],
-        base_dir: PathBuf::from("."),
-    };
-    let lines = py
-        .detach(|| -> anyhow::Result<Vec<String>> {
-            let work = || {
-                (0..runs)
-                    .into_par_iter()
-                    .map(|r| {
-                        ibps_lab::sweep::run_one(
-                            &plan,
-                            &plan.settings[0],
-                            &world,
-                            r,
-                            timing,
-                            &|_| {},
-                        )
-                        .map_err(|e| e.context(format!("run {r}")))
+        posterior_all,
+        setting,
+        EnvSpec::default(),
+        expert_noise,
+        learner,
+    ));
+    let lines = native::call(py, move |cancel| {
+        let work = || {
+            (0..runs)
+                .into_par_iter()
+                .map(|r| {
+                    cancel.check();
+                    ibps_lab::sweep::run_one(&plan, &plan.settings[0], &world, r, timing, &|_| {
+                        cancel.check()
                     })
-                    .collect::<anyhow::Result<Vec<_>>>()
-            };
-            let per_run = match threads {
-                Some(n) => rayon::ThreadPoolBuilder::new()
-                    .num_threads(n)
-                    .build()?
-                    .install(work)?,
-                None => work()?,
-            };
-            per_run
-                .into_iter()
-                .flatten()
-                .map(|row| row.to_line())
-                .collect()
-        })
-        .map_err(|e| value_error(format!("{e:#}")))?;
+                    .map_err(|e| e.context(format!("run {r}")))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()
+        };
+        let per_run = match threads {
+            Some(n) => rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Failure::Raise(Kind::Internal, format!("cannot start threads: {e}")))?
+                .install(work)?,
+            None => work()?,
+        };
+        let lines = per_run
+            .into_iter()
+            .flatten()
+            .map(|row| row.to_line())
+            .collect::<anyhow::Result<Vec<String>>>()?;
+        Ok(lines)
+    })?;
     json_loads(py, &lines)
 }
 
@@ -142,9 +144,10 @@ pub(crate) fn read_results<'py>(
     path: PathBuf,
     header: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let file = py
-        .detach(|| ibps_lab::ResultsFile::read(&path))
-        .map_err(|e| lab_error(e, &path))?;
+    let text = py
+        .detach(|| std::fs::read_to_string(&path))
+        .map_err(|e| os_error(&e, &path.display().to_string()))?;
+    let file = native::call(py, move |_| Ok(ibps_lab::ResultsFile::parse(&text, &path)?))?;
     let texts: Vec<String> = file.lines.into_iter().map(|l| l.text).collect();
     let rows = json_loads(py, &texts)?;
     if header {

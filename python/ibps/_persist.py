@@ -1,0 +1,22 @@
+"""What pickle calls to rebuild an ``Mdp`` or a ``Learner`` (see their ``__reduce__``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ._ibps import Learner, Mdp
+
+
+def restore_mdp(document: str) -> Mdp:
+    """The model of an ``ibps-mdp/1`` JSON document."""
+    return Mdp.from_json(document)
+
+
+def restore_learner(state: dict[str, Any]) -> Learner:
+    """The learner of a pickled state: its model, seed and settings, and its history replayed
+    (which rebuilds it bit for bit)."""
+    if state.get("format") != "ibps-learner/1":
+        raise ValueError(f"not a pickled ibps learner: format {state.get('format')!r}")
+    return Learner.replay(
+        Mdp.from_json(state["mdp"]), state["history"], seed=state["seed"], **state["settings"]
+    )

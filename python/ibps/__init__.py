@@ -6,7 +6,11 @@ next behaviour to show by maximising the Expected Utility of Selection (Akrour, 
 Sebag, Souplet: *Interactive Robot Education*). The engine is native (Rust); arrays are numpy.
 
 - :class:`Mdp`: a tabular model (``Mdp.load``, ``Mdp.gridworld``, ``Mdp.from_gymnasium``).
-- :class:`Learner`: the ask / tell engine (``ask``, ``features``, ``tell``, ``best_policy``).
+- :class:`Pool`: candidate behaviours given by their features (``Pool(array)``, ``Pool.load``,
+  ``ibps.gymnasium.rollouts`` for any gymnasium environment).
+- :class:`Learner`: the ask / tell engine over a model (``ask``, ``features``, ``tell``,
+  ``best_policy``) or over a pool (``ask`` and ``best`` give candidates' indices,
+  ``tell(index, verdict)``).
 - :func:`run`: simulated sessions, returning the rows of the JSON Lines records.
 - :func:`read_results`: reads a results file of ``ibps run`` / ``ibps sweep``.
 - :mod:`ibps.errors`: the exceptions (:class:`Error` and its ``ValueError`` subclasses).
@@ -33,6 +37,7 @@ from ._ibps import (
     UNIFORM_RANDOM,
     Learner,
     Mdp,
+    Pool,
     __version__,
     gridworld_utility,
     lemma1_constant,
@@ -58,6 +63,7 @@ __all__ = [
     "SettingsError",
     "Learner",
     "Mdp",
+    "Pool",
     "__version__",
     "errors",
     "gridworld_utility",

@@ -115,13 +115,64 @@ def gridworld_utility(
 ) -> FloatArray:
     """The paper's grid-world utility w*(s) ~ 2^-d(s), unit-normalised."""
 
-class Learner:
-    """The IBPS learner: ``ask`` what to demonstrate, ``tell`` the features and the verdict,
-    ``best_policy`` for the answer. Every setting of ``ibps run`` is a keyword."""
+class PoolDemonstration(TypedDict):
+    candidate: Optional[int]
+    features: FloatArray
+    verdict: Optional[Verdict]
+
+class Pool:
+    """Candidate behaviours given by their features: an array of shape [N, D], one row per
+    candidate, with optional ids, media and feature names."""
 
     def __init__(
         self,
-        mdp: Mdp,
+        features: Union[Sequence[Sequence[float]], npt.NDArray[Any]],
+        *,
+        ids: Optional[Sequence[str]] = None,
+        media: Optional[Sequence[Union[str, Sequence[Sequence[float]], npt.NDArray[Any]]]] = None,
+        feature_names: Optional[Sequence[str]] = None,
+    ) -> None: ...
+    @staticmethod
+    def load(path: PathLike) -> Pool:
+        """An ibps-pool/1 JSON file or a .npy array of shape [N, D]."""
+    @staticmethod
+    def from_json(document: str) -> Pool: ...
+    def to_json(self) -> str: ...
+    def save(self, path: PathLike) -> None:
+        """A .npy array when path ends in .npy, else an ibps-pool/1 document."""
+    def append(
+        self,
+        features: Union[Sequence[Sequence[float]], npt.NDArray[Any]],
+        *,
+        ids: Optional[Sequence[str]] = None,
+        media: Optional[Sequence[Union[str, Sequence[Sequence[float]], npt.NDArray[Any]]]] = None,
+    ) -> int:
+        """Adds candidates; returns the index of the first new one."""
+    def argmax(self, w: FloatVector) -> int: ...
+    def row(self, index: int) -> FloatArray: ...
+    @property
+    def features(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def ids(self) -> Optional[list[str]]: ...
+    @property
+    def media(self) -> Optional[list[Union[str, FloatArray]]]: ...
+    @property
+    def feature_names(self) -> Optional[list[str]]: ...
+    def __len__(self) -> int: ...
+    def __copy__(self) -> Pool: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Pool: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
+
+class Learner:
+    """The IBPS learner: ``ask`` what to demonstrate, ``tell`` the features and the verdict,
+    ``best_policy`` for the answer. Every setting of ``ibps run`` is a keyword. Over a pool,
+    ``ask`` and ``best`` give candidates' indices and ``tell(index, verdict)`` takes one."""
+
+    def __init__(
+        self,
+        world: Union[Mdp, Pool],
         *,
         seed: int = 0,
         agent_noise: str = "ridge-integrated:0.25",
@@ -146,8 +197,8 @@ class Learner:
     ) -> None: ...
     @staticmethod
     def replay(
-        mdp: Mdp,
-        history: History,
+        world: Union[Mdp, Pool],
+        history: Union[History, Sequence[PoolDemonstration]],
         *,
         seed: int = 0,
         agent_noise: str = "ridge-integrated:0.25",
@@ -172,18 +223,23 @@ class Learner:
     ) -> Learner:
         """The learner a history leads to: bit for bit the one that produced it, given the same
         model, seed and settings."""
-    def history(self) -> list[Demonstration]:
-        """Every demonstration so far: features, verdict, states (when known)."""
-    def ask(self) -> Union[str, IntArray]:
-        """"random" for the first demonstration, then a policy (one action per state)."""
+    def history(self) -> Union[list[Demonstration], list[PoolDemonstration]]:
+        """Every demonstration so far: features, verdict, states (when known); over a pool,
+        the candidate's index (None for features told directly), features and verdict."""
+    def ask(self) -> Union[str, IntArray, int]:
+        """"random" for the first demonstration, then a policy (one action per state); over a
+        pool, a candidate's index (the first drawn uniformly)."""
     def features(self, states: IntVector) -> FloatArray:
         """The feature vector u of a trajectory of model states."""
-    def tell(self, features: FloatVector, verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
-        """Records a demonstration and the verdict on it (None for the first)."""
+    def tell(self, features: Union[FloatVector, int], verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
+        """Records a demonstration and the verdict on it (None for the first); over a pool, a
+        candidate's index or the features of a behaviour outside the pool."""
     def undo(self) -> None:
         """Removes the last verdict and its demonstration."""
     def best_policy(self) -> IntArray:
         """The policy maximising the posterior expected utility."""
+    def best(self) -> int:
+        """Over a pool: the candidate maximising the posterior expected utility."""
     def posterior_mean(self) -> FloatArray:
         """The posterior mean utility w_bar."""
     def expected_features(self, policy: IntVector) -> FloatArray:
@@ -204,7 +260,9 @@ class Learner:
     def settings(self) -> dict[str, Any]:
         """Every setting as the constructor's keywords: Learner(mdp, **l.settings) works."""
     @property
-    def mdp(self) -> Mdp: ...
+    def mdp(self) -> Optional[Mdp]: ...
+    @property
+    def pool(self) -> Optional[Pool]: ...
     @staticmethod
     def setting_names() -> list[str]:
         """The learner settings that Learner(...) and run(...) take as keywords."""
@@ -216,6 +274,7 @@ def run(
     mdp: Optional[Mdp] = None,
     utility: Optional[FloatVector] = None,
     *,
+    pool: Optional[Pool] = None,
     runs: int = 1,
     interactions: int = 60,
     seed: int = 0,

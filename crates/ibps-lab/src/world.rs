@@ -154,6 +154,24 @@ impl World {
         Ok(World::new(env, w_star, name, true))
     }
 
+    /// The world of a pool of candidate behaviours, named `name`; `w_star` is normalised here.
+    ///
+    /// # Errors
+    /// A `w_star` that does not fit the pool, is zero or not finite.
+    pub fn from_pool(pool: ibps::Pool, w_star: Vec<f64>, name: String) -> Result<World> {
+        let w_star = ibps::sphere::unit(&w_star, pool.dim(), "true utility")?;
+        let mean = ibps::pool::PoolRecorder::new(&pool, &w_star)?.mean;
+        Ok(World {
+            name,
+            env: Env::Pool(pool),
+            w_star,
+            layout: None,
+            state_names: None,
+            goal_visits: None,
+            random_utility: Some(mean),
+        })
+    }
+
     fn new(env: ibps::World, w_star: Vec<f64>, name: String, names_if_one_hot: bool) -> World {
         let model = env.model();
         World {
@@ -240,21 +258,13 @@ impl EnvSpec {
                     .with_context(|| format!("cannot load the pool {}", p.display()))?;
                 let w_star = ibps::mdp::load_utility(&u, candidates.dim())
                     .with_context(|| format!("cannot load the utility {}", u.display()))?;
-                let mean = ibps::pool::PoolRecorder::new(&candidates, &w_star)?.mean;
-                Ok(World {
-                    name: format!(
-                        "{} ({} candidates, D = {})",
-                        pool.display(),
-                        candidates.len(),
-                        candidates.dim()
-                    ),
-                    env: Env::Pool(candidates),
-                    w_star,
-                    layout: None,
-                    state_names: None,
-                    goal_visits: None,
-                    random_utility: Some(mean),
-                })
+                let name = format!(
+                    "{} ({} candidates, D = {})",
+                    pool.display(),
+                    candidates.len(),
+                    candidates.dim()
+                );
+                World::from_pool(candidates, w_star, name)
             }
         }
     }

@@ -20,6 +20,17 @@ use crate::conversions::{
 use crate::errors::{Failure, Kind, error, type_error, value_error};
 use crate::mdp::Mdp;
 use crate::native;
+use crate::pool::{Pool, PoolState};
+
+/// The model of a learner's first argument, or a `TypeError` that says what it takes.
+fn mdp_of<'py>(world: &Bound<'py, PyAny>) -> PyResult<Bound<'py, Mdp>> {
+    world.cast::<Mdp>().cloned().map_err(|_| {
+        type_error(format!(
+            "a learner is taught over an ibps.Mdp or an ibps.Pool, got {}",
+            type_name(world)
+        ))
+    })
+}
 
 /// A verdict's name in Python.
 fn verdict_name(v: Verdict) -> &'static str {
@@ -107,18 +118,70 @@ fn history_from(history: &Bound<'_, PyAny>, dim: usize) -> PyResult<Vec<Demo>> {
 /// (`KeyboardInterrupt`), leaving the learner as it was.
 #[pyclass(module = "ibps", name = "Learner", frozen)]
 pub struct Learner {
-    state: Mutex<State>,
+    side: Side,
+}
+
+/// What a learner is taught over.
+enum Side {
+    /// A tabular model.
+    Mdp(Mutex<State>),
+    /// A pool of candidate behaviours.
+    Pool(Mutex<PoolState>),
 }
 
 impl Learner {
     fn from_state(state: State) -> Learner {
         Learner {
-            state: Mutex::new(state),
+            side: Side::Mdp(Mutex::new(state)),
+        }
+    }
+
+    fn from_pool(state: PoolState) -> Learner {
+        Learner {
+            side: Side::Pool(Mutex::new(state)),
+        }
+    }
+
+    /// The tabular side, or a `TypeError` naming `what` for a learner over a pool.
+    fn mdp_state(&self, what: &str) -> PyResult<&Mutex<State>> {
+        match &self.side {
+            Side::Mdp(s) => Ok(s),
+            Side::Pool(_) => Err(type_error(format!(
+                "{what} is for a learner over a tabular model; this learner is over a pool \
+                 (its answer is best(), a candidate's index)"
+            ))),
+        }
+    }
+
+    fn pool_state(&self) -> Option<&Mutex<PoolState>> {
+        match &self.side {
+            Side::Pool(p) => Some(p),
+            Side::Mdp(_) => None,
         }
     }
 
     fn snapshot(&self, py: Python<'_>) -> PyResult<Arc<ibps::Learner>> {
-        Ok(Arc::clone(&native::lock(py, &self.state)?.learner))
+        Ok(Arc::clone(
+            &native::lock(py, self.mdp_state("this call")?)?.learner,
+        ))
+    }
+
+    /// `f` of what the learner believes and its settings, for either kind of learner.
+    fn belief<T>(
+        &self,
+        py: Python<'_>,
+        f: impl FnOnce(&ibps::belief::Belief, &Settings) -> T,
+    ) -> PyResult<T> {
+        match &self.side {
+            Side::Mdp(s) => {
+                let l = Arc::clone(&native::lock(py, s)?.learner);
+                Ok(f(l.belief(), l.settings()))
+            }
+            Side::Pool(p) => {
+                let l = native::lock(py, p)?.synced(py)?;
+                Ok(f(l.belief(), l.settings()))
+            }
+        }
     }
 
     /// Builds a learner and replays `demos` into it, off the interpreter's thread.
@@ -162,16 +225,25 @@ fn kind_of(e: &ibps::Error) -> Kind {
 #[pymethods]
 impl Learner {
     #[new]
-    #[pyo3(signature = (mdp, *, seed = None, **settings), text_signature = "(mdp, *, seed=0, **settings)")]
+    #[pyo3(signature = (world, *, seed = None, **settings), text_signature = "(world, *, seed=0, **settings)")]
     fn new(
         py: Python<'_>,
-        mdp: &Mdp,
+        world: &Bound<'_, PyAny>,
         seed: Option<&Bound<'_, PyAny>>,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Learner> {
         let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let settings = settings_from(settings)?;
-        Learner::build(py, mdp, settings, seed, Vec::new())
+        if let Ok(pool) = world.cast::<Pool>() {
+            return Ok(Learner::from_pool(PoolState::build(
+                py,
+                pool.get(),
+                settings,
+                seed,
+                None,
+            )?));
+        }
+        Learner::build(py, &mdp_of(world)?.borrow(), settings, seed, Vec::new())
     }
 
     /// The learner that `history` (what `Learner.history()` returns, or `(features, verdict)`
@@ -179,24 +251,39 @@ impl Learner {
     /// seed and settings, the very same learner (posterior, next ask and best policy bit for
     /// bit). Errors name the demonstration (`history[3]: ...`).
     #[staticmethod]
-    #[pyo3(signature = (mdp, history, *, seed = None, **settings), text_signature = "(mdp, history, *, seed=0, **settings)")]
+    #[pyo3(signature = (world, history, *, seed = None, **settings), text_signature = "(world, history, *, seed=0, **settings)")]
     fn replay(
         py: Python<'_>,
-        mdp: &Mdp,
+        world: &Bound<'_, PyAny>,
         history: &Bound<'_, PyAny>,
         seed: Option<&Bound<'_, PyAny>>,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Learner> {
         let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let settings = settings_from(settings)?;
+        if let Ok(pool) = world.cast::<Pool>() {
+            return Ok(Learner::from_pool(PoolState::build(
+                py,
+                pool.get(),
+                settings,
+                seed,
+                Some(history),
+            )?));
+        }
+        let mdp = mdp_of(world)?;
+        let mdp = mdp.borrow();
         let demos = history_from(history, mdp.inner.dim())?;
-        Learner::build(py, mdp, settings, seed, demos)
+        Learner::build(py, &mdp, settings, seed, demos)
     }
 
     /// What to demonstrate next: `"random"` (a uniformly random behaviour) for the first
     /// demonstration, then a policy (an integer array, one action per state). Changes nothing:
     /// asking twice gives the same answer.
     fn ask<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        if let Some(p) = self.pool_state() {
+            let i = native::lock(py, p)?.ask(py)?;
+            return Ok(i.into_pyobject(py)?.into_any());
+        }
         let l = self.snapshot(py)?;
         let b = native::call(py, move |_| Ok(l.ask()?))?;
         behaviour_to_py(py, b)
@@ -211,7 +298,7 @@ impl Learner {
         states: Vec<i64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let states = indices("states", states)?;
-        let mut g = native::lock(py, &self.state)?;
+        let mut g = native::lock(py, self.mdp_state("features(states)")?)?;
         let u = native::quick(|| Ok(g.learner.features(&states)?))?;
         g.last_features = Some((states, u.clone()));
         Ok(floats_to_py(py, u))
@@ -228,8 +315,11 @@ impl Learner {
         features: &Bound<'py, PyAny>,
         verdict: Option<&str>,
     ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        if let Some(p) = self.pool_state() {
+            return native::lock(py, p)?.tell(py, features, verdict);
+        }
         let verdict = verdict_from(verdict)?;
-        let mut g = native::lock(py, &self.state)?;
+        let mut g = native::lock(py, self.mdp_state("tell")?)?;
         let u = float_vector("features", features, Some(g.learner.mdp().dim()))?;
         let mut l = (*g.learner).clone();
         let (l, report) = {
@@ -260,7 +350,10 @@ impl Learner {
     /// was before that `tell` (it is rebuilt by replaying the earlier ones).
     /// ibps.OutOfTurnError (a ValueError) when there is no verdict to undo.
     fn undo(&self, py: Python<'_>) -> PyResult<()> {
-        let mut g = native::lock(py, &self.state)?;
+        if let Some(p) = self.pool_state() {
+            return native::lock(py, p)?.undo(py);
+        }
+        let mut g = native::lock(py, self.mdp_state("undo")?)?;
         let mut history = g.learner.history();
         if history.len() < 2 {
             return Err(error(
@@ -289,7 +382,10 @@ impl Learner {
     /// integer array when the features came from `features(states)`, else None).
     /// `Learner.replay` takes it back.
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
-        let g = native::lock(py, &self.state)?;
+        if let Some(p) = self.pool_state() {
+            return native::lock(py, p)?.history(py);
+        }
+        let g = native::lock(py, self.mdp_state("history")?)?;
         let items = g
             .learner
             .history()
@@ -320,8 +416,30 @@ impl Learner {
 
     /// The posterior mean utility `w_bar` (a float array of length `dim`).
     fn posterior_mean<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let l = self.snapshot(py)?;
-        Ok(floats_to_py(py, native::quick(|| Ok(l.posterior_mean()))?))
+        let mean = self.belief(py, |b, _| native::quick(|| Ok(b.posterior().mean())))??;
+        Ok(floats_to_py(py, mean))
+    }
+
+    /// The answer of a learner over a pool: the index of the candidate of highest posterior
+    /// expected utility `<w_bar, u_c>` (the lowest index among ties). A learner over a tabular
+    /// model answers with `best_policy()`.
+    fn best(&self, py: Python<'_>) -> PyResult<usize> {
+        match self.pool_state() {
+            Some(p) => native::lock(py, p)?.best(py),
+            None => Err(type_error(
+                "best() is the answer of a learner over a pool; a learner over a tabular model \
+                 answers with best_policy()",
+            )),
+        }
+    }
+
+    /// The pool a learner over a pool asks about (appending to it adds candidates the learner
+    /// then considers). None for a learner over a tabular model.
+    #[getter]
+    fn pool(&self, py: Python<'_>) -> PyResult<Option<Pool>> {
+        self.pool_state()
+            .map(|p| Ok(native::lock(py, p)?.pool()))
+            .transpose()
     }
 
     /// The expected feature vector `u_bar` of a policy under the session's horizon, gamma and
@@ -340,57 +458,61 @@ impl Learner {
     /// The effective sample size of the particles, `1 / sum w_i^2`.
     #[getter]
     fn ess(&self, py: Python<'_>) -> PyResult<f64> {
-        Ok(self.snapshot(py)?.posterior().ess())
+        self.belief(py, |b, _| b.posterior().ess())
     }
 
     /// Judgments so far ("better" or "worse" verdicts; "cant_tell" adds none).
     #[getter]
     fn n_judgments(&self, py: Python<'_>) -> PyResult<usize> {
-        Ok(self.snapshot(py)?.archive().judgments.len())
+        self.belief(py, |b, _| b.archive().judgments.len())
     }
 
     /// Demonstrations told so far, the first included.
     #[getter]
     fn n_demonstrations(&self, py: Python<'_>) -> PyResult<usize> {
-        Ok(self.snapshot(py)?.n_demonstrations())
+        self.belief(py, |b, _| b.n_demonstrations())
     }
 
     /// The verdicts so far, in order ("better", "worse", "cant_tell").
     #[getter]
     fn verdicts(&self, py: Python<'_>) -> PyResult<Vec<&'static str>> {
-        let l = self.snapshot(py)?;
-        Ok(l.archive()
-            .verdicts
-            .iter()
-            .map(|&v| verdict_name(v))
-            .collect())
+        self.belief(py, |b, _| {
+            b.archive()
+                .verdicts
+                .iter()
+                .map(|&v| verdict_name(v))
+                .collect()
+        })
     }
 
     /// The best-so-far demonstration's features, once there is one.
     #[getter]
     fn u_best<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let l = self.snapshot(py)?;
-        Ok(l.u_best().map(|u| floats_to_py(py, u.to_vec())))
+        let u = self.belief(py, |b, _| b.u_best().map(<[f64]>::to_vec))?;
+        Ok(u.map(|u| floats_to_py(py, u)))
     }
 
     /// The seed.
     #[getter]
     fn seed(&self, py: Python<'_>) -> PyResult<u64> {
-        Ok(self.snapshot(py)?.seed())
+        self.belief(py, |b, _| b.seed())
     }
 
     /// Every setting, as a dict of the keywords the constructor takes:
     /// `Learner(mdp, seed=l.seed, **l.settings)` is a fresh learner with the same settings.
     #[getter]
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let l = self.snapshot(py)?;
-        settings_to_py(py, l.settings())
+        let s = self.belief(py, |_, s| *s)?;
+        settings_to_py(py, &s)
     }
 
     /// The model the learner plans with.
     #[getter]
-    fn mdp(&self, py: Python<'_>) -> PyResult<Mdp> {
-        Ok(Mdp::new(self.snapshot(py)?.mdp().clone()))
+    fn mdp(&self, py: Python<'_>) -> PyResult<Option<Mdp>> {
+        match &self.side {
+            Side::Mdp(_) => Ok(Some(Mdp::new(self.snapshot(py)?.mdp().clone()))),
+            Side::Pool(_) => Ok(None),
+        }
     }
 
     /// The names of the learner settings that `Learner(...)` and `ibps.run(...)` take as keywords.
@@ -402,6 +524,14 @@ impl Learner {
     /// Pickling: the model, seed, settings and history (format `ibps-learner/1`); unpickling
     /// replays the history, which rebuilds the learner bit for bit.
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        if let Some(p) = self.pool_state() {
+            let state = native::lock(py, p)?.reduce_state(py)?;
+            let (seed, settings) = self.belief(py, |b, s| (b.seed(), *s))?;
+            state.set_item("seed", seed)?;
+            state.set_item("settings", settings_to_py(py, &settings)?)?;
+            let restore = py.import("ibps._persist")?.getattr("restore_learner")?;
+            return (restore, (state,)).into_pyobject(py);
+        }
         let l = self.snapshot(py)?;
         let state = PyDict::new(py);
         state.set_item("format", "ibps-learner/1")?;
@@ -429,8 +559,10 @@ impl Learner {
     /// A copy that shares nothing mutable with this one (the core learner is shared until one of
     /// them is told something, then copied).
     fn __copy__(&self, py: Python<'_>) -> PyResult<Learner> {
-        let g = native::lock(py, &self.state)?;
-        Ok(Learner::from_state(g.clone()))
+        match &self.side {
+            Side::Mdp(s) => Ok(Learner::from_state(native::lock(py, s)?.clone())),
+            Side::Pool(p) => Ok(Learner::from_pool(native::lock(py, p)?.clone())),
+        }
     }
 
     fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyDict>) -> PyResult<Learner> {
@@ -438,6 +570,19 @@ impl Learner {
     }
 
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        if let Some(p) = self.pool_state() {
+            let mut g = native::lock(py, p)?;
+            let l = g.synced(py)?;
+            return Ok(format!(
+                "Learner(pool=Pool(candidates={}, dim={}), seed={}, n_demonstrations={}, n_judgments={}, ess={:.1})",
+                l.pool().len(),
+                l.pool().dim(),
+                l.seed(),
+                l.n_demonstrations(),
+                l.belief().archive().judgments.len(),
+                l.posterior().ess()
+            ));
+        }
         let l = self.snapshot(py)?;
         Ok(format!(
             "Learner(mdp={:?}, seed={}, n_demonstrations={}, n_judgments={}, ess={:.1})",

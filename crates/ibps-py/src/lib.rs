@@ -31,6 +31,7 @@ mod errors;
 mod learner;
 mod mdp;
 mod native;
+mod pool;
 mod run;
 
 use conversions::UNIFORM_RANDOM;
@@ -40,6 +41,7 @@ use conversions::UNIFORM_RANDOM;
 fn _ibps(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mdp::Mdp>()?;
     m.add_class::<learner::Learner>()?;
+    m.add_class::<pool::Pool>()?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::read_results, m)?)?;
     m.add_function(wrap_pyfunction!(mdp::gridworld_utility, m)?)?;

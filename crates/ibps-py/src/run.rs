@@ -14,6 +14,7 @@ use crate::conversions::{float_vector, json_load, json_loads, seed_from, setting
 use crate::errors::{Failure, Kind, core_error, os_error, value_error};
 use crate::mdp::Mdp;
 use crate::native;
+use crate::pool::Pool;
 
 /// The most runs of one call.
 const MAX_RUNS: usize = 100_000;
@@ -27,9 +28,10 @@ const MAX_INTERACTIONS: usize = 1_000_000;
 /// that record it), in the order (run, interaction); `pandas.DataFrame(rows)` takes them as they
 /// are.
 ///
-/// With `mdp=None` the environment is the paper's grid world and its true utility; otherwise
-/// `utility` (the expert's true utility, a vector of length `mdp.dim`, normalised here) is
-/// required. Run `r` uses the seed `ibps run --seed SEED` gives it, so the same arguments give the
+/// With `mdp=None` (and no `pool`) the environment is the paper's grid world and its true
+/// utility; otherwise `utility` (the expert's true utility, a vector of length `dim`, normalised
+/// here) is required. With `pool=` the learner asks about the pool's candidates (as
+/// `ibps run --pool`); rows then score the candidate it would answer with. Run `r` uses the seed `ibps run --seed SEED` gives it, so the same arguments give the
 /// same rows as the command with the same flags (`timing=False` is `--no-timing`). Runs go in
 /// parallel on `threads` threads (default: one per core) with the GIL released; the results do
 /// not depend on the number of threads. The learner settings are keywords, as for `Learner`.
@@ -37,15 +39,16 @@ const MAX_INTERACTIONS: usize = 1_000_000;
 /// Ctrl-C raises KeyboardInterrupt at once; the runs stop after their current interaction.
 #[pyfunction]
 #[pyo3(signature = (
-    mdp = None, utility = None, *, runs = 1, interactions = 60, seed = None,
+    mdp = None, utility = None, *, pool = None, runs = 1, interactions = 60, seed = None,
     expert_noise = "ridge-integrated:0.25", setting = None, posterior_all = false,
     timing = true, threads = None, **settings
-), text_signature = "(mdp=None, utility=None, *, runs=1, interactions=60, seed=0, expert_noise='ridge-integrated:0.25', setting=None, posterior_all=False, timing=True, threads=None, **settings)")]
+), text_signature = "(mdp=None, utility=None, *, pool=None, runs=1, interactions=60, seed=0, expert_noise='ridge-integrated:0.25', setting=None, posterior_all=False, timing=True, threads=None, **settings)")]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run<'py>(
     py: Python<'py>,
     mdp: Option<&Mdp>,
     utility: Option<&Bound<'py, PyAny>>,
+    pool: Option<&Pool>,
     runs: usize,
     interactions: usize,
     seed: Option<&Bound<'py, PyAny>>,
@@ -76,6 +79,24 @@ pub(crate) fn run<'py>(
         .and_then(Noise::checked)
         .map_err(core_error)?;
     let world = match (mdp, utility) {
+        (Some(_), _) if pool.is_some() => {
+            return Err(value_error("give mdp or pool, not both"));
+        }
+        (None, Some(u)) if pool.is_some() => {
+            let candidates = (*pool.expect("checked").current(py)?).clone();
+            let u = float_vector("utility", u, Some(candidates.dim()))?;
+            let name = format!(
+                "pool ({} candidates, D = {})",
+                candidates.len(),
+                candidates.dim()
+            );
+            World::from_pool(candidates, u, name).map_err(|e| Failure::Lab(e).into_py())?
+        }
+        (None, None) if pool.is_some() => {
+            return Err(value_error(
+                "a simulated run on a pool needs the expert's true utility",
+            ));
+        }
         (None, None) => EnvSpec::default()
             .build(Path::new("."))
             .map_err(|e| Failure::Lab(e).into_py())?,

@@ -2,5 +2,6 @@
 
 mod lab;
 mod mdp_cmd;
+mod pool_cmd;
 mod run_cmd;
 mod teach;

@@ -22,6 +22,7 @@
 
 pub mod config;
 pub mod merge;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod records;
 pub mod stats;

@@ -46,6 +46,10 @@ def test_ctrl_c_interrupts_run_within_a_second(how, small):
     # Thousands of interactions: minutes of work without the interrupt.
     late = time_to_interrupt(lambda: ibps.run(runs=2, interactions=100_000, **small), how=how)
     assert late < 1.0
+    # The runs stopped too (after their current interaction): no CPU is spent afterwards.
+    cpu = time.process_time()
+    time.sleep(0.5)
+    assert time.process_time() - cpu < 0.2
     # The package still works afterwards.
     assert len(ibps.run(interactions=2, **small)) == 2
 
@@ -100,6 +104,9 @@ def test_horizons_and_sizes_are_checked_before_allocating(small):
         ibps.gridworld_utility(rows=10**5, cols=10**5, goal=(0, 0))
     with pytest.raises(ibps.SettingsError, match="particles"):
         ibps.Learner(mdp, particles=10**8)
+    big = ibps.Mdp.gridworld(rows=200, cols=100, start=(0, 0), goal=(199, 99))
+    with pytest.raises(ValueError, match="the features of 20000 states x D = 20000 are more"):
+        big.features
     assert time.perf_counter() - started < 5.0
     assert len(mdp.sample(None, horizon=10**6)) == 10**6
 

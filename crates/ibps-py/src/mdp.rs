@@ -15,6 +15,9 @@ use crate::conversions::{
 use crate::errors::{core_error, os_error, value_error};
 use crate::native;
 
+/// The most numbers of the dense state-feature table `Mdp.features` returns (800 MB).
+const MAX_TABLE_NUMBERS: usize = 100_000_000;
+
 /// The successors of one `(state, action)`: next states and their probabilities.
 type Successors<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>);
 
@@ -286,6 +289,13 @@ impl Mdp {
     #[getter]
     fn features<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (s, d) = (self.inner.n_states(), self.inner.dim());
+        if s.saturating_mul(d) > MAX_TABLE_NUMBERS {
+            return Err(value_error(format!(
+                "the features of {s} states x D = {d} are more than the {MAX_TABLE_NUMBERS} \
+                 numbers an array returned here may hold; use transitions() and the model's \
+                 document (to_dict) instead"
+            )));
+        }
         let mut data = Vec::with_capacity(s * d);
         for state in 0..s {
             let mut visit = vec![0.0; s];

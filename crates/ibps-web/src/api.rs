@@ -568,12 +568,37 @@ pub async fn post_demo(
             ));
         }
         let row = s.tell(posted)?;
-        // Durably commit before the next demonstration is computed and shown.
-        if let Err(e) = state.store()?.insert_demo(&id, &row) {
+        // The learner goes on from the judgment (its next demonstration and the view are
+        // computed) before anything is stored: a judgment it cannot go on from is refused and
+        // leaves the session as it was. A panic here drops the session, which is then rebuilt
+        // from the store, without the row.
+        let session = match view(&mut s, None) {
+            Ok(v) => v,
+            Err(e) => {
+                s.rollback()?;
+                return Err(e);
+            }
+        };
+        // Durably commit before the response carries the next demonstration.
+        let stored = {
+            let store = state.store()?;
+            store.insert_demo(&id, &row).map_err(|e| {
+                // A session deleted while this judgment was computed is gone, not broken.
+                match store.session(&id) {
+                    Ok(None) => AppError::NotFound(format!(
+                        "no session `{id}` on this server (it was deleted while this judgment was computed)"
+                    )),
+                    _ => e,
+                }
+            })
+        };
+        if let Err(e) = stored {
             s.rollback()?;
             return Err(e);
         }
-        let session = view(&mut s, state.speculator())?;
+        if let Some(pool) = state.speculator() {
+            s.speculate(pool)?;
+        }
         let recorded = Recorded {
             step: row.step,
             verdict: row.verdict,
@@ -603,6 +628,17 @@ pub async fn undo(
     ApiJson(req): ApiJson<UndoRequest>,
 ) -> AppResult<Json<serde_json::Value>> {
     blocking(move || {
+        state.registry().check_secret(&id, secret_of(&headers))?;
+        if state.registry().damaged(&id)?.is_some() {
+            // A stored session that cannot be rebuilt: undo removes its last stored row (the
+            // one that broke it, when a row did) and tries again.
+            let removed = state.repair_by_undo(&id, req.step)?;
+            let cell = authorised(&state, &id, &headers)?;
+            let mut s = state.lock(&id, &cell)?;
+            return Ok(Json(
+                json!({ "undone": removed, "session": view(&mut s, state.speculator())? }),
+            ));
+        }
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
         s.check_undo(req.step)?;

@@ -252,6 +252,17 @@ impl Registry {
         Ok(())
     }
 
+    /// Clears a session's damage (its rows were repaired): the next request rebuilds it.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the lock is poisoned.
+    pub fn clear_damaged(&self, id: &str) -> AppResult<()> {
+        if let Some(slot) = self.slots()?.map.get_mut(id) {
+            slot.damaged = None;
+        }
+        Ok(())
+    }
+
     /// Makes room for session `id` of `bytes` estimated bytes, evicting the least recently used
     /// idle sessions as needed, and counts it live.
     ///

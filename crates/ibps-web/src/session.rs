@@ -217,6 +217,13 @@ pub struct Next {
     pub select_ms: f64,
 }
 
+/// The longest idempotency key, in characters (Unicode scalar values, as JSON Schema counts).
+pub const MAX_KEY_CHARS: usize = 200;
+
+/// The largest magnitude of a posted feature, as of a feature in an `ibps-mdp/1` file
+/// ([`ibps::mdp::MAX_FEATURE`]).
+pub const MAX_FEATURE: f64 = ibps::mdp::MAX_FEATURE;
+
 /// A demonstration posted by a client.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -386,6 +393,12 @@ impl Session {
             serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
         let settings: Settings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
+        if let Some((i, d)) = demos.iter().enumerate().find(|(i, d)| d.step != *i) {
+            return Err(AppError::Internal(format!(
+                "session {}: stored demonstration {i} is missing (the next stored one is step {})",
+                row.id, d.step
+            )));
+        }
         let world = spec.build(row.seed)?;
         let learner = replay(&row, world.model().clone(), settings, &demos)?;
         let last_update = learner.last_update();
@@ -556,11 +569,11 @@ impl Session {
             )));
         }
         if let Some(k) = &posted.idempotency_key
-            && (k.is_empty() || k.len() > 200)
+            && (k.is_empty() || k.chars().count() > MAX_KEY_CHARS)
         {
-            return Err(AppError::BadRequest(
-                "`idempotency_key` must have 1 to 200 characters".into(),
-            ));
+            return Err(AppError::BadRequest(format!(
+                "`idempotency_key` must have 1 to {MAX_KEY_CHARS} characters (Unicode scalar values)"
+            )));
         }
         match (step, posted.verdict) {
             (0, Some(_)) => {
@@ -589,6 +602,13 @@ impl Session {
                         "`states` is empty: a trajectory visits at least one state".into(),
                     ));
                 }
+                let horizon = self.learner.settings().horizon;
+                if states.len() > horizon {
+                    return Err(AppError::Invalid(format!(
+                        "`states` has {} states, more than this session's horizon of {horizon}",
+                        states.len()
+                    )));
+                }
                 if let Some(i) = states.iter().position(|&s| s >= n_states) {
                     return Err(AppError::Invalid(format!(
                         "states[{i}] = {} is out of range: the MDP has {n_states} states",
@@ -604,6 +624,12 @@ impl Session {
                     return Err(AppError::Invalid(format!(
                         "`features` has {} numbers, the MDP's features have {dim}",
                         u.len()
+                    )));
+                }
+                if let Some(i) = u.iter().position(|x| !x.is_finite() || x.abs() > MAX_FEATURE) {
+                    return Err(AppError::Invalid(format!(
+                        "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
+                        u[i]
                     )));
                 }
                 (None, u, None)

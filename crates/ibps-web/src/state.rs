@@ -203,6 +203,36 @@ impl AppState {
         Ok(())
     }
 
+    /// Repairs a damaged session by removing its last stored demonstration, `step`, which must
+    /// be a judgment (step 1 or later); the session is then rebuilt by the next request on it.
+    /// Returns the removed step.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] when `step` is not the last stored judgment;
+    /// [`AppError::NotFound`] for an unknown session.
+    pub fn repair_by_undo(&self, id: &str, step: usize) -> AppResult<usize> {
+        let store = self.store()?;
+        let last = store.last_step(id)?;
+        match last {
+            Some(last) if last >= 1 && last == step => {}
+            Some(last) if last >= 1 => {
+                return Err(AppError::Conflict(format!(
+                    "undo out of turn: the last stored judgment is on demonstration {last}, not {step}; only the last judgment can be undone"
+                )));
+            }
+            _ => {
+                return Err(AppError::Conflict(
+                    "nothing to undo: this session has no stored judgment (delete it instead)"
+                        .into(),
+                ));
+            }
+        }
+        store.delete_demo(id, step)?;
+        drop(store);
+        self.inner.registry.clear_damaged(id)?;
+        Ok(step)
+    }
+
     /// Deletes a session from the store and the live set.
     ///
     /// # Errors

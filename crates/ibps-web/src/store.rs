@@ -254,6 +254,19 @@ impl Store {
         Ok(())
     }
 
+    /// The last stored step of a session, if it has any demonstration.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn last_step(&self, session: &str) -> AppResult<Option<usize>> {
+        let last: Option<i64> = self.conn.query_row(
+            "SELECT MAX(step) FROM demonstrations WHERE session_id = ?1",
+            params![session],
+            |r| r.get(0),
+        )?;
+        Ok(last.map(|s| s as usize))
+    }
+
     /// Deletes a session and its demonstrations; whether it existed.
     ///
     /// # Errors

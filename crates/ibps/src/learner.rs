@@ -17,7 +17,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
-use crate::mdp::{Behaviour, Environment, Mdp, Policy, expected_features, policy_iteration};
+use crate::mdp::{
+    Behaviour, Environment, MAX_FEATURE, Mdp, Policy, expected_features, policy_iteration,
+};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
 use crate::posterior::{Diffs, Posterior, PosteriorConfig, Proposal, Sampler, UpdateReport};
 use crate::rng::{Rng64, role, stream};
@@ -408,12 +410,24 @@ impl Learner {
             .trajectory_features(states, self.settings.gamma, self.settings.normalize)
     }
 
+    /// The largest magnitude [`Learner::tell`] accepts in a trajectory's features: [`MAX_FEATURE`]
+    /// (a normalised trajectory's features are an average of feature rows), times `H + 1` without
+    /// normalisation. Beyond it the posterior's likelihoods could overflow.
+    pub fn max_feature(&self) -> f64 {
+        if self.settings.normalize {
+            MAX_FEATURE
+        } else {
+            MAX_FEATURE * (self.settings.horizon as f64 + 1.0)
+        }
+    }
+
     /// Records a demonstration `u` and, except for the first, the expert's verdict on it against
     /// the best so far; updates the posterior.
     ///
     /// # Errors
     /// [`Error::OutOfTurn`] for a verdict on the first demonstration or none on a later one;
-    /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u`; [`Error::Inconsistent`] when the
+    /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u` (of the wrong length, or not finite,
+    /// or above [`Learner::max_feature`]); [`Error::Inconsistent`] when the
     /// judgments admit no utility (the learner is then left as it was before the call).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
         if u.len() != self.mdp.dim() {
@@ -423,10 +437,14 @@ impl Learner {
                 expected: self.mdp.dim(),
             });
         }
-        if let Some(i) = u.iter().position(|x| !x.is_finite()) {
+        let bound = self.max_feature();
+        if let Some(i) = u.iter().position(|x| !x.is_finite() || x.abs() > bound) {
             return Err(Error::invalid(
                 format!("u[{i}]"),
-                format!("{} is not finite", u[i]),
+                format!(
+                    "{} is not a finite number of magnitude at most {bound:e}",
+                    u[i]
+                ),
             ));
         }
         let first = self.archive.trajectories.is_empty();

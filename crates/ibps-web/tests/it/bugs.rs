@@ -588,3 +588,260 @@ async fn sessions_created_in_the_same_millisecond_are_listed_in_the_order_made()
         .collect();
     assert_eq!(listed, made, "creation times {times:?}");
 }
+
+/// Numbers JSON can carry, from ordinary to overflowing.
+const MAGNITUDES: [f64; 11] = [
+    0.0,
+    1.0,
+    -1.0,
+    1e-300,
+    5e-324,
+    1e50,
+    1e100,
+    -1e100,
+    1e200,
+    1.7976931348623157e308,
+    -1.7976931348623157e308,
+];
+
+#[tokio::test]
+async fn posted_features_the_learner_cannot_use_are_refused_before_they_are_stored() {
+    let app = test_app(Config::default());
+    assert_eq!(
+        schema_max("/components/schemas/Posted/properties/features/items"),
+        (-1e100, 1e100)
+    );
+    for a in MAGNITUDES {
+        let (id, secret, _) = create(&app, 1, None).await;
+        let (status, v) = post_demo(
+            &app,
+            &id,
+            &secret,
+            json!({ "step": 0, "features": vec![a; 25] }),
+        )
+        .await;
+        if a.abs() > 1e100 {
+            assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "features[0]");
+            continue;
+        }
+        assert_eq!(status, StatusCode::OK, "{a}: {v}");
+        for b in MAGNITUDES {
+            let body = json!({ "step": 1, "verdict": "better", "features": vec![b; 25] });
+            let (status, v) = post_demo(&app, &id, &secret, body).await;
+            if b.abs() > 1e100 {
+                assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "features[0]");
+            } else {
+                assert_eq!(status, StatusCode::OK, "{a} then {b}: {v}");
+                let (status, v) = undo(&app, &id, &secret, 1).await;
+                assert_eq!(status, StatusCode::OK, "{a} then {b}: {v}");
+            }
+            // Nothing was kept of a refused judgment: the session still waits for step 1.
+            let (status, v) = send(
+                &app,
+                request(
+                    "GET",
+                    &format!("/api/sessions/{id}"),
+                    None,
+                    Some(&secret),
+                    None,
+                ),
+            )
+            .await;
+            assert_eq!(status, StatusCode::OK, "{a} then {b}: {v}");
+            assert_eq!(v["step"], 1, "{a} then {b}");
+        }
+        // The first judgment's retry is recorded once, not refused as out of turn.
+        let body = json!({ "step": 1, "verdict": "better", "features": vec![a; 25] });
+        let (status, v) = post_demo(&app, &id, &secret, body).await;
+        assert_eq!(status, StatusCode::OK, "{a}: {v}");
+    }
+}
+
+fn schema_max(pointer: &str) -> (f64, f64) {
+    let doc: Value = serde_json::from_str(ibps_web::OPENAPI).unwrap();
+    let s = doc.pointer(pointer).unwrap();
+    (
+        s["minimum"].as_f64().unwrap_or(f64::NEG_INFINITY),
+        s["maximum"].as_f64().unwrap_or(f64::INFINITY),
+    )
+}
+
+#[test]
+fn a_stored_session_that_cannot_be_rebuilt_is_listed_damaged_and_undo_repairs_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("teach.db");
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (broken, gap, before) = rt.block_on(async {
+        let app = app(AppState::new(Store::open(&db).unwrap(), Config::default()).unwrap());
+        let mut ids = Vec::new();
+        for seed in [41, 42] {
+            let (id, secret) = started(&app, seed).await;
+            for (step, verdict) in [(1, "better"), (2, "worse")] {
+                let body = json!({ "step": step, "verdict": verdict });
+                let (status, v) = post_demo(&app, &id, &secret, body).await;
+                assert_eq!(status, StatusCode::OK, "{v}");
+            }
+            ids.push((id, secret));
+        }
+        let (_, v) = send(
+            &app,
+            request(
+                "GET",
+                &format!("/api/sessions/{}", ids[0].0),
+                None,
+                Some(&ids[0].1),
+                None,
+            ),
+        )
+        .await;
+        (ids[0].clone(), ids[1].clone(), v)
+    });
+    {
+        // As an older server stored them: a judgment on overflowing features, and a lost row.
+        let conn = rusqlite::Connection::open(&db).unwrap();
+        let huge: Vec<u8> = [f64::MAX; 25]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        conn.execute(
+            "INSERT INTO demonstrations (session_id, step, features, verdict, recorded_ms) VALUES (?1, 3, ?2, 'better', 0)",
+            rusqlite::params![broken.0, huge],
+        )
+        .unwrap();
+        conn.execute(
+            "DELETE FROM demonstrations WHERE session_id = ?1 AND step = 1",
+            [&gap.0],
+        )
+        .unwrap();
+    }
+    rt.block_on(async {
+        let app = app(AppState::new(Store::open(&db).unwrap(), Config::default()).unwrap());
+        let get = |id: String, secret: String| {
+            let app = app.clone();
+            async move {
+                send(
+                    &app,
+                    request(
+                        "GET",
+                        &format!("/api/sessions/{id}"),
+                        None,
+                        Some(&secret),
+                        None,
+                    ),
+                )
+                .await
+            }
+        };
+        let listed = |app: axum::Router| async move {
+            let (_, list) = send(&app, request("GET", "/api/sessions", None, None, None)).await;
+            list.as_array()
+                .unwrap()
+                .iter()
+                .map(|s| {
+                    (
+                        s["id"].as_str().unwrap().to_string(),
+                        s["damaged"].as_bool().unwrap(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        for (id, secret) in [&broken, &gap] {
+            let (status, v) = get(id.clone(), secret.clone()).await;
+            assert_error(status, &v, StatusCode::INTERNAL_SERVER_ERROR, "damaged");
+        }
+        assert_eq!(
+            listed(app.clone()).await,
+            [(broken.0.clone(), true), (gap.0.clone(), true)]
+        );
+        // A verdict on a damaged session is refused without touching its rows.
+        let (status, v) = post_demo(
+            &app,
+            &gap.0,
+            &gap.1,
+            json!({ "step": 2, "verdict": "better" }),
+        )
+        .await;
+        assert_error(status, &v, StatusCode::INTERNAL_SERVER_ERROR, "damaged");
+        // Undo of anything but the last stored judgment is refused; of it, repairs the session.
+        let (status, v) = undo(&app, &broken.0, &broken.1, 2).await;
+        assert_error(status, &v, StatusCode::CONFLICT, "demonstration 3");
+        let (status, v) = undo(&app, &broken.0, &broken.1, 3).await;
+        assert_eq!(status, StatusCode::OK, "{v}");
+        assert_eq!(v["undone"], 3);
+        assert_eq!(v["session"]["step"], 3);
+        assert_eq!(v["session"]["next"]["states"], before["next"]["states"]);
+        assert_eq!(
+            v["session"]["belief"]["posterior_mean"],
+            before["belief"]["posterior_mean"]
+        );
+        // The session with a lost row: undo down to the gap, then it goes on.
+        let (status, v) = undo(&app, &gap.0, &gap.1, 2).await;
+        assert_eq!(status, StatusCode::OK, "{v}");
+        assert_eq!(v["session"]["step"], 1);
+        let (status, v) = post_demo(
+            &app,
+            &gap.0,
+            &gap.1,
+            json!({ "step": 1, "verdict": "worse" }),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{v}");
+        assert_eq!(
+            listed(app.clone()).await,
+            [(broken.0.clone(), false), (gap.0.clone(), false)]
+        );
+    });
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn deleting_a_session_while_its_verdict_is_computed_answers_404() {
+    // A session whose judgments take a while (many particles, rejuvenated on each judgment).
+    let app = test_app(Config::default());
+    let body = json!({
+        "settings": { "particles": 20000, "thin": 50, "restarts": 10, "horizon": 50, "ess_ratio": 1.001 },
+        "seed": 5
+    })
+    .to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let (id, secret) = (
+        v["id"].as_str().unwrap().to_string(),
+        v["secret"].as_str().unwrap().to_string(),
+    );
+    let (status, v) = post_demo(&app, &id, &secret, json!({ "step": 0 })).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    let verdict = {
+        let (app, id, secret) = (app.clone(), id.clone(), secret.clone());
+        tokio::spawn(async move {
+            post_demo(
+                &app,
+                &id,
+                &secret,
+                json!({ "step": 1, "verdict": "better" }),
+            )
+            .await
+        })
+    };
+    // The deletion waits for nothing: it lands while the verdict is computed, or after it.
+    tokio::task::yield_now().await;
+    let (status, v) = send(
+        &app,
+        request(
+            "DELETE",
+            &format!("/api/sessions/{id}"),
+            None,
+            Some(&secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NO_CONTENT, "{v}");
+    // Whether it was deleted before the verdict was read or while it was computed, the verdict
+    // finds no session: a 404, never a 500 from the database.
+    let (status, v) = verdict.await.unwrap();
+    assert_error(status, &v, StatusCode::NOT_FOUND, "no session");
+}

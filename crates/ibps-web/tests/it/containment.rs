@@ -63,7 +63,8 @@ async fn a_panic_or_a_nan_in_one_session_leaves_the_others_and_the_listing_alone
     let (boom, boom_secret) = named(&app, "inject-panic", 8).await;
     let (nan, nan_secret) = named(&app, "inject-nan", 9).await;
 
-    // The baseline is stored; choosing the next demonstration then fails inside the engine.
+    // Choosing the demonstration after the baseline fails inside the engine: the request fails,
+    // and nothing of it is stored.
     let (status, v) = post_demo(&app, &boom, &boom_secret, json!({ "step": 0 })).await;
     assert_contained(status, &v);
     let (status, v) = post_demo(&app, &nan, &nan_secret, json!({ "step": 0 })).await;
@@ -73,17 +74,16 @@ async fn a_panic_or_a_nan_in_one_session_leaves_the_others_and_the_listing_alone
         "a NaN is reported, not written as null: {v}"
     );
 
-    // Every later request on them fails the same way, never as a poisoned lock ...
+    // Every retry fails the same way, never as a poisoned lock or as out of turn, and the
+    // sessions stay readable as they were before it ...
     for _ in 0..2 {
-        let (status, v) = get(&app, &format!("/api/sessions/{boom}"), Some(&boom_secret)).await;
-        assert_contained(status, &v);
-        let (status, v) = get(
-            &app,
-            &format!("/api/sessions/{nan}/next"),
-            Some(&nan_secret),
-        )
-        .await;
-        assert_contained(status, &v);
+        for (id, secret) in [(&boom, &boom_secret), (&nan, &nan_secret)] {
+            let (status, v) = post_demo(&app, id, secret, json!({ "step": 0 })).await;
+            assert_contained(status, &v);
+            let (status, v) = get(&app, &format!("/api/sessions/{id}"), Some(secret)).await;
+            assert_eq!(status, StatusCode::OK, "{v}");
+            assert_eq!(v["step"], 0, "{v}");
+        }
     }
     // ... while the other session goes on, and everything is listed.
     let (status, v) = post_demo(&app, &good, &good_secret, json!({ "step": 0 })).await;
@@ -107,8 +107,8 @@ async fn a_panic_or_a_nan_in_one_session_leaves_the_others_and_the_listing_alone
         .find(|s| s["id"] == boom)
         .unwrap();
     assert_eq!(
-        boom_row["n_demonstrations"], 1,
-        "its baseline was kept: {v}"
+        boom_row["n_demonstrations"], 0,
+        "nothing of the failed request was kept: {v}"
     );
     // The failed session's archive can still be exported.
     let (status, v) = get(
@@ -118,16 +118,16 @@ async fn a_panic_or_a_nan_in_one_session_leaves_the_others_and_the_listing_alone
     )
     .await;
     assert_eq!(status, StatusCode::OK, "{v}");
-    assert_eq!(v["demonstrations"].as_array().unwrap().len(), 1);
+    assert_eq!(v["demonstrations"].as_array().unwrap().len(), 0);
     drop(app);
 
     // After a restart: the same, and the failed sessions can be deleted.
     let app = faulty_app(&db);
     assert_eq!(listing(&app).await, ["good", "inject-panic", "inject-nan"]);
-    let (status, v) = get(&app, &format!("/api/sessions/{boom}"), Some(&boom_secret)).await;
-    assert_contained(status, &v);
-    let (status, v) = get(&app, &format!("/api/sessions/{nan}"), Some(&nan_secret)).await;
-    assert_contained(status, &v);
+    for (id, secret) in [(&boom, &boom_secret), (&nan, &nan_secret)] {
+        let (status, v) = post_demo(&app, id, secret, json!({ "step": 0 })).await;
+        assert_contained(status, &v);
+    }
     let (status, v) = get(&app, &format!("/api/sessions/{good}"), Some(&good_secret)).await;
     assert_eq!(status, StatusCode::OK, "{v}");
     for key in ["step", "behaviour", "states", "features"] {

@@ -33,8 +33,9 @@ pub use file::{
 };
 pub use rollout::{Behaviour, Environment, sample_start, sample_step, sample_trajectory};
 pub use solve::{
-    BLOCK_DENSE_LIMIT, DENSE_LIMIT, ITERATIVE_TOLERANCE, PiOptions, all_policies,
-    expected_features, occupancy, policy_iteration, policy_iteration_from, policy_value,
+    BLOCK_DENSE_LIMIT, DENSE_LIMIT, ITERATIVE_TOLERANCE, MAX_VALUE, PiOptions, all_policies,
+    check_reward, expected_features, occupancy, policy_iteration, policy_iteration_from,
+    policy_value,
 };
 
 use serde::{Deserialize, Serialize};
@@ -488,7 +489,8 @@ impl Mdp {
     /// The state reward `r(s) = <w, phi(s)>` for every state.
     ///
     /// # Errors
-    /// [`Error::Dimension`] when `w` does not have length `D`.
+    /// [`Error::Dimension`] when `w` does not have length `D`; [`Error::Invalid`] naming the
+    /// first entry of `w` that is not finite, or the first state whose reward overflows.
     pub fn reward(&self, w: &[f64]) -> Result<Vec<f64>> {
         if w.len() != self.dim() {
             return Err(Error::Dimension {
@@ -497,13 +499,26 @@ impl Mdp {
                 expected: self.dim(),
             });
         }
-        Ok(match &self.features {
+        if let Some(i) = w.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                format!("utility[{i}]"),
+                format!("{} is not a finite number", w[i]),
+            ));
+        }
+        let r: Vec<f64> = match &self.features {
             Features::OneHot => w.to_vec(),
             Features::Dense { dim, data } => data
                 .chunks_exact(*dim)
                 .map(|row| row.iter().zip(w).map(|(a, b)| a * b).sum())
                 .collect(),
-        })
+        };
+        if let Some(s) = r.iter().position(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                format!("reward[{s}]"),
+                "<w, phi(s)> overflows: the utility is too large for these features",
+            ));
+        }
+        Ok(r)
     }
 
     /// Maps per-state weights `x` (discounted visits or an occupancy) to `sum_s x_s phi(s)`, then,
@@ -579,6 +594,26 @@ pub fn l1_normalize(u: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_reward_refuses_a_utility_that_is_not_finite_or_overflows() {
+        let m = Mdp::new(
+            2,
+            1,
+            &[vec![vec![(0, 1.0)]], vec![vec![(1, 1.0)]]],
+            &[(0, 1.0)],
+        )
+        .unwrap()
+        .with_features(&[vec![MAX_FEATURE, MAX_FEATURE], vec![0.0, 1.0]])
+        .unwrap();
+        let e = m.reward(&[f64::NAN, 0.0]).unwrap_err().to_string();
+        assert!(e.starts_with("utility[0]: NaN"), "{e}");
+        let e = m.reward(&[1.0, f64::INFINITY]).unwrap_err().to_string();
+        assert!(e.starts_with("utility[1]: inf"), "{e}");
+        let e = m.reward(&[1e300, 1e300]).unwrap_err().to_string();
+        assert!(e.starts_with("reward[0]: "), "{e}");
+        assert_eq!(m.reward(&[1.0, 1.0]).unwrap(), vec![2.0 * MAX_FEATURE, 1.0]);
+    }
 
     fn two_state() -> Mdp {
         Mdp::new(

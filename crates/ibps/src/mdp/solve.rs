@@ -322,25 +322,76 @@ pub fn policy_value(mdp: &Mdp, policy: &Policy, reward: &[f64], opts: &PiOptions
 /// The greedy policy for `V` with the tie-break of docs/algorithm.md §5.
 /// Actions within `slack` more of the best (twice the Q error of an iterated evaluation) count as
 /// tied too.
-fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Policy {
+///
+/// # Errors
+/// [`Error::Invalid`] naming the first state whose action values are not finite numbers (which
+/// [`check_reward`] rules out; this is the last guard, never a panic).
+fn greedy(mdp: &Mdp, v: &[f64], gamma: f64, slack: f64) -> Result<Policy> {
     let (next, prob) = mdp.entries();
     let mut q = vec![0.0; mdp.n_actions()];
-    Policy(
-        (0..mdp.n_states())
-            .map(|s| {
-                let mut best = f64::NEG_INFINITY;
-                for (x, r) in q.iter_mut().zip(mdp.rows_of(s).windows(2)) {
-                    let (ts, ps) = (&next[r[0]..r[1]], &prob[r[0]..r[1]]);
-                    *x = gamma * ts.iter().zip(ps).map(|(&t, &p)| p * v[t]).sum::<f64>();
-                    best = best.max(*x);
-                }
-                let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE) + slack;
-                q.iter()
-                    .position(|&x| x >= best - tol)
-                    .expect("some action attains the max")
-            })
-            .collect(),
-    )
+    (0..mdp.n_states())
+        .map(|s| {
+            let mut best = f64::NEG_INFINITY;
+            for (x, r) in q.iter_mut().zip(mdp.rows_of(s).windows(2)) {
+                let (ts, ps) = (&next[r[0]..r[1]], &prob[r[0]..r[1]]);
+                *x = gamma * ts.iter().zip(ps).map(|(&t, &p)| p * v[t]).sum::<f64>();
+                best = best.max(*x);
+            }
+            let tol = 1e-12 * best.abs().max(f64::MIN_POSITIVE) + slack;
+            q.iter()
+                .position(|&x| best.is_finite() && x >= best - tol)
+                .ok_or_else(|| {
+                    Error::invalid(
+                        format!("value[{s}]"),
+                        "the action values are not finite numbers: the reward overflows",
+                    )
+                })
+        })
+        .collect::<Result<Vec<_>>>()
+        .map(Policy)
+}
+
+/// Largest magnitude of a policy's value that Policy Iteration works with: a state reward times
+/// the horizon (`H` for `gamma = 1`, `1 / (1 - gamma)` otherwise) must stay below it, so that the
+/// values, their sums over successors and the Gaussian elimination's intermediates stay finite.
+pub const MAX_VALUE: f64 = 1e300;
+
+/// Checks a state reward for Policy Iteration: every entry finite, and the largest value a
+/// policy can reach ([`MAX_VALUE`]) representable.
+///
+/// # Errors
+/// [`Error::Invalid`] naming the first entry that is not finite, or the largest one when the
+/// values would overflow.
+pub fn check_reward(reward: &[f64], opts: &PiOptions) -> Result<()> {
+    if let Some(s) = reward.iter().position(|r| !r.is_finite()) {
+        return Err(Error::invalid(
+            format!("reward[{s}]"),
+            format!("{} is not a finite number", reward[s]),
+        ));
+    }
+    let Some((s, r)) = reward
+        .iter()
+        .map(|r| r.abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+    else {
+        return Ok(());
+    };
+    let scale = if opts.gamma < 1.0 {
+        1.0 / (1.0 - opts.gamma)
+    } else {
+        opts.horizon.max(1) as f64
+    };
+    if r * scale > MAX_VALUE {
+        return Err(Error::invalid(
+            format!("reward[{s}]"),
+            format!(
+                "{:e} is too large: a policy's value (up to {scale:e} times the reward) would exceed {MAX_VALUE:e}",
+                reward[s]
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Value-iteration sweeps that warm-start Policy Iteration above [`DENSE_LIMIT`] states.
@@ -386,7 +437,9 @@ fn bellman_sweep(
 /// Policy Iteration: the optimal deterministic policy for the state reward `reward`.
 ///
 /// # Errors
-/// [`Error::Dimension`] for a reward of the wrong length; [`Error::Config`] for `gamma` outside `(0, 1]`.
+/// [`Error::Dimension`] for a reward of the wrong length; [`Error::Config`] for `gamma` outside
+/// `(0, 1]`; [`Error::Invalid`] for a reward that is not finite or whose values would overflow
+/// ([`check_reward`]).
 pub fn policy_iteration(mdp: &Mdp, reward: &[f64], opts: &PiOptions) -> Result<Policy> {
     policy_iteration_from(mdp, reward, opts, Policy(vec![0; mdp.n_states()]))
 }
@@ -433,6 +486,7 @@ pub fn policy_iteration_from(
         });
     }
     init.check(mdp)?;
+    check_reward(reward, opts)?;
     let mut policy = init;
     let mut warm: Option<Vec<f64>> = None;
     if opts.gamma < 1.0 && mdp.n_states() > DENSE_LIMIT {
@@ -449,7 +503,7 @@ pub fn policy_iteration_from(
     }
     for _ in 0..opts.max_iterations.max(1) {
         let (v, error) = evaluate(mdp, &policy, reward, opts, warm.as_deref());
-        let next = greedy(mdp, &v, opts.gamma, 2.0 * opts.gamma * error);
+        let next = greedy(mdp, &v, opts.gamma, 2.0 * opts.gamma * error)?;
         if next == policy {
             break;
         }
@@ -667,7 +721,7 @@ mod tests {
                 let mut exact = Policy(vec![0; n]);
                 loop {
                     let v = solve_dense(&mdp, &exact, &reward, opts.gamma);
-                    let next = greedy(&mdp, &v, opts.gamma, 0.0);
+                    let next = greedy(&mdp, &v, opts.gamma, 0.0).unwrap();
                     if next == exact {
                         break;
                     }
@@ -678,7 +732,7 @@ mod tests {
                 loop {
                     let (v, e) =
                         evaluate_sparse(&mdp, &sparse_pi, &reward, opts.gamma, warm.as_deref());
-                    let next = greedy(&mdp, &v, opts.gamma, 2.0 * opts.gamma * e);
+                    let next = greedy(&mdp, &v, opts.gamma, 2.0 * opts.gamma * e).unwrap();
                     if next == sparse_pi {
                         break;
                     }
@@ -778,5 +832,38 @@ mod tests {
         assert!(
             policy_iteration(&mdp, &[0.0, 0.0, 1.0], &PiOptions { gamma: 1.5, ..opts }).is_err()
         );
+    }
+
+    #[test]
+    fn policy_iteration_refuses_rewards_it_cannot_use_instead_of_panicking() {
+        let t = vec![
+            vec![vec![(1, 1.0)], vec![(0, 1.0)]],
+            vec![vec![(0, 1.0)], vec![(1, 1.0)]],
+        ];
+        let mdp = Mdp::new(2, 2, &t, &[(0, 1.0)]).unwrap();
+        for gamma in [0.95, 1.0] {
+            let opts = PiOptions {
+                gamma,
+                horizon: 300,
+                ..PiOptions::default()
+            };
+            for bad in [
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                1e308,
+                -1.7976931348623157e308,
+            ] {
+                let e = policy_iteration(&mdp, &[0.0, bad], &opts)
+                    .expect_err("a reward that is not finite, or whose values overflow");
+                assert!(e.to_string().starts_with("reward[1]: "), "{e}");
+            }
+            // A reward just within the bound is solved as its unit-scale copy is.
+            let r = MAX_VALUE / 300.0 / 2.0;
+            assert_eq!(
+                policy_iteration(&mdp, &[0.0, r], &opts).unwrap(),
+                policy_iteration(&mdp, &[0.0, 1.0], &opts).unwrap()
+            );
+        }
     }
 }

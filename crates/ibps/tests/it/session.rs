@@ -188,3 +188,58 @@ fn the_learners_judgments_are_its_archive_as_differences() {
     }
     assert_eq!(learner.diffs(), &d);
 }
+
+/// Magnitudes a client may post as a trajectory's features: ordinary, tiny, at the bound, above
+/// it, overflowing, and not numbers.
+const HOSTILE: [f64; 14] = [
+    0.0,
+    1.0,
+    -1.0,
+    1e-300,
+    5e-324,
+    1e50,
+    1e100,
+    -1e100,
+    1e200,
+    1.7976931348623157e308,
+    -1.7976931348623157e308,
+    f64::NAN,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+];
+
+#[test]
+fn no_posted_feature_vector_makes_the_learner_panic_or_stick() {
+    let mdp = GridWorld::paper().build().unwrap();
+    let settings = Settings {
+        particles: 50,
+        thin: 2,
+        restarts: 2,
+        samples: 2,
+        horizon: 10,
+        ..Settings::default()
+    };
+    let fresh = Learner::new(mdp, settings, 1).unwrap();
+    let bound = fresh.max_feature();
+    assert_eq!(bound, ibps::mdp::MAX_FEATURE);
+    for a in HOSTILE {
+        for b in HOSTILE {
+            let mut l = fresh.clone();
+            let told = l
+                .tell(&[a; 25], None)
+                .and_then(|_| l.tell(&[b; 25], Some(ibps::Verdict::Better)));
+            let usable = |x: f64| x.abs() <= bound;
+            match told {
+                Ok(_) => assert!(usable(a) && usable(b), "{a} then {b} was accepted"),
+                Err(e) => {
+                    assert!(!(usable(a) && usable(b)), "{a} then {b}: {e}");
+                    assert!(e.to_string().starts_with("u[0]: "), "{e}");
+                }
+            }
+            // Whatever was refused, the learner goes on: the next demonstration and the answer.
+            l.ask()
+                .unwrap_or_else(|e| panic!("{a} then {b}: ask failed: {e}"));
+            assert_eq!(l.best_policy().0.len(), 25);
+        }
+    }
+}

@@ -3,9 +3,11 @@
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use ibps_web::conn::ConnLimits;
 use ibps_web::registry::Budget;
 use ibps_web::{AppState, Config, store::Store};
 
@@ -38,6 +40,17 @@ pub struct TeachArgs {
     /// Do not precompute the learner after each possible verdict while the person watches.
     #[arg(long)]
     pub no_speculation: bool,
+    /// Most seconds a connection may take to send a request's headers (also while idle between
+    /// two requests); a slower one is closed.
+    #[arg(long, value_name = "SECS", default_value_t = ConnLimits::default().header_timeout.as_secs())]
+    pub header_timeout: u64,
+    /// Most seconds a request may take to send its body (408 after).
+    #[arg(long, value_name = "SECS", default_value_t = ConnLimits::default().body_timeout.as_secs())]
+    pub body_timeout: u64,
+    /// Most connections open at once (and at most the open-file limit less 64); one more is
+    /// answered with a 503 and closed.
+    #[arg(long, value_name = "N", default_value_t = ConnLimits::default().max_connections)]
+    pub max_connections: usize,
 }
 
 impl TryFrom<&TeachArgs> for Config {
@@ -53,6 +66,11 @@ impl TryFrom<&TeachArgs> for Config {
                 max_bytes: a.memory_budget.saturating_mul(1 << 20),
             },
             speculate: !a.no_speculation,
+            conn: ConnLimits {
+                header_timeout: Duration::from_secs(a.header_timeout.max(1)),
+                body_timeout: Duration::from_secs(a.body_timeout.max(1)),
+                max_connections: a.max_connections.max(1),
+            },
             ..Config::default()
         };
         config.check().context("--bind / --token")?;

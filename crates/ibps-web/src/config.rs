@@ -3,6 +3,7 @@
 
 use std::net::IpAddr;
 
+use crate::conn::ConnLimits;
 use crate::error::{AppError, AppResult};
 use crate::registry::Budget;
 use crate::session::{Fault, Limits};
@@ -32,6 +33,8 @@ pub struct Config {
     pub allowed_hosts: Vec<String>,
     /// How many sessions, and how much memory, the live sessions may take.
     pub budget: Budget,
+    /// Timeouts and the cap on open connections ([`crate::conn`]).
+    pub conn: ConnLimits,
     /// Test hook: sessions named after a [`Fault`] fail with it inside their engine, to show
     /// that a failure stays inside its session. Off by default; no flag of `ibps teach` sets it.
     pub inject_faults: bool,
@@ -49,6 +52,7 @@ impl Default for Config {
             speculation_threads: 0,
             allowed_hosts: Vec::new(),
             budget: Budget::default(),
+            conn: ConnLimits::default(),
             inject_faults: false,
         }
     }
@@ -93,7 +97,8 @@ impl Config {
     }
 
     /// Whether a request's `Host` header names this server: any IP address, `localhost` (and
-    /// `*.localhost`) on a loopback address, or one of [`Config::allowed_hosts`].
+    /// `*.localhost`) on a loopback or the unspecified address, or one of
+    /// [`Config::allowed_hosts`].
     pub fn host_allowed(&self, host: &str) -> bool {
         let name = if let Some(rest) = host.strip_prefix('[') {
             rest.split(']').next().unwrap_or("")
@@ -110,7 +115,10 @@ impl Config {
         if name.parse::<IpAddr>().is_ok() {
             return true;
         }
-        if self.bind.is_loopback() && (name == "localhost" || name.ends_with(".localhost")) {
+        // `localhost` reaches the server when it listens on a loopback address, or on every
+        // address (0.0.0.0, ::), which includes loopback.
+        let local = self.bind.is_loopback() || self.bind.is_unspecified();
+        if local && (name == "localhost" || name.ends_with(".localhost")) {
             return true;
         }
         self.allowed_hosts

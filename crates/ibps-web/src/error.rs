@@ -38,6 +38,9 @@ pub enum AppError {
     /// The body is larger than the limit (413).
     #[error("{0}")]
     TooLarge(String),
+    /// The request's body did not arrive in time (408).
+    #[error("{0}")]
+    Timeout(String),
     /// The server is at its budget of live sessions, all of them busy (429): try again shortly.
     #[error("{0}")]
     Busy(String),
@@ -69,6 +72,7 @@ impl AppError {
             AppError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
             AppError::Conflict(_) => StatusCode::CONFLICT,
             AppError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            AppError::Timeout(_) => StatusCode::REQUEST_TIMEOUT,
             AppError::Busy(_) => StatusCode::TOO_MANY_REQUESTS,
             AppError::StorageFull(_) => StatusCode::INSUFFICIENT_STORAGE,
             AppError::Damaged(_) | AppError::SessionFailed(_) | AppError::Internal(_) => {

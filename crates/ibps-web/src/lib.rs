@@ -30,6 +30,7 @@
 pub mod api;
 pub mod auth;
 pub mod config;
+pub mod conn;
 pub mod error;
 pub mod registry;
 pub mod router;

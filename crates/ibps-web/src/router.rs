@@ -13,6 +13,7 @@ use axum::{Json, Router};
 use crate::api;
 use crate::auth::constant_time_eq;
 use crate::config::Config;
+use crate::conn::{closing, read_body_in_time, serve_limited};
 use crate::error::{AppError, AppResult};
 use crate::state::AppState;
 
@@ -35,13 +36,14 @@ async fn require_token(State(state): State<AppState>, req: Request, next: Next) 
             .map(|(_, t)| t.trim());
         match given {
             Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => {}
-            Some(_) => return AppError::Unauthorized("wrong access token".into()).into_response(),
+            // Refused before the body is read; the connection is closed after the answer, so
+            // a client without the token holds no connection.
+            Some(_) => return closing(AppError::Unauthorized("wrong access token".into())),
             None => {
-                return AppError::Unauthorized(
+                return closing(AppError::Unauthorized(
                     "this server requires its access token: send `Authorization: Bearer <token>`"
                         .into(),
-                )
-                .into_response();
+                ));
             }
         }
     }
@@ -115,6 +117,11 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/undo", post(api::undo))
         .route("/sessions/{id}/export", get(api::export))
         .route("/health", get(health))
+        // Inner to outer: the body is read (in time) only after the token was checked.
+        .route_layer(middleware::from_fn_with_state(
+            state.clone(),
+            read_body_in_time,
+        ))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/", get(page))
@@ -146,7 +153,8 @@ pub async fn bind(config: &Config) -> AppResult<(tokio::net::TcpListener, String
     Ok((listener, url))
 }
 
-/// Serves the app on a bound listener until `shutdown` completes (for example on Ctrl-C).
+/// Serves the app on a bound listener until `shutdown` completes (for example on Ctrl-C), within
+/// the configured timeouts and cap on connections ([`crate::conn`]).
 ///
 /// # Errors
 /// [`AppError::Internal`] if serving fails.
@@ -155,8 +163,6 @@ pub async fn serve(
     state: AppState,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> AppResult<()> {
-    axum::serve(listener, app(state))
-        .with_graceful_shutdown(shutdown)
-        .await
-        .map_err(|e| AppError::Internal(format!("server: {e}")))
+    let limits = state.config().conn;
+    serve_limited(listener, app(state), limits, shutdown).await
 }

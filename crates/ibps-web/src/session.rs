@@ -626,7 +626,10 @@ impl Session {
                         u.len()
                     )));
                 }
-                if let Some(i) = u.iter().position(|x| !x.is_finite() || x.abs() > MAX_FEATURE) {
+                if let Some(i) = u
+                    .iter()
+                    .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
+                {
                     return Err(AppError::Invalid(format!(
                         "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
                         u[i]

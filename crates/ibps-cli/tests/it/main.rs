@@ -1,5 +1,6 @@
 //! The `ibps` binary, run for real in temporary directories.
 
+mod hostile;
 mod lab;
 mod mdp_cmd;
 mod run_cmd;

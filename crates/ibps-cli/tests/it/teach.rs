@@ -8,11 +8,11 @@ use std::process::{Child, Command, Stdio};
 use serde_json::{Value, json};
 
 #[path = "../../../ibps-web/tests/it/http.rs"]
-mod http;
+pub mod http;
 use http::Http;
 
 /// The server process; killed on drop.
-struct Server(Child);
+pub struct Server(pub Child);
 impl Drop for Server {
     fn drop(&mut self) {
         let _ = self.0.kill();
@@ -21,9 +21,15 @@ impl Drop for Server {
 }
 
 fn start(db: &Path) -> (Server, Http) {
+    start_with(db, &[])
+}
+
+/// Starts `ibps teach --port 0 --db DB` with more flags.
+pub fn start_with(db: &Path, flags: &[&str]) -> (Server, Http) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_ibps"))
         .args(["teach", "--port", "0", "--db"])
         .arg(db)
+        .args(flags)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()

@@ -6,9 +6,17 @@ next behaviour to show by maximising the Expected Utility of Selection (Akrour, 
 Sebag, Souplet: *Interactive Robot Education*). The engine is native (Rust); arrays are numpy.
 
 - :class:`Mdp`: a tabular model (``Mdp.load``, ``Mdp.gridworld``, ``Mdp.from_gymnasium``).
-- :class:`Learner`: the ask / tell engine (``ask``, ``features``, ``tell``, ``best_policy``).
+- :class:`Pool`: candidate behaviours given by their features (``Pool(array)``, ``Pool.load``,
+  ``ibps.gymnasium.rollouts`` for any gymnasium environment).
+- :class:`Learner`: the ask / tell engine over a model (``ask``, ``features``, ``tell``,
+  ``best_policy``) or over a pool (``ask`` and ``best`` give candidates' indices,
+  ``tell(index, verdict)``).
 - :func:`run`: simulated sessions, returning the rows of the JSON Lines records.
 - :func:`read_results`: reads a results file of ``ibps run`` / ``ibps sweep``.
+- :mod:`ibps.errors`: the exceptions (:class:`Error` and its ``ValueError`` subclasses).
+
+Models and learners pickle and deep-copy exactly; ``learner.history()`` and
+:meth:`Learner.replay` export and rebuild a session; Ctrl-C interrupts every long call.
 
 A minimal loop with a simulated teacher who prefers the demonstration closer to the goal::
 
@@ -24,22 +32,40 @@ A minimal loop with a simulated teacher who prefers the demonstration closer to 
     print(learner.best_policy())
 """
 
+from . import errors
 from ._ibps import (
     UNIFORM_RANDOM,
     Learner,
     Mdp,
+    Pool,
     __version__,
     gridworld_utility,
     lemma1_constant,
     read_results,
     run,
 )
+from .errors import (
+    Error,
+    InconsistentError,
+    InternalError,
+    InvalidInputError,
+    OutOfTurnError,
+    SettingsError,
+)
 
 __all__ = [
     "UNIFORM_RANDOM",
+    "Error",
+    "InconsistentError",
+    "InternalError",
+    "InvalidInputError",
+    "OutOfTurnError",
+    "SettingsError",
     "Learner",
     "Mdp",
+    "Pool",
     "__version__",
+    "errors",
     "gridworld_utility",
     "lemma1_constant",
     "read_results",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Literal, Optional, Sequence, Tuple, Union, overload
+from typing import Any, Literal, Optional, Sequence, Tuple, TypedDict, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -20,13 +20,21 @@ Sampler = Literal["scalar", "lanes"]
 Proposal = Literal["paper", "adaptive"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
+History = Sequence[Union["Demonstration", Tuple[FloatVector, Optional[Verdict]]]]
 Strategy = Literal[
     "eus", "eus-n", "mutual-information", "volume-removal", "thompson", "eu-optimal", "random"
 ]
 
+class Demonstration(TypedDict):
+    """One item of ``Learner.history()``."""
+
+    features: FloatArray
+    verdict: Optional[Verdict]
+    states: Optional[IntArray]
+
 class Mdp:
     """A validated tabular MDP: states, actions, sparse transitions, a start distribution and
-    state features (one-hot by default)."""
+    state features (one-hot by default). Immutable; pickles and copies exactly."""
 
     @staticmethod
     def load(path: PathLike) -> Mdp:
@@ -37,6 +45,18 @@ class Mdp:
     @staticmethod
     def from_dict(document: dict[str, Any]) -> Mdp:
         """Validates an ``ibps-mdp/1`` document given as a dict."""
+    @staticmethod
+    def from_arrays(
+        transitions: npt.ArrayLike,
+        features: Optional[npt.ArrayLike] = None,
+        start: Union[None, int, FloatVector] = None,
+        *,
+        name: Optional[str] = None,
+        state_names: Optional[Sequence[str]] = None,
+        action_names: Optional[Sequence[str]] = None,
+    ) -> Mdp:
+        """A model from ``transitions[s, a, t]`` (shape (S, A, S)), ``features`` (shape (S, D);
+        None: one-hot) and ``start`` (a state, or a distribution of shape (S,); None: state 0)."""
     @staticmethod
     def gridworld(
         rows: int = 5,
@@ -86,19 +106,73 @@ class Mdp:
     ) -> FloatArray:
         """The expected feature vector u_bar of a policy; <w, u_bar> is its utility under w."""
     def __eq__(self, other: object) -> bool: ...
+    def __copy__(self) -> Mdp: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Mdp: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
 
 def gridworld_utility(
     rows: int = 5, cols: int = 5, goal: Tuple[int, int] = (0, 4), goal_only: bool = False
 ) -> FloatArray:
     """The paper's grid-world utility w*(s) ~ 2^-d(s), unit-normalised."""
 
-class Learner:
-    """The IBPS learner: ``ask`` what to demonstrate, ``tell`` the features and the verdict,
-    ``best_policy`` for the answer. Every setting of ``ibps run`` is a keyword."""
+class PoolDemonstration(TypedDict):
+    candidate: Optional[int]
+    features: FloatArray
+    verdict: Optional[Verdict]
+
+class Pool:
+    """Candidate behaviours given by their features: an array of shape [N, D], one row per
+    candidate, with optional ids, media and feature names."""
 
     def __init__(
         self,
-        mdp: Mdp,
+        features: Union[Sequence[Sequence[float]], npt.NDArray[Any]],
+        *,
+        ids: Optional[Sequence[str]] = None,
+        media: Optional[Sequence[Union[str, Sequence[Sequence[float]], npt.NDArray[Any]]]] = None,
+        feature_names: Optional[Sequence[str]] = None,
+    ) -> None: ...
+    @staticmethod
+    def load(path: PathLike) -> Pool:
+        """An ibps-pool/1 JSON file or a .npy array of shape [N, D]."""
+    @staticmethod
+    def from_json(document: str) -> Pool: ...
+    def to_json(self) -> str: ...
+    def save(self, path: PathLike) -> None:
+        """A .npy array when path ends in .npy, else an ibps-pool/1 document."""
+    def append(
+        self,
+        features: Union[Sequence[Sequence[float]], npt.NDArray[Any]],
+        *,
+        ids: Optional[Sequence[str]] = None,
+        media: Optional[Sequence[Union[str, Sequence[Sequence[float]], npt.NDArray[Any]]]] = None,
+    ) -> int:
+        """Adds candidates; returns the index of the first new one."""
+    def argmax(self, w: FloatVector) -> int: ...
+    def row(self, index: int) -> FloatArray: ...
+    @property
+    def features(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def ids(self) -> Optional[list[str]]: ...
+    @property
+    def media(self) -> Optional[list[Union[str, FloatArray]]]: ...
+    @property
+    def feature_names(self) -> Optional[list[str]]: ...
+    def __len__(self) -> int: ...
+    def __copy__(self) -> Pool: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Pool: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
+
+class Learner:
+    """The IBPS learner: ``ask`` what to demonstrate, ``tell`` the features and the verdict,
+    ``best_policy`` for the answer. Every setting of ``ibps run`` is a keyword. Over a pool,
+    ``ask`` and ``best`` give candidates' indices and ``tell(index, verdict)`` takes one."""
+
+    def __init__(
+        self,
+        world: Union[Mdp, Pool],
         *,
         seed: int = 0,
         agent_noise: str = "ridge-integrated:0.25",
@@ -121,16 +195,51 @@ class Learner:
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
     ) -> None: ...
-    def ask(self) -> Union[str, IntArray]:
-        """"random" for the first demonstration, then a policy (one action per state)."""
+    @staticmethod
+    def replay(
+        world: Union[Mdp, Pool],
+        history: Union[History, Sequence[PoolDemonstration]],
+        *,
+        seed: int = 0,
+        agent_noise: str = "ridge-integrated:0.25",
+        strategy: Strategy = "eus",
+        particles: int = 10000,
+        ess_ratio: float = 5.0,
+        thin: int = 500,
+        d_min: float = 0.4,
+        d_max: float = 3.0,
+        chains: int = 1,
+        rejuvenate: bool = True,
+        competence_prior: Optional[Tuple[float, float]] = None,
+        cant_tell: float = 0.0,
+        restarts: int = 50,
+        k_max: int = 20,
+        samples: int = 10,
+        horizon: int = 300,
+        gamma: float = 0.95,
+        normalize: bool = True,
+        sampler: Sampler = "scalar",
+        proposal: Proposal = "paper",
+    ) -> Learner:
+        """The learner a history leads to: bit for bit the one that produced it, given the same
+        model, seed and settings."""
+    def history(self) -> Union[list[Demonstration], list[PoolDemonstration]]:
+        """Every demonstration so far: features, verdict, states (when known); over a pool,
+        the candidate's index (None for features told directly), features and verdict."""
+    def ask(self) -> Union[str, IntArray, int]:
+        """"random" for the first demonstration, then a policy (one action per state); over a
+        pool, a candidate's index (the first drawn uniformly)."""
     def features(self, states: IntVector) -> FloatArray:
         """The feature vector u of a trajectory of model states."""
-    def tell(self, features: FloatVector, verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
-        """Records a demonstration and the verdict on it (None for the first)."""
+    def tell(self, features: Union[FloatVector, int], verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
+        """Records a demonstration and the verdict on it (None for the first); over a pool, a
+        candidate's index or the features of a behaviour outside the pool."""
     def undo(self) -> None:
         """Removes the last verdict and its demonstration."""
     def best_policy(self) -> IntArray:
         """The policy maximising the posterior expected utility."""
+    def best(self) -> int:
+        """Over a pool: the candidate maximising the posterior expected utility."""
     def posterior_mean(self) -> FloatArray:
         """The posterior mean utility w_bar."""
     def expected_features(self, policy: IntVector) -> FloatArray:
@@ -148,17 +257,24 @@ class Learner:
     @property
     def seed(self) -> int: ...
     @property
-    def settings(self) -> dict[str, Any]: ...
+    def settings(self) -> dict[str, Any]:
+        """Every setting as the constructor's keywords: Learner(mdp, **l.settings) works."""
     @property
-    def mdp(self) -> Mdp: ...
+    def mdp(self) -> Optional[Mdp]: ...
+    @property
+    def pool(self) -> Optional[Pool]: ...
     @staticmethod
     def setting_names() -> list[str]:
         """The learner settings that Learner(...) and run(...) take as keywords."""
+    def __copy__(self) -> Learner: ...
+    def __deepcopy__(self, memo: dict[int, Any]) -> Learner: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[dict[str, Any]]]: ...
 
 def run(
     mdp: Optional[Mdp] = None,
     utility: Optional[FloatVector] = None,
     *,
+    pool: Optional[Pool] = None,
     runs: int = 1,
     interactions: int = 60,
     seed: int = 0,

@@ -25,7 +25,10 @@ mean over the pool (for the linear kernel, the posterior mean's own direction), 
 --no-timing), `fit_failed` whether fit_gpytorch_mll gave up (BoTorch's ModelFittingError; the
 linear kernel's Gram matrix has rank 4, and its fits sometimes fail), in which case the last
 fitted hyperparameters are kept and the Laplace approximation is recomputed on the new data.
-Rerunning the same command resumes: the complete runs of an output with the same header are kept. What is shared with ibps's runs: the pool, w*, the teacher's model and beta, the
+Rerunning the same command resumes: the complete runs of an output with the same header are kept.
+Unlike ibps's sweeps, reruns are not byte-identical: numpy's least squares and BoTorch's fit
+differ in the last digits from one process to the next, and such differences occasionally
+change which of two near-tied candidates is the answer. What is shared with ibps's runs: the pool, w*, the teacher's model and beta, the
 protocol, the number of runs and queries. What is not: the random numbers (numpy's generator
 seeded by (seed, run) draws the first candidate and the answers; ibps uses its own streams), so
 runs are not paired with ibps's and comparisons use unpaired intervals.
@@ -38,8 +41,14 @@ import os
 import time
 import warnings
 
-import numpy as np
-import torch
+# One BLAS thread: fewer sources of run-to-run variation. The runs are still not bit-for-bit
+# reproducible (docs/peers.md): alignment differs in its last digits between reruns, and the fit
+# can then pick another of two near-tied answers.
+for _var in ["OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"]:
+    os.environ[_var] = "1"
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
 # Imports after torch so that the threads are set first.
 torch.set_num_threads(1)

@@ -111,6 +111,22 @@ def test_horizons_and_sizes_are_checked_before_allocating(small):
     assert len(mdp.sample(None, horizon=10**6)) == 10**6
 
 
+def test_negative_counts_are_value_errors_not_overflow(small):
+    mdp = ibps.Mdp.gridworld()
+    with pytest.raises(ibps.SettingsError, match="`horizon`: must be at least 1, got -5"):
+        mdp.sample(None, horizon=-5)
+    with pytest.raises(ibps.SettingsError, match="must be at least 1, got 0"):
+        mdp.optimal_policy(ibps.gridworld_utility(), horizon=0)
+    with pytest.raises(ibps.InvalidInputError, match="state must not be negative, got -1"):
+        mdp.transitions(-1, 0)
+    with pytest.raises(ValueError, match="runs must be from 1 to 100000, got -2"):
+        ibps.run(runs=-2, **small)
+    with pytest.raises(ValueError, match="interactions must not be negative, got -1"):
+        ibps.run(interactions=-1, **small)
+    with pytest.raises(ValueError, match="threads must not be negative, got -4"):
+        ibps.run(interactions=1, threads=-4, **small)
+
+
 @pytest.mark.parametrize("bad", [-1, 2**64, -(2**70)])
 def test_seeds_are_checked_with_a_clear_message(bad, small):
     mdp = ibps.Mdp.gridworld()

@@ -19,7 +19,7 @@ pub(crate) fn check_horizon(what: &str, horizon: usize) -> PyResult<()> {
     if horizon == 0 {
         return Err(error(
             Kind::Settings,
-            format!("invalid setting `{what}`: must be at least 1"),
+            format!("invalid setting `{what}`: must be at least 1, got 0"),
         ));
     }
     if horizon > MAX_HORIZON {
@@ -32,6 +32,23 @@ pub(crate) fn check_horizon(what: &str, horizon: usize) -> PyResult<()> {
         ));
     }
     Ok(())
+}
+
+/// A `horizon` argument given as a Python integer (negative ones included, for the message).
+pub(crate) fn horizon_from(what: &str, horizon: i64) -> PyResult<usize> {
+    let h = usize::try_from(horizon).map_err(|_| {
+        error(
+            Kind::Settings,
+            format!("invalid setting `{what}`: must be at least 1, got {horizon}"),
+        )
+    })?;
+    check_horizon(what, h)?;
+    Ok(h)
+}
+
+/// A count or an index given as a Python integer: an `ibps.InvalidInputError` when negative.
+pub(crate) fn count_from(what: &str, v: i64) -> PyResult<usize> {
+    usize::try_from(v).map_err(|_| value_error(format!("{what} must not be negative, got {v}")))
 }
 
 /// A seed: a Python integer from 0 to 2**64 - 1 (numpy integers included), with a clear message

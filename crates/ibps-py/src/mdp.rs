@@ -9,8 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 use crate::conversions::{
-    behaviour_from, check_horizon, float_array, float_vector, floats_to_py, json_load, policy_from,
-    policy_to_py, seed_from,
+    behaviour_from, count_from, float_array, float_vector, floats_to_py, horizon_from, json_load,
+    policy_from, policy_to_py, seed_from,
 };
 use crate::errors::{core_error, os_error, value_error};
 use crate::native;
@@ -311,9 +311,10 @@ impl Mdp {
     fn transitions<'py>(
         &self,
         py: Python<'py>,
-        state: usize,
-        action: usize,
+        state: i64,
+        action: i64,
     ) -> PyResult<Successors<'py>> {
+        let (state, action) = (count_from("state", state)?, count_from("action", action)?);
         let (s, a) = (self.inner.n_states(), self.inner.n_actions());
         if state >= s || action >= a {
             return Err(value_error(format!(
@@ -335,10 +336,10 @@ impl Mdp {
         &self,
         py: Python<'py>,
         behaviour: Option<&Bound<'py, PyAny>>,
-        horizon: usize,
+        horizon: i64,
         seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        check_horizon("horizon", horizon)?;
+        let horizon = horizon_from("horizon", horizon)?;
         let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let b = behaviour_from(&self.inner, behaviour)?;
         let mdp = Arc::clone(&self.inner);
@@ -360,10 +361,10 @@ impl Mdp {
         py: Python<'py>,
         utility: &Bound<'py, PyAny>,
         gamma: f64,
-        horizon: usize,
+        horizon: i64,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
         let w = float_vector("utility", utility, Some(self.inner.dim()))?;
-        check_horizon("horizon", horizon)?;
+        let horizon = horizon_from("horizon", horizon)?;
         let opts = ibps::SelectOptions {
             gamma,
             horizon,
@@ -387,11 +388,11 @@ impl Mdp {
         py: Python<'py>,
         policy: Vec<i64>,
         gamma: f64,
-        horizon: usize,
+        horizon: i64,
         normalize: bool,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let p = policy_from(&self.inner, policy)?;
-        check_horizon("horizon", horizon)?;
+        let horizon = horizon_from("horizon", horizon)?;
         let opts = ibps::SelectOptions {
             gamma,
             horizon,

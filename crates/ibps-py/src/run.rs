@@ -10,7 +10,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
-use crate::conversions::{float_vector, json_load, json_loads, seed_from, settings_from};
+use crate::conversions::{
+    count_from, float_vector, json_load, json_loads, seed_from, settings_from,
+};
 use crate::errors::{Failure, Kind, core_error, os_error, value_error};
 use crate::mdp::Mdp;
 use crate::native;
@@ -49,23 +51,24 @@ pub(crate) fn run<'py>(
     mdp: Option<&Mdp>,
     utility: Option<&Bound<'py, PyAny>>,
     pool: Option<&Pool>,
-    runs: usize,
-    interactions: usize,
+    runs: i64,
+    interactions: i64,
     seed: Option<&Bound<'py, PyAny>>,
     expert_noise: &str,
     setting: Option<String>,
     posterior_all: bool,
     timing: bool,
-    threads: Option<usize>,
+    threads: Option<i64>,
     settings: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyList>> {
     let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
     let learner = settings_from(settings)?;
-    if runs == 0 || runs > MAX_RUNS {
-        return Err(value_error(format!(
-            "runs must be from 1 to {MAX_RUNS}, got {runs}"
-        )));
-    }
+    let runs = usize::try_from(runs)
+        .ok()
+        .filter(|r| (1..=MAX_RUNS).contains(r))
+        .ok_or_else(|| value_error(format!("runs must be from 1 to {MAX_RUNS}, got {runs}")))?;
+    let interactions = count_from("interactions", interactions)?;
+    let threads = threads.map(|n| count_from("threads", n)).transpose()?;
     if interactions > MAX_INTERACTIONS {
         return Err(value_error(format!(
             "interactions must be at most {MAX_INTERACTIONS}, got {interactions}"

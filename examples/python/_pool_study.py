@@ -34,6 +34,21 @@ def bootstrap_band(curves: np.ndarray, seed: int = 0, resamples: int = 2000):
     return np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)
 
 
+def write_and_study(pool: ibps.Pool, name: str, w_star: Sequence[float], title: str, here: str) -> None:
+    """Writes the pool's features to ``pools/NAME.npy`` beside the examples (``pool.save`` to a
+    ``.json`` name would keep the media too), its true utility to ``pools/NAME-utility.json``,
+    then runs the study into ``pool-NAME.png``."""
+    import json
+    import os
+
+    folder = os.path.join(here, "pools")
+    os.makedirs(folder, exist_ok=True)
+    pool.save(os.path.join(folder, f"{name}.npy"))
+    with open(os.path.join(folder, f"{name}-utility.json"), "w") as f:
+        json.dump({"format": "ibps-utility/1", "weights": list(w_star)}, f)
+    study(pool, w_star, title, os.path.join(here, f"pool-{name}.png"))
+
+
 def study(pool: ibps.Pool, w_star: Sequence[float], title: str, out_png: str) -> dict:
     import matplotlib
 

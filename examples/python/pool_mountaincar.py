@@ -21,7 +21,6 @@ and plots the learning curves, normalised from the pool's mean (0) to its best c
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 
@@ -62,17 +61,11 @@ def make_pool(n: int = 1000, seed: int = 0) -> ibps.Pool:
 
 
 def main() -> None:
-    from _pool_study import study
+    from _pool_study import write_and_study
 
     pool = make_pool()
-    os.makedirs(os.path.join(HERE, "pools"), exist_ok=True)
-    pool.save(os.path.join(HERE, "pools", "mountaincar.npy"))
-    pool.save(os.path.join(HERE, "pools", "mountaincar.json"))
-    with open(os.path.join(HERE, "pools", "mountaincar-utility.json"), "w") as f:
-        json.dump({"format": "ibps-utility/1", "weights": W_STAR}, f)
-    f = pool.features
-    print(f"{len(pool)} behaviours; reached the flag: {int(f[:, 1].sum())}")
-    study(pool, W_STAR, "MountainCarContinuous-v0", os.path.join(HERE, "pool-mountaincar.png"))
+    print(f"{len(pool)} behaviours; reached the flag: {int(pool.features[:, 1].sum())}")
+    write_and_study(pool, "mountaincar", W_STAR, "MountainCarContinuous-v0", HERE)
 
 
 if __name__ == "__main__":

@@ -18,11 +18,15 @@ MuJoCo): the learner never needs a model, only each behaviour's feature vector. 
     learner = ibps.Learner(pool, seed=1, particles=2000, thin=20, restarts=20)
 
 Behaviours (``policy=None``): each rollout draws its own random *linear* policy from the
-rollout's seed, ``a = clip(W obs + b)`` for a box action space (``W``, ``b`` standard normal,
-scaled to the action bounds) and ``argmax(W obs + b)`` for a discrete one, so the pool holds
+rollout's seed, ``a = clip(W x + b)`` for a box action space (``W``, ``b`` standard normal,
+scaled to the action bounds) and ``argmax(W x + b)`` for a discrete one, where ``x`` is the
+observation scaled to [-1, 1] by the observation space's bounds where they are finite (a
+velocity bounded by 0.07 counts as much as a position bounded by 1.2). The pool then holds
 different behaviours rather than the same random walk many times. A callable
 ``policy(obs) -> action`` is used as it is (a trained agent, a scripted controller), and
-``policy(obs, rng) -> action`` also gets the rollout's random generator.
+``policy(obs, rng) -> action`` also gets the rollout's random generator. ``make_policy(env, rng)
+-> policy`` draws a policy of your own family for each rollout (``random_linear_policy`` is the
+default one).
 """
 
 from __future__ import annotations
@@ -59,11 +63,28 @@ def _flat(space: Any) -> int:
     return int(np.prod(shape))
 
 
+def _observation_scale(space: Any, obs_dim: int) -> Callable[[Any], np.ndarray]:
+    """The observation as a flat vector, scaled to [-1, 1] along the axes whose bounds are finite."""
+    low = np.asarray(getattr(space, "low", np.full(obs_dim, -np.inf)), dtype=np.float64).reshape(-1)
+    high = np.asarray(getattr(space, "high", np.full(obs_dim, np.inf)), dtype=np.float64).reshape(-1)
+    if low.size != obs_dim:
+        low, high = np.full(obs_dim, -np.inf), np.full(obs_dim, np.inf)
+    finite = np.isfinite(low) & np.isfinite(high) & (high > low)
+    mid = np.where(finite, (low + high) / 2, 0.0)
+    half = np.where(finite, (high - low) / 2, 1.0)
+
+    def scale(obs: Any) -> np.ndarray:
+        return (np.asarray(obs, dtype=np.float64).reshape(-1) - mid) / half
+
+    return scale
+
+
 def random_linear_policy(env: Any, rng: np.random.Generator) -> Callable[[Any], Any]:
     """A random linear policy for ``env``'s spaces, drawn from ``rng`` (see the module's docs)."""
     import gymnasium
 
     obs_dim = _flat(env.observation_space)
+    scale = _observation_scale(env.observation_space, obs_dim)
     space = env.action_space
     if isinstance(space, gymnasium.spaces.Box):
         low = np.where(np.isfinite(space.low), space.low, -1.0).astype(np.float64)
@@ -74,7 +95,7 @@ def random_linear_policy(env: Any, rng: np.random.Generator) -> Callable[[Any], 
         mid, half = (low + high).reshape(-1) / 2, (high - low).reshape(-1) / 2
 
         def box(obs: Any) -> Any:
-            z = w @ np.asarray(obs, dtype=np.float64).reshape(-1) + b
+            z = w @ scale(obs) + b
             a = np.clip(mid + half * z, low.reshape(-1), high.reshape(-1))
             return a.reshape(space.shape).astype(space.dtype)
 
@@ -85,7 +106,7 @@ def random_linear_policy(env: Any, rng: np.random.Generator) -> Callable[[Any], 
         b = rng.standard_normal(n)
 
         def discrete(obs: Any) -> int:
-            return int(space.start + np.argmax(w @ np.asarray(obs, dtype=np.float64).reshape(-1) + b))
+            return int(space.start + np.argmax(w @ scale(obs) + b))
 
         return discrete
     raise ValueError(
@@ -111,6 +132,7 @@ def rollouts(
     policy: Optional[Callable[..., Any]] = None,
     seed: int = 0,
     *,
+    make_policy: Optional[Callable[[Any, np.random.Generator], Callable[[Any], Any]]] = None,
     feature_names: Optional[Sequence[str]] = None,
     positions: Optional[Callable[[Trajectory], Any]] = None,
     ids: Optional[Sequence[str]] = None,
@@ -121,8 +143,9 @@ def rollouts(
     :class:`ibps.Pool` whose candidate ``i`` has the features ``features(trajectory_i)``.
 
     Rollout ``i`` resets the environment with a seed drawn from ``seed`` and draws its policy
-    (``policy=None``) and any randomness it hands a policy from its own generator, so the same
-    arguments give the same pool. ``positions(trajectory)`` (optional) gives each candidate
+    (``policy=None``: ``make_policy(env, rng)``, by default a random linear policy) and any
+    randomness it hands a policy from its own generator, so the same arguments give the same
+    pool. ``positions(trajectory)`` (optional) gives each candidate
     2-D positions of shape ``[K, 2]`` to animate as its media; ``feature_names`` names the
     features; ``with_trajectories=True`` also returns the trajectories.
 
@@ -136,6 +159,8 @@ def rollouts(
         env = gymnasium.make(env)
     if not (isinstance(n, (int, np.integer)) and n >= 1):
         raise ValueError(f"n must be a positive number of rollouts, got {n!r}")
+    if policy is not None and make_policy is not None:
+        raise ValueError("give policy or make_policy, not both")
     if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
         raise ValueError(f"horizon must be a positive number of steps, got {horizon!r}")
     master = np.random.default_rng(seed)
@@ -146,7 +171,7 @@ def rollouts(
     give_rng = policy is not None and _takes_rng(policy)
     for i in range(int(n)):
         rng = np.random.default_rng(int(seeds[i, 1]))
-        act = policy if policy is not None else random_linear_policy(env, rng)
+        act = policy if policy is not None else (make_policy or random_linear_policy)(env, rng)
         obs, info = env.reset(seed=int(seeds[i, 0]))
         env.action_space.seed(int(seeds[i, 1]))
         observations, actions, rewards, infos = [np.asarray(obs, dtype=np.float64)], [], [], [info]

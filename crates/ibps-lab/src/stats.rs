@@ -31,6 +31,9 @@ pub struct RunSeries {
     pub true_utility: Vec<f64>,
     /// `<w*, u_bar(pi*)>`.
     pub optimal: f64,
+    /// The true utility of a uniformly random behaviour, when the header gives it (a pool's
+    /// mean): fractions are then measured from it, `(u - random) / (optimal - random)`.
+    pub random: Option<f64>,
     /// Whether the expert erred at each interaction.
     pub errors: Vec<bool>,
     /// The posterior mean after each interaction, when recorded.
@@ -42,9 +45,20 @@ pub struct RunSeries {
 }
 
 impl RunSeries {
-    /// True utility as a fraction of the optimal one.
+    /// True utility as a fraction of the optimal one: `(u - random) / (optimal - random)` when
+    /// the random behaviour's utility is known and below the optimum, else `u / optimal`.
     pub fn fraction(&self) -> Vec<f64> {
-        self.true_utility.iter().map(|u| u / self.optimal).collect()
+        self.true_utility
+            .iter()
+            .map(|&u| self.fraction_of(u))
+            .collect()
+    }
+
+    fn fraction_of(&self, u: f64) -> f64 {
+        match self.random {
+            Some(r) if self.optimal > r => (u - r) / (self.optimal - r),
+            _ => u / self.optimal,
+        }
     }
 
     /// The cumulative expert error rate: errors among the first `k` interactions over `k`.
@@ -63,7 +77,10 @@ impl RunSeries {
     /// The first interaction from which the true utility stays at least `level` of the optimal
     /// up to the last interaction (`None` when the last one is below).
     pub fn first_reaching(&self, level: f64) -> Option<usize> {
-        let below = |u: &f64| *u < level * self.optimal - 1e-12;
+        let below = |u: &f64| match self.random {
+            Some(r) if self.optimal > r => *u < r + level * (self.optimal - r) - 1e-12,
+            _ => *u < level * self.optimal - 1e-12,
+        };
         match self.true_utility.iter().rposition(below) {
             None if self.true_utility.is_empty() => None,
             None => Some(1),
@@ -107,6 +124,11 @@ impl Study {
                     run: r,
                     true_utility: rows.iter().map(|x| x.record.true_utility).collect(),
                     optimal: rows[0].record.optimal_true_utility,
+                    random: file
+                        .header
+                        .settings
+                        .get(s)
+                        .and_then(|h| h.random_true_utility),
                     errors: rows.iter().map(|x| x.record.expert_error).collect(),
                     posterior_mean: all(&|x| x.posterior_mean.is_some()).then(|| {
                         rows.iter()
@@ -284,6 +306,7 @@ mod tests {
             run: 0,
             true_utility: vec![0.1, 0.95, 0.5, 1.0],
             optimal: 1.0,
+            random: None,
             errors: vec![true, false, true, false],
             posterior_mean: None,
             goal_visits: None,
@@ -299,5 +322,27 @@ mod tests {
         };
         assert_eq!(never.first_reaching(0.9), None);
         assert_eq!(r.cumulative_error_rate(), vec![1.0, 0.5, 2.0 / 3.0, 0.5]);
+    }
+
+    /// Negative utilities: `u / optimal` would read 2 for an answer twice as bad as the best;
+    /// measured from the random behaviour's utility the fraction reads right.
+    #[test]
+    fn fractions_are_measured_from_the_random_utility_when_it_is_known() {
+        let r = RunSeries {
+            setting: 0,
+            run: 0,
+            true_utility: vec![-2.0, -1.5, -1.0],
+            optimal: -1.0,
+            random: Some(-3.0),
+            errors: vec![false; 3],
+            posterior_mean: None,
+            goal_visits: None,
+            competence: None,
+        };
+        assert_eq!(r.fraction(), vec![0.5, 0.75, 1.0]);
+        assert_eq!(r.first_reaching(0.7), Some(2));
+        assert_eq!(r.first_reaching(0.8), Some(3));
+        let plain = RunSeries { random: None, ..r };
+        assert_eq!(plain.fraction(), vec![2.0, 1.5, 1.0]);
     }
 }

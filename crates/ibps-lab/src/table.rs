@@ -132,7 +132,8 @@ pub fn markdown(study: &Study, pairs: &[(String, String)], error_at: &[usize]) -
         "\nMeans over runs with 95% percentile-bootstrap intervals over runs (10,000 resamples; they stay \
          within the range of the data). Interactions to 90%: the first interaction after which the fraction \
          of optimal stays at or above 0.9; a run that does not end there within {t} interactions counts as {}, \
-         marked ≥. Fraction of optimal = <w*, u(pi_EU)> / <w*, u(pi*)>.",
+         marked ≥. Fraction of optimal = <w*, u(pi_EU)> / <w*, u(pi*)>, or, where the header gives the true \
+         utility of a uniformly random behaviour (a pool's mean), (u - random) / (optimal - random).",
         t + 1
     );
     if !study.failures.is_empty() {

@@ -33,7 +33,7 @@ fn mdp_of<'py>(world: &Bound<'py, PyAny>) -> PyResult<Bound<'py, Mdp>> {
 }
 
 /// A verdict's name in Python.
-fn verdict_name(v: Verdict) -> &'static str {
+pub(crate) fn verdict_name(v: Verdict) -> &'static str {
     match v {
         Verdict::Better => "better",
         Verdict::Worse => "worse",
@@ -41,7 +41,19 @@ fn verdict_name(v: Verdict) -> &'static str {
     }
 }
 
-fn verdict_from(v: Option<&str>) -> PyResult<Option<Verdict>> {
+/// What a posterior update did, as `tell` returns it: `{"ess", "rejuvenated", "degenerate"}`.
+pub(crate) fn report_to_py(
+    py: Python<'_>,
+    r: ibps::posterior::UpdateReport,
+) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("ess", r.ess)?;
+    d.set_item("rejuvenated", r.rejuvenated)?;
+    d.set_item("degenerate", r.degenerate)?;
+    Ok(d)
+}
+
+pub(crate) fn verdict_from(v: Option<&str>) -> PyResult<Option<Verdict>> {
     v.map(|v| v.parse::<Verdict>().map_err(value_error))
         .transpose()
 }
@@ -335,15 +347,7 @@ impl Learner {
         };
         g.learner = Arc::new(l);
         g.states.push(states);
-        report
-            .map(|r| {
-                let d = PyDict::new(py);
-                d.set_item("ess", r.ess)?;
-                d.set_item("rejuvenated", r.rejuvenated)?;
-                d.set_item("degenerate", r.degenerate)?;
-                Ok(d)
-            })
-            .transpose()
+        report.map(|r| report_to_py(py, r)).transpose()
     }
 
     /// Removes the last verdict and its demonstration: the learner becomes exactly the one it

@@ -9,14 +9,15 @@
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
+use ibps::Settings;
 use ibps::pool::{Media, PoolDemo};
-use ibps::{Settings, Verdict};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use crate::conversions::{float_array, float_vector, floats_to_py, type_name};
 use crate::errors::{Failure, Kind, core_error, error, os_error, type_error, value_error};
+use crate::learner::{report_to_py, verdict_from, verdict_name};
 use crate::native;
 
 /// The candidates a Python pool and its learners share.
@@ -293,20 +294,6 @@ pub(crate) struct PoolState {
     shared: Shared,
 }
 
-/// A verdict's name in Python.
-fn verdict_name(v: Verdict) -> &'static str {
-    match v {
-        Verdict::Better => "better",
-        Verdict::Worse => "worse",
-        Verdict::CantTell => "cant_tell",
-    }
-}
-
-fn verdict_from(v: Option<&str>) -> PyResult<Option<Verdict>> {
-    v.map(|v| v.parse::<Verdict>().map_err(value_error))
-        .transpose()
-}
-
 /// A history (what `Learner.history()` of a pool learner returns) from Python.
 fn history_from(history: &Bound<'_, PyAny>, dim: usize) -> PyResult<Vec<PoolDemo>> {
     let mut demos = Vec::new();
@@ -434,15 +421,7 @@ impl PoolState {
             }
         };
         self.learner = Arc::new(l);
-        report
-            .map(|r| {
-                let d = PyDict::new(py);
-                d.set_item("ess", r.ess)?;
-                d.set_item("rejuvenated", r.rejuvenated)?;
-                d.set_item("degenerate", r.degenerate)?;
-                Ok(d)
-            })
-            .transpose()
+        report.map(|r| report_to_py(py, r)).transpose()
     }
 
     pub(crate) fn undo(&mut self, py: Python<'_>) -> PyResult<()> {

@@ -94,6 +94,27 @@ pub(crate) fn check_row(place: &str, row: &[f64], dim: usize) -> Result<()> {
     Ok(())
 }
 
+/// The list `old` with `new` appended, for a pool's optional per-candidate lists (`what`):
+/// both or neither.
+fn grown_list<T: Clone>(
+    what: &str,
+    old: &Option<Vec<T>>,
+    new: Option<Vec<T>>,
+) -> Result<Option<Vec<T>>> {
+    match (old, new) {
+        (None, None) => Ok(None),
+        (Some(old), Some(new)) => Ok(Some(old.iter().cloned().chain(new).collect())),
+        (None, Some(_)) => Err(Error::invalid(
+            what,
+            format!("the pool's candidates have no {what}"),
+        )),
+        (Some(_), None) => Err(Error::invalid(
+            what,
+            format!("the pool's candidates have {what}: give the new ones theirs"),
+        )),
+    }
+}
+
 fn check_size(n: usize, dim: usize) -> Result<()> {
     if dim == 0 {
         return Err(Error::invalid(
@@ -296,74 +317,18 @@ impl Pool {
         for (k, row) in rows.iter().enumerate() {
             check_row(&format!("features[{}]", first + k), row, self.dim)?;
         }
-        let new_ids = match (&self.ids, ids) {
-            (None, None) => None,
-            (Some(old), Some(new)) => {
-                let mut all = old.clone();
-                all.extend(new);
-                Some(all)
-            }
-            (None, Some(_)) => {
-                return Err(Error::invalid("ids", "the pool's candidates have no ids"));
-            }
-            (Some(_), None) => {
-                return Err(Error::invalid(
-                    "ids",
-                    "the pool's candidates have ids: give the new ones theirs",
-                ));
-            }
-        };
-        let new_media = match (&self.media, media) {
-            (None, None) => None,
-            (Some(old), Some(new)) => {
-                let mut all = old.clone();
-                all.extend(new);
-                Some(all)
-            }
-            (None, Some(_)) => {
-                return Err(Error::invalid(
-                    "media",
-                    "the pool's candidates have no media",
-                ));
-            }
-            (Some(_), None) => {
-                return Err(Error::invalid(
-                    "media",
-                    "the pool's candidates have media: give the new ones theirs",
-                ));
-            }
-        };
+        let new_ids = grown_list("ids", &self.ids, ids)?;
+        let new_media = grown_list("media", &self.media, media)?;
         let mut grown = self.clone();
         grown.ids = None;
         grown.media = None;
         for row in rows {
             grown.features.extend_from_slice(row);
         }
-        let n = grown.features.len() / self.dim;
         if let Some(ids) = new_ids {
-            if ids.len() != n {
-                return Err(Error::invalid(
-                    "ids",
-                    format!(
-                        "{} ids for {} new candidates",
-                        ids.len() - first,
-                        rows.len()
-                    ),
-                ));
-            }
             grown = grown.with_ids(ids)?;
         }
         if let Some(media) = new_media {
-            if media.len() != n {
-                return Err(Error::invalid(
-                    "media",
-                    format!(
-                        "{} media for {} new candidates",
-                        media.len() - first,
-                        rows.len()
-                    ),
-                ));
-            }
             grown = grown.with_media(media)?;
         }
         grown.blocks = Blocks::new(&grown.features, self.dim);

@@ -114,10 +114,11 @@ impl Progress for Bars {
             Ok(last) => {
                 if self.multi.is_hidden() {
                     eprintln!(
-                        "[{k}/{}] {} run {run}: {:.1}% of optimal after {} interactions ({:.0} s elapsed)",
+                        "[{k}/{}] {} run {run}: true utility {:.4} of the best {:.4} after {} interactions ({:.0} s elapsed)",
                         d.jobs,
                         d.labels[setting],
-                        100.0 * last.record.true_utility / last.record.optimal_true_utility,
+                        last.record.true_utility,
+                        last.record.optimal_true_utility,
                         last.record.interaction,
                         self.started.elapsed().as_secs_f64()
                     );

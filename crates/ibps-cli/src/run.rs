@@ -154,12 +154,15 @@ pub fn run(args: RunArgs) -> Result<()> {
                 if let Some(random) = random {
                     let span = last.optimal_true_utility - random;
                     let normalised = if span > 0.0 {
-                        format!("{:.1}%", 100.0 * (last.true_utility - random) / span)
+                        format!(
+                            "{:.1}% of the way from the mean to the best",
+                            100.0 * (last.true_utility - random) / span
+                        )
                     } else {
-                        "n/a: every candidate is equally good".into()
+                        "every candidate is equally good".into()
                     };
                     eprintln!(
-                        "run {r}: true utility {:.4}, pool mean {random:.4}, best {:.4}: {normalised} of the way from the mean to the best after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
+                        "run {r}: true utility {:.4}, pool mean {random:.4}, best {:.4}: {normalised} after {} interactions; {errors} expert errors; {ms:.1} ms per selection",
                         last.true_utility, last.optimal_true_utility, last.interaction
                     );
                     continue;

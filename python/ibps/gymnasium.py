@@ -70,8 +70,9 @@ def _observation_scale(space: Any, obs_dim: int) -> Callable[[Any], np.ndarray]:
     if low.size != obs_dim:
         low, high = np.full(obs_dim, -np.inf), np.full(obs_dim, np.inf)
     finite = np.isfinite(low) & np.isfinite(high) & (high > low)
-    mid = np.where(finite, (low + high) / 2, 0.0)
-    half = np.where(finite, (high - low) / 2, 1.0)
+    mid, half = np.zeros(obs_dim), np.ones(obs_dim)
+    mid[finite] = (low[finite] + high[finite]) / 2
+    half[finite] = (high[finite] - low[finite]) / 2
 
     def scale(obs: Any) -> np.ndarray:
         return (np.asarray(obs, dtype=np.float64).reshape(-1) - mid) / half

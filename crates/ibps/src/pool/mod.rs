@@ -11,7 +11,7 @@
 //! - [`Pool`]: the candidates (row `c` is candidate `c`'s `u`), with optional ids, media and
 //!   feature names; candidates can be appended, never removed, so an index names one candidate
 //!   for the life of a session.
-//! - [`file`]: the `ibps-pool/1` JSON format and `.npy` arrays, validated before allocation.
+//! - [`mod@file`]: the `ibps-pool/1` JSON format and `.npy` arrays, validated before allocation.
 //! - [`argmax`]: the exact argmax of `<w, u_c>` for many `w` at once, a blocked matrix product.
 //! - [`select`]: query iteration over the pool and every strategy.
 //! - [`PoolLearner`]: ask / tell / best, replay and history.

@@ -51,6 +51,13 @@ pub struct TeachArgs {
     /// answered with a 503 and closed.
     #[arg(long, value_name = "N", default_value_t = ConnLimits::default().max_connections)]
     pub max_connections: usize,
+    /// Most sessions stored in the database; creating one more is refused (507).
+    #[arg(long, value_name = "N", default_value_t = Config::default().max_sessions)]
+    pub max_sessions: usize,
+    /// Most size of the database file, in MiB; a write beyond is refused (507) and records
+    /// nothing.
+    #[arg(long, value_name = "MIB", default_value_t = Config::default().max_db_bytes >> 20)]
+    pub max_db_mib: u64,
 }
 
 impl TryFrom<&TeachArgs> for Config {
@@ -71,6 +78,8 @@ impl TryFrom<&TeachArgs> for Config {
                 body_timeout: Duration::from_secs(a.body_timeout.max(1)),
                 max_connections: a.max_connections.max(1),
             },
+            max_sessions: a.max_sessions,
+            max_db_bytes: a.max_db_mib.max(1).saturating_mul(1 << 20),
             ..Config::default()
         };
         config.check().context("--bind / --token")?;

@@ -440,6 +440,8 @@ pub async fn create(
     ApiJson(req): ApiJson<CreateSession>,
 ) -> AppResult<Response> {
     blocking(move || {
+        // Refused before anything is built.
+        state.check_room()?;
         let name = req.name.unwrap_or_default();
         if name.chars().count() > MAX_NAME_CHARS {
             return Err(AppError::BadRequest(format!(
@@ -584,8 +586,8 @@ pub async fn post_demo(
             let store = state.store()?;
             store.insert_demo(&id, &row).map_err(|e| {
                 // A session deleted while this judgment was computed is gone, not broken.
-                match store.session(&id) {
-                    Ok(None) => AppError::NotFound(format!(
+                match store.exists(&id) {
+                    Ok(false) => AppError::NotFound(format!(
                         "no session `{id}` on this server (it was deleted while this judgment was computed)"
                     )),
                     _ => e,

@@ -35,6 +35,10 @@ pub struct Config {
     pub budget: Budget,
     /// Timeouts and the cap on open connections ([`crate::conn`]).
     pub conn: ConnLimits,
+    /// Most sessions stored in the database; creating one more is refused (507).
+    pub max_sessions: usize,
+    /// Most bytes of the database file; a write beyond is refused (507) and records nothing.
+    pub max_db_bytes: u64,
     /// Test hook: sessions named after a [`Fault`] fail with it inside their engine, to show
     /// that a failure stays inside its session. Off by default; no flag of `ibps teach` sets it.
     pub inject_faults: bool,
@@ -53,6 +57,8 @@ impl Default for Config {
             allowed_hosts: Vec::new(),
             budget: Budget::default(),
             conn: ConnLimits::default(),
+            max_sessions: 10_000,
+            max_db_bytes: 16 << 30,
             inject_faults: false,
         }
     }

@@ -120,27 +120,29 @@ impl Registry {
     pub fn open(store: &Store, budget: Budget) -> AppResult<(Self, Vec<(String, String)>)> {
         let mut slots = Slots::default();
         let mut damaged = Vec::new();
-        for id in store.session_ids()? {
-            let mut secret = String::new();
-            let problem = match store.session(&id) {
-                Ok(Some(row)) => {
-                    secret.clone_from(&row.secret);
-                    Session::check_row(&row)
-                        .and_then(|()| store.demos(&id).map(|_| ()))
-                        .err()
-                }
-                Ok(None) => Some(AppError::Internal(format!("session {id} vanished"))),
-                Err(e) => Some(e),
-            };
-            let problem = problem.map(|e| e.to_string());
+        // The sessions' heads and the blobs' lengths only: no environment (an MDP can take tens
+        // of megabytes) and no feature vector is read at the start.
+        let bad_blobs: HashMap<String, usize> = store.bad_blobs()?.into_iter().collect();
+        for head in store.heads()? {
+            let problem = Session::check_settings(&head.id, &head.settings)
+                .err()
+                .map(|e| e.to_string())
+                .or_else(|| {
+                    bad_blobs.get(&head.id).map(|step| {
+                        format!(
+                            "session {} step {step}: bad stored features: not a multiple of 8 bytes",
+                            head.id
+                        )
+                    })
+                });
             if let Some(p) = &problem {
-                damaged.push((id.clone(), p.clone()));
+                damaged.push((head.id.clone(), p.clone()));
             }
             slots.map.insert(
-                id,
+                head.id,
                 Slot {
                     cell: Arc::new(Mutex::new(None)),
-                    secret,
+                    secret: head.secret,
                     bytes: 0,
                     last_used: 0,
                     damaged: problem,

@@ -355,21 +355,17 @@ impl Session {
         })
     }
 
-    /// Checks that a stored row's environment and settings can be read (without building anything).
+    /// Checks that a stored session's settings can be read and are valid (without reading its
+    /// environment, which is checked when the session is rebuilt).
     ///
     /// # Errors
     /// [`AppError::Internal`] naming what cannot be read.
-    pub fn check_row(row: &SessionRow) -> AppResult<()> {
-        let bad = |what: &str, e: serde_json::Error| {
-            AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
-        };
-        serde_json::from_str::<EnvironmentSpec>(&row.environment)
-            .map_err(|e| bad("environment", e))?;
-        let settings: Settings =
-            serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
+    pub fn check_settings(id: &str, settings: &str) -> AppResult<()> {
+        let settings: Settings = serde_json::from_str(settings)
+            .map_err(|e| AppError::Internal(format!("session {id}: stored settings: {e}")))?;
         settings
             .validate()
-            .map_err(|e| AppError::Internal(format!("session {}: stored settings: {e}", row.id)))
+            .map_err(|e| AppError::Internal(format!("session {id}: stored settings: {e}")))
     }
 
     /// The estimated memory this session takes ([`crate::registry::estimate_bytes`]).

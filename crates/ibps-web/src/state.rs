@@ -63,7 +63,8 @@ impl AppState {
     ///
     /// # Errors
     /// [`AppError::Internal`] if the store cannot be read or the speculation pool cannot start.
-    pub fn new(store: Store, config: Config) -> AppResult<Self> {
+    pub fn new(mut store: Store, config: Config) -> AppResult<Self> {
+        store.set_max_bytes(config.max_db_bytes)?;
         let (registry, damaged) = Registry::open(&store, config.budget)?;
         for (id, problem) in &damaged {
             eprintln!("ibps-web: session {id} cannot be restored: {problem}");
@@ -193,6 +194,7 @@ impl AppState {
     /// [`AppError::Busy`] when the budget has no room; [`AppError::Internal`] if the store fails.
     pub fn insert(&self, mut session: Session) -> AppResult<()> {
         session.inject(self.config().fault_for(&session.row().name));
+        self.check_room()?;
         let row = session.row().clone();
         let bytes = session.bytes(self.config().speculate);
         self.inner.registry.insert_live(session, bytes)?;
@@ -231,6 +233,20 @@ impl AppState {
         drop(store);
         self.inner.registry.clear_damaged(id)?;
         Ok(step)
+    }
+
+    /// Checks that the database may take one more session ([`Config::max_sessions`]).
+    ///
+    /// # Errors
+    /// [`AppError::StorageFull`] naming the cap.
+    pub fn check_room(&self) -> AppResult<()> {
+        let max = self.config().max_sessions;
+        if self.store()?.count_sessions()? >= max {
+            return Err(AppError::StorageFull(format!(
+                "this server stores at most {max} sessions (--max-sessions): delete some, or restart it with a larger cap"
+            )));
+        }
+        Ok(())
     }
 
     /// Deletes a session from the store and the live set.

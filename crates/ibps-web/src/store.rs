@@ -15,7 +15,9 @@ use rusqlite::{Connection, OptionalExtension, params};
 
 use crate::error::{AppError, AppResult};
 
-/// The schema; `user_version` 1.
+/// The schema; `user_version` 2. A session's environment (an uploaded MDP can take tens of
+/// megabytes) has its own table, and its kind a column: the listing, the start and the checks read
+/// the `sessions` rows and an index of the demonstrations' verdicts, never an MDP or a feature blob.
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS sessions (
     id          TEXT PRIMARY KEY,
@@ -23,8 +25,12 @@ CREATE TABLE IF NOT EXISTS sessions (
     name        TEXT NOT NULL,
     created_ms  INTEGER NOT NULL,
     seed        INTEGER NOT NULL,
-    environment TEXT NOT NULL,
-    settings    TEXT NOT NULL
+    settings    TEXT NOT NULL,
+    kind        TEXT NOT NULL DEFAULT ''
+);
+CREATE TABLE IF NOT EXISTS environments (
+    session_id  TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+    environment TEXT NOT NULL
 );
 CREATE TABLE IF NOT EXISTS demonstrations (
     session_id      TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
@@ -39,8 +45,37 @@ CREATE TABLE IF NOT EXISTS demonstrations (
     PRIMARY KEY (session_id, step),
     UNIQUE (session_id, idempotency_key)
 );
-PRAGMA user_version = 1;
+CREATE INDEX IF NOT EXISTS demonstrations_verdicts ON demonstrations (session_id, verdict);
+PRAGMA user_version = 2;
 ";
+
+/// From `user_version` 1 (the environment inside the `sessions` row) to 2, in one transaction.
+const MIGRATE_1_TO_2: &str = "
+BEGIN;
+CREATE TABLE environments (
+    session_id  TEXT PRIMARY KEY REFERENCES sessions(id) ON DELETE CASCADE,
+    environment TEXT NOT NULL
+);
+INSERT INTO environments (session_id, environment) SELECT id, environment FROM sessions;
+ALTER TABLE sessions ADD COLUMN kind TEXT NOT NULL DEFAULT '';
+UPDATE sessions SET kind = COALESCE(
+    CASE WHEN json_valid(environment) THEN json_extract(environment, '$.kind') END, '');
+ALTER TABLE sessions DROP COLUMN environment;
+CREATE INDEX demonstrations_verdicts ON demonstrations (session_id, verdict);
+PRAGMA user_version = 2;
+COMMIT;
+";
+
+/// A stored session's head: what the start reads of it (no environment, no demonstration).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SessionHead {
+    /// Identifier.
+    pub id: String,
+    /// The session's secret.
+    pub secret: String,
+    /// The learner's settings, as JSON.
+    pub settings: String,
+}
 
 /// A session as stored.
 #[derive(Debug, Clone, PartialEq)]
@@ -103,6 +138,8 @@ pub struct Summary {
 #[derive(Debug)]
 pub struct Store {
     conn: Connection,
+    /// The cap on the file's size, when set ([`Store::set_max_bytes`]).
+    max_bytes: Option<u64>,
 }
 
 /// A verdict as stored and as in the JSON.
@@ -148,7 +185,7 @@ impl Store {
     }
 
     /// Refuses a database that is not ibps's: one with tables of its own, or another
-    /// `user_version`. An empty file (or a new one) is fine.
+    /// `user_version` than 1 (migrated to 2 on open) or 2. An empty file (or a new one) is fine.
     fn check_ours(conn: &Connection) -> AppResult<()> {
         let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
         let mut st = conn.prepare(
@@ -160,10 +197,10 @@ impl Store {
         if tables.is_empty() && version == 0 {
             return Ok(());
         }
-        let ours = version == 1
+        let ours = (version == 1 || version == 2)
             && tables
                 .iter()
-                .all(|t| t == "sessions" || t == "demonstrations");
+                .all(|t| t == "sessions" || t == "demonstrations" || t == "environments");
         if ours {
             return Ok(());
         }
@@ -191,20 +228,110 @@ impl Store {
         conn.pragma_update(None, "synchronous", "FULL")?;
         conn.pragma_update(None, "foreign_keys", "ON")?;
         conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+        if version == 1 {
+            conn.execute_batch(MIGRATE_1_TO_2).inspect_err(|_| {
+                let _ = conn.execute_batch("ROLLBACK");
+            })?;
+        }
         conn.execute_batch(SCHEMA)?;
-        Ok(Store { conn })
+        Ok(Store {
+            conn,
+            max_bytes: None,
+        })
     }
 
-    /// Stores a new session.
+    /// Caps the database file at `bytes` (rounded down to whole pages): a write that would grow
+    /// it beyond is refused with [`AppError::StorageFull`] naming the cap, and nothing is
+    /// recorded.
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
-    pub fn insert_session(&self, s: &SessionRow) -> AppResult<()> {
-        self.conn.execute(
-            "INSERT INTO sessions (id, secret, name, created_ms, seed, environment, settings) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-            params![s.id, s.secret, s.name, s.created_ms, s.seed as i64, s.environment, s.settings],
-        )?;
+    pub fn set_max_bytes(&mut self, bytes: u64) -> AppResult<()> {
+        let page: i64 = self
+            .conn
+            .pragma_query_value(None, "page_size", |r| r.get(0))?;
+        let pages = (bytes / page.max(1) as u64).max(1);
+        self.conn
+            .pragma_update(None, "max_page_count", pages as i64)?;
+        self.max_bytes = Some(bytes);
         Ok(())
+    }
+
+    /// The database's size, bytes (its pages, used or free).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn size_bytes(&self) -> AppResult<u64> {
+        let pages: i64 = self
+            .conn
+            .pragma_query_value(None, "page_count", |r| r.get(0))?;
+        let page: i64 = self
+            .conn
+            .pragma_query_value(None, "page_size", |r| r.get(0))?;
+        Ok((pages * page) as u64)
+    }
+
+    /// A write's error: a full database at its cap says so (the disk may have room).
+    fn write_error(&self, e: rusqlite::Error) -> AppError {
+        if e.sqlite_error_code() == Some(rusqlite::ErrorCode::DiskFull)
+            && let Some(cap) = self.max_bytes
+            && self.size_bytes().is_ok_and(|n| n + (64 << 10) >= cap)
+        {
+            return AppError::StorageFull(format!(
+                "the database is at this server's cap of {} MiB (--max-db-mib): nothing was recorded; delete sessions, or restart the server with a larger cap",
+                cap >> 20
+            ));
+        }
+        e.into()
+    }
+
+    /// Stores a new session (its row and its environment, in one transaction).
+    ///
+    /// # Errors
+    /// [`AppError::StorageFull`] at the database's cap or on a full disk; [`AppError::Internal`]
+    /// if SQLite fails.
+    pub fn insert_session(&mut self, s: &SessionRow) -> AppResult<()> {
+        let run = |conn: &mut Connection| -> rusqlite::Result<()> {
+            let tx = conn.transaction()?;
+            tx.execute(
+                "INSERT INTO sessions (id, secret, name, created_ms, seed, settings, kind)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6,
+                         COALESCE(CASE WHEN json_valid(?7) THEN json_extract(?7, '$.kind') END, ''))",
+                params![s.id, s.secret, s.name, s.created_ms, s.seed as i64, s.settings, s.environment],
+            )?;
+            tx.execute(
+                "INSERT INTO environments (session_id, environment) VALUES (?1, ?2)",
+                params![s.id, s.environment],
+            )?;
+            tx.commit()
+        };
+        run(&mut self.conn).map_err(|e| self.write_error(e))
+    }
+
+    /// The number of stored sessions.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn count_sessions(&self) -> AppResult<usize> {
+        let n: i64 = self
+            .conn
+            .query_row("SELECT COUNT(*) FROM sessions", [], |r| r.get(0))?;
+        Ok(n as usize)
+    }
+
+    /// Whether a session is stored.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn exists(&self, id: &str) -> AppResult<bool> {
+        Ok(self
+            .conn
+            .query_row("SELECT 1 FROM sessions WHERE id = ?1", params![id], |_| {
+                Ok(())
+            })
+            .optional()?
+            .is_some())
     }
 
     /// Durably records a demonstration and its verdict.
@@ -223,22 +350,24 @@ impl Store {
                 .as_ref()
                 .map(|p| serde_json::to_string(p).expect("finite poses serialise")),
         );
-        self.conn.execute(
-            "INSERT INTO demonstrations
+        self.conn
+            .execute(
+                "INSERT INTO demonstrations
                  (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms)
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-            params![
-                session,
-                d.step as i64,
-                states,
-                poses,
-                to_blob(&d.features),
-                d.verdict.map(verdict_str),
-                d.idempotency_key,
-                d.shown_ms,
-                d.recorded_ms
-            ],
-        )?;
+                params![
+                    session,
+                    d.step as i64,
+                    states,
+                    poses,
+                    to_blob(&d.features),
+                    d.verdict.map(verdict_str),
+                    d.idempotency_key,
+                    d.shown_ms,
+                    d.recorded_ms
+                ],
+            )
+            .map_err(|e| self.write_error(e))?;
         Ok(())
     }
 
@@ -278,7 +407,7 @@ impl Store {
             > 0)
     }
 
-    /// One session's row, if it exists.
+    /// One session's row, with its environment, if it exists.
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
@@ -286,7 +415,8 @@ impl Store {
         Ok(self
             .conn
             .query_row(
-                "SELECT id, secret, name, created_ms, seed, environment, settings FROM sessions WHERE id = ?1",
+                "SELECT s.id, s.secret, s.name, s.created_ms, s.seed, e.environment, s.settings
+                 FROM sessions s LEFT JOIN environments e ON e.session_id = s.id WHERE s.id = ?1",
                 params![id],
                 |r| {
                     Ok(SessionRow {
@@ -295,7 +425,7 @@ impl Store {
                         name: r.get(2)?,
                         created_ms: r.get(3)?,
                         seed: r.get::<_, i64>(4)? as u64,
-                        environment: r.get(5)?,
+                        environment: r.get::<_, Option<String>>(5)?.unwrap_or_default(),
                         settings: r.get(6)?,
                     })
                 },
@@ -303,34 +433,57 @@ impl Store {
             .optional()?)
     }
 
-    /// Every session id, oldest first (sessions made in the same millisecond in the order they
-    /// were stored: SQLite's rowid, not the random id).
+    /// Every session's head, oldest first (sessions made in the same millisecond in the order
+    /// they were stored: SQLite's rowid, not the random id). Reads no environment and no
+    /// demonstration.
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
-    pub fn session_ids(&self) -> AppResult<Vec<String>> {
+    pub fn heads(&self) -> AppResult<Vec<SessionHead>> {
         let mut st = self
             .conn
-            .prepare("SELECT id FROM sessions ORDER BY created_ms, rowid")?;
-        let ids = st
-            .query_map([], |r| r.get(0))?
-            .collect::<Result<Vec<String>, _>>()?;
-        Ok(ids)
+            .prepare("SELECT id, secret, settings FROM sessions ORDER BY created_ms, rowid")?;
+        let heads = st
+            .query_map([], |r| {
+                Ok(SessionHead {
+                    id: r.get(0)?,
+                    secret: r.get(1)?,
+                    settings: r.get(2)?,
+                })
+            })?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(heads)
     }
 
-    /// Every session's summary, oldest first (ties in the order stored), read from the tables
-    /// alone.
+    /// The sessions with a stored feature vector that cannot be read back (a length that is not
+    /// a multiple of 8 bytes), and the first such step of each. SQLite reads the blobs' lengths
+    /// from the rows' headers, not the blobs.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn bad_blobs(&self) -> AppResult<Vec<(String, usize)>> {
+        let mut st = self.conn.prepare(
+            "SELECT session_id, MIN(step) FROM demonstrations
+             WHERE length(features) % 8 != 0 GROUP BY session_id",
+        )?;
+        let bad = st
+            .query_map([], |r| Ok((r.get(0)?, r.get::<_, i64>(1)? as usize)))?
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(bad)
+    }
+
+    /// Every session's summary, oldest first (ties in the order stored), from the sessions'
+    /// rows and the index of the verdicts alone.
     ///
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails.
     pub fn summaries(&self) -> AppResult<Vec<Summary>> {
         let mut st = self.conn.prepare(
-            "SELECT s.id, s.name, s.created_ms,
-                    CASE WHEN json_valid(s.environment) THEN json_extract(s.environment, '$.kind') END,
-                    COUNT(d.step),
-                    COALESCE(SUM(d.verdict IN ('better', 'worse')), 0)
-             FROM sessions s LEFT JOIN demonstrations d ON d.session_id = s.id
-             GROUP BY s.id ORDER BY s.created_ms, s.rowid",
+            "SELECT s.id, s.name, s.created_ms, s.kind,
+                    (SELECT COUNT(*) FROM demonstrations d WHERE d.session_id = s.id),
+                    (SELECT COUNT(*) FROM demonstrations d
+                      WHERE d.session_id = s.id AND d.verdict IN ('better', 'worse'))
+             FROM sessions s ORDER BY s.created_ms, s.rowid",
         )?;
         let rows = st
             .query_map([], |r| {
@@ -338,10 +491,7 @@ impl Store {
                     id: r.get(0)?,
                     name: r.get(1)?,
                     created_ms: r.get(2)?,
-                    environment: r
-                        .get::<_, Option<String>>(3)
-                        .unwrap_or(None)
-                        .unwrap_or_default(),
+                    environment: r.get(3)?,
                     n_demonstrations: r.get::<_, i64>(4)? as usize,
                     n_judgments: r.get::<_, i64>(5)? as usize,
                 })
@@ -401,7 +551,7 @@ mod tests {
 
     #[test]
     fn a_full_disk_says_so() {
-        let store = Store::open_in_memory().unwrap();
+        let mut store = Store::open_in_memory().unwrap();
         let row = SessionRow {
             id: "a".into(),
             secret: "s".into(),
@@ -454,7 +604,7 @@ mod tests {
 
     #[test]
     fn demonstrations_round_trip_bit_for_bit() {
-        let store = Store::open_in_memory().unwrap();
+        let mut store = Store::open_in_memory().unwrap();
         let row = SessionRow {
             id: "a".into(),
             secret: "s".into(),
@@ -487,5 +637,119 @@ mod tests {
             store.demos("a").unwrap().is_empty(),
             "demonstrations go with their session"
         );
+    }
+
+    #[test]
+    fn a_first_version_database_is_migrated_and_keeps_its_sessions() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("v1.db");
+        {
+            let conn = Connection::open(&path).unwrap();
+            conn.execute_batch(
+                "CREATE TABLE sessions (id TEXT PRIMARY KEY, secret TEXT NOT NULL, name TEXT NOT NULL,
+                     created_ms INTEGER NOT NULL, seed INTEGER NOT NULL, environment TEXT NOT NULL,
+                     settings TEXT NOT NULL);
+                 CREATE TABLE demonstrations (session_id TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+                     step INTEGER NOT NULL, states TEXT, poses TEXT, features BLOB NOT NULL, verdict TEXT,
+                     idempotency_key TEXT, shown_ms INTEGER, recorded_ms INTEGER NOT NULL,
+                     PRIMARY KEY (session_id, step), UNIQUE (session_id, idempotency_key));
+                 PRAGMA user_version = 1;
+                 INSERT INTO sessions VALUES ('a', 's', 'n', 1, 7, '{\"kind\":\"gridworld\"}', '{}');
+                 INSERT INTO demonstrations (session_id, step, features, recorded_ms) VALUES ('a', 0, x'0000000000000000', 2);",
+            )
+            .unwrap();
+        }
+        let store = Store::open(&path).unwrap();
+        let version: i64 = store
+            .conn
+            .pragma_query_value(None, "user_version", |r| r.get(0))
+            .unwrap();
+        assert_eq!(version, 2);
+        let row = store.session("a").unwrap().unwrap();
+        assert_eq!(row.environment, "{\"kind\":\"gridworld\"}");
+        assert_eq!(row.settings, "{}");
+        let listed = store.summaries().unwrap();
+        assert_eq!(listed[0].environment, "gridworld");
+        assert_eq!(listed[0].n_demonstrations, 1);
+        assert_eq!(store.demos("a").unwrap()[0].features, vec![0.0]);
+        drop(store);
+        // Opening it again changes nothing.
+        assert_eq!(
+            Store::open(&path).unwrap().session("a").unwrap().unwrap(),
+            row
+        );
+    }
+
+    #[test]
+    fn the_listing_and_the_start_read_no_environment_and_no_features() {
+        let mut store = Store::open_in_memory().unwrap();
+        let row = SessionRow {
+            id: "a".into(),
+            secret: "s".into(),
+            name: "n".into(),
+            created_ms: 1,
+            seed: 1,
+            environment: "{\"kind\":\"mdp\",\"mdp\":{}}".into(),
+            settings: "{}".into(),
+        };
+        store.insert_session(&row).unwrap();
+        let plan = |sql: &str| -> String {
+            let mut st = store
+                .conn
+                .prepare(&format!("EXPLAIN QUERY PLAN {sql}"))
+                .unwrap();
+            st.query_map([], |r| r.get::<_, String>(3))
+                .unwrap()
+                .map(Result::unwrap)
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        let listing = plan(
+            "SELECT s.id, s.name, s.created_ms, s.kind,
+                    (SELECT COUNT(*) FROM demonstrations d WHERE d.session_id = s.id),
+                    (SELECT COUNT(*) FROM demonstrations d
+                      WHERE d.session_id = s.id AND d.verdict IN ('better', 'worse'))
+             FROM sessions s ORDER BY s.created_ms, s.rowid",
+        );
+        // The counts come from the covering index, never from the demonstrations' rows (whose
+        // blobs come before their verdicts), and the environments' table is not read.
+        assert!(
+            listing.contains("COVERING INDEX demonstrations_verdicts"),
+            "{listing}"
+        );
+        assert!(!listing.contains("environments"), "{listing}");
+        assert_eq!(store.summaries().unwrap()[0].environment, "mdp");
+        assert_eq!(store.heads().unwrap()[0].settings, "{}");
+    }
+
+    #[test]
+    fn a_database_at_its_cap_refuses_writes_and_says_so() {
+        let mut store = Store::open_in_memory().unwrap();
+        let row = |id: &str| SessionRow {
+            id: id.into(),
+            secret: "s".into(),
+            name: "n".into(),
+            created_ms: 1,
+            seed: 1,
+            environment: "{}".into(),
+            settings: "{}".into(),
+        };
+        store.insert_session(&row("a")).unwrap();
+        let size = store.size_bytes().unwrap();
+        store.set_max_bytes(size).unwrap();
+        let big = DemoRow {
+            step: 0,
+            states: None,
+            poses: None,
+            features: vec![0.5; 20_000],
+            verdict: None,
+            idempotency_key: None,
+            shown_ms: None,
+            recorded_ms: 2,
+        };
+        let e = store.insert_demo("a", &big).unwrap_err();
+        assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);
+        assert!(e.to_string().contains("--max-db-mib"), "{e}");
+        assert!(store.demos("a").unwrap().is_empty());
     }
 }

@@ -179,3 +179,54 @@ fn a_server_on_every_address_answers_to_localhost() {
         assert_eq!(status_of(&answer), want, "{host}: {answer}");
     }
 }
+
+#[test]
+fn the_shipped_server_caps_its_stored_sessions() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("teach.db");
+    let (_server, http) = start_with(&db, &["--max-sessions", "2"]);
+    let settings =
+        json!({ "particles": 50, "thin": 2, "restarts": 2, "samples": 2, "horizon": 10 });
+    let create = || {
+        http.send(
+            "POST",
+            "/api/sessions",
+            Some(&json!({ "settings": settings })),
+            None,
+        )
+    };
+    let mut made = Vec::new();
+    for _ in 0..2 {
+        let (status, v) = create();
+        assert_eq!(status, 201, "{v}");
+        made.push((
+            v["id"].as_str().unwrap().to_string(),
+            v["secret"].as_str().unwrap().to_string(),
+        ));
+    }
+    let (status, v) = create();
+    assert_eq!(status, 507, "{v}");
+    assert!(
+        v["error"].as_str().unwrap().contains("--max-sessions"),
+        "{v}"
+    );
+    let (id, secret) = &made[0];
+    let (status, _) = http.send("DELETE", &format!("/api/sessions/{id}"), None, Some(secret));
+    assert_eq!(status, 204);
+    let (status, v) = create();
+    assert_eq!(status, 201, "{v}");
+    // The caps are stated in the help.
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_ibps"))
+        .args(["teach", "--help"])
+        .output()
+        .unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    for flag in [
+        "--max-sessions",
+        "--max-db-mib",
+        "--header-timeout",
+        "--max-connections",
+    ] {
+        assert!(help.contains(flag), "{flag} missing from\n{help}");
+    }
+}

@@ -39,10 +39,18 @@ impl Default for Budget {
     }
 }
 
-/// An estimate of the memory a session takes, in bytes: its particles (`particles x D` numbers,
-/// twice over during a rejuvenation, and once more for each of the three speculated verdicts when
-/// the server speculates), its model (transitions, features, the planner's value tables) and its
-/// archive's feature vectors.
+/// An upper bound on the memory a session takes, in bytes, with the working memory of the
+/// requests on it:
+///
+/// - its posterior: `particles x (D + 1)` numbers, twice over during a rejuvenation, and once more
+///   for each of the three speculated verdicts when the server speculates;
+/// - the policy search of one selection ([`selection_bytes`]), once for the request and once
+///   more for each speculated verdict computed at the same time (at most three);
+/// - its model (transitions, features, the planner's value tables) and its archive's feature
+///   vectors.
+///
+/// The test `the_budget_bounds_the_measured_peak` (crate `ibps-web`, `tests/budget.rs`) compares
+/// it with the peak resident memory of a session's requests.
 pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: bool) -> usize {
     let f = std::mem::size_of::<f64>();
     let dim = mdp.dim();
@@ -52,6 +60,8 @@ pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: b
         .saturating_mul(dim + 1)
         .saturating_mul(f)
         .saturating_mul(copies);
+    let searches = if speculate { 4 } else { 1 };
+    let search = selection_bytes(settings, mdp).saturating_mul(searches);
     let n_sa = mdp.n_states().saturating_mul(mdp.n_actions());
     let transitions: usize = (0..mdp.n_states())
         .flat_map(|s| (0..mdp.n_actions()).map(move |a| (s, a)))
@@ -66,9 +76,36 @@ pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: b
         });
     let archive = demos.saturating_add(1).saturating_mul(dim * f);
     particles
+        .saturating_add(search)
         .saturating_add(model)
         .saturating_add(archive)
         .saturating_add(64 << 10)
+}
+
+/// An upper bound on the working memory of one selection (query iteration with restarts,
+/// `ibps::select`): the scorer's copy of the particles in columns (`particles x (D + 2)`
+/// numbers), and for each policy the iteration visits, at most `restarts x k_max` of them, the
+/// particles' utilities of it (`particles` numbers), its feature vector, the policy itself
+/// (twice: it keys two caches) and its solve's warm start; plus Policy Iteration's dense tables.
+pub fn selection_bytes(settings: &Settings, mdp: &Mdp) -> usize {
+    let f = std::mem::size_of::<f64>();
+    let (dim, n) = (mdp.dim(), mdp.n_states());
+    let scorer = settings.particles.saturating_mul(dim + 2).saturating_mul(f);
+    let policies = settings.restarts.saturating_mul(settings.k_max).max(1);
+    let per_policy = settings
+        .particles
+        .saturating_add(3 * dim)
+        .saturating_add(3 * n)
+        .saturating_mul(f)
+        .saturating_add(256);
+    let solver = if n <= ibps::mdp::DENSE_LIMIT {
+        n.saturating_mul(n).saturating_mul(f)
+    } else {
+        n.saturating_mul(8 * f)
+    };
+    scorer
+        .saturating_add(policies.saturating_mul(per_policy))
+        .saturating_add(solver)
 }
 
 /// One session's place: the session itself while it is live.

@@ -119,6 +119,9 @@ pub struct Limits {
     pub max_samples: usize,
     /// Most states of an uploaded MDP.
     pub max_states: usize,
+    /// Most work of one selection, `particles x restarts x k_max` (each restart scores every
+    /// particle on at most `k_max` policies): the compute one request may take.
+    pub max_selection_work: usize,
 }
 
 impl Default for Limits {
@@ -130,6 +133,7 @@ impl Default for Limits {
             max_horizon: 10_000,
             max_samples: 100,
             max_states: 20_000,
+            max_selection_work: 200_000_000,
         }
     }
 }
@@ -157,6 +161,17 @@ impl Limits {
         }
         if settings.restarts > self.max_restarts {
             return over("restarts", settings.restarts, self.max_restarts);
+        }
+        let work = settings
+            .particles
+            .saturating_mul(settings.restarts)
+            .saturating_mul(settings.k_max);
+        if work > self.max_selection_work {
+            return over(
+                "particles * restarts * k_max",
+                work,
+                self.max_selection_work,
+            );
         }
         if settings.horizon > self.max_horizon {
             return over("horizon", settings.horizon, self.max_horizon);

@@ -845,3 +845,37 @@ async fn deleting_a_session_while_its_verdict_is_computed_answers_404() {
     let (status, v) = verdict.await.unwrap();
     assert_error(status, &v, StatusCode::NOT_FOUND, "no session");
 }
+
+#[tokio::test]
+async fn a_policy_search_beyond_the_budget_or_the_compute_bound_is_refused_at_creation() {
+    let app = test_app(Config::default());
+    // Within each cap, but one selection would score 100,000 particles on up to 10,000 policies.
+    let body =
+        json!({ "settings": { "particles": 100000, "restarts": 500, "thin": 1 } }).to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "particles * restarts * k_max",
+    );
+    // Within the compute bound, but its policy search alone needs more than a small budget.
+    let small = test_app(Config {
+        budget: Budget {
+            max_bytes: 100 << 20,
+            ..Budget::default()
+        },
+        ..Config::default()
+    });
+    let body = json!({ "settings": { "particles": 20000, "restarts": 50, "thin": 1 } }).to_string();
+    let (status, v) = send(
+        &small,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "budget");
+}

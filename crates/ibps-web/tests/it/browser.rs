@@ -498,3 +498,141 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
     assert!(taught <= 35, "{taught} judgments");
     c.close().await.unwrap();
 }
+
+/// Presses `key` on whatever has the focus, as a keyboard does.
+async fn press(c: &Client, key: &str) {
+    c.active_element()
+        .await
+        .unwrap()
+        .send_keys(key)
+        .await
+        .unwrap();
+}
+
+async fn focused_id(c: &Client) -> String {
+    js(
+        c,
+        "return document.activeElement ? document.activeElement.id : '';",
+    )
+    .await
+    .as_str()
+    .unwrap_or("")
+    .to_string()
+}
+
+/// Presses Tab until the element `id` has the focus (at most 40 times).
+async fn tab_to(c: &Client, id: &str) {
+    let tab = char::from(fantoccini::key::Key::Tab).to_string();
+    for _ in 0..40 {
+        if focused_id(c).await == id {
+            return;
+        }
+        press(c, &tab).await;
+    }
+    panic!("#{id} cannot be reached with the Tab key");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keyboard_only_teaching_from_the_first_screen_to_a_judgment_on_a_narrow_screen() {
+    use fantoccini::key::Key;
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.set_window_size(400, 800).await.unwrap();
+    c.goto(&url).await.unwrap();
+    let key = |k: Key| char::from(k).to_string();
+    // The goal picker takes the focus and the arrow keys: from C3, two right and two up is E1.
+    tab_to(&c, "goal-pick").await;
+    assert_eq!(
+        js(
+            &c,
+            "return document.getElementById('goal-pick').getAttribute('role');"
+        )
+        .await,
+        json!("application")
+    );
+    for k in [Key::Right, Key::Right, Key::Up, Key::Up, Key::Enter] {
+        press(&c, &key(k)).await;
+    }
+    assert!(text(&c, "#goal-note").await.contains("E1"));
+    tab_to(&c, "preset-quick").await;
+    press(&c, &key(Key::Enter)).await;
+    tab_to(&c, "start").await;
+    press(&c, &key(Key::Enter)).await;
+    ready_to_judge(&c).await;
+    // The focus went on to the verdicts, which sit right below the new demonstration.
+    assert_eq!(focused_id(&c).await, "better");
+    let gap = js(
+        &c,
+        "return document.getElementById('better').getBoundingClientRect().bottom \
+              - document.getElementById('new-canvas').getBoundingClientRect().top;",
+    )
+    .await
+    .as_f64()
+    .unwrap();
+    assert!(
+        gap < 800.0,
+        "the verdicts end {gap} px below the demonstration's top"
+    );
+    // Labels for screen readers: the canvases say what they show, the slider what it sets, the
+    // status line is announced.
+    let label = |id: &str| {
+        format!("return document.getElementById('{id}').getAttribute('aria-label') || '';")
+    };
+    let new_label = js(&c, &label("new-canvas")).await;
+    assert!(
+        new_label.as_str().unwrap().contains("steps, from cell C3"),
+        "{new_label}"
+    );
+    assert!(!js(&c, &label("heatmap")).await.as_str().unwrap().is_empty());
+    assert!(!js(&c, &label("speed")).await.as_str().unwrap().is_empty());
+    assert_eq!(
+        js(
+            &c,
+            "return document.getElementById('status').getAttribute('aria-live');"
+        )
+        .await,
+        json!("polite")
+    );
+    // A judgment by the keyboard alone: Enter on the focused "Better"; the focus stays on it.
+    press(&c, &key(Key::Enter)).await;
+    wait_until("the verdict", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: demonstration #1")
+    })
+    .await;
+    ready_to_judge(&c).await;
+    assert_eq!(focused_id(&c).await, "better");
+    // Another tab undoes that judgment; this tab's Undo is then stale and shows the session as
+    // it is, without an error.
+    js(
+        &c,
+        "fetch(`/api/sessions/${S.id}/undo`, { method: 'POST', \
+           headers: { 'Content-Type': 'application/json', 'X-Session-Secret': S.secret }, \
+           body: JSON.stringify({ step: 1 }) });",
+    )
+    .await;
+    wait_until("the other tab's undo", async || {
+        js(
+            &c,
+            "return fetch(`/api/sessions/${S.id}`, { headers: { 'X-Session-Secret': S.secret } }) \
+               .then((r) => r.json()).then((v) => v.step);",
+        )
+        .await
+            == json!(1)
+    })
+    .await;
+    press(&c, "u").await;
+    wait_until("the refresh", async || {
+        text(&c, "#status").await.contains("had changed")
+    })
+    .await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(1));
+    assert_eq!(
+        js(&c, "return document.getElementById('error').style.display;").await,
+        json!("none")
+    );
+    c.close().await.unwrap();
+}

@@ -41,6 +41,7 @@ pub struct Archive {
 #[derive(Debug, Clone)]
 pub struct Belief {
     seed: u64,
+    max_feature: f64,
     cant_tell: f64,
     posterior: Posterior,
     archive: Archive,
@@ -65,12 +66,24 @@ impl Belief {
         )?;
         Ok(Belief {
             seed,
+            max_feature: MAX_FEATURE,
             cant_tell: settings.cant_tell,
             posterior,
             archive: Archive::default(),
             diffs: Diffs::new(dim),
             last_update: None,
         })
+    }
+
+    /// The same belief accepting features up to `bound` in magnitude (default [`MAX_FEATURE`]).
+    pub fn with_max_feature(mut self, bound: f64) -> Belief {
+        self.max_feature = bound;
+        self
+    }
+
+    /// The largest magnitude [`Belief::tell`] accepts in a demonstration's features.
+    pub fn max_feature(&self) -> f64 {
+        self.max_feature
     }
 
     /// The seed.
@@ -111,7 +124,7 @@ impl Belief {
     }
 
     /// Checks a demonstration's features: `D` numbers, each finite and at most
-    /// [`MAX_FEATURE`] in magnitude.
+    /// [`Belief::max_feature`] in magnitude.
     ///
     /// # Errors
     /// [`Error::Dimension`] or [`Error::Invalid`] naming `u[i]`.
@@ -123,17 +136,12 @@ impl Belief {
                 expected: self.dim(),
             });
         }
-        if let Some(i) = u.iter().position(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                format!("u[{i}]"),
-                format!("{} is not finite", u[i]),
-            ));
-        }
-        if let Some(i) = u.iter().position(|x| x.abs() > MAX_FEATURE) {
+        let bound = self.max_feature;
+        if let Some(i) = u.iter().position(|x| !x.is_finite() || x.abs() > bound) {
             return Err(Error::invalid(
                 format!("u[{i}]"),
                 format!(
-                    "{:e} is too large: features must be at most {MAX_FEATURE:e} in magnitude",
+                    "{} is not a finite number of magnitude at most {bound:e}",
                     u[i]
                 ),
             ));

@@ -3,5 +3,6 @@
 mod hostile;
 mod lab;
 mod mdp_cmd;
+mod pool_cmd;
 mod run_cmd;
 mod teach;

@@ -226,7 +226,7 @@ pub struct BestView {
     pub states: Option<Vec<usize>>,
     /// The reaching robot's poses and camera images, when the server rendered it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub frames: Option<Vec<crate::session::Frame>>,
+    pub frames: Option<Vec<crate::world::Frame>>,
 }
 
 /// [`Settings`] whose `agent_noise` may be a command-line string (`"ridge-integrated:learn"`).
@@ -416,7 +416,7 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
             frames: d
                 .poses
                 .as_deref()
-                .and_then(|p| s.world().robot().map(|r| crate::session::frames(r, p))),
+                .and_then(|p| s.world().robot().map(|r| crate::world::frames(r, p))),
         }),
         next,
         belief,
@@ -468,7 +468,7 @@ pub async fn create(
             req.settings,
             &state.limits(),
             |settings, mdp| {
-                registry.check_size(crate::registry::estimate_bytes(settings, mdp, 0, speculate))
+                registry.check_size(crate::limits::estimate_bytes(settings, mdp, 0, speculate))
             },
         )?;
         let v = view(&mut session, None)?;

@@ -5,8 +5,8 @@ use std::net::IpAddr;
 
 use crate::conn::ConnLimits;
 use crate::error::{AppError, AppResult};
-use crate::registry::Budget;
-use crate::session::{Fault, Limits};
+use crate::fault::Fault;
+use crate::limits::{Budget, Limits};
 
 /// How the server runs.
 #[derive(Debug, Clone, PartialEq)]

@@ -27,7 +27,6 @@ use tokio::sync::{Semaphore, watch};
 use tower::ServiceExt;
 
 use crate::error::{AppError, AppResult};
-use crate::state::AppState;
 
 /// Bounds on the server's connections.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -162,17 +161,25 @@ pub async fn serve_limited(
     Ok(())
 }
 
-/// Middleware: reads the request's body within [`ConnLimits::body_timeout`] and the body limit,
-/// so that a client trickling its body does not hold the server's worker; a body late is a 408,
-/// one too large a 413, and the connection is closed after either.
+/// How much of a request's body [`read_body_in_time`] reads, and for how long.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BodyLimits {
+    /// Most bytes.
+    pub max_bytes: usize,
+    /// Most time ([`ConnLimits::body_timeout`]).
+    pub timeout: Duration,
+}
+
+/// Middleware: reads the request's body within [`BodyLimits`], so that a client trickling its
+/// body does not hold the server's worker; a body late is a 408, one too large a 413, and the
+/// connection is closed after either.
 pub async fn read_body_in_time(
-    State(state): State<AppState>,
+    State(limits): State<BodyLimits>,
     req: Request,
     next: Next,
 ) -> Response {
     let (parts, body) = req.into_parts();
-    let limit = state.config().max_body;
-    let timeout = state.config().conn.body_timeout;
+    let (limit, timeout) = (limits.max_bytes, limits.timeout);
     let collected =
         tokio::time::timeout(timeout, http_body_util::Limited::new(body, limit).collect()).await;
     let bytes = match collected {

@@ -32,12 +32,17 @@ pub mod auth;
 pub mod config;
 pub mod conn;
 pub mod error;
+pub mod fault;
+pub mod limits;
+pub mod lock;
 pub mod registry;
+pub mod render;
 pub mod router;
 pub mod session;
 pub mod speculate;
 pub mod state;
 pub mod store;
+pub mod world;
 
 pub use auth::{SESSION_SECRET_HEADER, constant_time_eq, random_hex};
 pub use config::Config;

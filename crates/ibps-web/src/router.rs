@@ -13,7 +13,7 @@ use axum::{Json, Router};
 use crate::api;
 use crate::auth::constant_time_eq;
 use crate::config::Config;
-use crate::conn::{closing, read_body_in_time, serve_limited};
+use crate::conn::{BodyLimits, closing, read_body_in_time, serve_limited};
 use crate::error::{AppError, AppResult};
 use crate::state::AppState;
 
@@ -119,7 +119,10 @@ pub fn app(state: AppState) -> Router {
         .route("/health", get(health))
         // Inner to outer: the body is read (in time) only after the token was checked.
         .route_layer(middleware::from_fn_with_state(
-            state.clone(),
+            BodyLimits {
+                max_bytes: state.config().max_body,
+                timeout: state.config().conn.body_timeout,
+            },
             read_body_in_time,
         ))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));

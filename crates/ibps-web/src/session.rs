@@ -10,228 +10,19 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use ibps::env::reaching::Pose;
-use ibps::env::{ReachingRobot, World, WorldSpec};
+use ibps::World;
 use ibps::mdp::Layout;
 use ibps::posterior::UpdateReport;
-use ibps::rng::{role, stream};
-use ibps::{Behaviour, Learner, Mdp, Settings, Verdict};
+use ibps::{Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
+pub use crate::fault::Fault;
+pub use crate::limits::Limits;
+pub use crate::render::{Next, now_ms, render_next};
 use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
-
-/// The world a session teaches in.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum EnvironmentSpec {
-    /// The grid world of section 3.2: the paper's 5 x 5, or `size x size` cells, described by
-    /// one-hot cells or a `tiles x tiles` tiling (`D = tiles^2`).
-    Gridworld {
-        /// Side of the square grid (default 5).
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        size: Option<usize>,
-        /// Tiles per side (default: one-hot cells).
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        tiles: Option<usize>,
-    },
-    /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
-    Mdp {
-        /// The MDP document itself.
-        mdp: serde_json::Value,
-    },
-    /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
-    /// learner plans in a model estimated from it with the session's seed.
-    Reaching {},
-}
-
-/// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Frame {
-    /// Position and heading on the floor.
-    pub pose: Pose,
-    /// The lit pixels `(column, row)` of the target's LEDs in the 52 x 39 image.
-    pub pixels: Vec<(usize, usize)>,
-}
-
-impl EnvironmentSpec {
-    /// The environment's kind, as in the JSON.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            EnvironmentSpec::Gridworld { .. } => "gridworld",
-            EnvironmentSpec::Mdp { .. } => "mdp",
-            EnvironmentSpec::Reaching {} => "reaching",
-        }
-    }
-
-    /// Builds the world through the core's catalogue; the reaching robot's model is estimated
-    /// from the stream `(seed, MODEL)`, so a restored session gets the identical model.
-    ///
-    /// # Errors
-    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
-    pub fn build(&self, seed: u64) -> AppResult<World> {
-        let spec = match self {
-            EnvironmentSpec::Gridworld { size, tiles } => WorldSpec::Gridworld {
-                size: size.unwrap_or(5),
-                tiles: *tiles,
-            },
-            EnvironmentSpec::Mdp { mdp } => WorldSpec::Model(
-                ibps::mdp::parse_mdp(&mdp.to_string())
-                    .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}")))?,
-            ),
-            EnvironmentSpec::Reaching {} => WorldSpec::reaching(),
-        };
-        spec.build(&mut stream(seed, &role::MODEL))
-            .and_then(ibps::env::Built::into_model)
-            .map_err(|e| match self {
-                EnvironmentSpec::Gridworld { .. } => {
-                    AppError::Invalid(format!("the grid world is invalid: {e}"))
-                }
-                _ => AppError::internal(e),
-            })
-    }
-}
-
-/// The camera frames of a run of poses in the reaching simulator.
-pub(crate) fn frames(robot: &ReachingRobot, poses: &[Pose]) -> Vec<Frame> {
-    poses
-        .iter()
-        .map(|p| Frame {
-            pose: *p,
-            pixels: robot.led_pixels(p),
-        })
-        .collect()
-}
-
-/// Upper bounds on what one session may ask of the server.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    /// Most particles.
-    pub max_particles: usize,
-    /// Most MCMC steps of one rejuvenation (`thin * particles`).
-    pub max_chain_steps: usize,
-    /// Most restarts.
-    pub max_restarts: usize,
-    /// Longest horizon.
-    pub max_horizon: usize,
-    /// Most trajectories scoring a candidate.
-    pub max_samples: usize,
-    /// Most states of an uploaded MDP.
-    pub max_states: usize,
-    /// Most work of one selection, `particles x restarts x k_max` (each restart scores every
-    /// particle on at most `k_max` policies): the compute one request may take.
-    pub max_selection_work: usize,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits {
-            max_particles: 100_000,
-            max_chain_steps: 50_000_000,
-            max_restarts: 500,
-            max_horizon: 10_000,
-            max_samples: 100,
-            max_states: 20_000,
-            max_selection_work: 200_000_000,
-        }
-    }
-}
-
-impl Limits {
-    /// Checks settings and a model against the limits, and the settings themselves.
-    ///
-    /// # Errors
-    /// [`AppError::Invalid`] naming the first setting out of range.
-    pub fn check(&self, settings: &Settings, mdp: &Mdp) -> AppResult<()> {
-        settings
-            .validate()
-            .map_err(|e| AppError::Invalid(e.to_string()))?;
-        let over = |name: &str, got: usize, max: usize| {
-            Err(AppError::Invalid(format!(
-                "setting `{name}` is {got}, above this server's limit of {max}"
-            )))
-        };
-        if settings.particles > self.max_particles {
-            return over("particles", settings.particles, self.max_particles);
-        }
-        let steps = settings.thin.saturating_mul(settings.particles);
-        if steps > self.max_chain_steps {
-            return over("thin * particles", steps, self.max_chain_steps);
-        }
-        if settings.restarts > self.max_restarts {
-            return over("restarts", settings.restarts, self.max_restarts);
-        }
-        let work = settings
-            .particles
-            .saturating_mul(settings.restarts)
-            .saturating_mul(settings.k_max);
-        if work > self.max_selection_work {
-            return over(
-                "particles * restarts * k_max",
-                work,
-                self.max_selection_work,
-            );
-        }
-        if settings.horizon > self.max_horizon {
-            return over("horizon", settings.horizon, self.max_horizon);
-        }
-        if settings.samples > self.max_samples {
-            return over("samples", settings.samples, self.max_samples);
-        }
-        if mdp.n_states() > self.max_states {
-            return over("num_states", mdp.n_states(), self.max_states);
-        }
-        Ok(())
-    }
-}
-
-/// A failure injected into one session's engine, to show that it stays inside that session.
-///
-/// Only a server whose [`crate::Config::inject_faults`] is set (tests; no flag of `ibps teach`
-/// sets it) injects them, into the sessions named after them: `inject-panic` panics while the
-/// learner chooses demonstration 1 or later (as Policy Iteration once did on an MDP with
-/// overflowing features), `inject-nan` renders those demonstrations with a NaN feature.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// The learner panics.
-    Panic,
-    /// The learner's rendition holds a NaN.
-    NonFinite,
-}
-
-impl Fault {
-    /// The fault a session of this name gets, on a server that injects faults.
-    pub fn for_name(name: &str) -> Option<Fault> {
-        match name {
-            "inject-panic" => Some(Fault::Panic),
-            "inject-nan" => Some(Fault::NonFinite),
-            _ => None,
-        }
-    }
-}
-
-/// The demonstration the session waits a verdict on, as the server renders it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Next {
-    /// Its index in the session (the `step` to post with the verdict).
-    pub step: usize,
-    /// What the robot is asked to demonstrate: `uniform_random` first, then a `policy` (an action per state).
-    pub behaviour: Behaviour,
-    /// The server's own rendition in the environment: the visited states.
-    pub states: Vec<usize>,
-    /// Their feature vector `u`.
-    pub features: Vec<f64>,
-    /// The reaching robot's poses and camera images, step by step (reaching robot only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub frames: Option<Vec<Frame>>,
-    /// Whether a verdict is expected (false for the first demonstration).
-    pub needs_verdict: bool,
-    /// When it was first computed, milliseconds since the Unix epoch.
-    pub shown_ms: i64,
-    /// Time the learner spent choosing it, in milliseconds.
-    pub select_ms: f64,
-}
+pub use crate::world::{EnvironmentSpec, Frame, frames};
 
 /// The longest idempotency key, in characters (Unicode scalar values, as JSON Schema counts).
 pub const MAX_KEY_CHARS: usize = 200;
@@ -293,37 +84,6 @@ pub struct Session {
     fault: Option<Fault>,
 }
 
-/// The demonstration `learner` asks for next, rendered in the world with the world stream of
-/// `(seed, step)`.
-pub(crate) fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
-    let step = learner.n_demonstrations();
-    let clock = Instant::now();
-    let behaviour = learner.ask().map_err(AppError::internal)?;
-    let select_ms = clock.elapsed().as_secs_f64() * 1e3;
-    let mut rng = stream(seed, &[role::WORLD, step as u64]);
-    let horizon = learner.settings().horizon;
-    let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
-    let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
-    let features = learner.features(&states).map_err(AppError::internal)?;
-    Ok(Next {
-        step,
-        behaviour,
-        states,
-        features,
-        frames,
-        needs_verdict: step > 0,
-        shown_ms: now_ms(),
-        select_ms,
-    })
-}
-
-/// Milliseconds since the Unix epoch.
-pub fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
-}
-
 fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
     let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
         .iter()
@@ -383,9 +143,9 @@ impl Session {
             .map_err(|e| AppError::Internal(format!("session {id}: stored settings: {e}")))
     }
 
-    /// The estimated memory this session takes ([`crate::registry::estimate_bytes`]).
+    /// The estimated memory this session takes ([`crate::limits::estimate_bytes`]).
     pub fn bytes(&self, speculate: bool) -> usize {
-        crate::registry::estimate_bytes(
+        crate::limits::estimate_bytes(
             self.learner.settings(),
             self.learner.mdp(),
             self.demos.len(),

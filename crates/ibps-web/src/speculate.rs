@@ -23,7 +23,7 @@ use ibps::{Learner, Verdict};
 use crate::error::{AppError, AppResult};
 use ibps::World;
 
-use crate::session::{Next, render_next};
+use crate::render::{Next, render_next};
 
 /// The learner after one verdict, and what it shows next.
 #[derive(Debug)]

@@ -6,20 +6,12 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use crate::config::Config;
 use crate::error::{AppError, AppResult};
+use crate::limits::Limits;
+use crate::lock::relock;
 use crate::registry::{Cell, Registry};
-use crate::session::{Limits, Session};
+use crate::session::Session;
 use crate::speculate::Speculator;
 use crate::store::Store;
-
-/// Locks a mutex whose data stays consistent even if a holder panicked (the store, whose
-/// writes are transactions; the registry, whose updates are single assignments): the poison is
-/// cleared, so one failed request never closes it to every client.
-pub(crate) fn relock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|poisoned| {
-        m.clear_poison();
-        poisoned.into_inner()
-    })
-}
 
 #[derive(Debug)]
 struct Inner {

@@ -90,7 +90,7 @@ pub struct SessionRow {
     pub created_ms: i64,
     /// The learner's seed.
     pub seed: u64,
-    /// The environment, as JSON ([`crate::session::EnvironmentSpec`]).
+    /// The environment, as JSON ([`crate::world::EnvironmentSpec`]).
     pub environment: String,
     /// The learner's settings, as JSON ([`ibps::Settings`]).
     pub settings: String,

@@ -1,0 +1,64 @@
+//! The next demonstration as the server renders it ([`Next`]): the learner's choice, run in the
+//! world with the world stream of `(seed, step)`.
+
+use std::time::Instant;
+
+use ibps::rng::{role, stream};
+use ibps::{Behaviour, Learner, World};
+use serde::Serialize;
+
+use crate::error::{AppError, AppResult};
+use crate::world::{Frame, frames};
+
+/// The demonstration the session waits a verdict on, as the server renders it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Next {
+    /// Its index in the session (the `step` to post with the verdict).
+    pub step: usize,
+    /// What the robot is asked to demonstrate: `uniform_random` first, then a `policy` (an action per state).
+    pub behaviour: Behaviour,
+    /// The server's own rendition in the environment: the visited states.
+    pub states: Vec<usize>,
+    /// Their feature vector `u`.
+    pub features: Vec<f64>,
+    /// The reaching robot's poses and camera images, step by step (reaching robot only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frames: Option<Vec<Frame>>,
+    /// Whether a verdict is expected (false for the first demonstration).
+    pub needs_verdict: bool,
+    /// When it was first computed, milliseconds since the Unix epoch.
+    pub shown_ms: i64,
+    /// Time the learner spent choosing it, in milliseconds.
+    pub select_ms: f64,
+}
+
+/// The demonstration `learner` asks for next, rendered in the world with the world stream of
+/// `(seed, step)`.
+pub fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Next> {
+    let step = learner.n_demonstrations();
+    let clock = Instant::now();
+    let behaviour = learner.ask().map_err(AppError::internal)?;
+    let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+    let mut rng = stream(seed, &[role::WORLD, step as u64]);
+    let horizon = learner.settings().horizon;
+    let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
+    let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
+    let features = learner.features(&states).map_err(AppError::internal)?;
+    Ok(Next {
+        step,
+        behaviour,
+        states,
+        features,
+        frames,
+        needs_verdict: step > 0,
+        shown_ms: now_ms(),
+        select_ms,
+    })
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}

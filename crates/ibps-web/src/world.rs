@@ -1,0 +1,91 @@
+//! The worlds a session teaches in, as the API describes them ([`EnvironmentSpec`]), built
+//! through the core's catalogue, and the reaching robot's camera frames.
+
+use ibps::env::reaching::Pose;
+use ibps::env::{ReachingRobot, World, WorldSpec};
+use ibps::rng::{role, stream};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{AppError, AppResult};
+
+/// The world a session teaches in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EnvironmentSpec {
+    /// The grid world of section 3.2: the paper's 5 x 5, or `size x size` cells, described by
+    /// one-hot cells or a `tiles x tiles` tiling (`D = tiles^2`).
+    Gridworld {
+        /// Side of the square grid (default 5).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        size: Option<usize>,
+        /// Tiles per side (default: one-hot cells).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tiles: Option<usize>,
+    },
+    /// An uploaded `ibps-mdp/1` document (drawn on its `layout`, or on one row without one).
+    Mdp {
+        /// The MDP document itself.
+        mdp: serde_json::Value,
+    },
+    /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
+    /// learner plans in a model estimated from it with the session's seed.
+    Reaching {},
+}
+
+/// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Frame {
+    /// Position and heading on the floor.
+    pub pose: Pose,
+    /// The lit pixels `(column, row)` of the target's LEDs in the 52 x 39 image.
+    pub pixels: Vec<(usize, usize)>,
+}
+
+impl EnvironmentSpec {
+    /// The environment's kind, as in the JSON.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            EnvironmentSpec::Gridworld { .. } => "gridworld",
+            EnvironmentSpec::Mdp { .. } => "mdp",
+            EnvironmentSpec::Reaching {} => "reaching",
+        }
+    }
+
+    /// Builds the world through the core's catalogue; the reaching robot's model is estimated
+    /// from the stream `(seed, MODEL)`, so a restored session gets the identical model.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
+    pub fn build(&self, seed: u64) -> AppResult<World> {
+        let spec = match self {
+            EnvironmentSpec::Gridworld { size, tiles } => WorldSpec::Gridworld {
+                size: size.unwrap_or(5),
+                tiles: *tiles,
+            },
+            EnvironmentSpec::Mdp { mdp } => WorldSpec::Model(
+                ibps::mdp::parse_mdp(&mdp.to_string())
+                    .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}")))?,
+            ),
+            EnvironmentSpec::Reaching {} => WorldSpec::reaching(),
+        };
+        spec.build(&mut stream(seed, &role::MODEL))
+            .and_then(ibps::env::Built::into_model)
+            .map_err(|e| match self {
+                EnvironmentSpec::Gridworld { .. } => {
+                    AppError::Invalid(format!("the grid world is invalid: {e}"))
+                }
+                _ => AppError::internal(e),
+            })
+    }
+}
+
+/// The camera frames of a run of poses in the reaching simulator.
+pub fn frames(robot: &ReachingRobot, poses: &[Pose]) -> Vec<Frame> {
+    poses
+        .iter()
+        .map(|p| Frame {
+            pose: *p,
+            pixels: robot.led_pixels(p),
+        })
+        .collect()
+}

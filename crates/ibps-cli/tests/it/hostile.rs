@@ -230,3 +230,119 @@ fn the_shipped_server_caps_its_stored_sessions() {
         assert!(help.contains(flag), "{flag} missing from\n{help}");
     }
 }
+
+#[test]
+fn the_shipped_server_lists_a_session_with_a_lost_row_as_damaged_and_undo_repairs_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("teach.db");
+    let settings =
+        json!({ "particles": 300, "thin": 5, "restarts": 5, "samples": 2, "horizon": 50 });
+    let (id, secret) = {
+        let (_server, http) = start_with(&db, &[]);
+        let (status, created) = http.send(
+            "POST",
+            "/api/sessions",
+            Some(&json!({ "settings": settings, "seed": 3 })),
+            None,
+        );
+        assert_eq!(status, 201, "{created}");
+        let id = created["id"].as_str().unwrap().to_string();
+        let secret = created["secret"].as_str().unwrap().to_string();
+        let path = format!("/api/sessions/{id}/demonstrations");
+        for (step, verdict) in [(0, None), (1, Some("better")), (2, Some("worse"))] {
+            let (status, v) = http.send(
+                "POST",
+                &path,
+                Some(&json!({ "step": step, "verdict": verdict })),
+                Some(&secret),
+            );
+            assert_eq!(status, 200, "{v}");
+        }
+        (id, secret)
+    };
+    // A row lost between two runs of the server.
+    rusqlite::Connection::open(&db)
+        .unwrap()
+        .execute(
+            "DELETE FROM demonstrations WHERE session_id = ?1 AND step = 1",
+            [&id],
+        )
+        .unwrap();
+    let (_server, http) = start_with(&db, &[]);
+    let (status, v) = http.send("GET", &format!("/api/sessions/{id}"), None, Some(&secret));
+    assert_eq!(status, 500, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("damaged"), "{v}");
+    let (_, list) = http.send("GET", "/api/sessions", None, None);
+    assert_eq!(list[0]["damaged"], true, "{list}");
+    // A verdict is refused without touching the rows (no unique-constraint 500 later).
+    let path = format!("/api/sessions/{id}/demonstrations");
+    let (status, v) = http.send(
+        "POST",
+        &path,
+        Some(&json!({ "step": 2, "verdict": "better" })),
+        Some(&secret),
+    );
+    assert_eq!(status, 500, "{v}");
+    let (status, v) = http.send(
+        "POST",
+        &format!("/api/sessions/{id}/undo"),
+        Some(&json!({ "step": 2 })),
+        Some(&secret),
+    );
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["session"]["step"], 1);
+    let (status, v) = http.send(
+        "POST",
+        &path,
+        Some(&json!({ "step": 1, "verdict": "worse" })),
+        Some(&secret),
+    );
+    assert_eq!(status, 200, "{v}");
+    let (_, list) = http.send("GET", "/api/sessions", None, None);
+    assert_eq!(list[0]["damaged"], false, "{list}");
+    assert_eq!(list[0]["n_demonstrations"], 2, "{list}");
+}
+
+#[test]
+fn the_shipped_server_answers_a_verdict_racing_its_sessions_deletion_with_a_404() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("teach.db");
+    let (_server, http) = start_with(&db, &[]);
+    // Judgments that take a while: many particles, rejuvenated on every judgment.
+    let settings = json!({ "particles": 20000, "thin": 50, "restarts": 10, "horizon": 50, "ess_ratio": 1.001 });
+    let (status, created) = http.send(
+        "POST",
+        "/api/sessions",
+        Some(&json!({ "settings": settings, "seed": 5 })),
+        None,
+    );
+    assert_eq!(status, 201, "{created}");
+    let id = created["id"].as_str().unwrap().to_string();
+    let secret = created["secret"].as_str().unwrap().to_string();
+    let path = format!("/api/sessions/{id}/demonstrations");
+    let (status, v) = http.send("POST", &path, Some(&json!({ "step": 0 })), Some(&secret));
+    assert_eq!(status, 200, "{v}");
+    let verdict = {
+        let (http, path, secret) = (http.clone(), path.clone(), secret.clone());
+        std::thread::spawn(move || {
+            http.send(
+                "POST",
+                &path,
+                Some(&json!({ "step": 1, "verdict": "better" })),
+                Some(&secret),
+            )
+        })
+    };
+    let (status, v) = http.send(
+        "DELETE",
+        &format!("/api/sessions/{id}"),
+        None,
+        Some(&secret),
+    );
+    assert_eq!(status, 204, "{v}");
+    // Deleted before the verdict was read or while it was computed: a 404 either way, never the
+    // database's foreign-key 500.
+    let (status, v) = verdict.join().unwrap();
+    assert_eq!(status, 404, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("no session"), "{v}");
+}

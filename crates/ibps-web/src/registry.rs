@@ -15,61 +15,10 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use ibps::{Mdp, Settings};
-
 use crate::error::{AppError, AppResult};
+pub use crate::limits::{Budget, estimate_bytes, selection_bytes};
 use crate::session::Session;
 use crate::store::Store;
-
-/// How much the live sessions may take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Budget {
-    /// Most sessions in memory at once.
-    pub max_live: usize,
-    /// Most estimated bytes of the live sessions together (and of any one session).
-    pub max_bytes: usize,
-}
-
-impl Default for Budget {
-    fn default() -> Self {
-        Budget {
-            max_live: 64,
-            max_bytes: 2 << 30,
-        }
-    }
-}
-
-/// An estimate of the memory a session takes, in bytes: its particles (`particles x D` numbers,
-/// twice over during a rejuvenation, and once more for each of the three speculated verdicts when
-/// the server speculates), its model (transitions, features, the planner's value tables) and its
-/// archive's feature vectors.
-pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: bool) -> usize {
-    let f = std::mem::size_of::<f64>();
-    let dim = mdp.dim();
-    let copies = if speculate { 5 } else { 2 };
-    let particles = settings
-        .particles
-        .saturating_mul(dim + 1)
-        .saturating_mul(f)
-        .saturating_mul(copies);
-    let n_sa = mdp.n_states().saturating_mul(mdp.n_actions());
-    let transitions: usize = (0..mdp.n_states())
-        .flat_map(|s| (0..mdp.n_actions()).map(move |a| (s, a)))
-        .map(|(s, a)| mdp.transitions(s, a).0.len())
-        .sum();
-    let model = transitions
-        .saturating_mul(16)
-        .saturating_add(n_sa.saturating_mul(4 * f))
-        .saturating_add(match mdp.features() {
-            ibps::mdp::Features::OneHot => 0,
-            ibps::mdp::Features::Dense { .. } => mdp.n_states().saturating_mul(dim * f),
-        });
-    let archive = demos.saturating_add(1).saturating_mul(dim * f);
-    particles
-        .saturating_add(model)
-        .saturating_add(archive)
-        .saturating_add(64 << 10)
-}
 
 /// One session's place: the session itself while it is live.
 pub type Cell = Arc<Mutex<Option<Session>>>;
@@ -120,27 +69,29 @@ impl Registry {
     pub fn open(store: &Store, budget: Budget) -> AppResult<(Self, Vec<(String, String)>)> {
         let mut slots = Slots::default();
         let mut damaged = Vec::new();
-        for id in store.session_ids()? {
-            let mut secret = String::new();
-            let problem = match store.session(&id) {
-                Ok(Some(row)) => {
-                    secret.clone_from(&row.secret);
-                    Session::check_row(&row)
-                        .and_then(|()| store.demos(&id).map(|_| ()))
-                        .err()
-                }
-                Ok(None) => Some(AppError::Internal(format!("session {id} vanished"))),
-                Err(e) => Some(e),
-            };
-            let problem = problem.map(|e| e.to_string());
+        // The sessions' heads and the blobs' lengths only: no environment (an MDP can take tens
+        // of megabytes) and no feature vector is read at the start.
+        let bad_blobs: HashMap<String, usize> = store.bad_blobs()?.into_iter().collect();
+        for head in store.heads()? {
+            let problem = Session::check_settings(&head.id, &head.settings)
+                .err()
+                .map(|e| e.to_string())
+                .or_else(|| {
+                    bad_blobs.get(&head.id).map(|step| {
+                        format!(
+                            "session {} step {step}: bad stored features: not a multiple of 8 bytes",
+                            head.id
+                        )
+                    })
+                });
             if let Some(p) = &problem {
-                damaged.push((id.clone(), p.clone()));
+                damaged.push((head.id.clone(), p.clone()));
             }
             slots.map.insert(
-                id,
+                head.id,
                 Slot {
                     cell: Arc::new(Mutex::new(None)),
-                    secret,
+                    secret: head.secret,
                     bytes: 0,
                     last_used: 0,
                     damaged: problem,
@@ -157,7 +108,7 @@ impl Registry {
     }
 
     fn slots(&self) -> AppResult<MutexGuard<'_, Slots>> {
-        Ok(crate::state::relock(&self.slots))
+        Ok(crate::lock::relock(&self.slots))
     }
 
     /// The budget.

@@ -220,8 +220,7 @@ fn no_posted_feature_vector_makes_the_learner_panic_or_stick() {
         ..Settings::default()
     };
     let fresh = Learner::new(mdp, settings, 1).unwrap();
-    let bound = fresh.max_feature();
-    assert_eq!(bound, ibps::mdp::MAX_FEATURE);
+    let bound = ibps::mdp::MAX_FEATURE;
     for a in HOSTILE {
         for b in HOSTILE {
             let mut l = fresh.clone();

@@ -3,6 +3,7 @@
 mod hostile;
 mod lab;
 mod mdp_cmd;
+mod peers;
 mod pool_cmd;
 mod run_cmd;
 mod teach;

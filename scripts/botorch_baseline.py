@@ -5,7 +5,12 @@
         --utility benchmarks/pools/lunarlander-utility.json --beta 2 --kernel linear --acqf eubo \\
         --runs 21 --interactions 100 --out results/botorch-lunarlander-linear-eubo.jsonl --no-timing
 
-(the environment: scripts/setup-botorch.sh). The learner is BoTorch's PairwiseGP (Chu and
+(the environment: scripts/setup-botorch.sh). With --mdp FILE (a task of scripts/make-dps-tasks.py,
+such as benchmarks/dps/riverswim.json) in place of --pool, the candidates are the deterministic
+policies of the task's base states, each described by its expected features over --horizon
+states; a query shows a trajectory sampled from the chosen policy, the teacher compares the
+trajectories' features (as ibps's sweeps do), the GP's datapoints are those trajectories'
+features, and the answer is the policy of largest posterior mean of its expected features. The learner is BoTorch's PairwiseGP (Chu and
 Ghahramani's probit preference GP, Laplace approximation, hyperparameters fitted by
 fit_gpytorch_mll after every answer) with either a linear kernel, ScaleKernel(LinearKernel()) on
 the same 4 features ibps sees (the model class of ibps's linear utility), or PairwiseGP's default
@@ -35,6 +40,7 @@ runs are not paired with ibps's and comparisons use unpaired intervals.
 """
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -163,9 +169,141 @@ def run_one(x, w, beta, kernel, acqf, interactions, seed, run, timing):
     return rows
 
 
+def load_mdp(mdp_path, utility_path, horizon):
+    """A tabular task as candidates: the deterministic policies of its base states (the states
+    grouped by the first word of their names, as scripts/make-dps-tasks.py names them: "s3 after
+    s2 right" is base state s3), each given by its expected features over `horizon` states (gamma
+    = 1, divided by the horizon as ibps does); and what samples trajectories."""
+    with open(mdp_path) as f:
+        m = json.load(f)
+    with open(utility_path) as f:
+        w = np.array(json.load(f)["weights"], dtype=float)
+    n, na = m["num_states"], m["num_actions"]
+    feats = np.array(m["features"], dtype=float) if "features" in m else np.eye(n)
+    trans = [[(np.array([t for t, _ in row], dtype=int), np.array([p for _, p in row])) for row in m["transitions"][s]] for s in range(n)]
+    start = np.zeros(n)
+    for s, p in m["start"]:
+        start[s] += p
+    names = m["state_names"]
+    bases = sorted({name.split()[0] for name in names}, key=lambda b: (len(b), b))
+    base_of = np.array([bases.index(name.split()[0]) for name in names])
+    if na ** len(bases) > 4096:
+        raise SystemExit(f"{na}^{len(bases)} policies are too many candidates")
+
+    def occupancy(action_probs):  # action_probs[s] = distribution over actions
+        dist, visits = start.copy(), np.zeros(n)
+        for h in range(horizon):
+            visits += dist
+            if h + 1 == horizon:
+                break
+            nxt = np.zeros(n)
+            for s in np.nonzero(dist)[0]:
+                for a in range(na):
+                    if action_probs[s][a] > 0:
+                        ts, ps = trans[s][a]
+                        np.add.at(nxt, ts, dist[s] * action_probs[s][a] * ps)
+            dist = nxt
+        return visits @ feats / horizon
+
+    policies = list(itertools.product(range(na), repeat=len(bases)))
+    x = np.array([occupancy(np.eye(na)[np.array(pi)[base_of]]) for pi in policies])
+    random_u = occupancy(np.full((n, na), 1.0 / na))
+
+    def rollout(pi, rng):  # pi None: a uniformly random action at every step
+        s = int(rng.choice(n, p=start))
+        total = np.zeros(feats.shape[1])
+        for h in range(horizon):
+            total += feats[s]
+            if h + 1 == horizon:
+                break
+            a = int(rng.integers(na)) if pi is None else policies[pi][base_of[s]]
+            ts, ps = trans[s][a]
+            s = int(ts[rng.choice(len(ts), p=ps)])
+        return total / horizon
+
+    return x, w / np.linalg.norm(w), random_u, rollout
+
+
+def run_one_mdp(task, beta, kernel, acqf, interactions, seed, run, timing):
+    """As `run_one`, on a tabular task: the learner asks for a policy, a trajectory of it is
+    sampled, and the teacher compares the trajectories' features, as in ibps's sweeps."""
+    x, w, _, rollout = task
+    rng = np.random.default_rng([seed, run])
+    torch.manual_seed(seed * 1_000_003 + run)
+    xt = torch.tensor(x)
+    n = len(x)
+    utilities = x @ w
+    points = [rollout(None, rng)]  # the features of the trajectories shown
+    comparisons, best, model, rows = [], 0, None, []
+    for t in range(1, interactions + 1):
+        clock = time.perf_counter()
+        if model is None:
+            c = int(rng.integers(n))
+        else:
+            if acqf == "eubo":
+                f = AnalyticExpectedUtilityOfBestOption(pref_model=model)
+            else:
+                f = qExpectedUtilityOfBestOption(
+                    pref_model=model, sampler=SobolQMCNormalSampler(torch.Size([256]), seed=t)
+                )
+            incumbent = torch.tensor(points[best]).expand(n, -1)
+            with torch.no_grad():
+                scores = f(torch.stack([xt, incumbent], dim=1))
+            c = int(torch.argmax(scores))
+        select_ms = (time.perf_counter() - clock) * 1e3
+        u = rollout(c, rng)
+        z = float((u - points[best]) @ w)
+        better = rng.random() < 1 / (1 + math.exp(-beta * z))
+        clock = time.perf_counter()
+        points.append(u)
+        new = len(points) - 1
+        comparisons.append((new, best) if better else (best, new))
+        error = (z > 0 and not better) or (z < 0 and better)
+        if better:
+            best = new
+        pts = torch.tensor(np.array(points))
+        comp = torch.tensor(comparisons, dtype=torch.long)
+        previous = model
+        model = make_model(pts, comp, kernel)
+        fit_failed = False
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                fit_gpytorch_mll(PairwiseLaplaceMarginalLogLikelihood(model.likelihood, model))
+            except ModelFittingError:
+                fit_failed = True
+                model = make_model(pts, comp, kernel)
+                if previous is not None:
+                    model.covar_module.load_state_dict(previous.covar_module.state_dict())
+                    model.set_train_data(pts, comp, update_model=True)
+        update_ms = (time.perf_counter() - clock) * 1e3
+        with torch.no_grad():
+            mean = model.posterior(xt).mean.squeeze(-1).numpy()
+        answer = int(np.argmax(mean))
+        coef = np.linalg.lstsq(np.hstack([x, np.ones((n, 1))]), mean, rcond=None)[0][:-1]
+        norm = np.linalg.norm(coef)
+        rows.append(
+            {
+                "run": run,
+                "interaction": t,
+                "true_utility": float(utilities[answer]),
+                "optimal_true_utility": float(utilities.max()),
+                "expert_error": bool(error),
+                "verdict": "better" if better else "worse",
+                "alignment": float(coef @ w / norm) if norm > 0 else 0.0,
+                "fit_failed": fit_failed,
+                "select_ms": select_ms if timing else 0.0,
+                "update_ms": update_ms if timing else 0.0,
+            }
+        )
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pool", required=True)
+    ap.add_argument("--pool", help="an ibps-pool/1 file")
+    ap.add_argument("--mdp", help="an ibps-mdp/1 file of scripts/make-dps-tasks.py (instead of --pool)")
+    ap.add_argument("--horizon", type=int, default=51, help="with --mdp: states per trajectory")
     ap.add_argument("--utility", required=True)
     ap.add_argument("--beta", type=float, required=True)
     ap.add_argument("--kernel", choices=["linear", "default"], default="linear")
@@ -177,7 +315,14 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--no-timing", action="store_true")
     args = ap.parse_args()
-    x, w = load(args.pool, args.utility)
+    if (args.pool is None) == (args.mdp is None):
+        raise SystemExit("give one of --pool and --mdp")
+    if args.mdp:
+        task = load_mdp(args.mdp, args.utility, args.horizon)
+        x, w, random_u = task[0], task[1], float(task[2] @ task[1])
+    else:
+        x, w = load(args.pool, args.utility)
+        random_u = float((x @ w).mean())
     label = args.label or f"botorch {args.kernel} {args.acqf}"
     import botorch
     import gpytorch
@@ -186,6 +331,8 @@ def main():
         "format": FORMAT,
         "label": label,
         "pool": args.pool,
+        "mdp": args.mdp,
+        "horizon": args.horizon if args.mdp else None,
         "utility": args.utility,
         "teacher": {"kind": "rational", "beta": args.beta},
         "kernel": args.kernel,
@@ -194,7 +341,7 @@ def main():
         "runs": args.runs,
         "interactions": args.interactions,
         "timing": not args.no_timing,
-        "random_true_utility": float((x @ w).mean()),
+        "random_true_utility": random_u,
         "versions": {
             "botorch": botorch.__version__,
             "gpytorch": gpytorch.__version__,
@@ -221,10 +368,17 @@ def main():
         for run in range(args.runs):
             if run in done:
                 continue
-            for row in run_one(
-                x, w, args.beta, args.kernel, args.acqf, args.interactions, args.seed, run,
-                not args.no_timing,
-            ):
+            if args.mdp:
+                rows = run_one_mdp(
+                    task, args.beta, args.kernel, args.acqf, args.interactions, args.seed, run,
+                    not args.no_timing,
+                )
+            else:
+                rows = run_one(
+                    x, w, args.beta, args.kernel, args.acqf, args.interactions, args.seed, run,
+                    not args.no_timing,
+                )
+            for row in rows:
                 f.write(json.dumps({"setting": label, **row}) + "\n")
             f.flush()
 

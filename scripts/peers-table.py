@@ -16,8 +16,9 @@ method `ibps table` uses; seeded, so the tables are reproducible), of:
 With --reference WORD it adds the difference of each setting's normalised regret from the
 reference setting's at the same budget: the setting whose label has WORD in place of the label's
 first word (for "thompson c=1" and --reference eus, "eus c=1"), in the same file, paired by run
-(common random numbers); for the settings of other files (BoTorch's), the setting --versus
-names, unpaired (each side resampled on its own). An interval that contains 0 reads "not shown to
+(common random numbers); for the settings of other files (BoTorch's), WORD followed by the
+label's last word when another file has it ("botorch linear eubo c=1": "eus c=1"), else the
+setting --versus names, unpaired (each side resampled on its own). An interval that contains 0 reads "not shown to
 differ". With --speed it prints the mean `select_ms` and `update_ms` per setting instead.
 """
 
@@ -135,6 +136,13 @@ def main():
                     ref_label = f"{args.reference} {rest}"
                     if ref_label in order and ref_label != label:
                         ref_data, ref_random, paired = data, random_u, True
+                    elif ref_label not in order and any(
+                        f"{args.reference} {label.split()[-1]}" in o for _, o, _, d in files if d is not data
+                    ):
+                        ref_label = f"{args.reference} {label.split()[-1]}"
+                        (ref_data, ref_random), paired = [
+                            (d, r) for _, o, r, d in files if ref_label in o and d is not data
+                        ][0], False
                     elif ref_label not in order and ap_versus is not None:
                         ref_label = ap_versus
                         hits = [(d, r) for _, o, r, d in files if ap_versus in o]

@@ -2,7 +2,8 @@
 """The figures of docs/peers.md: mean normalised regret and mean alignment against the number of
 queries, one column per teacher (the part of a setting's label after its first word), one line
 per method. Reads ibps-results/1 and botorch-baseline/1 files; BoTorch's settings are drawn in
-the column --botorch-column names. Needs matplotlib (scripts/setup-botorch.sh).
+the column their label's last word names when it is a noise level ("... c=1"), else in the
+column --botorch-column names. Needs matplotlib (scripts/setup-botorch.sh).
 
     .venv-peers/bin/python scripts/plot-peers.py results/dps-riverswim.jsonl --out docs/figures/peers/dps-riverswim.png
 """
@@ -47,7 +48,11 @@ def main():
             if header["format"] == "ibps-results/1":
                 method, _, teacher = label.partition(" ")
             else:
-                method, teacher = label, args.botorch_column or ""
+                last = label.split()[-1]
+                if last.startswith("c="):
+                    method, teacher = label[: -len(last) - 1], last
+                else:
+                    method, teacher = label, args.botorch_column or ""
             reg, ali = columns[teacher].setdefault(method, (defaultdict(list), defaultdict(list)))
             opt = r["optimal_true_utility"]
             reg[r["interaction"]].append((opt - r["true_utility"]) / (opt - random_u[label]))
@@ -71,7 +76,8 @@ def main():
         axes[1][j].set_ylim(-0.2, 1.0)
         for a in (axes[0][j], axes[1][j]):
             a.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7, loc="upper right")
+    widest = max(range(len(teachers)), key=lambda j: len(columns[teachers[j]]))
+    axes[0][widest].legend(fontsize=7, loc="upper right")
     if args.title:
         fig.suptitle(args.title)
     fig.tight_layout()

@@ -205,7 +205,7 @@ STRATEGIES = ["eus", "eus-n", "mutual-information", "volume-removal", "thompson"
 # task: (file stem, horizon, noise levels c, runs, interactions, what is reduced)
 SWEEPS = [
     ("riverswim", 51, [1000, 1, 0.5, 0.1], 21, 200),
-    ("randommdp", 51, [1000, 0.1], 21, 30),
+    ("randommdp", 51, [1000, 1, 0.5, 0.1], 21, 30),
     ("mountaincar", 50, [1], 5, 30),
 ]
 

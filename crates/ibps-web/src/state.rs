@@ -16,6 +16,9 @@ use crate::store::Store;
 #[derive(Debug)]
 struct Inner {
     store: Mutex<Store>,
+    /// A read-only connection for rebuilding sessions, so that reading a large session never
+    /// holds the store's lock ([`Store::reader`]); `None` on an in-memory store.
+    reader: Option<Mutex<Store>>,
     registry: Registry,
     speculator: Option<Speculator>,
     config: Config,
@@ -72,6 +75,7 @@ impl AppState {
         };
         Ok(AppState {
             inner: Arc::new(Inner {
+                reader: store.reader()?.map(Mutex::new),
                 store: Mutex::new(store),
                 registry,
                 speculator,
@@ -151,7 +155,11 @@ impl AppState {
         };
         if guard.is_none() {
             let (row, demos) = {
-                let store = self.store()?;
+                // The reader, when there is one: the writes of the other sessions go on meanwhile.
+                let store = match &self.inner.reader {
+                    Some(reader) => relock(reader),
+                    None => self.store()?,
+                };
                 let row = store.session(id)?;
                 (row, store.demos(id))
             };

@@ -215,6 +215,27 @@ impl Store {
         )))
     }
 
+    /// A second, read-only connection to the same file, for reads that may take long (a
+    /// session's environment and demonstrations, when it is rebuilt) while the first one goes on
+    /// writing: WAL lets them run side by side. `None` for an in-memory database.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the file cannot be opened.
+    pub fn reader(&self) -> AppResult<Option<Store>> {
+        let Some(path) = self.conn.path().filter(|p| !p.is_empty()) else {
+            return Ok(None);
+        };
+        let conn = Connection::open_with_flags(
+            path,
+            rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        conn.busy_timeout(std::time::Duration::from_secs(5))?;
+        Ok(Some(Store {
+            conn,
+            max_bytes: None,
+        }))
+    }
+
     /// A private in-memory database (for tests).
     ///
     /// # Errors

@@ -879,3 +879,34 @@ async fn a_policy_search_beyond_the_budget_or_the_compute_bound_is_refused_at_cr
     .await;
     assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "budget");
 }
+
+#[test]
+fn rebuilding_a_session_does_not_hold_the_stores_lock() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("teach.db");
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (id, _) = rt.block_on(async {
+        let app = app(AppState::new(Store::open(&db).unwrap(), Config::default()).unwrap());
+        started(&app, 51).await
+    });
+    // A restarted server: nothing is live. While another request holds the store (a write, the
+    // listing), the session is rebuilt from the read-only connection.
+    let state = AppState::new(Store::open(&db).unwrap(), Config::default()).unwrap();
+    let held = state.store().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::scope(|scope| {
+        let state = &state;
+        let id = &id;
+        scope.spawn(move || {
+            let cell = state.session(id).unwrap();
+            let step = state.lock(id, &cell).map(|s| s.step());
+            tx.send(step.unwrap()).unwrap();
+        });
+        // A guard against a hang, not a measured time: the rebuild takes milliseconds.
+        let step = rx
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .expect("the rebuild waited for the store's lock");
+        assert_eq!(step, 1);
+        drop(held);
+    });
+}

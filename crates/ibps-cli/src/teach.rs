@@ -33,8 +33,8 @@ pub struct TeachArgs {
     /// Most sessions kept in memory at once (idle ones are evicted and rebuilt on demand).
     #[arg(long, default_value_t = Budget::default().max_live)]
     pub max_live_sessions: usize,
-    /// Most memory the live sessions may take together, in MiB (estimated from their states,
-    /// features and particles); a session that needs more is refused.
+    /// Most memory the live sessions may take together, in MiB (estimated from their models,
+    /// particles and policy searches); a session that needs more is refused.
     #[arg(long, value_name = "MIB", default_value_t = Budget::default().max_bytes >> 20)]
     pub memory_budget: usize,
     /// Do not precompute the learner after each possible verdict while the person watches.

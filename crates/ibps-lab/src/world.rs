@@ -196,12 +196,12 @@ impl World {
         Ok(World::new(env, w_star, name, true))
     }
 
-    /// The world of a pool of candidate behaviours, named `name`; `w_star` is normalised here.
+    /// The world of a pool of candidate behaviours, named `name`, with the unit-normalised true
+    /// utility `w_star` (as `ibps::mdp::load_utility` and `ibps::sphere::unit` give it).
     ///
     /// # Errors
-    /// A `w_star` that does not fit the pool, is zero or not finite.
+    /// A `w_star` that does not fit the pool.
     pub fn from_pool(pool: ibps::Pool, w_star: Vec<f64>, name: String) -> Result<World> {
-        let w_star = ibps::sphere::unit(&w_star, pool.dim(), "true utility")?;
         let mean = ibps::pool::PoolRecorder::new(&pool, &w_star)?.mean;
         Ok(World {
             name,

@@ -88,6 +88,7 @@ pub(crate) fn run<'py>(
         (None, Some(u)) if pool.is_some() => {
             let candidates = (*pool.expect("checked").current(py)?).clone();
             let u = float_vector("utility", u, Some(candidates.dim()))?;
+            let u = ibps::sphere::unit(&u, candidates.dim(), "utility").map_err(core_error)?;
             let name = format!(
                 "pool ({} candidates, D = {})",
                 candidates.len(),

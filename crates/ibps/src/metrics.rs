@@ -75,12 +75,52 @@ impl Recorder {
     /// The record of `step`, with `learner` as it is after the step.
     pub fn record(&self, learner: &Learner, step: &Step<'_>) -> InteractionRecord {
         let pi_eu = learner.best_policy();
-        let posterior = learner.posterior();
+        let true_utility = dot(&self.w_star, &learner.expected_features(&pi_eu));
+        InteractionRecord::of(
+            &self.w_star,
+            true_utility,
+            self.optimal,
+            learner.posterior(),
+            Judged {
+                interaction: step.interaction,
+                u: step.u,
+                u_best: step.u_best,
+                verdict: step.verdict,
+                report: step.report,
+                select_ms: step.select_ms,
+                update_ms: step.update_ms,
+            },
+        )
+    }
+}
+
+/// What every step of a simulated session shares, whatever it demonstrated (a policy's
+/// trajectory or a pool's candidate).
+pub(crate) struct Judged<'a> {
+    pub(crate) interaction: usize,
+    pub(crate) u: &'a [f64],
+    pub(crate) u_best: &'a [f64],
+    pub(crate) verdict: Verdict,
+    pub(crate) report: Option<crate::posterior::UpdateReport>,
+    pub(crate) select_ms: f64,
+    pub(crate) update_ms: f64,
+}
+
+impl InteractionRecord {
+    /// The record of a judged step, with the true utility of the learner's answer already
+    /// computed, against the expert's `w*` and the posterior as it is after the step.
+    pub(crate) fn of(
+        w_star: &[f64],
+        true_utility: f64,
+        optimal: f64,
+        posterior: &crate::posterior::Posterior,
+        step: Judged<'_>,
+    ) -> InteractionRecord {
         InteractionRecord {
             interaction: step.interaction,
-            true_utility: dot(&self.w_star, &learner.expected_features(&pi_eu)),
-            optimal_true_utility: self.optimal,
-            expert_error: is_error(&self.w_star, step.u, step.u_best, step.verdict),
+            true_utility,
+            optimal_true_utility: optimal,
+            expert_error: is_error(w_star, step.u, step.u_best, step.verdict),
             verdict: step.verdict,
             ess: step.report.map_or_else(|| posterior.ess(), |r| r.ess),
             rejuvenated: step.report.is_some_and(|r| r.rejuvenated),

@@ -134,26 +134,9 @@ fn run_on_a_pool_writes_the_pools_utilities_and_is_reproducible() {
 fn a_sweep_over_a_pool_file_and_an_npy_array_runs() {
     let dir = tempfile::tempdir().unwrap();
     write_pool(dir.path(), 50);
-    // the same features as a .npy array (C order, float64)
-    let text = std::fs::read_to_string(dir.path().join("pool.json")).unwrap();
-    let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let rows = doc["features"].as_array().unwrap();
-    let mut header = format!(
-        "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, 3), }}",
-        rows.len()
-    );
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
-    npy.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    npy.extend_from_slice(header.as_bytes());
-    for r in rows {
-        for x in r.as_array().unwrap() {
-            npy.extend_from_slice(&x.as_f64().unwrap().to_le_bytes());
-        }
-    }
+    // the same features as a .npy array, written by the core's own writer
+    let pool = ibps::pool::load_pool(dir.path().join("pool.json")).unwrap();
+    let npy = ibps::pool::file::npy_bytes(&pool);
     std::fs::write(dir.path().join("pool.npy"), npy).unwrap();
     std::fs::write(
         dir.path().join("s.toml"),

@@ -9,9 +9,9 @@ use super::select::{PoolSelection, select_pool};
 use super::{Media, Pool};
 use crate::belief::Belief;
 use crate::error::{Error, Result};
-use crate::expert::{Expert, Shown, Verdict, is_error};
+use crate::expert::{Expert, Shown, Verdict};
 use crate::learner::Settings;
-use crate::metrics::InteractionRecord;
+use crate::metrics::{InteractionRecord, Judged};
 use crate::posterior::{Posterior, UpdateReport};
 use crate::rng::{Rng64, role, stream};
 use crate::sphere::dot;
@@ -352,22 +352,22 @@ impl PoolRecorder {
 
     /// The record of `step`, with `learner` as it is after the step.
     pub fn record(&self, learner: &PoolLearner, step: &PoolStep<'_>) -> InteractionRecord {
-        let posterior = learner.posterior();
-        InteractionRecord {
-            interaction: step.interaction,
-            true_utility: dot(&self.w_star, learner.pool().row(learner.best())),
-            optimal_true_utility: self.optimal,
-            expert_error: is_error(&self.w_star, step.u, step.u_best, step.verdict),
-            verdict: step.verdict,
-            ess: step.report.map_or_else(|| posterior.ess(), |r| r.ess),
-            rejuvenated: step.report.is_some_and(|r| r.rejuvenated),
-            select_ms: step.select_ms,
-            update_ms: step.update_ms,
-            competence: posterior
-                .learns_competence()
-                .then(|| posterior.competence())
-                .flatten(),
-        }
+        let true_utility = dot(&self.w_star, learner.pool().row(learner.best()));
+        InteractionRecord::of(
+            &self.w_star,
+            true_utility,
+            self.optimal,
+            learner.posterior(),
+            Judged {
+                interaction: step.interaction,
+                u: step.u,
+                u_best: step.u_best,
+                verdict: step.verdict,
+                report: step.report,
+                select_ms: step.select_ms,
+                update_ms: step.update_ms,
+            },
+        )
     }
 }
 

@@ -18,7 +18,7 @@ each of EUS, Thompson sampling, mutual information and random queries; the scrip
 pool (``pools/lunarlander.npy``, ``pools/lunarlander-utility.json``) and plots the curves.
 
     pip install ./python "gymnasium[box2d]>=1.0" matplotlib
-    python examples/python/pool_lunarlander.py      # about two minutes on two cores
+    python examples/python/pool_lunarlander.py      # about 15 s on two cores
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ writes the pool (``pools/mountaincar.npy``, its true utility ``pools/mountaincar
 and plots the learning curves, normalised from the pool's mean (0) to its best candidate (1).
 
     pip install ./python "gymnasium>=1.0" matplotlib
-    python examples/python/pool_mountaincar.py      # about a minute on two cores
+    python examples/python/pool_mountaincar.py      # about 15 s on two cores
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{AgentNoise, Proposal, Sampler, Settings, Strategy};
+use ibps::{AgentNoise, Proposal, Rejuvenation, Sampler, Settings, Strategy};
 
 /// The defaults of every flag: the learner's one source of defaults.
 const DEFAULT: Settings = Settings::DEFAULT;
@@ -45,6 +45,14 @@ pub struct LearnArgs {
     /// scaled per chain towards an acceptance rate of 0.234 before sampling; either sampler).
     #[arg(long, default_value_t = DEFAULT.proposal)]
     pub proposal: Proposal,
+    /// How the particles are renewed: paper (one Metropolis chain of thin * n steps from the
+    /// best particle) or resample-move (resampling, then --moves elliptical slice moves per
+    /// particle; the same posterior at a fraction of the cost, docs/algorithm.md §3).
+    #[arg(long, default_value_t = DEFAULT.rejuvenation)]
+    pub rejuvenation: Rejuvenation,
+    /// Moves per particle of --rejuvenation resample-move.
+    #[arg(long, default_value_t = DEFAULT.moves)]
+    pub moves: usize,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
@@ -86,6 +94,8 @@ impl TryFrom<&LearnArgs> for Settings {
             cant_tell: a.cant_tell,
             sampler: a.sampler,
             proposal: a.proposal,
+            rejuvenation: a.rejuvenation,
+            moves: a.moves,
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,

@@ -297,6 +297,8 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
+        rejuvenation: ibps::Rejuvenation::ResampleMove,
+        moves: ibps::posterior::DEFAULT_MOVES + 1,
         ..Settings::default()
     };
     match serde_json::to_value(full).expect("settings serialise") {
@@ -382,7 +384,7 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
 }
 
 /// Every setting in the form the keywords take (`Learner(mdp, **settings_to_py(s))` builds the
-/// same learner): `agent_noise` as `"MODEL[:PARAM]"`, the strategy, sampler and proposal by
+/// same learner): `agent_noise` as `"MODEL[:PARAM]"`, the strategy, sampler, proposal and rejuvenation by
 /// name, `competence_prior` as None or `[lo, hi]`, the numbers and flags as they are.
 pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bound<'py, PyAny>> {
     let serde_json::Value::Object(mut m) = serde_json::to_value(s).expect("settings serialise")
@@ -403,6 +405,11 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
         "proposal".into(),
         serde_json::to_value(s.proposal).expect("proposal serialises"),
     );
+    m.insert(
+        "rejuvenation".into(),
+        serde_json::to_value(s.rejuvenation).expect("rejuvenation serialises"),
+    );
+    m.insert("moves".into(), s.moves.into());
     json_load(py, &serde_json::Value::Object(m).to_string())
 }
 

@@ -22,7 +22,9 @@ use crate::mdp::{
     Behaviour, Environment, MAX_FEATURE, Mdp, Policy, expected_features, policy_iteration,
 };
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{Diffs, Posterior, PosteriorConfig, Proposal, Sampler, UpdateReport};
+use crate::posterior::{
+    DEFAULT_MOVES, Diffs, Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler, UpdateReport,
+};
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_with};
 
@@ -67,6 +69,17 @@ pub struct Settings {
     /// 0.234 before sampling; docs/algorithm.md §3).
     #[serde(skip_serializing_if = "Proposal::is_paper")]
     pub proposal: Proposal,
+    /// How the particles are renewed: `paper` (one Metropolis chain of `thin * n` steps) or
+    /// `resample-move` (resampling, then `moves` elliptical slice moves per particle;
+    /// docs/algorithm.md §3). A file without the field means `paper`.
+    #[serde(
+        default = "Rejuvenation::paper",
+        skip_serializing_if = "Rejuvenation::is_paper"
+    )]
+    pub rejuvenation: Rejuvenation,
+    /// Moves per particle of `resample-move`.
+    #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
+    pub moves: usize,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -79,6 +92,14 @@ pub struct Settings {
     pub gamma: f64,
     /// L1-normalise trajectory features.
     pub normalize: bool,
+}
+
+fn default_moves() -> usize {
+    DEFAULT_MOVES
+}
+
+fn is_default_moves(m: &usize) -> bool {
+    *m == DEFAULT_MOVES
 }
 
 impl Default for Settings {
@@ -105,6 +126,8 @@ impl Settings {
         cant_tell: 0.0,
         sampler: Sampler::Scalar,
         proposal: Proposal::Paper,
+        rejuvenation: Rejuvenation::Paper,
+        moves: DEFAULT_MOVES,
         restarts: 50,
         k_max: 20,
         samples: 10,
@@ -144,6 +167,8 @@ impl Settings {
             cant_tell: self.cant_tell,
             sampler: self.sampler,
             proposal: self.proposal,
+            rejuvenation: self.rejuvenation,
+            moves: self.moves,
         }
     }
 

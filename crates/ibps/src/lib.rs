@@ -54,7 +54,7 @@ pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use pool::{Pool, PoolLearner};
-pub use posterior::{Posterior, PosteriorConfig, Proposal, Sampler};
+pub use posterior::{Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler};
 pub use select::{SelectOptions, Selection, Strategy, select, select_with};
 pub use teacher::{FallibleExpert, TeacherSpec};
 

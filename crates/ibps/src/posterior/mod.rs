@@ -27,6 +27,7 @@ pub mod kernel;
 #[cfg(feature = "lanes")]
 pub mod lanes;
 pub mod mcmc;
+pub mod smc;
 #[cfg(feature = "lanes")]
 pub mod update;
 
@@ -67,6 +68,78 @@ pub struct PosteriorConfig {
     /// The Metropolis proposal's radius ([`Proposal`]).
     #[serde(skip_serializing_if = "Proposal::is_paper")]
     pub proposal: Proposal,
+    /// How the particles are renewed ([`Rejuvenation`]); a file without the field means the
+    /// paper's chain.
+    #[serde(
+        default = "Rejuvenation::paper",
+        skip_serializing_if = "Rejuvenation::is_paper"
+    )]
+    pub rejuvenation: Rejuvenation,
+    /// Moves per particle of `rejuvenation = "resample-move"` (unused by the paper's chain).
+    #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
+    pub moves: usize,
+}
+
+/// The default [`PosteriorConfig::moves`].
+pub const DEFAULT_MOVES: usize = 10;
+
+fn default_moves() -> usize {
+    DEFAULT_MOVES
+}
+
+fn is_default_moves(m: &usize) -> bool {
+    *m == DEFAULT_MOVES
+}
+
+/// How the particles are renewed when the effective sample size falls below `n / r`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rejuvenation {
+    /// The paper's: one Metropolis chain of `thin * n` steps from the highest-weight particle
+    /// ([`mcmc`], [`joint`]), every `thin`-th state kept.
+    #[default]
+    Paper,
+    /// Resample the weighted particles, then move each by `moves` elliptical slice steps on the
+    /// full posterior ([`smc`]): `moves * n` moves instead of `thin * n` steps.
+    ResampleMove,
+}
+
+impl Rejuvenation {
+    /// The paper's chain (the meaning of a file without the field).
+    pub fn paper() -> Self {
+        Rejuvenation::Paper
+    }
+    /// Whether this is the paper's chain.
+    pub fn is_paper(&self) -> bool {
+        *self == Rejuvenation::Paper
+    }
+    /// The name used on the command line and in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Rejuvenation::Paper => "paper",
+            Rejuvenation::ResampleMove => "resample-move",
+        }
+    }
+}
+
+impl std::fmt::Display for Rejuvenation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Rejuvenation {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "paper" => Ok(Rejuvenation::Paper),
+            "resample-move" => Ok(Rejuvenation::ResampleMove),
+            other => Err(Error::Config {
+                name: "rejuvenation",
+                message: format!("unknown rejuvenation `{other}`; expected paper or resample-move"),
+            }),
+        }
+    }
 }
 
 /// The radius of the Metropolis proposal of [`mcmc`] and [`joint`]. A results header without the
@@ -231,6 +304,12 @@ impl PosteriorConfig {
                     "the abstention propensity must lie in [0, 1), got {}",
                     self.cant_tell
                 ),
+            );
+        }
+        if self.rejuvenation == Rejuvenation::ResampleMove && self.moves == 0 {
+            return bad(
+                "moves",
+                "resample-move needs at least one move per particle".into(),
             );
         }
         if self.chains == 0 || self.chains > self.particles {
@@ -650,6 +729,50 @@ impl Posterior {
             .map_or(0, |(i, _)| i)
     }
 
+    /// The resample-move rejuvenation of [`smc`]: from the weighted cloud, or from one point of
+    /// positive density when every weight is zero.
+    fn resample_move<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+        &mut self,
+        diffs: &Diffs,
+        degenerate: bool,
+        joint: bool,
+        rng_for_chain: F,
+    ) -> Result<()> {
+        let n = self.n_particles();
+        let feasible;
+        let start = if degenerate {
+            feasible = if joint {
+                joint::find_feasible(self, diffs)?
+            } else {
+                (
+                    mcmc::find_feasible(self, diffs)?,
+                    self.noise.param().unwrap_or(0.0),
+                )
+            };
+            smc::Start::Point(&feasible.0, feasible.1)
+        } else {
+            smc::Start::Cloud {
+                points: &self.points,
+                weights: &self.weights,
+                params: self.params.as_deref(),
+            }
+        };
+        let target = smc::Target {
+            n,
+            dim: self.dim,
+            diffs,
+            noise: &self.noise,
+            cfg: &self.config,
+            three: joint,
+        };
+        let (points, params) = smc::rejuvenate(start, target, rng_for_chain);
+        self.points = points;
+        if self.params.is_some() {
+            self.params = Some(params);
+        }
+        Ok(())
+    }
+
     /// Brings the posterior up to date with every judgment in `diffs`: importance updates for
     /// the new ones, then a rejuvenation when ESS < n / r or when every weight is zero.
     /// `rng_for_chain(c)` gives chain `c`'s generator (derive it from the run's seed).
@@ -735,7 +858,9 @@ impl Posterior {
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
-            if joint {
+            if self.config.rejuvenation == Rejuvenation::ResampleMove {
+                self.resample_move(diffs, degenerate, joint, rng_for_chain)?;
+            } else if joint {
                 let (start, param) = if degenerate {
                     joint::find_feasible(self, diffs)?
                 } else {

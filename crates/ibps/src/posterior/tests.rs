@@ -1174,3 +1174,197 @@ fn the_lane_chain_adapts_like_the_scalar_one() {
     );
     assert!(acc_paper < mcmc::TARGET_ACCEPTANCE / 2.0, "{acc_paper}");
 }
+
+fn resample_move(cfg: PosteriorConfig) -> PosteriorConfig {
+    PosteriorConfig {
+        rejuvenation: Rejuvenation::ResampleMove,
+        ..cfg
+    }
+}
+
+#[test]
+fn systematic_resampling_keeps_each_particle_within_one_of_its_expected_count() {
+    let weights = [0.5, 0.0, 0.25, 0.125, 0.125, 0.0];
+    for u in [0.0, 0.3, 0.999_999] {
+        let picks = smc::systematic(&weights, u);
+        assert_eq!(picks.len(), weights.len());
+        for (i, &w) in weights.iter().enumerate() {
+            let count = picks.iter().filter(|&&p| p == i).count() as f64;
+            let expected = w * weights.len() as f64;
+            assert!(
+                (count - expected).abs() < 1.0 + 1e-9,
+                "u = {u}: particle {i} drawn {count} times, expected {expected}"
+            );
+            if w == 0.0 {
+                assert_eq!(count, 0.0, "u = {u}: a weightless particle was drawn");
+            }
+        }
+    }
+}
+
+#[test]
+fn resample_move_samples_the_posterior_on_the_circle_and_sphere() {
+    let cfg = resample_move(pure_mcmc());
+    let post = assert_circle_means(cfg);
+    assert!((post.ess() - post.n_particles() as f64).abs() < 1e-6);
+    let noise = Noise::Gaussian(0.2);
+    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4], &[0.2, 0.2, 0.2]]);
+    let mut post = Posterior::prior(3, cfg, noise, &mut stream(5, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(6, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    for j in 0..3 {
+        let m = post.mean()[j];
+        let exact = sphere_expectation(&diffs, &noise, |w| w[j]);
+        assert!(
+            (m - exact).abs() < 0.03,
+            "sphere w[{j}]: {m} vs quadrature {exact}"
+        );
+        let m2: f64 = (0..post.n_particles())
+            .map(|i| post.weights()[i] * post.point(i)[j].powi(2))
+            .sum();
+        let exact = sphere_expectation(&diffs, &noise, |w| w[j] * w[j]);
+        assert!(
+            (m2 - exact).abs() < 0.03,
+            "sphere E[w{j}^2]: {m2} vs {exact}"
+        );
+    }
+    // every particle is on the sphere
+    for i in 0..post.n_particles() {
+        assert!((sphere::norm(post.point(i)) - 1.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn resample_move_samples_the_joint_posterior_and_cant_tell() {
+    let (diffs, cfg) = joint_case();
+    let cfg = resample_move(PosteriorConfig {
+        ess_ratio: 1.0 + 1e-12,
+        ..cfg
+    });
+    let noise = Noise::RidgeIntegrated(0.25);
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(13, &[])).unwrap();
+    let report = post.observe(&diffs, |c| stream(14, &[c as u64])).unwrap();
+    assert!(report.rejuvenated);
+    let params = post.params().unwrap();
+    assert!(params.iter().all(|&m| (0.0625..=2.0).contains(&m)));
+    assert_matches_joint_quadrature(&post, &diffs, 0.03, 0.03);
+}
+
+#[test]
+fn resample_move_over_a_long_session_matches_importance_sampling_in_r4() {
+    // 30 noisy judgments in R^4, told one at a time, renewed by resample-move whenever ESS falls
+    // below n / 5; the truth is plain importance sampling from 400,000 prior draws (these
+    // judgments leave it an ESS of about 2,000, so its error is about 0.01).
+    let noise = Noise::RidgeIntegrated(0.5);
+    let mut rng = stream(21, &[]);
+    let truth_w = [0.6, -0.5, 0.4, 0.48];
+    let mut diffs = Diffs::new(4);
+    for _ in 0..30 {
+        let mut a = [0.0; 4];
+        let mut b = [0.0; 4];
+        sphere::sample_uniform(&mut rng, &mut a);
+        sphere::sample_uniform(&mut rng, &mut b);
+        let z = sphere::dot(&truth_w, &a) - sphere::dot(&truth_w, &b);
+        let better = rng.random::<f64>() < noise.p(z);
+        if better {
+            diffs.push(&a, &b);
+        } else {
+            diffs.push(&b, &a);
+        }
+    }
+    let cfg = resample_move(config(10_000));
+    let mut post = Posterior::prior(4, cfg, noise, &mut stream(22, &[])).unwrap();
+    let mut renewed = 0;
+    for k in 1..=diffs.len() {
+        let mut part = Diffs::new(4);
+        part.data.extend_from_slice(&diffs.data[..4 * k]);
+        let r = post
+            .observe(&part, |c| stream(23, &[k as u64, c as u64]))
+            .unwrap();
+        renewed += usize::from(r.rejuvenated);
+    }
+    assert!(renewed >= 2, "only {renewed} rejuvenations");
+    let is_cfg = PosteriorConfig {
+        rejuvenate: false,
+        ..config(400_000)
+    };
+    let mut is = Posterior::prior(4, is_cfg, noise, &mut stream(24, &[])).unwrap();
+    is.observe(&diffs, |c| stream(25, &[c as u64])).unwrap();
+    assert!(is.ess() > 1_000.0, "the reference's ESS is {}", is.ess());
+    for (j, (m, e)) in post.mean().iter().zip(is.mean()).enumerate() {
+        assert!(
+            (m - e).abs() < 0.03,
+            "w[{j}]: resample-move {m} vs importance sampling {e}"
+        );
+    }
+    for (j, (s, e)) in post.spread().iter().zip(is.spread()).enumerate() {
+        assert!(
+            (s - e).abs() < 0.03,
+            "sd of w[{j}]: resample-move {s} vs importance sampling {e}"
+        );
+    }
+}
+
+#[test]
+fn resample_move_recovers_degenerate_weights_and_does_not_depend_on_the_thread_count() {
+    // a judgment every particle contradicts beyond the ridge: all weights zero
+    let noise = Noise::Ridge(0.05);
+    let cfg = resample_move(PosteriorConfig {
+        rejuvenate: false,
+        ..config(64)
+    });
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(31, &[])).unwrap();
+    // pin the particles where the judgment excludes them
+    let diffs = diffs_of(2, &[&[1.0, 0.0], &[0.9, 0.1]]);
+    post.points = (0..64).flat_map(|_| [-1.0, 0.0]).collect();
+    let report = post.observe(&diffs, |c| stream(32, &[c as u64])).unwrap();
+    assert!(report.degenerate && report.rejuvenated);
+    for i in 0..post.n_particles() {
+        assert!(diffs.ln_likelihood(&noise, post.point(i), 0) > f64::NEG_INFINITY);
+    }
+    // the same renewal on one thread and on three
+    let cfg = resample_move(config(1_000));
+    let mut cloud = Posterior::prior(3, cfg, Noise::Gaussian(0.3), &mut stream(33, &[])).unwrap();
+    let diffs = diffs_of(3, &[&[0.5, -0.2, 0.1], &[0.0, 0.3, -0.4]]);
+    cloud.observe(&diffs, |_| stream(0, &[])).ok();
+    let target = smc::Target {
+        n: 1_000,
+        dim: 3,
+        diffs: &diffs,
+        noise: &Noise::Gaussian(0.3),
+        cfg: &cfg,
+        three: false,
+    };
+    let run = |threads| {
+        smc::rejuvenate_with_threads(
+            smc::Start::Cloud {
+                points: cloud.points(),
+                weights: cloud.weights(),
+                params: None,
+            },
+            target,
+            |b| stream(34, &[b as u64]),
+            threads,
+        )
+    };
+    assert_eq!(run(1), run(3));
+}
+
+#[test]
+fn a_file_without_rejuvenation_reads_as_the_papers_chain() {
+    let cfg: PosteriorConfig = serde_json::from_str("{}").unwrap();
+    assert_eq!(cfg.rejuvenation, Rejuvenation::Paper);
+    let rm = resample_move(PosteriorConfig::default());
+    let text = serde_json::to_string(&rm).unwrap();
+    assert!(
+        text.contains("\"rejuvenation\":\"resample-move\""),
+        "{text}"
+    );
+    assert!(
+        !serde_json::to_string(&PosteriorConfig::default())
+            .unwrap()
+            .contains("rejuvenation")
+    );
+    let bad = PosteriorConfig { moves: 0, ..rm };
+    assert!(bad.validate().is_err());
+}

@@ -1,0 +1,413 @@
+//! Resample-move rejuvenation with elliptical slice moves (docs/algorithm.md §3,
+//! `rejuvenation = "resample-move"`).
+//!
+//! When the effective sample size falls below `n / r`, the weighted particles are first
+//! resampled (systematic resampling, one uniform), which leaves `n` equally weighted draws of the
+//! current posterior with repeats; each particle is then moved by `moves` steps of a Markov chain
+//! that leaves the posterior of every judgment so far invariant (Chopin 2002). The repeats fan
+//! out, and the cloud keeps every mode it had instead of restarting from one point.
+//!
+//! The moves are elliptical slice sampling (Murray, Adams and MacKay 2010) on the Gaussian lift of
+//! the sphere: if `x ~ N(0, I_D)` then `w = x / |x|` is uniform on the sphere, so the posterior
+//! of `w` is the direction of `x` under the density `N(x; 0, I) L(x / |x|)`. A particle `w` is
+//! lifted exactly by drawing `|x|` from its conditional law given the direction (chi with `D`
+//! degrees of freedom, independent of `w`). One move draws `nu ~ N(0, I)`, a level
+//! `ln y = ln L(x) + ln U`, and looks along the ellipse `x cos t + nu sin t` for a point with
+//! `ln L >= ln y`, shrinking the bracket of `t` towards 0 after each miss. It never rejects and
+//! needs no step size, and the ellipse's directions sweep a whole great circle, so a move can
+//! cross the sphere. Along the ellipse the margin of judgment `j` is
+//! `(a_j cos t + b_j sin t) / |x(t)|` with `a_j = <x, d_j>` and `b_j = <nu, d_j>`: after the
+//! `O(J D)` products of `nu`, each point tried costs `O(J)`, and an accepted point updates `a`
+//! in `O(J)`. A point is dismissed as soon as the running product of the likelihood's factors
+//! (each at most 1) falls below the level.
+//!
+//! With a learnt noise parameter, each move of `x` is followed by the Metropolis move of `ln M`
+//! of [`super::joint`] (a symmetric scale mixture, rejected outside the log-uniform prior's
+//! range), whose likelihood reuses the margins `a_j / |x|`.
+//!
+//! The particles are moved in blocks of [`BLOCK`] with one generator per block
+//! (`rng_for_chain(b)`, and `rng_for_chain(blocks)` for the resampling uniform); blocks run on
+//! scoped threads, so the result depends on `n`, never on the number of threads.
+//!
+//! When every weight is zero there is nothing to resample: every particle starts at the point of
+//! positive density found by [`super::mcmc::find_feasible`] and makes [`BURN_IN`] more moves.
+
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, StandardNormal};
+
+use super::{Diffs, PosteriorConfig};
+use crate::noise::Noise;
+
+/// Particles per generator (and per unit of work on a thread).
+pub const BLOCK: usize = 256;
+
+/// Moves added, per particle, when the particles start from one point (every weight was zero).
+pub const BURN_IN: usize = 20;
+
+/// Smallest and largest scale of the `ln M` proposal (as in [`super::joint`]).
+const LN_M_STEP: [f64; 2] = [0.05, 1.0];
+
+/// Below this level the likelihood is summed in logarithms, above it multiplied.
+const LN_FLOOR: f64 = -700.0;
+
+/// The likelihood of the judgments so far, as the posterior reads them.
+#[derive(Clone, Copy)]
+struct Likelihood<'a> {
+    diffs: &'a Diffs,
+    /// Whether the three-answer model applies (a learnt parameter, a positive `c`, or a "can't
+    /// tell" among the answers); otherwise every entry is a preference under `Noise::p`.
+    three: bool,
+    c: f64,
+}
+
+impl Likelihood<'_> {
+    fn p(&self, noise: &Noise, j: usize, z: f64) -> f64 {
+        if !self.three {
+            noise.p(z)
+        } else if self.diffs.is_cant_tell(j) {
+            noise.p_cant_tell(z, self.c)
+        } else {
+            noise.p_better(z, self.c)
+        }
+    }
+
+    fn ln_p(&self, noise: &Noise, j: usize, z: f64) -> f64 {
+        if !self.three {
+            noise.ln_p(z)
+        } else if self.diffs.is_cant_tell(j) {
+            noise.ln_p_cant_tell(z, self.c)
+        } else {
+            noise.ln_p_better(z, self.c)
+        }
+    }
+
+    /// `ln L` of the margins `z_j = margin(j)`, or `None` as soon as it is certain to fall below
+    /// `level` (the factors are probabilities, so the running total only falls). `order` is the
+    /// order in which the judgments are tried; one that dismisses a point moves a place forward.
+    fn above(
+        &self,
+        noise: &Noise,
+        level: f64,
+        order: &mut [usize],
+        margin: impl Fn(usize) -> f64,
+    ) -> Option<f64> {
+        let mut fail = None;
+        let total = if level > LN_FLOOR {
+            let bound = level.exp();
+            let mut prod = 1.0;
+            for (k, &j) in order.iter().enumerate() {
+                prod *= self.p(noise, j, margin(j));
+                if prod < bound {
+                    fail = Some(k);
+                    break;
+                }
+            }
+            prod.ln()
+        } else {
+            let mut total = 0.0;
+            for (k, &j) in order.iter().enumerate() {
+                total += self.ln_p(noise, j, margin(j));
+                if total < level {
+                    fail = Some(k);
+                    break;
+                }
+            }
+            total
+        };
+        if let Some(k) = fail {
+            if k > 0 {
+                order.swap(k, k - 1);
+            }
+            return None;
+        }
+        (total >= level).then_some(total)
+    }
+}
+
+/// One block's scratch space.
+struct Mover<'a> {
+    lik: Likelihood<'a>,
+    template: Noise,
+    prior: Option<[f64; 2]>,
+    order: Vec<usize>,
+    x: Vec<f64>,
+    nu: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Mover<'_> {
+    /// Lifts `w`, makes `moves` moves and writes the new direction back into `w` (and the new
+    /// parameter into `m`).
+    fn run<R: Rng + ?Sized>(&mut self, w: &mut [f64], m: &mut f64, moves: usize, rng: &mut R) {
+        let diffs = self.lik.diffs;
+        let dim = w.len();
+        // |x| ~ chi_D, independent of the direction
+        let r = (0..dim)
+            .map(|_| {
+                let g: f64 = StandardNormal.sample(rng);
+                g * g
+            })
+            .sum::<f64>()
+            .sqrt();
+        for (x, &v) in self.x.iter_mut().zip(w.iter()) {
+            *x = r * v;
+        }
+        let mut xx = r * r;
+        for (j, a) in self.a.iter_mut().enumerate() {
+            *a = crate::sphere::dot(&self.x, diffs.get(j));
+        }
+        let mut noise = self.noise_of(*m);
+        let mut ln_l = {
+            let inv = 1.0 / xx.sqrt();
+            (0..diffs.len())
+                .map(|j| self.lik.ln_p(&noise, j, self.a[j] * inv))
+                .sum::<f64>()
+        };
+        for _ in 0..moves {
+            ln_l = self.slice_move(&noise, ln_l, &mut xx, rng);
+            if let Some(prior) = self.prior {
+                let inv = 1.0 / xx.sqrt();
+                let s = LN_M_STEP[0] + (LN_M_STEP[1] - LN_M_STEP[0]) * rng.random::<f64>();
+                let g: f64 = StandardNormal.sample(rng);
+                let level = ln_l + rng.random::<f64>().ln();
+                let proposal = (m.ln() + s * g).exp();
+                if prior[0] <= proposal && proposal <= prior[1] {
+                    let candidate = self.noise_of(proposal);
+                    let a = &self.a;
+                    if let Some(total) = self
+                        .lik
+                        .above(&candidate, level, &mut self.order, |j| a[j] * inv)
+                    {
+                        *m = proposal;
+                        noise = candidate;
+                        ln_l = total;
+                    }
+                }
+            }
+        }
+        let inv = 1.0 / xx.sqrt();
+        for (v, &x) in w.iter_mut().zip(&self.x) {
+            *v = x * inv;
+        }
+    }
+
+    fn noise_of(&self, m: f64) -> Noise {
+        if self.prior.is_some() {
+            self.template.with_param(m)
+        } else {
+            self.template
+        }
+    }
+
+    /// One elliptical slice move of `x` (with `a = <x, d_j>`, `xx = |x|^2`); returns the new
+    /// `ln L`.
+    fn slice_move<R: Rng + ?Sized>(
+        &mut self,
+        noise: &Noise,
+        ln_l: f64,
+        xx: &mut f64,
+        rng: &mut R,
+    ) -> f64 {
+        let diffs = self.lik.diffs;
+        let mut vv = 0.0;
+        let mut xv = 0.0;
+        for (n, &x) in self.nu.iter_mut().zip(&self.x) {
+            let g: f64 = StandardNormal.sample(rng);
+            *n = g;
+            vv += g * g;
+            xv += g * x;
+        }
+        for (j, b) in self.b.iter_mut().enumerate() {
+            *b = crate::sphere::dot(&self.nu, diffs.get(j));
+        }
+        let level = ln_l + rng.random::<f64>().ln();
+        let tau = std::f64::consts::TAU;
+        let mut t = tau * rng.random::<f64>();
+        let (mut lo, mut hi) = (t - tau, t);
+        loop {
+            let (s, c) = t.sin_cos();
+            let n2 = *xx * c * c + vv * s * s + 2.0 * xv * c * s;
+            if n2 > 0.0 && n2.is_finite() {
+                let inv = 1.0 / n2.sqrt();
+                let (a, b) = (&self.a, &self.b);
+                if let Some(total) = self.lik.above(noise, level, &mut self.order, |j| {
+                    (a[j] * c + b[j] * s) * inv
+                }) {
+                    for (x, &n) in self.x.iter_mut().zip(&self.nu) {
+                        *x = *x * c + n * s;
+                    }
+                    for (a, &b) in self.a.iter_mut().zip(&self.b) {
+                        *a = *a * c + b * s;
+                    }
+                    *xx = n2;
+                    return total;
+                }
+            }
+            if t < 0.0 {
+                lo = t;
+            } else {
+                hi = t;
+            }
+            // The bracket shrinks towards t = 0, the current point, whose likelihood is above the
+            // level; a bracket of no width left means rounding, and the point stays.
+            if hi - lo < 1e-12 {
+                return ln_l;
+            }
+            t = lo + (hi - lo) * rng.random::<f64>();
+        }
+    }
+}
+
+/// Systematic resampling: `n` indices drawn by `weights` (normalised) with one uniform.
+pub fn systematic(weights: &[f64], u: f64) -> Vec<usize> {
+    let n = weights.len();
+    let mut out = Vec::with_capacity(n);
+    let mut acc = 0.0;
+    let mut i = 0;
+    for k in 0..n {
+        let target = (k as f64 + u) / n as f64;
+        while i + 1 < n && acc + weights[i] <= target {
+            acc += weights[i];
+            i += 1;
+        }
+        // never pick a particle of weight zero (rounding at the end of the cumulative sum)
+        let mut pick = i;
+        while weights[pick] == 0.0 && pick > 0 {
+            pick -= 1;
+        }
+        out.push(pick);
+    }
+    out
+}
+
+/// What the particles are moved from: the weighted cloud (resampled first), or one point of
+/// positive density for every particle.
+pub enum Start<'a> {
+    /// The current particles (`n * D` coordinates), their normalised weights and their noise
+    /// parameters when learnt.
+    Cloud {
+        /// Coordinates.
+        points: &'a [f64],
+        /// Normalised weights.
+        weights: &'a [f64],
+        /// Noise parameters, when learnt.
+        params: Option<&'a [f64]>,
+    },
+    /// One point `(w, M)` for all `n` particles.
+    Point(&'a [f64], f64),
+}
+
+/// What to renew: `n` particles in `R^dim`, the judgments, the agent's noise model and the
+/// posterior's settings.
+#[derive(Clone, Copy)]
+pub struct Target<'a> {
+    /// Number of particles.
+    pub n: usize,
+    /// Dimension.
+    pub dim: usize,
+    /// Every judgment so far.
+    pub diffs: &'a Diffs,
+    /// The agent's noise model (its parameter is a placeholder when it is learnt).
+    pub noise: &'a Noise,
+    /// The posterior's settings (`moves`, `cant_tell`, `competence_prior`).
+    pub cfg: &'a PosteriorConfig,
+    /// Whether the three-answer model applies (a learnt parameter, a positive `c`, or a "can't
+    /// tell" among the answers).
+    pub three: bool,
+}
+
+/// Resamples and moves: returns `n * D` coordinates and `n` noise parameters (the agent's own
+/// parameter, or 0 for a model without one, when it is not learnt).
+pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: Start<'_>,
+    target: Target<'_>,
+    rng_for_chain: F,
+) -> (Vec<f64>, Vec<f64>) {
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    rejuvenate_with_threads(start, target, rng_for_chain, threads)
+}
+
+/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    start: Start<'_>,
+    target: Target<'_>,
+    rng_for_chain: F,
+    threads: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let Target {
+        n,
+        dim,
+        diffs,
+        noise: template,
+        cfg,
+        three,
+    } = target;
+    let blocks = n.div_ceil(BLOCK);
+    let fixed = template.param().unwrap_or(0.0);
+    let (mut points, mut params, moves) = match start {
+        Start::Cloud {
+            points,
+            weights,
+            params,
+        } => {
+            let u: f64 = rng_for_chain(blocks).random();
+            let picks = systematic(weights, u);
+            let mut out = Vec::with_capacity(n * dim);
+            for &i in &picks {
+                out.extend_from_slice(&points[i * dim..(i + 1) * dim]);
+            }
+            let ms = match params {
+                Some(p) => picks.iter().map(|&i| p[i]).collect(),
+                None => vec![fixed; n],
+            };
+            (out, ms, cfg.moves)
+        }
+        Start::Point(w, m) => (w.repeat(n), vec![m; n], cfg.moves + BURN_IN),
+    };
+    let lik = Likelihood {
+        diffs,
+        three,
+        c: cfg.cant_tell,
+    };
+    let run = |b: usize, w: &mut [f64], m: &mut [f64]| {
+        let mut rng = rng_for_chain(b);
+        let mut mover = Mover {
+            lik,
+            template: *template,
+            prior: cfg.competence_prior,
+            order: (0..diffs.len()).collect(),
+            x: vec![0.0; dim],
+            nu: vec![0.0; dim],
+            a: vec![0.0; diffs.len()],
+            b: vec![0.0; diffs.len()],
+        };
+        for (p, m) in w.chunks_exact_mut(dim).zip(m.iter_mut()) {
+            mover.run(p, m, moves, &mut rng);
+        }
+    };
+    let mut work: Vec<(usize, &mut [f64], &mut [f64])> = points
+        .chunks_mut(BLOCK * dim)
+        .zip(params.chunks_mut(BLOCK))
+        .enumerate()
+        .map(|(b, (w, m))| (b, w, m))
+        .collect();
+    if threads <= 1 || blocks == 1 {
+        for (b, w, m) in &mut work {
+            run(*b, w, m);
+        }
+    } else {
+        let per = work.len().div_ceil(threads.min(blocks));
+        std::thread::scope(|scope| {
+            for part in work.chunks_mut(per) {
+                let run = &run;
+                scope.spawn(move || {
+                    for (b, w, m) in part.iter_mut() {
+                        run(*b, w, m);
+                    }
+                });
+            }
+        });
+    }
+    (points, params)
+}

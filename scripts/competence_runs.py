@@ -5,8 +5,8 @@ Reads an `ibps sweep` results file (complete runs only; rows of unfinished runs 
 `ibps table` ignores them) and prints, for each setting whose rows carry `competence`, one line
 per run: the posterior mean of M after the given interactions, the 90% interval at the last one,
 the number of the expert's mistakes, and whether that interval contains the teacher's M (the setting's `teacher.noise.param`). Then
-the count of runs whose final interval contains it and the median ratio of the final interval's
-ends. Python standard library only.
+the count of runs whose final interval contains it, with its Wilson 95% score interval, and the
+median ratio of the final interval's ends. Python standard library only.
 
     python3 scripts/competence_runs.py results/competence.jsonl --at 10 --at 30
 """
@@ -66,11 +66,23 @@ def main():
         )
         print(f"  mean over runs of the posterior mean of M: {means}")
         print(f"  expert errors per run: mean {statistics.mean(errors[(label, r)] for r in runs):.1f} of {t_last}")
+        lo, hi = wilson(inside, len(runs))
         print(
-            f"  final 90% interval contains M_E in {inside} of {len(runs)} runs; "
+            f"  final 90% interval contains M_E in {inside} of {len(runs)} runs "
+            f"({inside / len(runs):.0%}, Wilson 95% interval [{lo:.0%}, {hi:.0%}]); "
             f"median hi/lo {statistics.median(ratios):.1f}"
         )
     return 0
+
+
+def wilson(k, n, z=1.959964):
+    """The Wilson score interval of a binomial proportion k / n (95% by default)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 if __name__ == "__main__":

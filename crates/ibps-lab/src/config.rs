@@ -403,7 +403,13 @@ impl Plan {
                 }
                 expand_noise(base).with_context(|| format!("{place}: {part}"))?;
             }
-            let [(_, env, _), (_, learner, _), (_, teacher, _)] = parts;
+            let [(_, env, _), (_, mut learner, _), (_, teacher, _)] = parts;
+            // A results header without `rejuvenation` means the paper's chain (the field's serde
+            // default); a sweep file without it means the learner's default, as on the command
+            // line.
+            learner
+                .entry("rejuvenation")
+                .or_insert_with(|| Value::String(Settings::DEFAULT.rejuvenation.name().into()));
             let environment: EnvSpec = if env.is_empty() {
                 EnvSpec::default()
             } else {

@@ -235,6 +235,13 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
 ) -> Result<Settings, D::Error> {
     use serde::de::Error as _;
     let mut v = serde_json::Value::deserialize(d)?;
+    // A stored session without `rejuvenation` was made with the paper's chain (the field's serde
+    // default); a new session without it gets the learner's default.
+    if let Some(obj) = v.as_object_mut() {
+        obj.entry("rejuvenation").or_insert_with(|| {
+            serde_json::Value::String(Settings::DEFAULT.rejuvenation.name().into())
+        });
+    }
     let spec = match v.get("agent_noise") {
         Some(serde_json::Value::String(s)) => Some(
             s.parse::<ibps::AgentNoise>()

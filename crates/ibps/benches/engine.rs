@@ -8,7 +8,7 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use ibps::Noise;
 #[cfg(feature = "lanes")]
 use ibps::posterior::Sampler;
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, mcmc};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, mcmc, smc};
 use ibps::rng::stream;
 
 #[path = "shared/session.rs"]
@@ -32,9 +32,70 @@ fn benches(c: &mut Criterion) {
     let cfg = PosteriorConfig {
         particles: 10_000,
         thin: 500,
+        rejuvenation: Rejuvenation::Paper,
         ..PosteriorConfig::default()
     };
     group.sample_size(10);
+    // Resample-move from the session's weighted cloud, at 60 and at 200 judgments (the paper's
+    // chain at 200 too).
+    let rm = PosteriorConfig {
+        rejuvenation: Rejuvenation::ResampleMove,
+        ..cfg
+    };
+    let long = session::learner_after(session::PAPER, 200, 10_000);
+    for learner in [&small, &long] {
+        let diffs = learner.diffs();
+        let post = learner.posterior();
+        let target = smc::Target {
+            n: 10_000,
+            dim: diffs.dim,
+            diffs,
+            noise: &noise,
+            cfg: &rm,
+            three: false,
+        };
+        group.bench_function(
+            format!(
+                "rejuvenate_resample_move_n10000_moves{}_{}judgments",
+                rm.moves,
+                diffs.len()
+            ),
+            |b| {
+                b.iter(|| {
+                    black_box(smc::rejuvenate_with_threads(
+                        smc::Start::Cloud {
+                            points: post.points(),
+                            weights: post.weights(),
+                            params: None,
+                        },
+                        target,
+                        |c| stream(9, &[c as u64]),
+                        1,
+                    ))
+                })
+            },
+        );
+    }
+    {
+        let diffs = long.diffs();
+        let post = long.posterior();
+        let start = post.point(post.best_index()).to_vec();
+        group.bench_function(
+            format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
+            |b| {
+                b.iter(|| {
+                    black_box(mcmc::rejuvenate_with_threads(
+                        &start,
+                        diffs,
+                        &noise,
+                        &cfg,
+                        |c| stream(9, &[c as u64]),
+                        1,
+                    ))
+                })
+            },
+        );
+    }
     group.bench_function(
         format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
         |b| {

@@ -126,7 +126,7 @@ impl Settings {
         cant_tell: 0.0,
         sampler: Sampler::Scalar,
         proposal: Proposal::Paper,
-        rejuvenation: Rejuvenation::Paper,
+        rejuvenation: Rejuvenation::ResampleMove,
         moves: DEFAULT_MOVES,
         restarts: 50,
         k_max: 20,

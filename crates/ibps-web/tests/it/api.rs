@@ -757,6 +757,7 @@ fn the_documented_settings_are_the_servers_settings() {
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
+        moves: ibps::posterior::DEFAULT_MOVES + 1,
         ..ibps::Settings::default()
     })
     .unwrap();

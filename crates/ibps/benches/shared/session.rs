@@ -2,13 +2,14 @@
 //! examples that measure the same work (each includes this file with `#[path]`).
 
 use ibps::rng::{role, stream};
-use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
+use ibps::{GridWorld, Learner, Noise, Rejuvenation, Settings, SimulatedExpert, run_simulated};
 
 /// The paper's grid world: side 5, one-hot cell features.
 pub const PAPER: (usize, Option<usize>) = (5, None);
 
 /// A learner after `t` interactions of a simulated session (learner seed 1, a
-/// `ridge-integrated` expert with `M = 1/4`, the paper's settings but `particles`) on the
+/// `ridge-integrated` expert with `M = 1/4`, the paper's settings (its chain among them) but
+/// `particles`) on the
 /// `side x side` grid world with `tiles x tiles` tile features (one-hot cells for `None`;
 /// [`PAPER`] is the paper's world).
 pub fn learner_after((side, tiles): (usize, Option<usize>), t: usize, particles: usize) -> Learner {
@@ -16,6 +17,7 @@ pub fn learner_after((side, tiles): (usize, Option<usize>), t: usize, particles:
     let mdp = g.build_tiled(tiles).expect("grid");
     let settings = Settings {
         particles,
+        rejuvenation: Rejuvenation::Paper,
         ..Settings::default()
     };
     let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");

@@ -9,10 +9,12 @@ fn diffs_of(dim: usize, rows: &[&[f64]]) -> Diffs {
     d
 }
 
+/// `n` particles renewed by the paper's chain with thin 20.
 fn config(n: usize) -> PosteriorConfig {
     PosteriorConfig {
         particles: n,
         thin: 20,
+        rejuvenation: Rejuvenation::Paper,
         ..PosteriorConfig::default()
     }
 }
@@ -1360,10 +1362,19 @@ fn a_file_without_rejuvenation_reads_as_the_papers_chain() {
         text.contains("\"rejuvenation\":\"resample-move\""),
         "{text}"
     );
+    let paper = PosteriorConfig {
+        rejuvenation: Rejuvenation::Paper,
+        ..rm
+    };
     assert!(
-        !serde_json::to_string(&PosteriorConfig::default())
+        !serde_json::to_string(&paper)
             .unwrap()
             .contains("rejuvenation")
+    );
+    assert_eq!(
+        crate::Settings::DEFAULT.rejuvenation,
+        Rejuvenation::ResampleMove,
+        "the learner's default"
     );
     let bad = PosteriorConfig { moves: 0, ..rm };
     assert!(bad.validate().is_err());

@@ -432,16 +432,17 @@ mod tests {
         assert!((criteria::volume_removal(&post, post.noise(), &u, &u2) - 0.5).abs() < 1e-12);
     }
 
-    /// EUS must beat random demonstrations on the grid world: over 4 seeds and 8 interactions,
+    /// EUS must beat random demonstrations on the grid world: over 16 seeds and 8 interactions,
     /// the mean true utility of the learner's answer is higher. Eight well-chosen comparisons
     /// already point the posterior mean at the goal corner, while random deterministic policies
     /// mostly sit in place or wander, so their comparisons say little about the goal. Measured
-    /// when writing this test: 0.329 (eus) vs 0.170 (random); the threshold asks for a margin of
-    /// 0.05, a third of that gap, so it fails only if EUS loses most of its advantage.
+    /// with the paper's chain over 4 seeds: 0.329 (eus) vs 0.170 (random); with resample-move,
+    /// the default, over 16 seeds: 0.245 vs 0.154 (over 4 seeds the gap was within 0.01, so 4
+    /// were too few). The threshold asks for a margin of 0.05, about half the gap.
     #[test]
     fn eus_beats_random_demonstrations_on_the_grid_world() {
         let mean_final = |s: Strategy| {
-            let seeds = 0..4u64;
+            let seeds = 0..16u64;
             let n = seeds.clone().count() as f64;
             seeds
                 .map(|seed| {

@@ -1,8 +1,10 @@
 //! Measures how long the next demonstration takes to appear after a judgment, at paper scale.
 //!
 //! ```text
-//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts] [think_ms]
+//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts] [think_ms] [rejuvenation]
 //! ```
+//!
+//! `rejuvenation` is `resample-move` (the default) or `paper` (the paper's chain, thin 500).
 //!
 //! With `think_ms > 0` the server speculates (as `ibps teach` does): the expert takes `think_ms`
 //! to watch each demonstration before answering, while the server precomputes the learner after
@@ -68,8 +70,14 @@ fn states(v: &Value) -> Vec<usize> {
 
 #[tokio::main]
 async fn main() {
-    let args: Vec<usize> = std::env::args()
-        .skip(1)
+    let words: Vec<String> = std::env::args().skip(1).collect();
+    let rejuvenation = words
+        .get(4)
+        .cloned()
+        .unwrap_or_else(|| "resample-move".into());
+    let args: Vec<usize> = words
+        .iter()
+        .take(4)
         .map(|a| a.parse().expect("a number"))
         .collect();
     let judgments = args.first().copied().unwrap_or(30);
@@ -89,7 +97,8 @@ async fn main() {
     .expect("state"));
 
     let seed = 1u64;
-    let settings = json!({ "particles": particles, "restarts": restarts });
+    let settings =
+        json!({ "particles": particles, "restarts": restarts, "rejuvenation": rejuvenation });
     let created = call(
         &router,
         "POST",
@@ -123,8 +132,8 @@ async fn main() {
         .await["demonstrations"][0]["features"],
     ));
     println!(
-        "particles {particles}, restarts {restarts}, horizon 300, thin 500; {judgments} judgments; \
-         think {think_ms} ms{}",
+        "particles {particles}, restarts {restarts}, horizon 300, rejuvenation {rejuvenation} \
+         (thin 500 for the paper's); {judgments} judgments; think {think_ms} ms{}",
         if think_ms > 0 { ", speculating" } else { "" }
     );
     println!(
@@ -185,9 +194,22 @@ async fn main() {
             v[v.len() - 1]
         );
     };
+    let all: Vec<f64> = plain.iter().chain(&rejuvenating).copied().collect();
+    if !all.is_empty() {
+        let mut v = all;
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "every judgment: n {}, p50 {:.1} ms, p95 {:.1} ms, max {:.1} ms",
+            v.len(),
+            q(0.5),
+            q(0.95),
+            v[v.len() - 1]
+        );
+    }
     summary("judgment -> next demonstration, no rejuvenation", plain);
     summary(
-        "judgment -> next demonstration, with a rejuvenation (MCMC, thin * n steps)",
+        "judgment -> next demonstration, with a rejuvenation",
         rejuvenating,
     );
     let _ = std::fs::remove_dir_all(&dir);

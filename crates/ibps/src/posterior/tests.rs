@@ -1252,6 +1252,65 @@ fn resample_move_samples_the_joint_posterior_and_cant_tell() {
     assert_matches_joint_quadrature(&post, &diffs, 0.03, 0.03);
 }
 
+/// Noisy judgments between random unit vectors of `R^dim` by a teacher with utility `truth`.
+fn random_judgments(truth: &[f64], noise: &Noise, count: usize, seed: u64) -> Diffs {
+    let dim = truth.len();
+    let mut rng = stream(seed, &[]);
+    let mut diffs = Diffs::new(dim);
+    for _ in 0..count {
+        let mut a = vec![0.0; dim];
+        let mut b = vec![0.0; dim];
+        sphere::sample_uniform(&mut rng, &mut a);
+        sphere::sample_uniform(&mut rng, &mut b);
+        let z = sphere::dot(truth, &a) - sphere::dot(truth, &b);
+        if rng.random::<f64>() < noise.p(z) {
+            diffs.push(&a, &b);
+        } else {
+            diffs.push(&b, &a);
+        }
+    }
+    diffs
+}
+
+#[test]
+fn resample_move_with_a_diagonal_frame_matches_importance_sampling_in_r80() {
+    // above smc::FULL_MAX dimensions the fitted covariance is diagonal
+    let dim = 80;
+    assert!(dim > smc::FULL_MAX);
+    let noise = Noise::RidgeIntegrated(0.5);
+    let mut truth = vec![0.0; dim];
+    sphere::sample_uniform(&mut stream(41, &[]), &mut truth);
+    let diffs = random_judgments(&truth, &noise, 12, 42);
+    let cfg = resample_move(config(10_000));
+    let mut post = Posterior::prior(dim, cfg, noise, &mut stream(43, &[])).unwrap();
+    let mut renewed = 0;
+    for k in 1..=diffs.len() {
+        let mut part = Diffs::new(dim);
+        part.data.extend_from_slice(&diffs.data[..dim * k]);
+        let r = post
+            .observe(&part, |c| stream(44, &[k as u64, c as u64]))
+            .unwrap();
+        renewed += usize::from(r.rejuvenated);
+    }
+    assert!(renewed >= 1, "no rejuvenation");
+    let is_cfg = PosteriorConfig {
+        rejuvenate: false,
+        ..config(200_000)
+    };
+    let mut is = Posterior::prior(dim, is_cfg, noise, &mut stream(45, &[])).unwrap();
+    is.observe(&diffs, |c| stream(46, &[c as u64])).unwrap();
+    assert!(is.ess() > 1_000.0, "the reference's ESS is {}", is.ess());
+    // the mean's projection on the judgments' directions, where the posterior moved
+    for j in 0..diffs.len() {
+        let d = diffs.get(j);
+        let (m, e) = (sphere::dot(&post.mean(), d), sphere::dot(&is.mean(), d));
+        assert!(
+            (m - e).abs() < 0.03,
+            "<w, d_{j}>: resample-move {m} vs importance sampling {e}"
+        );
+    }
+}
+
 #[test]
 fn resample_move_over_a_long_session_matches_importance_sampling_in_r4() {
     // 30 noisy judgments in R^4, told one at a time, renewed by resample-move whenever ESS falls

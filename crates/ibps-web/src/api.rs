@@ -42,7 +42,7 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
 /// Runs `f` on the blocking pool. A panic inside it (a bug in the engine) ends only this
 /// request, as a [`AppError::SessionFailed`]; the session it held is dropped and rebuilt from
 /// the store by the next request on it ([`AppState::lock`]).
-async fn blocking<T: Send + 'static>(
+pub(crate) async fn blocking<T: Send + 'static>(
     f: impl FnOnce() -> AppResult<T> + Send + 'static,
 ) -> AppResult<T> {
     match tokio::task::spawn_blocking(f).await {
@@ -357,14 +357,44 @@ pub struct SessionView {
     pub belief: Belief,
 }
 
-/// Builds the view (computes the next demonstration if needed). With `speculate`, starts
-/// precomputing the learner after each possible verdict ([`Session::speculate`]).
-pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<SessionView> {
+/// A session's view: of a tabular world, or of a pool.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum AnyView {
+    /// A grid world, an uploaded MDP, the reaching robot.
+    Tabular(Box<SessionView>),
+    /// A pool of candidates.
+    Pool(Box<crate::pool_api::PoolView>),
+}
+
+/// What a session waits for: a demonstration, or a pool's candidate.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum AnyNext {
+    /// The demonstration of a tabular world.
+    Tabular(Box<Next>),
+    /// The candidate of a pool.
+    Pool(Box<crate::pool::PoolNext>),
+}
+
+/// Builds the session's view, of a tabular world or of a pool ([`tabular_view`],
+/// [`crate::pool_api::pool_view`]).
+pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<AnyView> {
+    if s.is_pool() {
+        return Ok(AnyView::Pool(Box::new(crate::pool_api::pool_view(s)?)));
+    }
+    Ok(AnyView::Tabular(Box::new(tabular_view(s, speculate)?)))
+}
+
+/// Builds the view of a tabular session (computes the next demonstration if needed). With
+/// `speculate`, starts precomputing the learner after each possible verdict
+/// ([`Session::speculate`]).
+pub fn tabular_view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<SessionView> {
     let next = s.pending()?.clone();
     if let Some(pool) = speculate {
         s.speculate(pool)?;
     }
-    let learner = s.learner();
+    let learner = s.learner()?;
     let mdp = learner.mdp();
     let mean = learner.posterior_mean();
     let spread = learner.posterior().spread();
@@ -413,24 +443,25 @@ pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<Sessio
         best: s.best().map(|d| BestView {
             step: d.step,
             states: d.states.clone(),
-            frames: d
-                .poses
-                .as_deref()
-                .and_then(|p| s.world().robot().map(|r| crate::world::frames(r, p))),
+            frames: d.poses.as_deref().and_then(|p| {
+                s.world()
+                    .and_then(|w| w.robot())
+                    .map(|r| crate::world::frames(r, p))
+            }),
         }),
         next,
         belief,
     })
 }
 
-fn secret_of(headers: &HeaderMap) -> Option<&str> {
+pub(crate) fn secret_of(headers: &HeaderMap) -> Option<&str> {
     headers
         .get(SESSION_SECRET_HEADER)
         .and_then(|v| v.to_str().ok())
 }
 
 /// Finds a session and checks the caller's secret (without waiting for the session's work).
-fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<Cell> {
+pub(crate) fn authorised(state: &AppState, id: &str, headers: &HeaderMap) -> AppResult<Cell> {
     state.registry().authorise(id, secret_of(headers))
 }
 
@@ -462,15 +493,25 @@ pub async fn create(
         };
         let speculate = state.config().speculate;
         let registry = state.registry();
-        let mut session = Session::create(
-            row.clone(),
-            req.environment,
-            req.settings,
-            &state.limits(),
-            |settings, mdp| {
-                registry.check_size(crate::limits::estimate_bytes(settings, mdp, 0, speculate))
-            },
-        )?;
+        let mut session = if req.environment.is_pool() {
+            Session::create_pool(
+                row.clone(),
+                req.environment,
+                req.settings,
+                &state.limits(),
+                |bytes| registry.check_size(bytes),
+            )?
+        } else {
+            Session::create(
+                row.clone(),
+                req.environment,
+                req.settings,
+                &state.limits(),
+                |settings, mdp| {
+                    registry.check_size(crate::limits::estimate_bytes(settings, mdp, 0, speculate))
+                },
+            )?
+        };
         let v = view(&mut session, None)?;
         state.insert(session)?;
         let body = json!({ "id": row.id, "secret": row.secret, "session": v });
@@ -508,7 +549,7 @@ pub async fn get(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
-) -> AppResult<Json<SessionView>> {
+) -> AppResult<Json<AnyView>> {
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
@@ -522,11 +563,16 @@ pub async fn next(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
-) -> AppResult<Json<Next>> {
+) -> AppResult<Json<AnyNext>> {
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
-        Ok(Json(finite(s.pending()?.clone())?))
+        let next = if s.is_pool() {
+            AnyNext::Pool(Box::new(s.pool_pending()?.clone()))
+        } else {
+            AnyNext::Tabular(Box::new(s.pending()?.clone()))
+        };
+        Ok(Json(finite(next)?))
     })
     .await
 }
@@ -540,7 +586,7 @@ pub async fn policy(
     blocking(move || {
         let cell = authorised(&state, &id, &headers)?;
         let s = state.lock(&id, &cell)?;
-        let l = s.learner();
+        let l = s.learner()?;
         let mean = l.posterior_mean();
         Ok(Json(finite(PolicyView {
             step: s.step(),
@@ -667,7 +713,18 @@ pub async fn delete(
     .await
 }
 
-fn demo_json(d: &DemoRow) -> serde_json::Value {
+fn demo_json(d: &DemoRow, pool: bool) -> serde_json::Value {
+    if pool {
+        return json!({
+            "step": d.step,
+            "verdict": d.verdict,
+            "candidate": d.candidate,
+            "features": d.features,
+            "idempotency_key": d.idempotency_key,
+            "shown_ms": d.shown_ms,
+            "recorded_ms": d.recorded_ms,
+        });
+    }
     json!({
         "step": d.step,
         "verdict": d.verdict,
@@ -697,10 +754,14 @@ fn cell(s: &str) -> String {
     }
 }
 
-/// The CSV export: one row per demonstration.
-fn csv(demos: &[DemoRow]) -> String {
-    let mut out =
-        String::from("step,verdict,shown_ms,recorded_ms,idempotency_key,states,features\n");
+/// The CSV export: one row per demonstration (a pool session's name their candidates where a
+/// tabular session's list their states).
+fn csv(demos: &[DemoRow], pool: bool) -> String {
+    let mut out = String::from(if pool {
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features\n"
+    } else {
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,states,features\n"
+    });
     for d in demos {
         let verdict = d.verdict.map_or(String::new(), |v| {
             serde_json::to_value(v)
@@ -715,7 +776,11 @@ fn csv(demos: &[DemoRow]) -> String {
             d.shown_ms.map_or(String::new(), |t| t.to_string()),
             d.recorded_ms,
             cell(d.idempotency_key.as_deref().unwrap_or("")),
-            d.states.as_deref().map_or(String::new(), join),
+            if pool {
+                d.candidate.map_or(String::new(), |c| c.to_string())
+            } else {
+                d.states.as_deref().map_or(String::new(), join)
+            },
             cell(&join(&d.features)),
         ));
     }
@@ -750,7 +815,7 @@ pub async fn export(
                     (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
                     (header::CONTENT_DISPOSITION, disposition),
                 ],
-                Body::from(csv(demos)),
+                Body::from(csv(demos, s.is_pool())),
             )
                 .into_response());
         }
@@ -762,9 +827,13 @@ pub async fn export(
             "created_ms": row.created_ms,
             "seed": row.seed.to_string(),
             "environment": s.spec(),
-            "settings": s.learner().settings(),
-            "demonstrations": demos.iter().map(demo_json).collect::<Vec<_>>(),
+            "settings": s.settings(),
+            "demonstrations": demos.iter().map(|d| demo_json(d, s.is_pool())).collect::<Vec<_>>(),
         });
+        let mut body = body;
+        if s.is_pool() {
+            body["appended_candidates"] = json!(s.appended());
+        }
         Ok(([(header::CONTENT_DISPOSITION, disposition)], Json(body)).into_response())
     })
     .await

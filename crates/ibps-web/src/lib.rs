@@ -35,6 +35,8 @@ pub mod error;
 pub mod fault;
 pub mod limits;
 pub mod lock;
+pub mod pool;
+pub mod pool_api;
 pub mod registry;
 pub mod render;
 pub mod router;

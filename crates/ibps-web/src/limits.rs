@@ -24,6 +24,9 @@ pub struct Limits {
     /// Most work of one selection, `particles x restarts x k_max` (each restart scores every
     /// particle on at most `k_max` policies): the compute one request may take.
     pub max_selection_work: usize,
+    /// Most work of one selection's argmaxes over a pool, `restarts x k_max x N x D` (each level
+    /// of query iteration passes at most `restarts` utilities over the pool's `N x D` numbers).
+    pub max_pool_work: usize,
 }
 
 impl Default for Limits {
@@ -36,6 +39,7 @@ impl Default for Limits {
             max_samples: 100,
             max_states: 20_000,
             max_selection_work: 200_000_000,
+            max_pool_work: 2_000_000_000,
         }
     }
 }
@@ -46,6 +50,48 @@ impl Limits {
     /// # Errors
     /// [`AppError::Invalid`] naming the first setting out of range.
     pub fn check(&self, settings: &Settings, mdp: &Mdp) -> AppResult<()> {
+        self.check_learner(settings)?;
+        let over = |name: &str, got: usize, max: usize| {
+            Err(AppError::Invalid(format!(
+                "setting `{name}` is {got}, above this server's limit of {max}"
+            )))
+        };
+        if settings.horizon > self.max_horizon {
+            return over("horizon", settings.horizon, self.max_horizon);
+        }
+        if settings.samples > self.max_samples {
+            return over("samples", settings.samples, self.max_samples);
+        }
+        if mdp.n_states() > self.max_states {
+            return over("num_states", mdp.n_states(), self.max_states);
+        }
+        Ok(())
+    }
+
+    /// Checks settings and a pool of `n` candidates of `dim` features against the limits (the
+    /// horizon, samples and states of a model play no part in a pool).
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the first setting out of range, or the pool's size when its
+    /// argmaxes would take more than [`Limits::max_pool_work`].
+    pub fn check_pool(&self, settings: &Settings, n: usize, dim: usize) -> AppResult<()> {
+        self.check_learner(settings)?;
+        let work = settings
+            .restarts
+            .saturating_mul(settings.k_max)
+            .saturating_mul(n)
+            .saturating_mul(dim);
+        if work > self.max_pool_work {
+            return Err(AppError::Invalid(format!(
+                "`restarts * k_max * N * D` is {work} for this pool ({n} candidates, D = {dim}), above this server's limit of {}: use fewer restarts, or a smaller pool",
+                self.max_pool_work
+            )));
+        }
+        Ok(())
+    }
+
+    /// The checks of the learner's own settings, common to models and pools.
+    fn check_learner(&self, settings: &Settings) -> AppResult<()> {
         settings
             .validate()
             .map_err(|e| AppError::Invalid(e.to_string()))?;
@@ -74,15 +120,6 @@ impl Limits {
                 work,
                 self.max_selection_work,
             );
-        }
-        if settings.horizon > self.max_horizon {
-            return over("horizon", settings.horizon, self.max_horizon);
-        }
-        if settings.samples > self.max_samples {
-            return over("samples", settings.samples, self.max_samples);
-        }
-        if mdp.n_states() > self.max_states {
-            return over("num_states", mdp.n_states(), self.max_states);
         }
         Ok(())
     }

@@ -15,6 +15,7 @@ use crate::auth::constant_time_eq;
 use crate::config::Config;
 use crate::conn::{BodyLimits, closing, read_body_in_time, serve_limited};
 use crate::error::{AppError, AppResult};
+use crate::pool_api;
 use crate::state::AppState;
 
 /// The page: one self-contained HTML file (no external resources).
@@ -116,6 +117,8 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/demonstrations", post(api::post_demo))
         .route("/sessions/{id}/undo", post(api::undo))
         .route("/sessions/{id}/export", get(api::export))
+        .route("/sessions/{id}/candidates", post(pool_api::append))
+        .route("/sessions/{id}/best", get(pool_api::best))
         .route("/health", get(health))
         // Inner to outer: the body is read (in time) only after the token was checked.
         .route_layer(middleware::from_fn_with_state(

@@ -11,7 +11,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ibps::World;
+use ibps::belief::Belief;
 use ibps::mdp::Layout;
+use ibps::pool::{PoolDemo, PoolLearner};
 use ibps::posterior::UpdateReport;
 use ibps::{Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
@@ -19,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{AppError, AppResult};
 pub use crate::fault::Fault;
 pub use crate::limits::Limits;
+use crate::pool::{Candidates, PoolNext, render_pool_next};
 pub use crate::render::{Next, now_ms, render_next};
 use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
@@ -46,6 +49,9 @@ pub struct Posted {
     /// Or its feature vector `u`.
     #[serde(default)]
     pub features: Option<Vec<f64>>,
+    /// The pool candidate shown (pool sessions only; default: the one `/next` proposes).
+    #[serde(default)]
+    pub candidate: Option<usize>,
     /// A key that makes posting twice record once.
     #[serde(default)]
     pub idempotency_key: Option<String>,
@@ -68,20 +74,76 @@ pub struct Recorded {
     pub server_ms: f64,
 }
 
+/// What a session learns with: a tabular model and its world, or a pool of candidates.
+#[derive(Debug)]
+enum Engine {
+    /// A world with a model to plan in (grid world, uploaded MDP, reaching robot).
+    Tabular { world: Arc<World>, learner: Learner },
+    /// A pool of candidate behaviours, with the batches appended since the session was created.
+    Pool {
+        learner: PoolLearner,
+        appended: Vec<Candidates>,
+    },
+}
+
 /// A live session.
 #[derive(Debug)]
 pub struct Session {
     row: SessionRow,
     spec: EnvironmentSpec,
-    world: Arc<World>,
-    learner: Learner,
+    engine: Engine,
     demos: Vec<DemoRow>,
     next: Option<Next>,
+    pool_next: Option<PoolNext>,
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
     used_speculation: bool,
     fault: Option<Fault>,
+}
+
+fn pool_replay(
+    row: &SessionRow,
+    pool: ibps::Pool,
+    settings: Settings,
+    demos: &[DemoRow],
+) -> AppResult<PoolLearner> {
+    let history: Vec<PoolDemo> = demos
+        .iter()
+        .map(|d| PoolDemo {
+            candidate: d.candidate,
+            features: d.features.clone(),
+            verdict: d.verdict,
+        })
+        .collect();
+    PoolLearner::replay(pool, settings, row.seed, &history).map_err(|e| {
+        AppError::Internal(format!(
+            "session {}: replaying its archive failed: {e}",
+            row.id
+        ))
+    })
+}
+
+/// The session's pool as it is now: the created one with the appended batches.
+fn grown_pool(
+    row: &SessionRow,
+    spec: &EnvironmentSpec,
+    appended: &[Candidates],
+) -> AppResult<ibps::Pool> {
+    let mut pool = spec
+        .build_pool()
+        .map_err(|e| AppError::Internal(format!("session {}: stored pool: {e}", row.id)))?;
+    for (k, batch) in appended.iter().enumerate() {
+        let rows: Vec<Vec<f64>> = batch.features.clone();
+        pool.append(&rows, batch.ids.clone(), batch.media.clone())
+            .map_err(|e| {
+                AppError::Internal(format!(
+                    "session {}: stored candidates, batch {k}: {e}",
+                    row.id
+                ))
+            })?;
+    }
+    Ok(pool)
 }
 
 fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
@@ -118,10 +180,50 @@ impl Session {
         Ok(Session {
             row,
             spec,
-            world: Arc::new(world),
-            learner,
+            engine: Engine::Tabular {
+                world: Arc::new(world),
+                learner,
+            },
             demos: Vec::new(),
             next: None,
+            pool_next: None,
+            update_ms: None,
+            last_update: None,
+            speculation: None,
+            used_speculation: false,
+            fault: None,
+        })
+    }
+
+    /// A new pool session (not yet stored): the pool document validated by the core's parser,
+    /// the settings checked against `limits`, and `fits` asked, with the session's estimated
+    /// bytes ([`crate::pool::pool_bytes`]), before the learner's particles are drawn.
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] for an invalid pool (naming the place) or settings; what `fits`
+    /// returns.
+    pub fn create_pool(
+        row: SessionRow,
+        spec: EnvironmentSpec,
+        settings: Settings,
+        limits: &Limits,
+        fits: impl FnOnce(usize) -> AppResult<()>,
+    ) -> AppResult<Self> {
+        let pool = spec.build_pool()?;
+        limits.check_pool(&settings, pool.len(), pool.dim())?;
+        fits(crate::pool::bytes_of(&settings, &pool, 0))?;
+        let learner = PoolLearner::new(pool, settings, row.seed)
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
+        Ok(Session {
+            row,
+            spec,
+            engine: Engine::Pool {
+                learner,
+                appended: Vec::new(),
+            },
+            demos: Vec::new(),
+            next: None,
+            pool_next: None,
             update_ms: None,
             last_update: None,
             speculation: None,
@@ -145,19 +247,25 @@ impl Session {
 
     /// The estimated memory this session takes ([`crate::limits::estimate_bytes`]).
     pub fn bytes(&self, speculate: bool) -> usize {
-        crate::limits::estimate_bytes(
-            self.learner.settings(),
-            self.learner.mdp(),
-            self.demos.len(),
-            speculate,
-        )
+        match &self.engine {
+            Engine::Tabular { learner, .. } => crate::limits::estimate_bytes(
+                learner.settings(),
+                learner.mdp(),
+                self.demos.len(),
+                speculate,
+            ),
+            Engine::Pool { learner, .. } => {
+                crate::pool::bytes_of(learner.settings(), learner.pool(), self.demos.len())
+            }
+        }
     }
 
-    /// Rebuilds a stored session by replaying its demonstrations with its seed.
+    /// Rebuilds a stored session by replaying its demonstrations with its seed; a pool session's
+    /// pool is the stored one grown by its appended batches (`appended`, their JSON, in order).
     ///
     /// # Errors
     /// [`AppError::Internal`] when the stored rows do not replay.
-    pub fn restore(row: SessionRow, demos: Vec<DemoRow>) -> AppResult<Self> {
+    pub fn restore(row: SessionRow, demos: Vec<DemoRow>, appended: &[String]) -> AppResult<Self> {
         let bad = |what: &str, e: serde_json::Error| {
             AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
         };
@@ -171,22 +279,40 @@ impl Session {
                 row.id, d.step
             )));
         }
-        let world = spec.build(row.seed)?;
-        let learner = replay(&row, world.model().clone(), settings, &demos)?;
-        let last_update = learner.last_update();
-        Ok(Session {
+        let engine = if spec.is_pool() {
+            let appended = appended
+                .iter()
+                .enumerate()
+                .map(|(k, b)| {
+                    serde_json::from_str(b).map_err(|e| bad(&format!("candidates, batch {k},"), e))
+                })
+                .collect::<AppResult<Vec<Candidates>>>()?;
+            let pool = grown_pool(&row, &spec, &appended)?;
+            let learner = pool_replay(&row, pool, settings, &demos)?;
+            Engine::Pool { learner, appended }
+        } else {
+            let world = spec.build(row.seed)?;
+            let learner = replay(&row, world.model().clone(), settings, &demos)?;
+            Engine::Tabular {
+                world: Arc::new(world),
+                learner,
+            }
+        };
+        let mut session = Session {
             row,
             spec,
-            world: Arc::new(world),
-            learner,
+            engine,
             demos,
             next: None,
+            pool_next: None,
             update_ms: None,
-            last_update,
+            last_update: None,
             speculation: None,
             used_speculation: false,
             fault: None,
-        })
+        };
+        session.last_update = session.belief().last_update();
+        Ok(session)
     }
 
     /// Injects a fault into this session's engine (tests only, see [`Fault`]).
@@ -202,9 +328,59 @@ impl Session {
     pub fn spec(&self) -> &EnvironmentSpec {
         &self.spec
     }
-    /// The learner.
-    pub fn learner(&self) -> &Learner {
-        &self.learner
+    /// The tabular learner.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a pool session, which has a pool learner
+    /// ([`Session::pool_learner`]).
+    pub fn learner(&self) -> AppResult<&Learner> {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => Ok(learner),
+            Engine::Pool { .. } => Err(AppError::Conflict(format!(
+                "session {} teaches over a pool of candidates, which has no model or policy: its answer is at /api/sessions/{}/best",
+                self.row.id, self.row.id
+            ))),
+        }
+    }
+    /// The pool learner.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a session whose world is a model, not a pool.
+    pub fn pool_learner(&self) -> AppResult<&PoolLearner> {
+        match &self.engine {
+            Engine::Pool { learner, .. } => Ok(learner),
+            Engine::Tabular { .. } => Err(AppError::Conflict(format!(
+                "session {} teaches in a {} world, not over a pool of candidates: its answer is at /api/sessions/{}/policy",
+                self.row.id,
+                self.spec.kind(),
+                self.row.id
+            ))),
+        }
+    }
+    /// Whether the session teaches over a pool.
+    pub fn is_pool(&self) -> bool {
+        matches!(self.engine, Engine::Pool { .. })
+    }
+    /// The learner's settings.
+    pub fn settings(&self) -> &Settings {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => learner.settings(),
+            Engine::Pool { learner, .. } => learner.settings(),
+        }
+    }
+    /// What the learner believes: archive, judgments, posterior.
+    pub fn belief(&self) -> &Belief {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => learner.belief(),
+            Engine::Pool { learner, .. } => learner.belief(),
+        }
+    }
+    /// The batches of candidates appended to a pool session since its creation.
+    pub fn appended(&self) -> &[Candidates] {
+        match &self.engine {
+            Engine::Pool { appended, .. } => appended,
+            Engine::Tabular { .. } => &[],
+        }
     }
     /// The demonstrations told so far.
     pub fn demos(&self) -> &[DemoRow] {
@@ -233,13 +409,33 @@ impl Session {
             if step > 0 && self.fault == Some(Fault::Panic) {
                 panic!("injected fault: the learner panics choosing demonstration {step}");
             }
-            let mut next = render_next(&self.learner, self.row.seed, &self.world)?;
+            let Engine::Tabular { world, learner } = &self.engine else {
+                return Err(AppError::Internal(
+                    "a pool session has candidates, not demonstrations to render".into(),
+                ));
+            };
+            let mut next = render_next(learner, self.row.seed, world)?;
             if step > 0 && self.fault == Some(Fault::NonFinite) {
                 next.features[0] = f64::NAN;
             }
             self.next = Some(next);
         }
         Ok(self.next.as_ref().expect("just computed"))
+    }
+
+    /// The candidate a pool session waits for, computed once per step (and again after
+    /// candidates were appended, which the next question considers).
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a session that is not over a pool; [`AppError::Internal`] if
+    /// the learner fails to choose.
+    pub fn pool_pending(&mut self) -> AppResult<&PoolNext> {
+        let step = self.step();
+        if self.pool_next.as_ref().is_none_or(|n| n.step != step) {
+            let next = render_pool_next(self.pool_learner()?)?;
+            self.pool_next = Some(next);
+        }
+        Ok(self.pool_next.as_ref().expect("just computed"))
     }
 
     /// Queues on `pool` the learner after each possible verdict on the pending demonstration, and
@@ -252,7 +448,12 @@ impl Session {
     /// [`AppError::Internal`] if the pending demonstration cannot be computed.
     pub fn speculate(&mut self, pool: &Speculator) -> AppResult<()> {
         let step = self.step();
-        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step() == step) {
+        // Pool sessions do not speculate: their selection is an exact argmax over the pool (fast),
+        // and the rejuvenation after a verdict is computed when the verdict comes.
+        if self.is_pool()
+            || step == 0
+            || self.speculation.as_ref().is_some_and(|s| s.step() == step)
+        {
             return Ok(());
         }
         // A client that demonstrates on its own (a robot posting its states or features) will not
@@ -261,8 +462,9 @@ impl Session {
             return Ok(());
         }
         let features = self.pending()?.features.clone();
-        self.speculation =
-            Some(pool.start(step, &self.learner, features, self.row.seed, &self.world));
+        if let Engine::Tabular { world, learner } = &self.engine {
+            self.speculation = Some(pool.start(step, learner, features, self.row.seed, world));
+        }
         Ok(())
     }
 
@@ -306,7 +508,8 @@ impl Session {
                 .states
                 .as_ref()
                 .is_none_or(|s| Some(s) == prev.states.as_ref())
-            && posted.features.as_ref().is_none_or(|u| *u == prev.features);
+            && posted.features.as_ref().is_none_or(|u| *u == prev.features)
+            && posted.candidate.is_none_or(|c| Some(c) == prev.candidate);
         if !same {
             let verdict = prev.verdict.map_or("none", crate::store::verdict_str);
             return Err(AppError::Conflict(format!(
@@ -360,7 +563,28 @@ impl Session {
             }
             _ => {}
         }
-        let n_states = self.learner.mdp().n_states();
+        if self.is_pool() {
+            return self.tell_pool(posted);
+        }
+        if posted.candidate.is_some() {
+            return Err(AppError::Invalid(format!(
+                "`candidate`: only pool sessions have candidates; this session's world is {}: post `states` or `features`",
+                self.spec.kind()
+            )));
+        }
+        self.tell_tabular(posted)
+    }
+
+    fn tell_tabular(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        let Engine::Tabular { learner, .. } = &self.engine else {
+            return Err(AppError::Internal("not a tabular session".into()));
+        };
+        let (n_states, horizon, dim) = (
+            learner.mdp().n_states(),
+            learner.settings().horizon,
+            learner.mdp().dim(),
+        );
         let mut poses = None;
         let (states, features, shown_ms) = match (posted.states, posted.features) {
             (Some(_), Some(_)) => {
@@ -374,7 +598,6 @@ impl Session {
                         "`states` is empty: a trajectory visits at least one state".into(),
                     ));
                 }
-                let horizon = self.learner.settings().horizon;
                 if states.len() > horizon {
                     return Err(AppError::Invalid(format!(
                         "`states` has {} states, more than this session's horizon of {horizon}",
@@ -387,11 +610,10 @@ impl Session {
                         states[i]
                     )));
                 }
-                let u = self.learner.features(&states)?;
+                let u = self.learner()?.features(&states)?;
                 (Some(states), u, None)
             }
             (None, Some(u)) => {
-                let dim = self.learner.mdp().dim();
                 if u.len() != dim {
                     return Err(AppError::Invalid(format!(
                         "`features` has {} numbers, the MDP's features have {dim}",
@@ -435,7 +657,9 @@ impl Session {
             });
         }
         if let Some(ready) = self.take_speculation(&features, posted.verdict) {
-            self.learner = ready.learner;
+            if let Engine::Tabular { learner, .. } = &mut self.engine {
+                *learner = ready.learner;
+            }
             self.next = Some(Next {
                 shown_ms: now_ms(),
                 ..ready.next
@@ -446,7 +670,12 @@ impl Session {
         } else {
             self.used_speculation = false;
             let clock = Instant::now();
-            let report = self.learner.tell(&features, posted.verdict)?;
+            let report = match &mut self.engine {
+                Engine::Tabular { learner, .. } => learner.tell(&features, posted.verdict)?,
+                Engine::Pool { .. } => {
+                    return Err(AppError::Internal("not a tabular session".into()));
+                }
+            };
             self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
             self.last_update = report;
         }
@@ -459,9 +688,129 @@ impl Session {
             idempotency_key: posted.idempotency_key,
             shown_ms,
             recorded_ms: now_ms(),
+            candidate: None,
         };
         self.demos.push(row.clone());
         Ok(row)
+    }
+
+    fn tell_pool(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        let learner = self.pool_learner()?;
+        let (n, dim) = (learner.pool().len(), learner.pool().dim());
+        let (features, candidate, shown_ms) = match (
+            posted.states,
+            posted.features,
+            posted.candidate,
+        ) {
+            (Some(_), _, _) => {
+                return Err(AppError::Invalid(
+                    "`states`: a pool session has no model states; post `candidate` (an index into the pool), `features`, or neither (the candidate of /next)".into(),
+                ));
+            }
+            (None, Some(_), Some(_)) => {
+                return Err(AppError::BadRequest(
+                    "give either `candidate` or `features`, not both".into(),
+                ));
+            }
+            (None, Some(u), None) => {
+                if u.len() != dim {
+                    return Err(AppError::Invalid(format!(
+                        "`features` has {} numbers, the pool's candidates have D = {dim}",
+                        u.len()
+                    )));
+                }
+                if let Some(i) = u
+                    .iter()
+                    .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
+                {
+                    return Err(AppError::Invalid(format!(
+                        "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
+                        u[i]
+                    )));
+                }
+                (u, None, None)
+            }
+            (None, None, Some(c)) => {
+                if c >= n {
+                    return Err(AppError::Invalid(format!(
+                        "`candidate` = {c} is not a candidate: the pool has {n} (indices 0 to {})",
+                        n - 1
+                    )));
+                }
+                let shown = self
+                    .pool_next
+                    .as_ref()
+                    .filter(|p| p.step == step && p.candidate.index == c)
+                    .map(|p| p.shown_ms);
+                (learner.pool().row(c).to_vec(), Some(c), shown)
+            }
+            (None, None, None) => {
+                let next = self.pool_pending()?;
+                (
+                    next.candidate.features.clone(),
+                    Some(next.candidate.index),
+                    Some(next.shown_ms),
+                )
+            }
+        };
+        let Engine::Pool { learner, .. } = &mut self.engine else {
+            return Err(AppError::Internal("not a pool session".into()));
+        };
+        let clock = Instant::now();
+        let report = match candidate {
+            Some(c) => learner.tell(c, posted.verdict)?,
+            None => learner.tell_features(&features, posted.verdict)?,
+        };
+        self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
+        self.last_update = report;
+        self.used_speculation = false;
+        let row = DemoRow {
+            step,
+            states: None,
+            poses: None,
+            features,
+            verdict: posted.verdict,
+            idempotency_key: posted.idempotency_key,
+            shown_ms,
+            recorded_ms: now_ms(),
+            candidate,
+        };
+        self.demos.push(row.clone());
+        Ok(row)
+    }
+
+    /// Appends candidates to a pool session's pool (the caller has checked the batch and the
+    /// budget); returns the index of the first new one. The judgments and the posterior are
+    /// untouched; the next question considers the new candidates.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a session that is not over a pool; [`AppError::Invalid`]
+    /// naming the place for candidates the pool refuses (ids used twice, ids or media missing or
+    /// extra); the session is then unchanged.
+    pub fn append(&mut self, batch: Candidates) -> AppResult<usize> {
+        self.pool_learner()?;
+        let Engine::Pool { learner, appended } = &mut self.engine else {
+            return Err(AppError::Internal("not a pool session".into()));
+        };
+        let first = learner
+            .append(&batch.features, batch.ids.clone(), batch.media.clone())
+            .map_err(|e| AppError::Invalid(format!("the candidates are invalid: {e}")))?;
+        appended.push(batch);
+        self.pool_next = None;
+        Ok(first)
+    }
+
+    /// Removes the last appended batch (its row could not be stored), rebuilding the pool and
+    /// the learner without it.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the replay fails.
+    pub fn drop_last_batch(&mut self) -> AppResult<()> {
+        if let Engine::Pool { appended, .. } = &mut self.engine {
+            appended.pop();
+        }
+        self.rebuild()
     }
 
     /// Undoes a [`Session::tell`] whose row could not be stored: rebuilds the learner without it.
@@ -506,14 +855,22 @@ impl Session {
 
     fn rebuild(&mut self) -> AppResult<()> {
         self.speculation = None;
-        let learner = replay(
-            &self.row,
-            self.learner.mdp().clone(),
-            *self.learner.settings(),
-            &self.demos,
-        )?;
-        self.last_update = learner.last_update();
-        self.learner = learner;
+        self.pool_next = None;
+        match &mut self.engine {
+            Engine::Tabular { learner, .. } => {
+                *learner = replay(
+                    &self.row,
+                    learner.mdp().clone(),
+                    *learner.settings(),
+                    &self.demos,
+                )?;
+            }
+            Engine::Pool { learner, appended } => {
+                let pool = grown_pool(&self.row, &self.spec, appended)?;
+                *learner = pool_replay(&self.row, pool, *learner.settings(), &self.demos)?;
+            }
+        }
+        self.last_update = self.belief().last_update();
         self.update_ms = None;
         Ok(())
     }
@@ -523,28 +880,40 @@ impl Session {
         if self.demos.is_empty() {
             return None;
         }
-        self.demos.get(self.learner.archive().best)
+        self.demos.get(self.belief().archive().best)
     }
 
-    /// The world.
-    pub fn world(&self) -> &World {
-        &self.world
+    /// The world (`None` for a pool session).
+    pub fn world(&self) -> Option<&World> {
+        match &self.engine {
+            Engine::Tabular { world, .. } => Some(world),
+            Engine::Pool { .. } => None,
+        }
     }
 
     /// Counts of verdicts: (better or worse, can't tell).
     pub fn n_judgments(&self) -> (usize, usize) {
-        let v = &self.learner.archive().verdicts;
+        let v = &self.belief().archive().verdicts;
         let cant = v.iter().filter(|&&v| v == Verdict::CantTell).count();
         (v.len() - cant, cant)
     }
 
     /// The layout to draw the states on: the world's, or one row.
     pub fn layout(&self) -> Layout {
-        let mdp = self.learner.mdp();
-        self.world.layout().unwrap_or_else(|| Layout {
+        let (world, n) = match &self.engine {
+            Engine::Tabular { world, learner } => (world, learner.mdp().n_states()),
+            Engine::Pool { .. } => {
+                return Layout {
+                    rows: 0,
+                    cols: 0,
+                    cells: Vec::new(),
+                };
+            }
+        };
+        world.layout().unwrap_or_else(|| Layout {
             rows: 1,
-            cols: mdp.n_states(),
-            cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),
+            cols: n,
+            cells: (0..n).map(|s| (0, s)).collect(),
         })
     }
 }
@@ -613,11 +982,11 @@ mod tests {
     fn a_judgment_out_of_turn_changes_nothing() {
         let mut s = session();
         s.tell(posted(0, None)).unwrap();
-        let before = s.learner().posterior_mean();
+        let before = s.learner().unwrap().posterior_mean();
         conflict(s.tell(posted(2, Some(Verdict::Better))), "out of turn");
         conflict(s.tell(posted(0, None)), "out of turn");
         assert_eq!(s.step(), 1);
-        assert_eq!(s.learner().posterior_mean(), before);
+        assert_eq!(s.learner().unwrap().posterior_mean(), before);
     }
 
     #[test]
@@ -626,14 +995,14 @@ mod tests {
         conflict(s.undo(0), "nothing to undo");
         s.tell(posted(0, None)).unwrap();
         conflict(s.undo(0), "nothing to undo");
-        let after_baseline = s.learner().posterior_mean();
+        let after_baseline = s.learner().unwrap().posterior_mean();
         s.tell(posted(1, Some(Verdict::Better))).unwrap();
         s.tell(posted(2, Some(Verdict::Worse))).unwrap();
         conflict(s.undo(1), "not 1");
         assert_eq!(s.undo(2).unwrap(), 2);
         conflict(s.undo(2), "not 2");
         assert_eq!(s.undo(1).unwrap(), 1);
-        assert_eq!(s.learner().posterior_mean(), after_baseline);
+        assert_eq!(s.learner().unwrap().posterior_mean(), after_baseline);
     }
 
     #[test]

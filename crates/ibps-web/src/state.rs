@@ -161,10 +161,11 @@ impl AppState {
                     None => self.store()?,
                 };
                 let row = store.session(id)?;
-                (row, store.demos(id))
+                let demos = store.demos(id).and_then(|d| Ok((d, store.candidates(id)?)));
+                (row, demos)
             };
             let rebuilt = match (row, demos) {
-                (Some(row), Ok(demos)) => Session::restore(row, demos),
+                (Some(row), Ok((demos, appended))) => Session::restore(row, demos, &appended),
                 (None, _) => {
                     return Err(AppError::NotFound(format!(
                         "no session `{id}` on this server"

@@ -15,9 +15,12 @@ use rusqlite::{Connection, OptionalExtension, params};
 
 use crate::error::{AppError, AppResult};
 
-/// The schema; `user_version` 2. A session's environment (an uploaded MDP can take tens of
+/// The schema; `user_version` 3. A session's environment (an uploaded MDP can take tens of
 /// megabytes) has its own table, and its kind a column: the listing, the start and the checks read
 /// the `sessions` rows and an index of the demonstrations' verdicts, never an MDP or a feature blob.
+/// A pool session's demonstrations name the candidate shown (`candidate`), and the candidates it
+/// was given after its creation are stored batch by batch (`candidates`, an `ibps-pool/1`-shaped
+/// JSON of `features` with their `ids` and `media`), so a restored pool is the grown pool.
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS sessions (
     id          TEXT PRIMARY KEY,
@@ -42,11 +45,18 @@ CREATE TABLE IF NOT EXISTS demonstrations (
     idempotency_key TEXT,
     shown_ms        INTEGER,
     recorded_ms     INTEGER NOT NULL,
+    candidate       INTEGER,
     PRIMARY KEY (session_id, step),
     UNIQUE (session_id, idempotency_key)
 );
 CREATE INDEX IF NOT EXISTS demonstrations_verdicts ON demonstrations (session_id, verdict);
-PRAGMA user_version = 2;
+CREATE TABLE IF NOT EXISTS candidates (
+    session_id  TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    batch       INTEGER NOT NULL,
+    body        TEXT NOT NULL,
+    PRIMARY KEY (session_id, batch)
+);
+PRAGMA user_version = 3;
 ";
 
 /// From `user_version` 1 (the environment inside the `sessions` row) to 2, in one transaction.
@@ -63,6 +73,21 @@ UPDATE sessions SET kind = COALESCE(
 ALTER TABLE sessions DROP COLUMN environment;
 CREATE INDEX demonstrations_verdicts ON demonstrations (session_id, verdict);
 PRAGMA user_version = 2;
+COMMIT;
+";
+
+/// From `user_version` 2 to 3 (pool sessions: the candidate of a demonstration, the appended
+/// candidates), in one transaction.
+const MIGRATE_2_TO_3: &str = "
+BEGIN;
+ALTER TABLE demonstrations ADD COLUMN candidate INTEGER;
+CREATE TABLE candidates (
+    session_id  TEXT NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+    batch       INTEGER NOT NULL,
+    body        TEXT NOT NULL,
+    PRIMARY KEY (session_id, batch)
+);
+PRAGMA user_version = 3;
 COMMIT;
 ";
 
@@ -115,6 +140,8 @@ pub struct DemoRow {
     pub shown_ms: Option<i64>,
     /// When the verdict was recorded, milliseconds since the Unix epoch.
     pub recorded_ms: i64,
+    /// The pool candidate shown (pool sessions; `None` for a behaviour told by its features).
+    pub candidate: Option<usize>,
 }
 
 /// A session as listed: its row's public part and counts of its demonstrations.
@@ -185,7 +212,8 @@ impl Store {
     }
 
     /// Refuses a database that is not ibps's: one with tables of its own, or another
-    /// `user_version` than 1 (migrated to 2 on open) or 2. An empty file (or a new one) is fine.
+    /// `user_version` than 1 or 2 (migrated to 3 on open) or 3. An empty file (or a new one) is
+    /// fine.
     fn check_ours(conn: &Connection) -> AppResult<()> {
         let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
         let mut st = conn.prepare(
@@ -197,10 +225,10 @@ impl Store {
         if tables.is_empty() && version == 0 {
             return Ok(());
         }
-        let ours = (version == 1 || version == 2)
-            && tables
-                .iter()
-                .all(|t| t == "sessions" || t == "demonstrations" || t == "environments");
+        let ours = (1..=3).contains(&version)
+            && tables.iter().all(|t| {
+                t == "sessions" || t == "demonstrations" || t == "environments" || t == "candidates"
+            });
         if ours {
             return Ok(());
         }
@@ -252,6 +280,11 @@ impl Store {
         let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
         if version == 1 {
             conn.execute_batch(MIGRATE_1_TO_2).inspect_err(|_| {
+                let _ = conn.execute_batch("ROLLBACK");
+            })?;
+        }
+        if version == 1 || version == 2 {
+            conn.execute_batch(MIGRATE_2_TO_3).inspect_err(|_| {
                 let _ = conn.execute_batch("ROLLBACK");
             })?;
         }
@@ -374,8 +407,8 @@ impl Store {
         self.conn
             .execute(
                 "INSERT INTO demonstrations
-                 (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                 (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 params![
                     session,
                     d.step as i64,
@@ -385,7 +418,8 @@ impl Store {
                     d.verdict.map(verdict_str),
                     d.idempotency_key,
                     d.shown_ms,
-                    d.recorded_ms
+                    d.recorded_ms,
+                    d.candidate.map(|c| c as i64)
                 ],
             )
             .map_err(|e| self.write_error(e))?;
@@ -527,7 +561,7 @@ impl Store {
     /// [`AppError::Internal`] if SQLite fails or a row is corrupt.
     pub fn demos(&self, session: &str) -> AppResult<Vec<DemoRow>> {
         let mut st = self.conn.prepare(
-            "SELECT step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms
+            "SELECT step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate
              FROM demonstrations WHERE session_id = ?1 ORDER BY step",
         )?;
         let mut rows = st.query(params![session])?;
@@ -560,9 +594,45 @@ impl Store {
                 idempotency_key: r.get(5)?,
                 shown_ms: r.get(6)?,
                 recorded_ms: r.get(7)?,
+                candidate: r.get::<_, Option<i64>>(8)?.map(|c| c as usize),
             });
         }
         Ok(out)
+    }
+
+    /// Durably records a batch of candidates appended to a pool session (`body`: their JSON);
+    /// returns the batch's number.
+    ///
+    /// # Errors
+    /// [`AppError::StorageFull`] at the database's cap or on a full disk; [`AppError::Internal`]
+    /// if SQLite fails.
+    pub fn insert_candidates(&self, session: &str, body: &str) -> AppResult<usize> {
+        let batch: i64 = self.conn.query_row(
+            "SELECT COALESCE(MAX(batch) + 1, 0) FROM candidates WHERE session_id = ?1",
+            params![session],
+            |r| r.get(0),
+        )?;
+        self.conn
+            .execute(
+                "INSERT INTO candidates (session_id, batch, body) VALUES (?1, ?2, ?3)",
+                params![session, batch, body],
+            )
+            .map_err(|e| self.write_error(e))?;
+        Ok(batch as usize)
+    }
+
+    /// The batches of candidates appended to a pool session, in order (their JSON).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn candidates(&self, session: &str) -> AppResult<Vec<String>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT body FROM candidates WHERE session_id = ?1 ORDER BY batch")?;
+        let rows = st
+            .query_map(params![session], |r| r.get(0))?
+            .collect::<Result<Vec<String>, _>>()?;
+        Ok(rows)
     }
 }
 
@@ -601,6 +671,7 @@ mod tests {
             idempotency_key: None,
             shown_ms: None,
             recorded_ms: 2,
+            candidate: None,
         };
         let e = store.insert_demo("a", &big).unwrap_err();
         assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);
@@ -650,6 +721,7 @@ mod tests {
             idempotency_key: Some("k".into()),
             shown_ms: None,
             recorded_ms: 5,
+            candidate: Some(4),
         };
         store.insert_demo("a", &d).unwrap();
         assert_eq!(store.demos("a").unwrap(), vec![d]);
@@ -685,7 +757,7 @@ mod tests {
             .conn
             .pragma_query_value(None, "user_version", |r| r.get(0))
             .unwrap();
-        assert_eq!(version, 2);
+        assert_eq!(version, 3);
         let row = store.session("a").unwrap().unwrap();
         assert_eq!(row.environment, "{\"kind\":\"gridworld\"}");
         assert_eq!(row.settings, "{}");
@@ -767,6 +839,7 @@ mod tests {
             idempotency_key: None,
             shown_ms: None,
             recorded_ms: 2,
+            candidate: None,
         };
         let e = store.insert_demo("a", &big).unwrap_err();
         assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);

@@ -3,6 +3,7 @@
 
 use ibps::env::reaching::Pose;
 use ibps::env::{ReachingRobot, World, WorldSpec};
+use ibps::pool::{Pool, PoolFile};
 use ibps::rng::{role, stream};
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +31,12 @@ pub enum EnvironmentSpec {
     /// The paper's reaching robot (section 3.1): demonstrations run in the simulator, the
     /// learner plans in a model estimated from it with the session's seed.
     Reaching {},
+    /// A pool of candidate behaviours, an `ibps-pool/1` document (features, and optional ids,
+    /// media and feature names): the learner asks about its candidates ([`ibps::PoolLearner`]).
+    Pool {
+        /// The pool document itself.
+        pool: PoolFile,
+    },
 }
 
 /// One step of a reaching demonstration: the robot's pose (top-down) and what its camera sees.
@@ -48,6 +55,30 @@ impl EnvironmentSpec {
             EnvironmentSpec::Gridworld { .. } => "gridworld",
             EnvironmentSpec::Mdp { .. } => "mdp",
             EnvironmentSpec::Reaching {} => "reaching",
+            EnvironmentSpec::Pool { .. } => "pool",
+        }
+    }
+
+    /// Whether the world is a pool of candidates (taught by a pool learner, not planned in).
+    pub fn is_pool(&self) -> bool {
+        matches!(self, EnvironmentSpec::Pool { .. })
+    }
+
+    /// Validates a pool document with the core's checks and builds the [`Pool`].
+    ///
+    /// # Errors
+    /// [`AppError::Invalid`] naming the place of the document that fails validation (`format`,
+    /// `features[3][1]`, `ids[2]`, ...); [`AppError::Internal`] for a world that is not a pool.
+    pub fn build_pool(&self) -> AppResult<Pool> {
+        match self {
+            EnvironmentSpec::Pool { pool } => pool
+                .clone()
+                .into_pool()
+                .map_err(|e| AppError::Invalid(format!("the pool is invalid: {e}"))),
+            other => Err(AppError::Internal(format!(
+                "a {} world is not a pool",
+                other.kind()
+            ))),
         }
     }
 
@@ -55,7 +86,8 @@ impl EnvironmentSpec {
     /// from the stream `(seed, MODEL)`, so a restored session gets the identical model.
     ///
     /// # Errors
-    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation.
+    /// [`AppError::Invalid`] naming the place of the MDP document that fails validation;
+    /// [`AppError::Internal`] for a pool, which has no model ([`EnvironmentSpec::build_pool`]).
     pub fn build(&self, seed: u64) -> AppResult<World> {
         let spec = match self {
             EnvironmentSpec::Gridworld { size, tiles } => WorldSpec::Gridworld {
@@ -67,6 +99,7 @@ impl EnvironmentSpec {
                     .map_err(|e| AppError::Invalid(format!("the MDP is invalid: {e}")))?,
             ),
             EnvironmentSpec::Reaching {} => WorldSpec::reaching(),
+            EnvironmentSpec::Pool { .. } => WorldSpec::Pool(self.build_pool()?),
         };
         spec.build(&mut stream(seed, &role::MODEL))
             .and_then(ibps::env::Built::into_model)

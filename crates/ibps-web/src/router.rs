@@ -81,8 +81,10 @@ async fn page() -> impl IntoResponse {
         [
             (
                 header::CONTENT_SECURITY_POLICY,
+                // A pool's media (clips and pictures) may live on any web server the person's
+                // browser reaches; scripts, styles and requests stay on this server.
                 HeaderValue::from_static(
-                    "default-src 'self' 'unsafe-inline' data: blob:; frame-ancestors 'none'",
+                    "default-src 'self' 'unsafe-inline' data: blob:; img-src 'self' data: blob: http: https:; media-src 'self' data: blob: http: https:; frame-ancestors 'none'",
                 ),
             ),
             (header::CACHE_CONTROL, HeaderValue::from_static("no-store")),

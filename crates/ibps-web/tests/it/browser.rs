@@ -636,3 +636,180 @@ async fn keyboard_only_teaching_from_the_first_screen_to_a_judgment_on_a_narrow_
     );
     c.close().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_teaches_over_an_uploaded_pool_seeing_each_candidate_from_its_media() {
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.goto(&url).await.unwrap();
+    // The page's choice of how to show a candidate.
+    let kinds = js(
+        &c,
+        "return [mediaKind('clips/a.mp4'), mediaKind('https://x.example/b.WEBM?t=3'), mediaKind('c.gif'), \
+         mediaKind('d.png'), mediaKind([[0, 0], [1, 1]]), mediaKind(undefined), mediaKind([])];",
+    )
+    .await;
+    assert_eq!(
+        kinds,
+        json!(["video", "video", "image", "image", "path", "none", "none"])
+    );
+    // A pool of 8 candidates: a picture, a clip and paths (data: URLs, so nothing leaves the
+    // machine).
+    let svg = "data:image/svg+xml,%3Csvg xmlns='http://www.w3.org/2000/svg' viewBox='0 0 10 10'%3E%3Ccircle cx='5' cy='5' r='4' fill='%232f6fde'/%3E%3C/svg%3E";
+    let media: Vec<Value> = (0..8)
+        .map(|k| match k {
+            0 => json!(svg),
+            1 => json!("data:video/webm;base64,AAAA#clip.webm"),
+            _ => {
+                let r = k as f64 / 8.0;
+                let path: Vec<[f64; 2]> = (0..40)
+                    .map(|i| {
+                        let a = i as f64 / 39.0 * std::f64::consts::PI * r * 2.0;
+                        [a.cos() * (1.0 + r), a.sin() * (1.0 + r) + i as f64 / 40.0]
+                    })
+                    .collect();
+                json!(path)
+            }
+        })
+        .collect();
+    let features: Vec<Value> = (0..8)
+        .map(|k| json!([k as f64 / 8.0, 1.0 - k as f64 / 8.0, (k % 2) as f64]))
+        .collect();
+    let pool = json!({ "format": "ibps-pool/1", "features": features, "media": media,
+                       "feature_names": ["height", "speed", "crashed"] });
+    for (id, v) in [
+        ("particles", "300"),
+        ("restarts", "5"),
+        ("thin", "5"),
+        ("seed", "3"),
+    ] {
+        set(&c, id, v).await;
+    }
+    // Choose the pool world and upload the file (a File put into the input, as a person's pick).
+    c.execute(
+        "const env = document.getElementById('env'); env.value = 'pool'; env.dispatchEvent(new Event('change'));
+         const dt = new DataTransfer();
+         dt.items.add(new File([JSON.stringify(arguments[0])], 'pool.json', { type: 'application/json' }));
+         document.getElementById('pool-file').files = dt.files;",
+        vec![pool],
+    )
+    .await
+    .unwrap();
+    assert!(
+        c.find(Locator::Css("label[for=pool-file]")).await.is_ok(),
+        "the pool file's input is labelled"
+    );
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    ready_to_judge(&c).await;
+    // Each panel shows its candidate as its media says.
+    for which in ["new", "best"] {
+        let shown = js(
+            &c,
+            &format!(
+                "const v = S.view, cand = '{which}' === 'new' ? v.next.candidate : v.best.candidate;
+                 const box = document.getElementById('{which}-media');
+                 const el = box.firstElementChild;
+                 return [mediaKind(cand.media), box.dataset.kind, el ? el.tagName : null,
+                         el && el.tagName === 'VIDEO' ? [el.autoplay, el.loop, el.muted] : null,
+                         document.getElementById('{which}-canvas').style.display,
+                         (el && (el.alt || el.getAttribute('aria-label'))) || document.getElementById('{which}-canvas').getAttribute('aria-label')];"
+            ),
+        )
+        .await;
+        let kind = shown[0].as_str().unwrap();
+        assert_eq!(shown[1], kind, "{which}: {shown}");
+        match kind {
+            "image" => assert_eq!(shown[2], "IMG", "{which}: {shown}"),
+            "video" => {
+                assert_eq!(shown[2], "VIDEO", "{which}: {shown}");
+                assert_eq!(shown[3], json!([true, true, true]), "{which}: {shown}");
+            }
+            _ => {
+                assert_eq!(shown[2], Value::Null, "{which}: {shown}");
+                assert_eq!(shown[4], "", "{which}: the canvas is shown");
+            }
+        }
+        let label = shown[5].as_str().unwrap();
+        assert!(
+            label.contains("candidate") && label.contains("height"),
+            "{label}"
+        );
+    }
+    // The belief: one named bar per feature.
+    let names = js(
+        &c,
+        "return [...document.querySelectorAll('#weights li .wn')].map((e) => e.textContent);",
+    )
+    .await;
+    assert_eq!(names, json!(["height", "speed", "crashed"]));
+    let weights = |c: &Client| {
+        let c = c.clone();
+        async move {
+            js(
+                &c,
+                "return document.getElementById('weights').dataset.weights;",
+            )
+            .await
+        }
+    };
+    let before = weights(&c).await;
+    // Judge from the keyboard: each verdict names the candidate on screen.
+    for k in 0..3 {
+        ready_to_judge(&c).await;
+        press(&c, if k == 1 { "w" } else { "b" }).await;
+        wait_until("the verdict to be recorded", async || {
+            text(&c, "#n-judgments").await == (k + 1).to_string()
+        })
+        .await;
+    }
+    assert_ne!(weights(&c).await, before, "the belief moved");
+    let answer = text(&c, "#pool-answer").await;
+    assert!(answer.starts_with("Its answer now: candidate"), "{answer}");
+    assert_eq!(
+        js(
+            &c,
+            "return document.getElementById('heatmap').style.display;"
+        )
+        .await,
+        "none"
+    );
+    // Every kind of media, whichever candidates the learner chose: an <img> with its text, a
+    // looping muted <video>, and the canvas for a path or for the features as bars.
+    let drawn = js(
+        &c,
+        "const out = [];
+         for (const media of ['pics/a.gif', 'clips/b.mp4', [[0, 0], [1, 2]], undefined]) {
+           const cand = { index: 9, id: 'x', features: [0.5, -0.25, 1], media };
+           showCandidate('new', S.view, cand, poolScale([cand]), 'test');
+           const el = document.getElementById('new-media').firstElementChild;
+           out.push([el ? el.tagName : null, el ? (el.alt || el.getAttribute('aria-label')).startsWith('test: candidate 9 (x)') : null,
+                     el && el.tagName === 'VIDEO' ? el.autoplay && el.loop && el.muted : null,
+                     document.getElementById('new-canvas').style.display]);
+         }
+         render(S.view);
+         return out;",
+    )
+    .await;
+    assert_eq!(
+        drawn,
+        json!([
+            ["IMG", true, null, "none"],
+            ["VIDEO", true, true, "none"],
+            [null, null, null, ""],
+            [null, null, null, ""]
+        ])
+    );
+    std::fs::write(
+        screenshot_path("teach-pool.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
+    c.close().await.unwrap();
+}

@@ -9,8 +9,15 @@ best demonstration so far, and finally fetch the learned policy.
 The expert is either you at the terminal (--ask: answer b, w or c) or, by default, a scripted
 expert who prefers demonstrations that end nearer the upper-right corner.
 
+With --pool FILE (an ibps-pool/1 JSON document) the robot teaches over a pool of candidate
+behaviours instead: it asks which candidate to show, shows it (here: prints it), posts the
+verdict naming the candidate, appends two new candidates half-way (a robot that keeps exploring)
+and finally fetches the best candidate and the weight the learner gives each feature. The
+scripted expert then prefers the candidate of larger <w, u> for the weights of --prefer.
+
     ibps teach --port 8080 &
     python3 examples/robot_client.py --url http://127.0.0.1:8080 --judgments 10
+    python3 examples/robot_client.py --url http://127.0.0.1:8080 --pool pool.json --prefer 1,-1,0.5
 """
 
 import argparse
@@ -65,6 +72,62 @@ def score(states):
     return sum(0.5 ** (abs(s // COLS - GOAL // COLS) + abs(s % COLS - GOAL % COLS)) for s in states)
 
 
+def describe(c):
+    """A pool candidate in one line: index, id, media and features."""
+    media = c.get("media")
+    shown = "" if media is None else f" media {media}" if isinstance(media, str) else f" path of {len(media)} positions"
+    ident = f" ({c['id']})" if "id" in c else ""
+    return f"candidate {c['index']}{ident}{shown} features {[round(x, 3) for x in c['features']]}"
+
+
+def teach_pool(a, base):
+    """The robot's loop over a pool: ask, show, judge, append half-way, get the answer."""
+    with open(a.pool) as f:
+        pool = json.load(f)
+    dim = len(pool["features"][0])
+    prefer = [float(x) for x in a.prefer.split(",")] if a.prefer else [1.0] * dim
+    if len(prefer) != dim:
+        raise SystemExit(f"--prefer has {len(prefer)} weights, the pool's candidates have {dim} features")
+    utility = lambda c: sum(w * x for w, x in zip(prefer, c["features"]))
+    settings = {"particles": a.particles, "thin": 20, "restarts": 20}
+    body = {"name": "robot_client.py", "environment": {"kind": "pool", "pool": pool}, "settings": settings, "seed": a.seed}
+    created = call(base, "POST", "/sessions", body, token=a.token)
+    sid, secret = created["id"], created["secret"]
+    print(f"pool session {sid} over {created['session']['n_candidates']} candidates; its secret: {secret}")
+    best = None
+    for t in range(a.judgments + 1):
+        if t == a.judgments // 2 and t > 0:
+            # Two new behaviours the robot found meanwhile: mixtures of the first two candidates.
+            rows = [[(x + y) / 2 for x, y in zip(pool["features"][0], pool["features"][-1])], pool["features"][0][::-1]]
+            batch = {"features": rows}
+            if "ids" in pool:
+                batch["ids"] = [f"{sid}-new-{k}" for k in range(2)]
+            if "media" in pool:
+                batch["media"] = [pool["media"][0], pool["media"][-1]]
+            r = call(base, "POST", f"/sessions/{sid}/candidates", batch, secret=secret, token=a.token)
+            print(f"appended 2 candidates from index {r['first']}: the pool has {r['n_candidates']}")
+        nxt = call(base, "GET", f"/sessions/{sid}/next", secret=secret, token=a.token)
+        cand = nxt["candidate"]
+        verdict = None
+        if best is not None:
+            if a.ask:
+                ans = input(f"new: {describe(cand)}\nbest so far: {describe(best)}\n[b]etter, [w]orse, [c]an't tell? ")
+                verdict = {"b": "better", "w": "worse"}.get(ans.strip()[:1].lower(), "cant_tell")
+            else:
+                verdict = "better" if utility(cand) > utility(best) else "worse"
+        body = {"step": nxt["step"], "verdict": verdict, "candidate": cand["index"], "idempotency_key": f"{sid}-{nxt['step']}"}
+        r = call(base, "POST", f"/sessions/{sid}/demonstrations", body, secret=secret, token=a.token)
+        if verdict in (None, "better"):
+            best = cand
+        b = r["session"]["belief"]
+        print(f"step {t:3d}: {verdict or 'baseline':9s} judgments {b['n_judgments']:3d}  ESS {b['ess']:8.1f}  {describe(cand)}")
+    answer = call(base, "GET", f"/sessions/{sid}/best", secret=secret, token=a.token)
+    names = answer.get("feature_names") or [f"feature {j + 1}" for j in range(dim)]
+    print(f"best candidate: {describe(answer['candidate'])}")
+    print("weights: " + ", ".join(f"{n} {w:+.2f}" for n, w in zip(names, answer["posterior_mean"])))
+    return 0
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--url", default="http://127.0.0.1:8080")
@@ -73,8 +136,12 @@ def main():
     p.add_argument("--particles", type=int, default=2000)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--ask", action="store_true", help="ask a person at the terminal for each verdict")
+    p.add_argument("--pool", help="teach over the candidates of this ibps-pool/1 JSON file")
+    p.add_argument("--prefer", help="with --pool: the scripted expert's weights, one per feature, comma-separated (default: all 1)")
     a = p.parse_args()
     base, rng = a.url.rstrip("/") + "/api", random.Random(a.seed)
+    if a.pool:
+        return teach_pool(a, base)
 
     settings = {"particles": a.particles, "thin": 20, "restarts": 20, "horizon": 60}
     created = call(base, "POST", "/sessions", {"name": "robot_client.py", "settings": settings, "seed": a.seed}, token=a.token)

@@ -179,6 +179,46 @@ fn the_example_robot_client_plays_a_session() {
     assert!(stdout.contains("learned policy"), "{stdout}");
 }
 
+#[test]
+fn the_example_robot_client_teaches_over_a_pool() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, http) = start(&dir.path().join("pool.db"));
+    let pool = dir.path().join("pool.json");
+    let features: Vec<Value> = (0..30)
+        .map(|c| json!([c as f64 / 30.0, ((c * 7) % 11) as f64 / 11.0]))
+        .collect();
+    let ids: Vec<String> = (0..30).map(|c| format!("run-{c}")).collect();
+    let doc = json!({ "format": "ibps-pool/1", "features": features, "ids": ids,
+                      "feature_names": ["height", "energy"] });
+    std::fs::write(&pool, doc.to_string()).unwrap();
+    let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/robot_client.py");
+    let out = Command::new("python3")
+        .arg(client)
+        .args([
+            "--url",
+            &format!("http://{}", http.addr),
+            "--judgments",
+            "6",
+        ])
+        .args(["--particles", "300", "--prefer", "1,-0.5", "--pool"])
+        .arg(&pool)
+        .output()
+        .expect("python3 runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("judgments   6"), "{stdout}");
+    assert!(
+        stdout.contains("appended 2 candidates from index 30"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("best candidate: candidate"), "{stdout}");
+    assert!(stdout.contains("weights: height"), "{stdout}");
+}
+
 /// User plus system CPU time of a process, in clock ticks (fields 14 and 15 of /proc/PID/stat).
 fn cpu_ticks(pid: u32) -> u64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).expect("/proc is readable");

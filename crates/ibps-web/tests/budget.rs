@@ -98,4 +98,71 @@ fn the_budget_bounds_the_measured_peak() {
         measured >= 40_000 * 26 * 8,
         "measured only {measured} bytes"
     );
+
+    // A pool session (in the same test: nothing else allocates meanwhile): 50,000 candidates of
+    // D = 20, the document parsed before the measurement as the request's body is.
+    let rows: Vec<Vec<f64>> = (0..50_000)
+        .map(|c| {
+            (0..20)
+                .map(|j| ((c * 31 + j * 7) % 97) as f64 / 97.0)
+                .collect()
+        })
+        .collect();
+    let doc = serde_json::json!({ "format": "ibps-pool/1", "features": rows }).to_string();
+    drop(rows);
+    let spec: EnvironmentSpec =
+        serde_json::from_str(&format!("{{\"kind\":\"pool\",\"pool\":{doc}}}")).unwrap();
+    drop(doc);
+    let row = SessionRow {
+        id: "p".into(),
+        secret: "s".into(),
+        name: String::new(),
+        created_ms: 0,
+        seed: 6,
+        environment: String::new(),
+        settings: String::new(),
+    };
+    let mut estimate = 0;
+    let measured = peak_growth(|| {
+        let mut s = Session::create_pool(row, spec, settings, &Limits::default(), |bytes| {
+            estimate = bytes;
+            Ok(())
+        })
+        .unwrap();
+        s.tell(Posted {
+            step: 0,
+            ..Posted::default()
+        })
+        .unwrap();
+        for (step, verdict) in (1..6).zip([
+            Verdict::Better,
+            Verdict::Worse,
+            Verdict::Better,
+            Verdict::Better,
+            Verdict::Worse,
+        ]) {
+            s.pool_pending().unwrap();
+            s.tell(Posted {
+                step,
+                verdict: Some(verdict),
+                ..Posted::default()
+            })
+            .unwrap();
+        }
+        s.pool_pending().unwrap();
+    });
+    eprintln!(
+        "pool session: measured peak growth {:.1} MiB; estimate {:.1} MiB",
+        measured as f64 / 1048576.0,
+        estimate as f64 / 1048576.0
+    );
+    assert!(
+        measured <= estimate,
+        "the pool session's requests peaked at {measured} bytes above the estimate {estimate}"
+    );
+    // It sees the session: the pool's rows and their blocked copy are 2 x 50,000 x 20 numbers.
+    assert!(
+        measured >= 2 * 50_000 * 20 * 8,
+        "measured only {measured} bytes"
+    );
 }

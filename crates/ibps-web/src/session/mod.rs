@@ -13,15 +13,18 @@ use std::time::Instant;
 use ibps::World;
 use ibps::belief::Belief;
 use ibps::mdp::Layout;
-use ibps::pool::{PoolDemo, PoolLearner};
+use ibps::pool::PoolLearner;
 use ibps::posterior::UpdateReport;
 use ibps::{Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
+mod pool;
+use pool::{grown_pool, pool_replay};
+
 pub use crate::fault::Fault;
 pub use crate::limits::Limits;
-use crate::pool::{Candidates, PoolNext, render_pool_next};
+use crate::pool::{Candidates, PoolNext};
 pub use crate::render::{Next, now_ms, render_next};
 use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
@@ -102,50 +105,6 @@ pub struct Session {
     fault: Option<Fault>,
 }
 
-fn pool_replay(
-    row: &SessionRow,
-    pool: ibps::Pool,
-    settings: Settings,
-    demos: &[DemoRow],
-) -> AppResult<PoolLearner> {
-    let history: Vec<PoolDemo> = demos
-        .iter()
-        .map(|d| PoolDemo {
-            candidate: d.candidate,
-            features: d.features.clone(),
-            verdict: d.verdict,
-        })
-        .collect();
-    PoolLearner::replay(pool, settings, row.seed, &history).map_err(|e| {
-        AppError::Internal(format!(
-            "session {}: replaying its archive failed: {e}",
-            row.id
-        ))
-    })
-}
-
-/// The session's pool as it is now: the created one with the appended batches.
-fn grown_pool(
-    row: &SessionRow,
-    spec: &EnvironmentSpec,
-    appended: &[Candidates],
-) -> AppResult<ibps::Pool> {
-    let mut pool = spec
-        .build_pool()
-        .map_err(|e| AppError::Internal(format!("session {}: stored pool: {e}", row.id)))?;
-    for (k, batch) in appended.iter().enumerate() {
-        let rows: Vec<Vec<f64>> = batch.features.clone();
-        pool.append(&rows, batch.ids.clone(), batch.media.clone())
-            .map_err(|e| {
-                AppError::Internal(format!(
-                    "session {}: stored candidates, batch {k}: {e}",
-                    row.id
-                ))
-            })?;
-    }
-    Ok(pool)
-}
-
 fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
     let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
         .iter()
@@ -183,43 +142,6 @@ impl Session {
             engine: Engine::Tabular {
                 world: Arc::new(world),
                 learner,
-            },
-            demos: Vec::new(),
-            next: None,
-            pool_next: None,
-            update_ms: None,
-            last_update: None,
-            speculation: None,
-            used_speculation: false,
-            fault: None,
-        })
-    }
-
-    /// A new pool session (not yet stored): the pool document validated by the core's parser,
-    /// the settings checked against `limits`, and `fits` asked, with the session's estimated
-    /// bytes ([`crate::pool::pool_bytes`]), before the learner's particles are drawn.
-    ///
-    /// # Errors
-    /// [`AppError::Invalid`] for an invalid pool (naming the place) or settings; what `fits`
-    /// returns.
-    pub fn create_pool(
-        row: SessionRow,
-        spec: EnvironmentSpec,
-        settings: Settings,
-        limits: &Limits,
-        fits: impl FnOnce(usize) -> AppResult<()>,
-    ) -> AppResult<Self> {
-        let pool = spec.build_pool()?;
-        limits.check_pool(&settings, pool.len(), pool.dim())?;
-        fits(crate::pool::bytes_of(&settings, &pool, 0))?;
-        let learner = PoolLearner::new(pool, settings, row.seed)
-            .map_err(|e| AppError::Invalid(e.to_string()))?;
-        Ok(Session {
-            row,
-            spec,
-            engine: Engine::Pool {
-                learner,
-                appended: Vec::new(),
             },
             demos: Vec::new(),
             next: None,
@@ -284,7 +206,7 @@ impl Session {
                 .iter()
                 .enumerate()
                 .map(|(k, b)| {
-                    serde_json::from_str(b).map_err(|e| bad(&format!("candidates, batch {k},"), e))
+                    serde_json::from_str(b).map_err(|e| bad(&format!("candidates (batch {k})"), e))
                 })
                 .collect::<AppResult<Vec<Candidates>>>()?;
             let pool = grown_pool(&row, &spec, &appended)?;
@@ -421,21 +343,6 @@ impl Session {
             self.next = Some(next);
         }
         Ok(self.next.as_ref().expect("just computed"))
-    }
-
-    /// The candidate a pool session waits for, computed once per step (and again after
-    /// candidates were appended, which the next question considers).
-    ///
-    /// # Errors
-    /// [`AppError::Conflict`] for a session that is not over a pool; [`AppError::Internal`] if
-    /// the learner fails to choose.
-    pub fn pool_pending(&mut self) -> AppResult<&PoolNext> {
-        let step = self.step();
-        if self.pool_next.as_ref().is_none_or(|n| n.step != step) {
-            let next = render_pool_next(self.pool_learner()?)?;
-            self.pool_next = Some(next);
-        }
-        Ok(self.pool_next.as_ref().expect("just computed"))
     }
 
     /// Queues on `pool` the learner after each possible verdict on the pending demonstration, and
@@ -692,125 +599,6 @@ impl Session {
         };
         self.demos.push(row.clone());
         Ok(row)
-    }
-
-    fn tell_pool(&mut self, posted: Posted) -> AppResult<DemoRow> {
-        let step = self.step();
-        let learner = self.pool_learner()?;
-        let (n, dim) = (learner.pool().len(), learner.pool().dim());
-        let (features, candidate, shown_ms) = match (
-            posted.states,
-            posted.features,
-            posted.candidate,
-        ) {
-            (Some(_), _, _) => {
-                return Err(AppError::Invalid(
-                    "`states`: a pool session has no model states; post `candidate` (an index into the pool), `features`, or neither (the candidate of /next)".into(),
-                ));
-            }
-            (None, Some(_), Some(_)) => {
-                return Err(AppError::BadRequest(
-                    "give either `candidate` or `features`, not both".into(),
-                ));
-            }
-            (None, Some(u), None) => {
-                if u.len() != dim {
-                    return Err(AppError::Invalid(format!(
-                        "`features` has {} numbers, the pool's candidates have D = {dim}",
-                        u.len()
-                    )));
-                }
-                if let Some(i) = u
-                    .iter()
-                    .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
-                {
-                    return Err(AppError::Invalid(format!(
-                        "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
-                        u[i]
-                    )));
-                }
-                (u, None, None)
-            }
-            (None, None, Some(c)) => {
-                if c >= n {
-                    return Err(AppError::Invalid(format!(
-                        "`candidate` = {c} is not a candidate: the pool has {n} (indices 0 to {})",
-                        n - 1
-                    )));
-                }
-                let shown = self
-                    .pool_next
-                    .as_ref()
-                    .filter(|p| p.step == step && p.candidate.index == c)
-                    .map(|p| p.shown_ms);
-                (learner.pool().row(c).to_vec(), Some(c), shown)
-            }
-            (None, None, None) => {
-                let next = self.pool_pending()?;
-                (
-                    next.candidate.features.clone(),
-                    Some(next.candidate.index),
-                    Some(next.shown_ms),
-                )
-            }
-        };
-        let Engine::Pool { learner, .. } = &mut self.engine else {
-            return Err(AppError::Internal("not a pool session".into()));
-        };
-        let clock = Instant::now();
-        let report = match candidate {
-            Some(c) => learner.tell(c, posted.verdict)?,
-            None => learner.tell_features(&features, posted.verdict)?,
-        };
-        self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
-        self.last_update = report;
-        self.used_speculation = false;
-        let row = DemoRow {
-            step,
-            states: None,
-            poses: None,
-            features,
-            verdict: posted.verdict,
-            idempotency_key: posted.idempotency_key,
-            shown_ms,
-            recorded_ms: now_ms(),
-            candidate,
-        };
-        self.demos.push(row.clone());
-        Ok(row)
-    }
-
-    /// Appends candidates to a pool session's pool (the caller has checked the batch and the
-    /// budget); returns the index of the first new one. The judgments and the posterior are
-    /// untouched; the next question considers the new candidates.
-    ///
-    /// # Errors
-    /// [`AppError::Conflict`] for a session that is not over a pool; [`AppError::Invalid`]
-    /// naming the place for candidates the pool refuses (ids used twice, ids or media missing or
-    /// extra); the session is then unchanged.
-    pub fn append(&mut self, batch: Candidates) -> AppResult<usize> {
-        self.pool_learner()?;
-        let Engine::Pool { learner, appended } = &mut self.engine else {
-            return Err(AppError::Internal("not a pool session".into()));
-        };
-        let first = learner
-            .append(&batch.features, batch.ids.clone(), batch.media.clone())
-            .map_err(|e| AppError::Invalid(format!("the candidates are invalid: {e}")))?;
-        appended.push(batch);
-        self.pool_next = None;
-        Ok(first)
-    }
-
-    /// Removes the last appended batch (its row could not be stored), rebuilding the pool and
-    /// the learner without it.
-    ///
-    /// # Errors
-    /// [`AppError::Internal`] if the replay fails.
-    pub fn drop_last_batch(&mut self) -> AppResult<()> {
-        if let Engine::Pool { appended, .. } = &mut self.engine {
-            appended.pop();
-        }
-        self.rebuild()
     }
 
     /// Undoes a [`Session::tell`] whose row could not be stored: rebuilds the learner without it.

@@ -154,7 +154,10 @@ pub struct CreateSession {
     #[serde(default)]
     pub name: Option<String>,
     /// The world (default: the grid world).
-    #[serde(default = "default_env")]
+    #[serde(
+        default = "default_env",
+        deserialize_with = "EnvironmentSpec::deserialize_streamed"
+    )]
     pub environment: EnvironmentSpec,
     /// The learner's settings; omitted fields take the paper's values. `agent_noise` may also be
     /// written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
@@ -493,9 +496,10 @@ pub async fn create(
         };
         let speculate = state.config().speculate;
         let registry = state.registry();
+        let (id, secret) = (row.id.clone(), row.secret.clone());
         let mut session = if req.environment.is_pool() {
             Session::create_pool(
-                row.clone(),
+                row,
                 req.environment,
                 req.settings,
                 &state.limits(),
@@ -503,7 +507,7 @@ pub async fn create(
             )?
         } else {
             Session::create(
-                row.clone(),
+                row,
                 req.environment,
                 req.settings,
                 &state.limits(),
@@ -514,7 +518,7 @@ pub async fn create(
         };
         let v = view(&mut session, None)?;
         state.insert(session)?;
-        let body = json!({ "id": row.id, "secret": row.secret, "session": v });
+        let body = json!({ "id": id, "secret": secret, "session": v });
         Ok((StatusCode::CREATED, Json(body)).into_response())
     })
     .await

@@ -261,7 +261,7 @@ impl Registry {
         let b = self.budget;
         if bytes > b.max_bytes {
             return Err(AppError::Invalid(format!(
-                "this session would need about {} of memory, above this server's budget of {}: use fewer particles (or a smaller MDP)",
+                "this session would need about {} of memory, above this server's budget of {}: use fewer particles (or a smaller MDP or pool)",
                 mib(bytes),
                 mib(b.max_bytes)
             )));

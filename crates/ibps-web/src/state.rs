@@ -11,7 +11,7 @@ use crate::lock::relock;
 use crate::registry::{Cell, Registry};
 use crate::session::Session;
 use crate::speculate::Speculator;
-use crate::store::Store;
+use crate::store::{SessionRow, Store};
 
 #[derive(Debug)]
 struct Inner {
@@ -196,7 +196,11 @@ impl AppState {
     pub fn insert(&self, mut session: Session) -> AppResult<()> {
         session.inject(self.config().fault_for(&session.row().name));
         self.check_room()?;
-        let row = session.row().clone();
+        // The environment's text is stored, not kept: the live session has it parsed.
+        let row = SessionRow {
+            environment: session.take_environment(),
+            ..session.row().clone()
+        };
         let bytes = session.bytes(self.config().speculate);
         self.inner.registry.insert_live(session, bytes)?;
         if let Err(e) = self.store()?.insert_session(&row) {

@@ -48,7 +48,54 @@ pub struct Frame {
     pub pixels: Vec<(usize, usize)>,
 }
 
+/// A pool environment as read from JSON: the document is read straight from the text (its
+/// rows checked while they are read, [`ibps::pool::file::Rows`]), never buffered first as the
+/// tagged enum's generic content would be.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoolEnvironment {
+    #[allow(dead_code)]
+    kind: String,
+    pool: PoolFile,
+}
+
+/// The `kind` of an environment, the other fields skipped unread.
+#[derive(Deserialize)]
+struct Kind {
+    kind: Option<String>,
+}
+
 impl EnvironmentSpec {
+    /// Reads an environment from JSON. A pool is read straight into its document: the generic
+    /// reading of a tagged enum first buffers the whole value (tens of bytes per number, far more
+    /// than the pool itself), so a pool's `kind` is looked up first.
+    ///
+    /// # Errors
+    /// The message of the first problem, with its path (`pool.features[3]: ...`).
+    pub fn from_json(text: &str) -> Result<EnvironmentSpec, String> {
+        let pool =
+            serde_json::from_str::<Kind>(text).is_ok_and(|k| k.kind.as_deref() == Some("pool"));
+        if pool {
+            let read: PoolEnvironment =
+                serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(text))
+                    .map_err(|e| e.to_string())?;
+            return Ok(EnvironmentSpec::Pool { pool: read.pool });
+        }
+        serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(text))
+            .map_err(|e| e.to_string())
+    }
+
+    /// [`EnvironmentSpec::from_json`] as a field's deserializer (the request's `environment`).
+    ///
+    /// # Errors
+    /// As [`EnvironmentSpec::from_json`].
+    pub fn deserialize_streamed<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> Result<EnvironmentSpec, D::Error> {
+        let raw = Box::<serde_json::value::RawValue>::deserialize(d)?;
+        EnvironmentSpec::from_json(raw.get()).map_err(serde::de::Error::custom)
+    }
+
     /// The environment's kind, as in the JSON.
     pub fn kind(&self) -> &'static str {
         match self {

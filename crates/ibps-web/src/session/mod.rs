@@ -187,12 +187,19 @@ impl Session {
     ///
     /// # Errors
     /// [`AppError::Internal`] when the stored rows do not replay.
-    pub fn restore(row: SessionRow, demos: Vec<DemoRow>, appended: &[String]) -> AppResult<Self> {
+    pub fn restore(
+        mut row: SessionRow,
+        demos: Vec<DemoRow>,
+        appended: &[String],
+    ) -> AppResult<Self> {
         let bad = |what: &str, e: serde_json::Error| {
             AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
         };
-        let spec: EnvironmentSpec =
-            serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
+        // Parsed, the environment's text (tens of megabytes for a large MDP or pool) is not kept.
+        let spec =
+            EnvironmentSpec::from_json(&std::mem::take(&mut row.environment)).map_err(|e| {
+                AppError::Internal(format!("session {}: stored environment: {e}", row.id))
+            })?;
         let settings: Settings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
         if let Some((i, d)) = demos.iter().enumerate().find(|(i, d)| d.step != *i) {
@@ -242,9 +249,14 @@ impl Session {
         self.fault = fault;
     }
 
-    /// The stored row.
+    /// The stored row (its `environment` is empty once stored: the session keeps it parsed,
+    /// [`Session::spec`]).
     pub fn row(&self) -> &SessionRow {
         &self.row
+    }
+    /// Takes the environment's text out of the row (to store it).
+    pub fn take_environment(&mut self) -> String {
+        std::mem::take(&mut self.row.environment)
     }
     /// The environment.
     pub fn spec(&self) -> &EnvironmentSpec {

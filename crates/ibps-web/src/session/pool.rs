@@ -58,9 +58,10 @@ pub(super) fn grown_pool(
 }
 
 impl Session {
-    /// A new pool session (not yet stored): the pool document validated by the core's parser,
-    /// the settings checked against `limits`, and `fits` asked, with the session's estimated
-    /// bytes ([`crate::pool::pool_bytes`]), before the learner's particles are drawn.
+    /// A new pool session (not yet stored): the settings checked against `limits` and `fits`
+    /// asked, with the session's estimated bytes ([`crate::pool::pool_bytes`]), from the
+    /// document's size before the pool is built; then the document validated by the core and the
+    /// learner's particles drawn.
     ///
     /// # Errors
     /// [`AppError::Invalid`] for an invalid pool (naming the place) or settings; what `fits`
@@ -72,9 +73,18 @@ impl Session {
         limits: &Limits,
         fits: impl FnOnce(usize) -> AppResult<()>,
     ) -> AppResult<Self> {
+        // The limits and the budget first, from the document's size: a pool refused for its size
+        // is never built.
+        if let EnvironmentSpec::Pool { pool } = &spec {
+            let dim = pool.features.dim;
+            if let Some(n) = pool.features.data.len().checked_div(dim) {
+                let text = crate::pool::text_bytes(pool.ids.as_deref(), pool.media.as_deref());
+                limits.check_pool(&settings, n, dim)?;
+                fits(crate::pool::pool_bytes(&settings, n, dim, text, 0))?;
+            }
+        }
         let pool = spec.build_pool()?;
         limits.check_pool(&settings, pool.len(), pool.dim())?;
-        fits(crate::pool::bytes_of(&settings, &pool, 0))?;
         let learner = PoolLearner::new(pool, settings, row.seed)
             .map_err(|e| AppError::Invalid(e.to_string()))?;
         Ok(Session {

@@ -11,7 +11,7 @@ use crate::lock::relock;
 use crate::registry::{Cell, Registry};
 use crate::session::Session;
 use crate::speculate::Speculator;
-use crate::store::Store;
+use crate::store::{SessionRow, Store};
 
 #[derive(Debug)]
 struct Inner {
@@ -161,10 +161,11 @@ impl AppState {
                     None => self.store()?,
                 };
                 let row = store.session(id)?;
-                (row, store.demos(id))
+                let demos = store.demos(id).and_then(|d| Ok((d, store.candidates(id)?)));
+                (row, demos)
             };
             let rebuilt = match (row, demos) {
-                (Some(row), Ok(demos)) => Session::restore(row, demos),
+                (Some(row), Ok((demos, appended))) => Session::restore(row, demos, &appended),
                 (None, _) => {
                     return Err(AppError::NotFound(format!(
                         "no session `{id}` on this server"
@@ -195,7 +196,11 @@ impl AppState {
     pub fn insert(&self, mut session: Session) -> AppResult<()> {
         session.inject(self.config().fault_for(&session.row().name));
         self.check_room()?;
-        let row = session.row().clone();
+        // The environment's text is stored, not kept: the live session has it parsed.
+        let row = SessionRow {
+            environment: session.take_environment(),
+            ..session.row().clone()
+        };
         let bytes = session.bytes(self.config().speculate);
         self.inner.registry.insert_live(session, bytes)?;
         if let Err(e) = self.store()?.insert_session(&row) {

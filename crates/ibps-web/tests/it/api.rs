@@ -788,6 +788,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["sampler"] = json!(ibps::Settings::default().sampler);
     // and `proposal` at its default
     defaults["proposal"] = json!(ibps::Settings::default().proposal);
+    // and `moves` at its default
+    defaults["moves"] = json!(ibps::Settings::default().moves);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

@@ -81,7 +81,7 @@ pub struct PosteriorConfig {
 }
 
 /// The default [`PosteriorConfig::moves`].
-pub const DEFAULT_MOVES: usize = 10;
+pub const DEFAULT_MOVES: usize = 5;
 
 fn default_moves() -> usize {
     DEFAULT_MOVES

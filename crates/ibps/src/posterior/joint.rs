@@ -22,7 +22,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, Posterior, PosteriorConfig, Proposal, mcmc};
+use super::{Diffs, Posterior, PosteriorConfig, Proposal, early, mcmc};
 use crate::error::Result;
 use crate::noise::Noise;
 use crate::sphere;
@@ -80,43 +80,20 @@ impl<'a> Chain<'a> {
         } else {
             &self.w
         };
-        let mut fail = None;
-        let total = if threshold > -700.0 {
-            let bound = threshold.exp();
-            let mut prod = 1.0;
-            for k in 0..self.order.len() {
-                let j = self.order[k];
-                let z = sphere::dot(w, self.diffs.get(j));
-                prod *= if self.diffs.is_cant_tell(j) {
+        let diffs = self.diffs;
+        early::above(
+            &mut self.order,
+            threshold,
+            |j| {
+                let z = sphere::dot(w, diffs.get(j));
+                if diffs.is_cant_tell(j) {
                     noise.p_cant_tell(z, c)
                 } else {
                     noise.p_better(z, c)
-                };
-                if prod < bound {
-                    fail = Some(k);
-                    break;
                 }
-            }
-            prod.ln()
-        } else {
-            let mut total = 0.0;
-            for k in 0..self.order.len() {
-                let j = self.order[k];
-                total += self.diffs.ln_p_entry(&noise, c, w, j);
-                if total < threshold {
-                    fail = Some(k);
-                    break;
-                }
-            }
-            total
-        };
-        if let Some(k) = fail {
-            if k > 0 {
-                self.order.swap(k, k - 1);
-            }
-            return None;
-        }
-        (total >= threshold).then_some(total)
+            },
+            |j| diffs.ln_p_entry(&noise, c, w, j),
+        )
     }
 
     /// A Metropolis move of `w` with `m` held, radius `scale * d`; returns whether it accepted.

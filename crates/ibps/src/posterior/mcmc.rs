@@ -19,7 +19,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, Posterior, PosteriorConfig, Proposal};
+use super::{Diffs, Posterior, PosteriorConfig, Proposal, early};
 #[cfg(feature = "lanes")]
 use super::{Sampler, kernel};
 use crate::error::{Error, Result};
@@ -89,13 +89,6 @@ impl<'a> Chain<'a> {
         }
     }
 
-    /// Transpose heuristic: the judgment that caused a rejection moves one place to the front.
-    fn demote(&mut self, k: usize) {
-        if k > 0 {
-            self.order.swap(k, k - 1);
-        }
-    }
-
     /// One Metropolis step with the radius `scale * d`; returns whether the proposal was accepted.
     fn step<R: Rng + ?Sized>(&mut self, scale: f64, rng: &mut R) -> bool {
         let norm2 = propose(&self.w, &mut self.proposal, self.cfg, scale, rng);
@@ -106,37 +99,15 @@ impl<'a> Chain<'a> {
         self.proposal.iter_mut().for_each(|p| *p *= inv);
         // Accept when ln p(w') >= ln p(w) + ln U, summing with early rejection.
         let threshold = self.ln_p + rng.random::<f64>().ln();
-        let total = if threshold > -700.0 {
-            // In probability space while the threshold is representable: one logarithm per
-            // proposal instead of one per judgment.
-            let bound = threshold.exp();
-            let mut prod = 1.0;
-            for k in 0..self.order.len() {
-                let j = self.order[k];
-                prod *= self.noise.p(sphere::dot(&self.proposal, self.diffs.get(j)));
-                if prod < bound {
-                    self.demote(k);
-                    return false;
-                }
-            }
-            prod.ln()
-        } else {
-            let mut total = 0.0;
-            for k in 0..self.order.len() {
-                let j = self.order[k];
-                total += self
-                    .noise
-                    .ln_p(sphere::dot(&self.proposal, self.diffs.get(j)));
-                if total < threshold {
-                    self.demote(k);
-                    return false;
-                }
-            }
-            total
-        };
-        if total < threshold {
+        let (noise, diffs, proposal) = (self.noise, self.diffs, &self.proposal);
+        let Some(total) = early::above(
+            &mut self.order,
+            threshold,
+            |j| noise.p(sphere::dot(proposal, diffs.get(j))),
+            |j| noise.ln_p(sphere::dot(proposal, diffs.get(j))),
+        ) else {
             return false;
-        }
+        };
         std::mem::swap(&mut self.w, &mut self.proposal);
         self.ln_p = total;
         true

@@ -21,6 +21,7 @@
 
 #[cfg(feature = "lanes")]
 pub mod backend;
+pub mod early;
 pub mod joint;
 #[cfg(feature = "lanes")]
 pub mod kernel;

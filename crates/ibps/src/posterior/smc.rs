@@ -37,7 +37,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, PosteriorConfig};
+use super::{Diffs, PosteriorConfig, early};
 use crate::noise::Noise;
 
 /// Particles per generator (and per unit of work on a thread).
@@ -48,9 +48,6 @@ pub const BURN_IN: usize = 20;
 
 /// Smallest and largest scale of the `ln M` proposal (as in [`super::joint`]).
 const LN_M_STEP: [f64; 2] = [0.05, 1.0];
-
-/// Below this level the likelihood is summed in logarithms, above it multiplied.
-const LN_FLOOR: f64 = -700.0;
 
 /// The factor on the fitted covariance: wider than the cloud, so that the ratio `L'` stays
 /// bounded where the posterior's tails are heavier than the fit's.
@@ -260,36 +257,12 @@ impl Likelihood<'_> {
         order: &mut [usize],
         margin: impl Fn(usize) -> f64,
     ) -> Option<f64> {
-        let mut fail = None;
-        let total = if level > LN_FLOOR {
-            let bound = level.exp();
-            let mut prod = 1.0;
-            for (k, &j) in order.iter().enumerate() {
-                prod *= self.p(noise, j, margin(j));
-                if prod < bound {
-                    fail = Some(k);
-                    break;
-                }
-            }
-            prod.ln()
-        } else {
-            let mut total = 0.0;
-            for (k, &j) in order.iter().enumerate() {
-                total += self.ln_p(noise, j, margin(j));
-                if total < level {
-                    fail = Some(k);
-                    break;
-                }
-            }
-            total
-        };
-        if let Some(k) = fail {
-            if k > 0 {
-                order.swap(k, k - 1);
-            }
-            return None;
-        }
-        (total >= level).then_some(total)
+        early::above(
+            order,
+            level,
+            |j| self.p(noise, j, margin(j)),
+            |j| self.ln_p(noise, j, margin(j)),
+        )
     }
 }
 

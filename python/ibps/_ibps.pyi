@@ -18,6 +18,7 @@ Behaviour = Union[None, str, Sequence[int], npt.NDArray[np.integer[Any]]]
 Verdict = Literal["better", "worse", "cant_tell"]
 Sampler = Literal["scalar", "lanes"]
 Proposal = Literal["paper", "adaptive"]
+Rejuvenation = Literal["resample-move", "paper"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
 History = Sequence[Union["Demonstration", Tuple[FloatVector, Optional[Verdict]]]]
@@ -194,6 +195,8 @@ class Learner:
         normalize: bool = True,
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
+        rejuvenation: Rejuvenation = "resample-move",
+        moves: int = 5,
     ) -> None: ...
     @staticmethod
     def replay(
@@ -220,6 +223,8 @@ class Learner:
         normalize: bool = True,
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
+        rejuvenation: Rejuvenation = "resample-move",
+        moves: int = 5,
     ) -> Learner:
         """The learner a history leads to: bit for bit the one that produced it, given the same
         model, seed and settings."""
@@ -302,6 +307,8 @@ def run(
     normalize: bool = True,
     sampler: Sampler = "scalar",
     proposal: Proposal = "paper",
+    rejuvenation: Rejuvenation = "resample-move",
+    moves: int = 5,
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes."""
 

@@ -11,8 +11,10 @@ use crate::error::{AppError, AppResult};
 pub struct Limits {
     /// Most particles.
     pub max_particles: usize,
-    /// Most MCMC steps of one rejuvenation (`thin * particles`).
+    /// Most MCMC steps of one rejuvenation by the paper's chain (`thin * particles`).
     pub max_chain_steps: usize,
+    /// Most elliptical slice moves of one resample-move rejuvenation (`moves * particles`).
+    pub max_moves: usize,
     /// Most restarts.
     pub max_restarts: usize,
     /// Longest horizon.
@@ -34,6 +36,7 @@ impl Default for Limits {
         Limits {
             max_particles: 100_000,
             max_chain_steps: 50_000_000,
+            max_moves: 5_000_000,
             max_restarts: 500,
             max_horizon: 10_000,
             max_samples: 100,
@@ -106,6 +109,10 @@ impl Limits {
         let steps = settings.thin.saturating_mul(settings.particles);
         if steps > self.max_chain_steps {
             return over("thin * particles", steps, self.max_chain_steps);
+        }
+        let moves = settings.moves.saturating_mul(settings.particles);
+        if moves > self.max_moves {
+            return over("moves * particles", moves, self.max_moves);
         }
         if settings.restarts > self.max_restarts {
             return over("restarts", settings.restarts, self.max_restarts);

@@ -308,6 +308,26 @@ async fn bad_sessions_and_settings_are_rejected() {
     )
     .await;
     assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "limit");
+    // a renewal that would take the server's cores for hours
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "moves": 1_000_000_000u64, "particles": 1000 } })),
+    )
+    .await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "moves * particles",
+    );
+    let (status, v) = send(&app, post(json!({ "settings": { "moves": 0 } }))).await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "moves");
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "rejuvenation": "fast" } })),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "rejuvenation");
     let (status, v) = send(&app, post(json!({ "settings": { "gamma": "high" } }))).await;
     assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "gamma");
     let (status, v) = send(&app, post(json!({ "seed": -1 }))).await;

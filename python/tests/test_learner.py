@@ -47,7 +47,10 @@ def test_a_noiseless_teacher_teaches_the_grid_world(small):
     assert learner.n_judgments == 20
     assert after > before
     assert after > 0.8 * optimum, (before, after, optimum)
-    assert learner.posterior_mean() @ w > 0.3
+    # the belief points towards the teacher's utility (cosine 0.49 with the default rejuvenation,
+    # 0.59 with the paper's chain, whose 1,500 steps from one particle make a tighter cloud)
+    mean = learner.posterior_mean()
+    assert mean @ w / np.linalg.norm(mean) / np.linalg.norm(w) > 0.3
 
 
 def test_same_seed_same_learner(small):

@@ -54,7 +54,7 @@ fn main() {
     }
     let diffs = cached.unwrap_or(diffs);
     if std::env::var("PARTS").is_ok() {
-        let [a, b, c, d] = kernel::profile_parts(25, 2_000_000);
+        let [a, b, c, d] = kernel::profile_parts(25, 2_000_000, cpu_ns);
         println!(
             "normals for one proposal {a:.1} ns, one block's z {b:.1} ns, one block's P {c:.1} ns, \
              one eight-lane multiply-add {d:.2} ns"

@@ -421,23 +421,20 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
 
 /// Parts of a step timed alone (nanoseconds of CPU per call), for profiling: Gaussian draws for
 /// one proposal, one block's margins, one block's `P`; and, for scale, one eight-lane fused
-/// multiply-add among independent ones (the machine's peak rate).
+/// multiply-add among independent ones (the machine's peak rate). `clock` is the caller's CPU
+/// clock in nanoseconds (the library reads none).
 #[doc(hidden)]
-pub fn profile_parts(dim: usize, calls: usize) -> [f64; 4] {
+pub fn profile_parts(dim: usize, calls: usize, clock: fn() -> u64) -> [f64; 4] {
     struct Parts {
         dim: usize,
         calls: usize,
+        clock: fn() -> u64,
     }
     impl BackendJob for Parts {
         type Output = [f64; 4];
         #[inline(always)]
         fn run<B: Backend>(self, be: B) -> [f64; 4] {
-            let cpu = || {
-                std::fs::read_to_string("/proc/thread-self/schedstat")
-                    .ok()
-                    .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-                    .unwrap_or(0)
-            };
+            let cpu = self.clock;
             let mut src = Normals::from_rng(&mut crate::rng::stream(1, &[]));
             let mut g = vec![0.0; self.dim + 2];
             let t = cpu();
@@ -489,5 +486,5 @@ pub fn profile_parts(dim: usize, calls: usize) -> [f64; 4] {
             [a, b, c, d]
         }
     }
-    run_fastest(Parts { dim, calls })
+    run_fastest(Parts { dim, calls, clock })
 }

@@ -109,31 +109,37 @@ impl Default for Settings {
 }
 
 impl Settings {
-    /// The one place a learner's defaults live: [`PosteriorConfig::default`],
-    /// [`SelectOptions::default`], the command line's flags, sweep files and the web API's
-    /// settings are views of it. The paper's grid-world study with `M_A = 1/4`.
-    pub const DEFAULT: Settings = Settings {
-        agent_noise: Noise::DEFAULT,
-        strategy: Strategy::Eus,
-        particles: 10_000,
-        ess_ratio: 5.0,
-        thin: 500,
-        d_min: 0.4,
-        d_max: 3.0,
-        chains: 1,
-        rejuvenate: true,
-        competence_prior: None,
-        cant_tell: 0.0,
-        sampler: Sampler::Scalar,
-        proposal: Proposal::Paper,
-        rejuvenation: Rejuvenation::ResampleMove,
-        moves: DEFAULT_MOVES,
-        restarts: 50,
-        k_max: 20,
-        samples: 10,
-        horizon: 300,
-        gamma: 0.95,
-        normalize: true,
+    /// A learner's defaults, composed of the parts' own: [`PosteriorConfig::DEFAULT`] and
+    /// [`SelectOptions::DEFAULT`] (each part owns its parameters and their defaults; `Settings`
+    /// points down at them). The command line's flags, sweep files and the web API's settings
+    /// are views of it. The paper's grid-world study with `M_A = 1/4`, but the rejuvenation
+    /// (resample-move).
+    pub const DEFAULT: Settings = {
+        let p = PosteriorConfig::DEFAULT;
+        let s = SelectOptions::DEFAULT;
+        Settings {
+            agent_noise: Noise::DEFAULT,
+            strategy: Strategy::Eus,
+            particles: p.particles,
+            ess_ratio: p.ess_ratio,
+            thin: p.thin,
+            d_min: p.d_min,
+            d_max: p.d_max,
+            chains: p.chains,
+            rejuvenate: p.rejuvenate,
+            competence_prior: p.competence_prior,
+            cant_tell: p.cant_tell,
+            sampler: p.sampler,
+            proposal: p.proposal,
+            rejuvenation: p.rejuvenation,
+            moves: p.moves,
+            restarts: s.restarts,
+            k_max: s.k_max,
+            samples: s.samples,
+            horizon: s.horizon,
+            gamma: s.gamma,
+            normalize: s.normalize,
+        }
     };
 
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`

@@ -244,13 +244,32 @@ impl std::str::FromStr for Sampler {
 }
 
 impl Default for PosteriorConfig {
-    /// The posterior's part of [`crate::Settings::default`].
     fn default() -> Self {
-        crate::learner::Settings::default().posterior()
+        PosteriorConfig::DEFAULT
     }
 }
 
 impl PosteriorConfig {
+    /// The posterior's defaults: the paper's (n = 10,000, r = 5, thin 500, d in [0.4, 3], one
+    /// chain, the binary model with the noise parameter fixed) but the rejuvenation, resample-move
+    /// with [`DEFAULT_MOVES`] moves; [`crate::Settings::DEFAULT`] is made of these and
+    /// [`SelectOptions::DEFAULT`](crate::select::SelectOptions::DEFAULT).
+    pub const DEFAULT: PosteriorConfig = PosteriorConfig {
+        particles: 10_000,
+        ess_ratio: 5.0,
+        thin: 500,
+        d_min: 0.4,
+        d_max: 3.0,
+        chains: 1,
+        rejuvenate: true,
+        competence_prior: None,
+        cant_tell: 0.0,
+        sampler: Sampler::Scalar,
+        proposal: Proposal::Paper,
+        rejuvenation: Rejuvenation::ResampleMove,
+        moves: DEFAULT_MOVES,
+    };
+
     /// Checks every field.
     ///
     /// # Errors

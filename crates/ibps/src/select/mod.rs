@@ -49,13 +49,23 @@ pub struct SelectOptions {
 }
 
 impl Default for SelectOptions {
-    /// The selection's part of [`crate::Settings::default`].
     fn default() -> Self {
-        crate::learner::Settings::default().select()
+        SelectOptions::DEFAULT
     }
 }
 
 impl SelectOptions {
+    /// The selection's defaults, the paper's (R = 50, K_max = 20, m = 10, H = 300, gamma = .95);
+    /// [`crate::Settings::DEFAULT`] is made of these and [`PosteriorConfig::DEFAULT`](crate::posterior::PosteriorConfig::DEFAULT).
+    pub const DEFAULT: SelectOptions = SelectOptions {
+        restarts: 50,
+        k_max: 20,
+        samples: 10,
+        horizon: 300,
+        gamma: 0.95,
+        normalize: true,
+    };
+
     /// The Policy Iteration options these settings imply.
     pub fn pi(&self) -> PiOptions {
         PiOptions {

@@ -150,6 +150,7 @@ def test_run_over_a_pool_matches_the_command(ibps_bin, tmp_path):
     cli = [json.loads(x) for x in out.read_text().splitlines()[1:]]
     for a, b in zip(rows, cli):
         a.pop("setting"), b.pop("setting")
+        b.setdefault("shown", b["interaction"] + 1)  # files leave it out when it is that
         assert a == b
     with pytest.raises(ValueError, match="utility"):
         ibps.run(pool=pool)

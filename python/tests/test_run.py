@@ -37,11 +37,17 @@ def cli_rows(ibps_bin, tmp_path, extra):
     return out, lines[1:]
 
 
+def with_shown(row: dict) -> dict:
+    """A file's row as Python gives it: `shown` is left out of files when it is interaction + 1."""
+    row.setdefault("shown", row["interaction"] + 1)
+    return row
+
+
 def assert_same_records(python_rows, cli_lines):
     assert len(python_rows) == len(cli_lines) == FLAGS["runs"] * FLAGS["interactions"]
     for row, line in zip(python_rows, cli_lines):
         # Byte for byte after a JSON round trip of both sides.
-        assert canonical(row) == canonical(json.loads(line))
+        assert canonical(row) == canonical(with_shown(json.loads(line)))
 
 
 def test_same_records_as_the_command_on_the_grid_world(ibps_bin, tmp_path):
@@ -89,4 +95,6 @@ def test_timing_is_recorded_by_default():
     rows = ibps.run(**{**FLAGS, "runs": 1})
     assert any(r["select_ms"] > 0 for r in rows)
     assert [r["interaction"] for r in rows] == [1, 2, 3]
+    # the first demonstration and one per judgment
+    assert [r["shown"] for r in rows] == [2, 3, 4]
     assert all(r["true_utility"] <= r["optimal_true_utility"] + 1e-12 for r in rows)

@@ -26,8 +26,8 @@ const MAX_INTERACTIONS: usize = 1_000_000;
 /// Runs seeded IBPS sessions against a simulated expert and returns the records: one dict per
 /// run and interaction, with the fields of the JSON Lines rows that `ibps run` writes (`setting`,
 /// `run`, `seed`, `interaction`, `true_utility`, `optimal_true_utility`, `expert_error`,
-/// `verdict`, `ess`, `rejuvenated`, `select_ms`, `update_ms`, and `posterior_mean` for the runs
-/// that record it), in the order (run, interaction); `pandas.DataFrame(rows)` takes them as they
+/// `verdict`, `ess`, `rejuvenated`, `select_ms`, `update_ms`, `shown` (the demonstrations watched
+/// so far, the first included), and `posterior_mean` for the runs that record it), in the order (run, interaction); `pandas.DataFrame(rows)` takes them as they
 /// are.
 ///
 /// With `mdp=None` (and no `pool`) the environment is the paper's grid world and its true
@@ -157,7 +157,22 @@ pub(crate) fn run<'py>(
             .collect::<anyhow::Result<Vec<String>>>()?;
         Ok(lines)
     })?;
-    json_loads(py, &lines)
+    with_shown(json_loads(py, &lines)?)
+}
+
+/// Gives every row its `shown` (demonstrations watched so far), which results files leave out
+/// when it is `interaction + 1`.
+fn with_shown(rows: Bound<'_, PyList>) -> PyResult<Bound<'_, PyList>> {
+    for row in rows.iter() {
+        let row = row.cast::<PyDict>()?;
+        if !row.contains("shown")?
+            && let Some(t) = row.get_item("interaction")?
+        {
+            let t: usize = t.extract()?;
+            row.set_item("shown", t + 1)?;
+        }
+    }
+    Ok(rows)
 }
 
 /// Reads a results file (`ibps-results/1` JSON Lines, as `ibps run` and `ibps sweep` write) and
@@ -174,7 +189,7 @@ pub(crate) fn read_results<'py>(
         .map_err(|e| os_error(&e, &path.display().to_string()))?;
     let file = native::call(py, move |_| Ok(ibps_lab::ResultsFile::parse(&text, &path)?))?;
     let texts: Vec<String> = file.lines.into_iter().map(|l| l.text).collect();
-    let rows = json_loads(py, &texts)?;
+    let rows = with_shown(json_loads(py, &texts)?)?;
     if header {
         let h = serde_json::to_string(&file.header).map_err(|e| value_error(e.to_string()))?;
         Ok((json_load(py, &h)?, rows).into_pyobject(py)?.into_any())

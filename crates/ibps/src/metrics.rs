@@ -15,10 +15,19 @@ use crate::rng::Rng64;
 use crate::sphere::dot;
 
 /// One row of a simulated run (docs/algorithm.md §7), written after the `interaction`-th judgment.
+///
+/// In JSON, `shown` is left out when it is `interaction + 1` (the first demonstration and one
+/// per judgment, as in every pairwise session started from scratch) and read back as that, so
+/// results files written before it existed read the same and re-runs of them stay byte for
+/// byte what they were.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "Wire", from = "Wire")]
 pub struct InteractionRecord {
     /// 1-based interaction number.
     pub interaction: usize,
+    /// Demonstrations the teacher has watched so far, the first one included: after the
+    /// `interaction`-th judgment of a session started from scratch, `interaction + 1`.
+    pub shown: usize,
     /// `<w*, u_bar(pi_EU)>`.
     pub true_utility: f64,
     /// `<w*, u_bar(pi*)>` for the policy optimal under `w*`.
@@ -39,6 +48,60 @@ pub struct InteractionRecord {
     /// when it is learnt.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub competence: Option<Competence>,
+}
+
+/// [`InteractionRecord`] as written: `shown` only when it cannot be derived.
+#[derive(Serialize, Deserialize)]
+struct Wire {
+    interaction: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shown: Option<usize>,
+    true_utility: f64,
+    optimal_true_utility: f64,
+    expert_error: bool,
+    verdict: Verdict,
+    ess: f64,
+    rejuvenated: bool,
+    select_ms: f64,
+    update_ms: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    competence: Option<Competence>,
+}
+
+impl From<InteractionRecord> for Wire {
+    fn from(r: InteractionRecord) -> Wire {
+        Wire {
+            interaction: r.interaction,
+            shown: (r.shown != r.interaction + 1).then_some(r.shown),
+            true_utility: r.true_utility,
+            optimal_true_utility: r.optimal_true_utility,
+            expert_error: r.expert_error,
+            verdict: r.verdict,
+            ess: r.ess,
+            rejuvenated: r.rejuvenated,
+            select_ms: r.select_ms,
+            update_ms: r.update_ms,
+            competence: r.competence,
+        }
+    }
+}
+
+impl From<Wire> for InteractionRecord {
+    fn from(w: Wire) -> InteractionRecord {
+        InteractionRecord {
+            interaction: w.interaction,
+            shown: w.shown.unwrap_or(w.interaction + 1),
+            true_utility: w.true_utility,
+            optimal_true_utility: w.optimal_true_utility,
+            expert_error: w.expert_error,
+            verdict: w.verdict,
+            ess: w.ess,
+            rejuvenated: w.rejuvenated,
+            select_ms: w.select_ms,
+            update_ms: w.update_ms,
+            competence: w.competence,
+        }
+    }
 }
 
 /// Builds the [`InteractionRecord`] of each step against the expert's known utility `w*`.
@@ -83,6 +146,7 @@ impl Recorder {
             learner.posterior(),
             Judged {
                 interaction: step.interaction,
+                shown: learner.n_demonstrations(),
                 u: step.u,
                 u_best: step.u_best,
                 verdict: step.verdict,
@@ -98,6 +162,8 @@ impl Recorder {
 /// trajectory or a pool's candidate).
 pub(crate) struct Judged<'a> {
     pub(crate) interaction: usize,
+    /// Demonstrations told to the learner so far (each one watched by the teacher).
+    pub(crate) shown: usize,
     pub(crate) u: &'a [f64],
     pub(crate) u_best: &'a [f64],
     pub(crate) verdict: Verdict,
@@ -118,6 +184,7 @@ impl InteractionRecord {
     ) -> InteractionRecord {
         InteractionRecord {
             interaction: step.interaction,
+            shown: step.shown,
             true_utility,
             optimal_true_utility: optimal,
             expert_error: is_error(w_star, step.u, step.u_best, step.verdict),

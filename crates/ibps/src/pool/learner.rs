@@ -360,6 +360,7 @@ impl PoolRecorder {
             learner.posterior(),
             Judged {
                 interaction: step.interaction,
+                shown: learner.n_demonstrations(),
                 u: step.u,
                 u_best: step.u_best,
                 verdict: step.verdict,

@@ -242,3 +242,47 @@ fn no_posted_feature_vector_makes_the_learner_panic_or_stick() {
         }
     }
 }
+
+#[test]
+fn rows_count_the_demonstrations_shown_and_files_leave_out_what_is_derived() {
+    let settings = Settings {
+        particles: 200,
+        thin: 5,
+        restarts: 3,
+        samples: 1,
+        horizon: 40,
+        ..Settings::default()
+    };
+    let (mut learner, recs) = session(4, settings, 3);
+    // the first demonstration, then one per judgment
+    assert_eq!(
+        recs.iter().map(|r| r.shown).collect::<Vec<_>>(),
+        vec![2, 3, 4]
+    );
+    let json = serde_json::to_string(&recs[0]).unwrap();
+    assert!(!json.contains("shown"), "{json}");
+    let back: InteractionRecord = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, recs[0]);
+    // A session continued from where it stopped numbers its interactions from 1 again, but
+    // the teacher has watched every demonstration: the row says so, and the file keeps it.
+    let g = GridWorld::paper();
+    let mut expert = SimulatedExpert::new(
+        &g.true_utility(),
+        Noise::RidgeIntegrated(0.25),
+        stream(4, &[role::EXPERT, 1]),
+    )
+    .unwrap();
+    let mdp = learner.mdp().clone();
+    let mut world = stream(4, &[role::WORLD, 1]);
+    let more = run_recorded(&mdp, &mut learner, &mut expert, 2, &mut world).unwrap();
+    assert_eq!(
+        more.iter()
+            .map(|r| (r.interaction, r.shown))
+            .collect::<Vec<_>>(),
+        vec![(1, 5), (2, 6)]
+    );
+    let json = serde_json::to_string(&more[0]).unwrap();
+    assert!(json.contains(r#""interaction":1,"shown":5,"#), "{json}");
+    let back: InteractionRecord = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, more[0]);
+}

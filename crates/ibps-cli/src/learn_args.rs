@@ -57,6 +57,10 @@ pub struct LearnArgs {
     /// Trajectories m sampled to score a candidate (0: score u_bar).
     #[arg(long, default_value_t = DEFAULT.samples)]
     pub samples: usize,
+    /// No dead ends: never show again a behaviour equivalent to the best so far or to one
+    /// judged "can't tell" against it (docs/algorithm.md §5; off by default, as in the paper).
+    #[arg(long)]
+    pub no_dead_ends: bool,
     /// Demonstration horizon H.
     #[arg(long, default_value_t = DEFAULT.horizon)]
     pub horizon: usize,
@@ -89,6 +93,7 @@ impl TryFrom<&LearnArgs> for Settings {
             restarts: a.restarts,
             k_max: a.k_max,
             samples: a.samples,
+            no_dead_ends: a.no_dead_ends,
             horizon: a.horizon,
             gamma: a.gamma,
             normalize: !a.no_normalize,

@@ -297,6 +297,7 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
+        no_dead_ends: true,
         ..Settings::default()
     };
     match serde_json::to_value(full).expect("settings serialise") {
@@ -395,6 +396,7 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
         serde_json::to_value(s.competence_prior).expect("a pair serialises"),
     );
     m.insert("cant_tell".into(), s.cant_tell.into());
+    m.insert("no_dead_ends".into(), s.no_dead_ends.into());
     m.insert(
         "sampler".into(),
         serde_json::to_value(s.sampler).expect("sampler serialises"),

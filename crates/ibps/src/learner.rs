@@ -24,7 +24,7 @@ use crate::mdp::{
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
 use crate::posterior::{Diffs, Posterior, PosteriorConfig, Proposal, Sampler, UpdateReport};
 use crate::rng::{Rng64, role, stream};
-use crate::select::{SelectOptions, Selection, Strategy, select_with};
+use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
 
 /// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -73,6 +73,11 @@ pub struct Settings {
     pub k_max: usize,
     /// Trajectories `m` that score a candidate.
     pub samples: usize,
+    /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
+    /// so far, nor one already judged "can't tell" against it; the best-scoring different one
+    /// is shown instead. Off (the paper's selection) unless set; absent from a file means off.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub no_dead_ends: bool,
     /// Demonstration horizon `H`.
     pub horizon: usize,
     /// Discount `gamma`.
@@ -108,6 +113,7 @@ impl Settings {
         restarts: 50,
         k_max: 20,
         samples: 10,
+        no_dead_ends: false,
         horizon: 300,
         gamma: 0.95,
         normalize: true,
@@ -261,12 +267,22 @@ fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
 
+fn is_false(x: &bool) -> bool {
+    !*x
+}
+
 /// The IBPS learner for one tabular model.
 #[derive(Debug, Clone)]
 pub struct Learner {
     mdp: Mdp,
     settings: Settings,
     belief: Belief,
+    /// With [`Settings::no_dead_ends`]: for each demonstration, the `u_bar` of the policy the
+    /// learner asked for (`None` for the first, a random walk).
+    asked: Vec<Option<Vec<f64>>>,
+    /// The `u_bar` of the policy [`Learner::ask`] chose at this many demonstrations, so that
+    /// [`Learner::tell`] need not choose it again (a cache: a pure function of the learner).
+    chosen: std::sync::OnceLock<(usize, Vec<f64>)>,
 }
 
 impl Learner {
@@ -285,6 +301,8 @@ impl Learner {
             mdp,
             settings,
             belief,
+            asked: Vec::new(),
+            chosen: std::sync::OnceLock::new(),
         })
     }
 
@@ -339,7 +357,7 @@ impl Learner {
     /// Changes nothing; the same state gives the same answer.
     ///
     /// # Errors
-    /// Errors of [`select_with`].
+    /// Errors of [`select_avoiding`].
     pub fn ask(&self) -> Result<Behaviour> {
         Ok(match self.selection()? {
             None => Behaviour::UniformRandom,
@@ -350,21 +368,59 @@ impl Learner {
     /// The full selection behind [`Learner::ask`] (`None` before the first demonstration).
     ///
     /// # Errors
-    /// Errors of [`select_with`].
+    /// Errors of [`select_avoiding`].
     pub fn selection(&self) -> Result<Option<Selection>> {
         let Some(u_best) = self.u_best() else {
             return Ok(None);
         };
         let mut rng = self.step_stream(role::SELECT, 0);
-        select_with(
+        let sel = select_avoiding(
             self.settings.strategy,
             &self.mdp,
             self.posterior(),
             u_best,
             &self.settings.select(),
+            &self.dead_ends(),
             &mut rng,
-        )
-        .map(Some)
+        )?;
+        if self.settings.no_dead_ends {
+            let n = self.n_demonstrations();
+            let _ = self.chosen.set((n, self.u_bar_of(&sel)));
+        }
+        Ok(Some(sel))
+    }
+
+    /// The `u_bar` of a selection's policy.
+    fn u_bar_of(&self, sel: &Selection) -> Vec<f64> {
+        sel.candidates
+            .iter()
+            .find(|c| c.policy == sel.policy)
+            .map(|c| c.u_bar.clone())
+            .unwrap_or_else(|| self.expected_features(&sel.policy))
+    }
+
+    /// The behaviours the next selection must not show, with [`Settings::no_dead_ends`] (empty
+    /// without): the `u_bar` of the policy behind the best so far, and of every policy judged
+    /// "can't tell" against it. Each demonstration is taken to be of the policy the learner
+    /// asked for.
+    pub fn dead_ends(&self) -> Vec<Vec<f64>> {
+        if !self.settings.no_dead_ends {
+            return Vec::new();
+        }
+        let a = self.archive();
+        let mut out: Vec<Vec<f64>> = Vec::new();
+        let mut add = |k: usize| {
+            if let Some(Some(u)) = self.asked.get(k) {
+                out.push(u.clone());
+            }
+        };
+        add(a.best);
+        for k in a.best + 1..a.trajectories.len() {
+            if a.verdicts[k - 1] == Verdict::CantTell {
+                add(k);
+            }
+        }
+        out
     }
 
     /// The feature vector of a trajectory of model states, with the session's `gamma` and normalisation.
@@ -390,9 +446,25 @@ impl Learner {
     /// [`Error::OutOfTurn`] for a verdict on the first demonstration or none on a later one;
     /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u` (of the wrong length, or not finite,
     /// or above [`Learner::max_feature`]); [`Error::Inconsistent`] when the
-    /// judgments admit no utility (the learner is then left as it was before the call).
+    /// judgments admit no utility (the learner is then left as it was before the call); with
+    /// [`Settings::no_dead_ends`], the errors of [`Learner::selection`] (the policy the learner
+    /// asked for is recorded with the demonstration, and chosen again when `ask` was not called).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
-        self.belief.tell(u, verdict)
+        let n = self.n_demonstrations();
+        let asked = if self.settings.no_dead_ends && n > 0 && verdict.is_some() {
+            match self.chosen.get() {
+                Some((k, u_bar)) if *k == n => Some(u_bar.clone()),
+                _ => self.selection()?.map(|sel| self.u_bar_of(&sel)),
+            }
+        } else {
+            None
+        };
+        let report = self.belief.tell(u, verdict)?;
+        if self.settings.no_dead_ends {
+            self.asked.push(asked);
+        }
+        self.chosen = std::sync::OnceLock::new();
+        Ok(report)
     }
 
     /// Rebuilds a learner by replaying an archive's demonstrations and verdicts: the result is the

@@ -55,7 +55,7 @@ pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use pool::{Pool, PoolLearner};
 pub use posterior::{Posterior, PosteriorConfig, Proposal, Sampler};
-pub use select::{SelectOptions, Selection, Strategy, select, select_with};
+pub use select::{SelectOptions, Selection, Strategy, select, select_avoiding, select_with};
 pub use teacher::{FallibleExpert, TeacherSpec};
 
 /// The README's examples, compiled and run as doc tests.

@@ -757,6 +757,7 @@ fn the_documented_settings_are_the_servers_settings() {
         cant_tell: 0.5,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
+        no_dead_ends: true,
         ..ibps::Settings::default()
     })
     .unwrap();
@@ -787,6 +788,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["sampler"] = json!(ibps::Settings::default().sampler);
     // and `proposal` at its default
     defaults["proposal"] = json!(ibps::Settings::default().proposal);
+    // and `no_dead_ends` at its default
+    defaults["no_dead_ends"] = json!(ibps::Settings::default().no_dead_ends);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::select::{PoolSelection, select_pool};
+use super::select::{PoolSelection, select_pool_avoiding};
 use super::{Media, Pool};
 use crate::belief::Belief;
 use crate::error::{Error, Result};
@@ -33,7 +33,7 @@ pub struct PoolDemo {
 ///
 /// - [`PoolLearner::ask`]: the candidate to show next; the first is drawn uniformly from the
 ///   pool (the pool's analogue of the paper's random walk `u_0`), the others chosen by
-///   [`select_pool`] with the settings' strategy. Asking changes nothing, and its randomness
+///   [`select_pool_avoiding`] with the settings' strategy. Asking changes nothing, and its randomness
 ///   comes from the seed and the number of demonstrations, so asking twice gives the same answer.
 /// - [`PoolLearner::tell`]: the verdict on a candidate (or [`PoolLearner::tell_features`] on a
 ///   behaviour outside the pool), against the best so far.
@@ -109,7 +109,7 @@ impl PoolLearner {
     /// The candidate to show next. Changes nothing; the same state gives the same answer.
     ///
     /// # Errors
-    /// Errors of [`select_pool`].
+    /// Errors of [`select_pool_avoiding`].
     pub fn ask(&self) -> Result<usize> {
         match self.selection()? {
             Some(sel) => Ok(sel.index),
@@ -120,20 +120,38 @@ impl PoolLearner {
     /// The full selection behind [`PoolLearner::ask`] (`None` before the first demonstration).
     ///
     /// # Errors
-    /// Errors of [`select_pool`].
+    /// Errors of [`select_pool_avoiding`].
     pub fn selection(&self) -> Result<Option<PoolSelection>> {
         let Some(u_best) = self.u_best() else {
             return Ok(None);
         };
-        select_pool(
+        select_pool_avoiding(
             self.settings.strategy,
             &self.pool,
             self.posterior(),
             u_best,
             &self.settings.select(),
+            &self.dead_ends(),
             &mut self.step_stream(),
         )
         .map(Some)
+    }
+
+    /// The behaviours the next selection must not show, with [`Settings::no_dead_ends`] (empty
+    /// without): the best so far and every demonstration judged "can't tell" against it, by
+    /// their features.
+    pub fn dead_ends(&self) -> Vec<Vec<f64>> {
+        if !self.settings.no_dead_ends {
+            return Vec::new();
+        }
+        let a = self.belief.archive();
+        std::iter::once(a.best)
+            .chain(
+                (a.best + 1..a.trajectories.len())
+                    .filter(|&k| a.verdicts[k - 1] == Verdict::CantTell),
+            )
+            .map(|k| a.trajectories[k].clone())
+            .collect()
     }
 
     fn step_stream(&self) -> Rng64 {

@@ -31,7 +31,7 @@ pub use file::{POOL_FORMAT, PoolFile, load_pool};
 pub use learner::{
     PoolDemo, PoolLearner, PoolRecorder, PoolStep, run_pool_recorded, run_pool_simulated,
 };
-pub use select::{PoolCandidate, PoolSelection, select_pool};
+pub use select::{PoolCandidate, PoolSelection, select_pool, select_pool_avoiding};
 
 /// The most features a candidate may have (`D`).
 pub const MAX_DIM: usize = 10_000;

@@ -23,7 +23,7 @@ use super::Pool;
 use crate::criteria::{Criterion, Scorer};
 use crate::error::{Error, Result};
 use crate::posterior::Posterior;
-use crate::select::{SelectOptions, Strategy};
+use crate::select::{SelectOptions, Strategy, avoided};
 
 /// One candidate found by query iteration over a pool.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -183,6 +183,59 @@ pub fn select_pool<R: Rng + ?Sized>(
             _ => single(pool.blocks.argmax_many(&[&post.mean()])[0], 1),
         }),
     }
+}
+
+/// [`select_pool`], with no dead ends (docs/algorithm.md §10): the chosen candidate's features
+/// must not be [`crate::select::equivalent`] to any of `avoid` (the best so far and the
+/// behaviours judged "can't tell" against it). The selection runs as [`select_pool`] does, with
+/// the same random numbers; when its choice is to be avoided, the best-scoring candidate found
+/// that is not is chosen instead, and when there is none, the candidate of the whole pool with
+/// the highest score (the strategy's criterion, `EUS_NL` for the strategies without one) that
+/// is not, the lowest index among ties; when every candidate is to be avoided, the choice of
+/// [`select_pool`].
+///
+/// # Errors
+/// As [`select_pool`].
+pub fn select_pool_avoiding<R: Rng + ?Sized>(
+    strategy: Strategy,
+    pool: &Pool,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    avoid: &[Vec<f64>],
+    rng: &mut R,
+) -> Result<PoolSelection> {
+    let mut sel = select_pool(strategy, pool, post, u_best, opts, rng)?;
+    if !avoided(pool.row(sel.index), avoid) {
+        return Ok(sel);
+    }
+    let found = sel
+        .candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| !avoided(pool.row(c.index), avoid))
+        .max_by(|a, b| a.1.score.total_cmp(&b.1.score).then(b.0.cmp(&a.0)))
+        .map(|(_, c)| (c.index, c.score));
+    let found = found.or_else(|| {
+        let criterion = strategy.criterion().unwrap_or(Criterion::EusNl);
+        let scorer = Scorer::new(post, u_best);
+        (0..pool.len())
+            .filter(|&c| !avoided(pool.row(c), avoid))
+            .map(|c| (c, scorer.score(criterion, pool.row(c))))
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+    });
+    if let Some((index, score)) = found {
+        if !sel.candidates.iter().any(|c| c.index == index) {
+            sel.candidates.push(PoolCandidate {
+                index,
+                eus_nl: Scorer::new(post, u_best).eus_nl(pool.row(index)),
+                score,
+                restarts: 0,
+            });
+        }
+        (sel.index, sel.score) = (index, score);
+    }
+    Ok(sel)
 }
 
 /// Query iteration with `opts.restarts` restarts, the candidates scored by `criterion`.

@@ -501,3 +501,67 @@ fn npy_files_load_in_every_layout_and_bad_ones_name_the_place() {
     bad("text.npy", b"\x93NUMPX", &["UTF-8"]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn no_dead_ends_skips_the_argmax_and_its_copies_for_every_strategy() {
+    // A point mass: every strategy's choice is the argmax of its utility, which has a copy.
+    let base = random_pool(5, 200, 6);
+    let mut rows: Vec<Vec<f64>> = (0..200).map(|c| base.row(c).to_vec()).collect();
+    let w = crate::sphere::unit(&[0.2, 0.9, -0.3, 0.1, 0.4, -0.2], 6, "w").unwrap();
+    let pool = Pool::new(&rows).unwrap();
+    let top = brute_force(&pool, &w);
+    rows.push(rows[top].clone());
+    let pool = Pool::new(&rows).unwrap();
+    let post =
+        Posterior::from_points(6, w.clone(), vec![0.0], Noise::RidgeIntegrated(0.25)).unwrap();
+    let u_best = pool.row(0).to_vec();
+    let opts = SelectOptions {
+        restarts: 5,
+        ..SelectOptions::default()
+    };
+    let avoid = vec![pool.row(top).to_vec()];
+    for s in Strategy::ALL {
+        let plain = select_pool(s, &pool, &post, &u_best, &opts, &mut stream(1, &[])).unwrap();
+        let same = select_pool_avoiding(s, &pool, &post, &u_best, &opts, &[], &mut stream(1, &[]))
+            .unwrap();
+        assert_eq!(plain, same, "{s}: nothing to avoid changes nothing");
+        let sel =
+            select_pool_avoiding(s, &pool, &post, &u_best, &opts, &avoid, &mut stream(1, &[]))
+                .unwrap();
+        assert!(sel.index != top && sel.index != 200, "{s}: {}", sel.index);
+        assert!(sel.candidates.iter().any(|c| c.index == sel.index), "{s}");
+    }
+    // With every candidate to avoid there is nothing else to show: the plain choice.
+    let all: Vec<Vec<f64>> = (0..pool.len()).map(|c| pool.row(c).to_vec()).collect();
+    let sel = select_pool_avoiding(
+        Strategy::Eus,
+        &pool,
+        &post,
+        &u_best,
+        &opts,
+        &all,
+        &mut stream(1, &[]),
+    )
+    .unwrap();
+    assert_eq!(sel.index, top);
+}
+
+#[test]
+fn a_pool_learner_with_no_dead_ends_never_shows_the_best_again_after_cant_tell() {
+    let pool = random_pool(3, 60, 3);
+    let settings = Settings {
+        no_dead_ends: true,
+        ..small_settings(Strategy::Eus)
+    };
+    let mut learner = PoolLearner::new(pool, settings, 4).unwrap();
+    let first = learner.ask().unwrap();
+    learner.tell(first, None).unwrap();
+    let mut seen = vec![first];
+    for _ in 0..12 {
+        let next = learner.ask().unwrap();
+        assert!(!seen.contains(&next), "{next} shown again after {seen:?}");
+        seen.push(next);
+        learner.tell(next, Some(Verdict::CantTell)).unwrap();
+    }
+    assert_eq!(learner.dead_ends().len(), 13);
+}

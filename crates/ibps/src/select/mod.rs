@@ -128,6 +128,157 @@ pub fn select_with<R: Rng + ?Sized>(
     }
 }
 
+/// Two behaviours are *equivalent* when their feature vectors differ, in L1, by at most this
+/// fraction of the larger one's L1 norm (for normalised features, 0.1% of the visits): a person
+/// cannot tell them apart, and neither can a ridge model with any sensible threshold.
+pub const EQUIVALENT_L1: f64 = 1e-3;
+
+/// Whether `a` and `b` describe equivalent behaviours ([`EQUIVALENT_L1`]).
+pub fn equivalent(a: &[f64], b: &[f64]) -> bool {
+    let l1 = |v: &[f64]| v.iter().map(|x| x.abs()).sum::<f64>();
+    let diff: f64 = a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum();
+    diff <= EQUIVALENT_L1 * l1(a).max(l1(b))
+}
+
+/// Whether `u` is equivalent to any of `avoid`.
+pub fn avoided(u: &[f64], avoid: &[Vec<f64>]) -> bool {
+    avoid.iter().any(|a| equivalent(u, a))
+}
+
+/// Random deterministic policies tried, at most, when every policy the posterior suggests is
+/// to be avoided.
+const RANDOM_TRIES: usize = 100;
+
+/// [`select_with`], with no dead ends (docs/algorithm.md §5): the chosen policy's `u_bar` must
+/// not be [`equivalent`] to any of `avoid` (the best so far and the behaviours judged "can't
+/// tell" against it). The selection runs as [`select_with`] does, with the same random numbers;
+/// only when its choice is to be avoided does it go on, drawing further numbers from `rng`:
+///
+/// 1. the best-scoring candidate it found that is not to be avoided;
+/// 2. otherwise, Policy Iteration for `restarts` more particles drawn by weight; the distinct
+///    policies not to be avoided are scored like the candidates (by the strategy's criterion,
+///    `EUS_NL` for the strategies without one, over `samples` sampled trajectories) and the best
+///    wins;
+/// 3. otherwise, the first of up to 100 uniformly random deterministic policies not to be
+///    avoided;
+/// 4. otherwise (every policy tried is equivalent to one to avoid), the choice of
+///    [`select_with`].
+///
+/// # Errors
+/// The errors of [`select_with`].
+pub fn select_avoiding<R: Rng + ?Sized>(
+    strategy: Strategy,
+    mdp: &Mdp,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    avoid: &[Vec<f64>],
+    rng: &mut R,
+) -> Result<Selection> {
+    let mut sel = select_with(strategy, mdp, post, u_best, opts, rng)?;
+    let u_of = |p: &Policy| expected_features(mdp, p, opts.gamma, opts.horizon, opts.normalize);
+    let chosen = sel
+        .candidates
+        .iter()
+        .find(|c| c.policy == sel.policy)
+        .map(|c| c.u_bar.clone())
+        .unwrap_or_else(|| u_of(&sel.policy));
+    if !avoided(&chosen, avoid) {
+        return Ok(sel);
+    }
+    let pick = |sel: &mut Selection, from: usize| {
+        let best = sel
+            .candidates
+            .iter()
+            .enumerate()
+            .skip(from)
+            .filter(|(_, c)| !avoided(&c.u_bar, avoid))
+            .max_by(|a, b| a.1.score.total_cmp(&b.1.score).then(b.0.cmp(&a.0)))
+            .map(|(i, _)| i);
+        if let Some(i) = best {
+            sel.policy = sel.candidates[i].policy.clone();
+            sel.score = sel.candidates[i].score;
+        }
+        best.is_some()
+    };
+    // 1. the best-scoring candidate that is no dead end
+    if pick(&mut sel, 0) {
+        return Ok(sel);
+    }
+    // 2. the optimal policies of more particles
+    let criterion = strategy.criterion().unwrap_or(Criterion::EusNl);
+    let scorer = Scorer::new(post, u_best);
+    let from = sel.candidates.len();
+    for _ in 0..opts.restarts {
+        let w = post.point(post.sample_index(rng));
+        let policy = policy_iteration(mdp, &mdp.reward(w)?, &opts.pi())?;
+        sel.solves += 1;
+        let u_bar = u_of(&policy);
+        if avoided(&u_bar, avoid) || sel.candidates.iter().any(|c| c.u_bar == u_bar) {
+            continue;
+        }
+        let eus_nl = scorer.eus_nl(&u_bar);
+        sel.candidates.push(Candidate {
+            score: scorer.score(criterion, &u_bar),
+            policy,
+            u_bar,
+            eus_nl,
+            restarts: 0,
+        });
+    }
+    if opts.samples > 0 {
+        for c in &mut sel.candidates[from..] {
+            c.score = sampled_score(mdp, &scorer, criterion, &c.policy, opts, rng)?;
+        }
+    }
+    if pick(&mut sel, from) {
+        return Ok(sel);
+    }
+    // 3. a random policy
+    for _ in 0..RANDOM_TRIES {
+        let policy = Policy(
+            (0..mdp.n_states())
+                .map(|_| rng.random_range(0..mdp.n_actions()))
+                .collect(),
+        );
+        let u_bar = u_of(&policy);
+        if !avoided(&u_bar, avoid) {
+            let eus_nl = scorer.eus_nl(&u_bar);
+            sel.policy = policy.clone();
+            sel.score = eus_nl;
+            sel.candidates.push(Candidate {
+                policy,
+                u_bar,
+                eus_nl,
+                score: eus_nl,
+                restarts: 0,
+            });
+            return Ok(sel);
+        }
+    }
+    // 4. nothing else to show
+    Ok(sel)
+}
+
+/// The mean of `criterion` over `opts.samples` trajectories of `policy` in the model.
+fn sampled_score<R: Rng + ?Sized>(
+    mdp: &Mdp,
+    scorer: &Scorer<'_>,
+    criterion: Criterion,
+    policy: &Policy,
+    opts: &SelectOptions,
+    rng: &mut R,
+) -> Result<f64> {
+    let behaviour = Behaviour::Policy(policy.clone());
+    let mut total = 0.0;
+    for _ in 0..opts.samples {
+        let states = sample_trajectory(mdp, &behaviour, opts.horizon, rng);
+        let u = mdp.trajectory_features(&states, opts.gamma, opts.normalize)?;
+        total += scorer.score(criterion, &u);
+    }
+    Ok(total / opts.samples as f64)
+}
+
 /// The selection of one policy chosen without query iteration, scored by its `EUS_NL`.
 fn single(
     mdp: &Mdp,
@@ -254,14 +405,7 @@ pub fn select_scored<R: Rng + ?Sized>(
     // Final choice: the best empirical average criterion over m sampled trajectories.
     if opts.samples > 0 {
         for c in &mut candidates {
-            let behaviour = Behaviour::Policy(c.policy.clone());
-            let mut total = 0.0;
-            for _ in 0..opts.samples {
-                let states = sample_trajectory(mdp, &behaviour, opts.horizon, rng);
-                let u = mdp.trajectory_features(&states, opts.gamma, opts.normalize)?;
-                total += cache.scorer.score(criterion, &u);
-            }
-            c.score = total / opts.samples as f64;
+            c.score = sampled_score(mdp, &cache.scorer, criterion, &c.policy, opts, rng)?;
         }
     }
     let best = candidates

@@ -1,5 +1,6 @@
 //! Integration tests of the engine: the paper's statements, determinism and learning.
 
+mod dead_ends;
 mod paper;
 mod scale;
 mod session;

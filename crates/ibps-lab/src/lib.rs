@@ -28,6 +28,7 @@ pub mod records;
 pub mod stats;
 pub mod sweep;
 pub mod table;
+pub mod teach_study;
 pub mod world;
 
 pub use config::Plan;

@@ -631,3 +631,68 @@ where
     }
     Ok(())
 }
+
+/// One panel of [`taught_figure`]: a title and, per setting, the demonstrations each session
+/// watched until it was taught (`None`: stuck).
+pub type TaughtPanel = (String, Vec<(String, Vec<Option<usize>>)>);
+
+/// The share of sessions taught by `n` demonstrations watched, `n = 1 ... max_shown`, one
+/// curve per setting and one panel per person, side by side, as a PNG at `path`.
+///
+/// # Errors
+/// Drawing or I/O errors.
+pub fn taught_figure(path: &Path, panels: &[TaughtPanel], max_shown: usize) -> Result<()> {
+    fonts();
+    let n_panels = panels.len().max(1);
+    let n_curves = panels.iter().map(|p| p.1.len()).max().unwrap_or(0);
+    let legend_rows = n_curves.div_ceil(2) as u32;
+    let width = 520 * n_panels as u32;
+    let root = BitMapBackend::new(path, (width, 480 + 26 * legend_rows + 20)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (charts, legend) = root.split_vertically(480);
+    for (area, (title, curves)) in charts.split_evenly((1, n_panels)).iter().zip(panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, (FONT, 22))
+            .margin(14)
+            .x_label_area_size(50)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f64..max_shown as f64, 0f64..1.0)?;
+        chart
+            .configure_mesh()
+            .x_desc("demonstrations watched")
+            .y_desc("share of goals taught")
+            .label_style((FONT, 14))
+            .axis_desc_style((FONT, 16))
+            .light_line_style(RGBColor(246, 246, 246))
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&tick)
+            .draw()?;
+        for (i, (_, shown)) in curves.iter().enumerate() {
+            let n = shown.len().max(1) as f64;
+            let points = (1..=max_shown).map(|k| {
+                let taught = shown.iter().filter(|s| s.is_some_and(|s| s <= k)).count();
+                (k as f64, taught as f64 / n)
+            });
+            chart.draw_series(LineSeries::new(points, colour(i).stroke_width(3)))?;
+        }
+    }
+    // One legend for every panel, below them, in two columns.
+    if let Some((_, curves)) = panels.first() {
+        let column = width as i32 / 2;
+        for (i, (name, _)) in curves.iter().enumerate() {
+            let (x, y) = (40 + column * (i % 2) as i32, 14 + 26 * (i / 2) as i32);
+            legend.draw(&PathElement::new(
+                vec![(x, y), (x + 30, y)],
+                colour(i).stroke_width(3),
+            ))?;
+            legend.draw(&Text::new(
+                name.as_str(),
+                (x + 40, y - 8),
+                (FONT, 16).into_font(),
+            ))?;
+        }
+    }
+    root.present()
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

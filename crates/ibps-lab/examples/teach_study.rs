@@ -1,0 +1,252 @@
+//! The teach study of docs/teach.md ("Teach in ten: the study"): scripted persons (careful,
+//! naive, mistaken) teach the 5 x 5 grid world each of its 25 cells as the goal, under the web
+//! page's quick preset and candidate defaults for people; prints the markdown table (median and
+//! quartiles of the demonstrations watched until the learner's answer leads to the goal, and
+//! the sessions stuck) and draws the share of goals taught against the demonstrations watched.
+//!
+//! ```sh
+//! cargo run --release --example teach_study -- --repeats 2 --max-shown 60 --figure docs/teach-study.png
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use ibps::Settings;
+use ibps_lab::plot::taught_figure;
+use ibps_lab::stats::bootstrap_mean;
+use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
+
+/// The web page's quick preset on the grid world (page.html): 1,000 particles, 20 restarts,
+/// thin 50, the grid's 60-step horizon, 10 sampled trajectories; the rest the defaults.
+fn quick() -> Settings {
+    Settings {
+        particles: 1000,
+        restarts: 20,
+        thin: 50,
+        horizon: 60,
+        samples: 10,
+        ..Settings::default()
+    }
+}
+
+/// The settings compared.
+fn settings() -> Vec<StudySetting> {
+    let quick = quick();
+    let h = quick.horizon as f64;
+    let people = |gamma: f64| Settings {
+        particles: 500,
+        cant_tell: 0.5,
+        no_dead_ends: true,
+        gamma,
+        ..quick
+    };
+    vec![
+        StudySetting {
+            label: "quick (the web preset)".into(),
+            settings: quick,
+        },
+        StudySetting {
+            label: "quick, no dead ends".into(),
+            settings: Settings {
+                no_dead_ends: true,
+                ..quick
+            },
+        },
+        StudySetting {
+            label: "quick, no dead ends, c = 1/2".into(),
+            settings: Settings {
+                no_dead_ends: true,
+                cant_tell: 0.5,
+                ..quick
+            },
+        },
+        StudySetting {
+            label: "people: 500 particles, no dead ends, c = 1/2, gamma = 1 - 2/H".into(),
+            settings: people(1.0 - 2.0 / h),
+        },
+        StudySetting {
+            label: "people, gamma = 1 - 1/H".into(),
+            settings: people(1.0 - 1.0 / h),
+        },
+        StudySetting {
+            label: "people, gamma = 1 - 2/H, 1,000 particles".into(),
+            settings: Settings {
+                particles: 1000,
+                ..people(1.0 - 2.0 / h)
+            },
+        },
+    ]
+}
+
+struct Args {
+    seed: u64,
+    repeats: usize,
+    max_shown: usize,
+    figure: Option<PathBuf>,
+}
+
+fn parse() -> Result<Args> {
+    let mut a = Args {
+        seed: 0,
+        repeats: 2,
+        max_shown: 60,
+        figure: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().with_context(|| format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--seed" => a.seed = value()?.parse().context("--seed: not an integer")?,
+            "--repeats" => a.repeats = value()?.parse().context("--repeats: not an integer")?,
+            "--max-shown" => {
+                a.max_shown = value()?.parse().context("--max-shown: not an integer")?
+            }
+            "--figure" => a.figure = Some(value()?.into()),
+            other => bail!(
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png)"
+            ),
+        }
+    }
+    if a.repeats == 0 || a.max_shown < 2 {
+        bail!("--repeats must be at least 1 and --max-shown at least 2");
+    }
+    Ok(a)
+}
+
+fn run() -> Result<()> {
+    let args = parse()?;
+    let settings = settings();
+    let clock = std::time::Instant::now();
+    let outcomes = run_study(&settings, args.seed, args.repeats, args.max_shown);
+    eprintln!(
+        "{} sessions in {:.0} s",
+        outcomes.len(),
+        clock.elapsed().as_secs_f64()
+    );
+    let fmt = |q: Option<f64>| q.map_or(format!("> {}", args.max_shown), |x| format!("{x:.1}"));
+    println!(
+        "| setting | person | sessions | median | quartiles | stuck (> {} watched) |",
+        args.max_shown
+    );
+    println!("|---|---|---|---|---|---|");
+    for (s, setting) in settings.iter().enumerate() {
+        for person in Person::ALL {
+            let these: Vec<_> = outcomes
+                .iter()
+                .filter(|o| o.setting == s && o.person == person)
+                .collect();
+            let sum = summarize(&these);
+            let errors = if sum.errors > 0 {
+                format!(" ({} on an error)", sum.errors)
+            } else {
+                String::new()
+            };
+            println!(
+                "| {} | {} | {} | {} | {} to {} | {}{errors} |",
+                setting.label,
+                person.name(),
+                sum.n,
+                fmt(sum.quartiles[1]),
+                fmt(sum.quartiles[0]),
+                fmt(sum.quartiles[2]),
+                sum.stuck,
+            );
+        }
+    }
+    // Paired differences against the web preset: the sessions of two settings share their
+    // goal and seed (the same first demonstration and prior particles).
+    let capped = |o: &&ibps_lab::teach_study::Outcome| {
+        o.shown.map_or(args.max_shown as f64 + 1.0, |k| k as f64)
+    };
+    println!();
+    println!(
+        "| setting | person | mean watched | minus the web preset's: mean [95% percentile bootstrap] |"
+    );
+    println!("|---|---|---|---|");
+    for (s, setting) in settings.iter().enumerate().skip(1) {
+        for person in Person::ALL {
+            let of = |k: usize| -> Vec<f64> {
+                outcomes
+                    .iter()
+                    .filter(|o| o.setting == k && o.person == person)
+                    .map(|o| capped(&o))
+                    .collect()
+            };
+            let (a, b) = (of(s), of(0));
+            let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+            let i = bootstrap_mean(&d);
+            let reading = if i.lo > 0.0 {
+                "more"
+            } else if i.hi < 0.0 {
+                "fewer"
+            } else {
+                "not shown to differ"
+            };
+            println!(
+                "| {} | {} | {:.1} | {:+.1} [{:+.1}, {:+.1}]: {reading} |",
+                setting.label,
+                person.name(),
+                a.iter().sum::<f64>() / a.len() as f64,
+                i.mean,
+                i.lo,
+                i.hi
+            );
+        }
+    }
+    for o in outcomes
+        .iter()
+        .filter(|o| o.shown.is_none() && o.error.is_none())
+    {
+        eprintln!(
+            "stuck: {} / {} / goal (row {}, col {}) / repeat {}",
+            settings[o.setting].label,
+            o.person.name(),
+            o.goal.0,
+            o.goal.1,
+            o.repeat
+        );
+    }
+    for o in outcomes.iter().filter(|o| o.error.is_some()) {
+        eprintln!(
+            "{} / {} / goal {:?}: {}",
+            settings[o.setting].label,
+            o.person.name(),
+            o.goal,
+            o.error.as_deref().unwrap_or("")
+        );
+    }
+    if let Some(path) = &args.figure {
+        let panels: Vec<_> = Person::ALL
+            .iter()
+            .map(|&person| {
+                let curves = settings
+                    .iter()
+                    .enumerate()
+                    .map(|(s, setting)| {
+                        let shown = outcomes
+                            .iter()
+                            .filter(|o| o.setting == s && o.person == person)
+                            .map(|o| o.shown)
+                            .collect();
+                        (setting.label.clone(), shown)
+                    })
+                    .collect();
+                (format!("{} person", person.name()), curves)
+            })
+            .collect();
+        taught_figure(path, &panels, args.max_shown)?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("teach_study: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

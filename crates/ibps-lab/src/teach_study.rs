@@ -1,0 +1,407 @@
+//! The teach study (docs/teach.md, "Teach in ten: the study"): scripted persons teach the 5 x 5
+//! grid world a goal cell, and the study counts the demonstrations they watch until the
+//! learner's answer leads to the goal.
+//!
+//! A person sees whole demonstrations (the visited cells), not the learner's features, so the
+//! persons judge by what they see, whatever the learner's discount:
+//!
+//! - **careful**: the demonstration's mean utility over its steps, `w(s) = 2^-d(s)` with `d` the
+//!   Manhattan distance to the goal (the grid world's true utility, undiscounted): "better" when
+//!   the new one's is higher, "worse" when lower, "can't tell" when equal;
+//! - **naive**: "better" when the new demonstration ends closer to the goal than the best so
+//!   far, "can't tell" otherwise (never "worse");
+//! - **mistaken**: careful, but "better" and "worse" are swapped with probability 1/10.
+//!
+//! The learner's answer [`leads_to_goal`] when following its policy's intended moves from the
+//! start reaches the goal cell and its action there keeps the robot in the cell.
+
+use anyhow::{Context, Result};
+use ibps::env::GridWorld;
+use ibps::mdp::{Behaviour, Policy, sample_trajectory};
+use ibps::rng::{Rng64, derive, role, stream};
+use ibps::{Expert, Learner, Settings, Shown, Verdict};
+use rand::RngExt;
+use rayon::prelude::*;
+
+/// How a scripted person judges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Person {
+    /// By the mean true utility of the cells visited.
+    Careful,
+    /// By how close the demonstration ends to the goal; "can't tell" otherwise.
+    Naive,
+    /// Careful, with "better" and "worse" swapped one time in ten.
+    Mistaken,
+}
+
+impl Person {
+    /// The three persons of the study.
+    pub const ALL: [Person; 3] = [Person::Careful, Person::Naive, Person::Mistaken];
+
+    /// The person's name in tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Person::Careful => "careful",
+            Person::Naive => "naive",
+            Person::Mistaken => "mistaken",
+        }
+    }
+}
+
+/// The chance that the mistaken person swaps "better" and "worse".
+pub const MISTAKE_RATE: f64 = 0.1;
+
+/// A scripted person teaching `world.goal`.
+#[derive(Debug, Clone)]
+pub struct ScriptedPerson {
+    person: Person,
+    world: GridWorld,
+    rng: Rng64,
+}
+
+impl ScriptedPerson {
+    /// A person of kind `person` with the goal of `world` in mind; `rng` draws the mistakes.
+    pub fn new(person: Person, world: GridWorld, rng: Rng64) -> ScriptedPerson {
+        ScriptedPerson { person, world, rng }
+    }
+
+    fn distance(&self, s: usize) -> usize {
+        let (r, c) = (s / self.world.cols, s % self.world.cols);
+        r.abs_diff(self.world.goal.0) + c.abs_diff(self.world.goal.1)
+    }
+
+    /// The mean of `2^-d(s)` over the visited cells.
+    fn utility(&self, states: &[usize]) -> f64 {
+        let total: f64 = states
+            .iter()
+            .map(|&s| 0.5f64.powi(self.distance(s) as i32))
+            .sum();
+        total / states.len().max(1) as f64
+    }
+
+    fn careful(&self, new: &[usize], best: &[usize]) -> Verdict {
+        let (a, b) = (self.utility(new), self.utility(best));
+        if (a - b).abs() <= 1e-12 {
+            Verdict::CantTell
+        } else if a > b {
+            Verdict::Better
+        } else {
+            Verdict::Worse
+        }
+    }
+}
+
+impl Expert for ScriptedPerson {
+    fn judge(&mut self, new: Shown<'_>, best: Shown<'_>) -> Verdict {
+        match self.person {
+            Person::Careful => self.careful(new.states, best.states),
+            Person::Naive => {
+                let end = |xs: &[usize]| xs.last().map_or(usize::MAX, |&s| self.distance(s));
+                if end(new.states) < end(best.states) {
+                    Verdict::Better
+                } else {
+                    Verdict::CantTell
+                }
+            }
+            Person::Mistaken => {
+                let v = self.careful(new.states, best.states);
+                let wrong = self.rng.random::<f64>() < MISTAKE_RATE;
+                match (v, wrong) {
+                    (Verdict::Better, true) => Verdict::Worse,
+                    (Verdict::Worse, true) => Verdict::Better,
+                    (v, _) => v,
+                }
+            }
+        }
+    }
+}
+
+/// Where an intended move leads in `world` (up, down, left, right, stay; a wall keeps the robot
+/// in place), without the slips of the dynamics.
+fn intended(world: &GridWorld, s: usize, action: usize) -> usize {
+    let (r, c) = (s / world.cols, s % world.cols);
+    let (r, c) = match action {
+        0 => (r.saturating_sub(1), c),
+        1 => ((r + 1).min(world.rows - 1), c),
+        2 => (r, c.saturating_sub(1)),
+        3 => (r, (c + 1).min(world.cols - 1)),
+        _ => (r, c),
+    };
+    world.state(r, c)
+}
+
+/// Whether following `policy`'s intended moves from the start reaches the goal and stays there
+/// (the goal's action keeps the robot in the goal cell).
+pub fn leads_to_goal(world: &GridWorld, policy: &Policy) -> bool {
+    let goal = world.goal_state();
+    let mut s = world.state(world.start.0, world.start.1);
+    for _ in 0..world.rows * world.cols {
+        if s == goal {
+            break;
+        }
+        s = intended(world, s, policy.0[s]);
+    }
+    s == goal && intended(world, goal, policy.0[goal]) == goal
+}
+
+/// One teaching session: the number of demonstrations `person` watched (the first included)
+/// when the learner's answer first led to `goal`, or `None` if it did not within `max_shown`.
+///
+/// # Errors
+/// Errors of the grid world and of the learner (for example judgments it cannot reconcile).
+pub fn teach(
+    person: Person,
+    goal: (usize, usize),
+    settings: Settings,
+    seed: u64,
+    max_shown: usize,
+) -> Result<Option<usize>> {
+    let world = GridWorld {
+        goal,
+        ..GridWorld::paper()
+    };
+    let mdp = world.build()?;
+    let mut judge = ScriptedPerson::new(person, world.clone(), stream(seed, &[role::EXPERT]));
+    let mut learner = Learner::new(mdp.clone(), settings, seed)?;
+    let mut rng = stream(seed, &[role::WORLD]);
+    let horizon = settings.horizon;
+    let mut best = sample_trajectory(&mdp, &Behaviour::UniformRandom, horizon, &mut rng);
+    learner.tell(&learner.features(&best)?, None)?;
+    let mut shown = 1;
+    loop {
+        if leads_to_goal(&world, &learner.best_policy()) {
+            return Ok(Some(shown));
+        }
+        if shown >= max_shown {
+            return Ok(None);
+        }
+        let behaviour = learner.ask()?;
+        let states = sample_trajectory(&mdp, &behaviour, horizon, &mut rng);
+        let verdict = judge.judge(
+            Shown {
+                states: &states,
+                u: &[],
+            },
+            Shown {
+                states: &best,
+                u: &[],
+            },
+        );
+        learner.tell(&learner.features(&states)?, Some(verdict))?;
+        shown += 1;
+        if verdict == Verdict::Better {
+            best = states;
+        }
+    }
+}
+
+/// One setting of the study.
+#[derive(Debug, Clone)]
+pub struct StudySetting {
+    /// Its label in tables and figures.
+    pub label: String,
+    /// The learner's settings.
+    pub settings: Settings,
+}
+
+/// One session of the study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// Index of the setting.
+    pub setting: usize,
+    /// The person.
+    pub person: Person,
+    /// The goal cell `(row, col)`.
+    pub goal: (usize, usize),
+    /// Which repetition for this goal (0-based).
+    pub repeat: usize,
+    /// Demonstrations watched until the answer led to the goal (`None`: stuck, not within the
+    /// limit).
+    pub shown: Option<usize>,
+    /// The learner's error, when the session stopped on one (counted as stuck).
+    pub error: Option<String>,
+}
+
+/// The seed of a session: one per goal and repetition, shared by every setting and person, so
+/// the settings are compared on the same first demonstrations and prior particles.
+pub fn session_seed(master: u64, goal: (usize, usize), repeat: usize) -> u64 {
+    derive(master, &[goal.0 as u64, goal.1 as u64, repeat as u64])
+}
+
+/// Every setting x person x goal cell of the 5 x 5 grid x repetition, in parallel (results do
+/// not depend on the number of threads), in that order.
+pub fn run_study(
+    settings: &[StudySetting],
+    master: u64,
+    repeats: usize,
+    max_shown: usize,
+) -> Vec<Outcome> {
+    let mut jobs = Vec::new();
+    for s in 0..settings.len() {
+        for person in Person::ALL {
+            for row in 0..5 {
+                for col in 0..5 {
+                    for repeat in 0..repeats {
+                        jobs.push((s, person, (row, col), repeat));
+                    }
+                }
+            }
+        }
+    }
+    jobs.into_par_iter()
+        .map(|(s, person, goal, repeat)| {
+            let seed = session_seed(master, goal, repeat);
+            let result = teach(person, goal, settings[s].settings, seed, max_shown)
+                .with_context(|| format!("goal {goal:?}, seed {seed}"));
+            let (shown, error) = match result {
+                Ok(shown) => (shown, None),
+                Err(e) => (None, Some(format!("{e:#}"))),
+            };
+            Outcome {
+                setting: s,
+                person,
+                goal,
+                repeat,
+                shown,
+                error,
+            }
+        })
+        .collect()
+}
+
+/// Quartiles of the demonstrations watched, a stuck session counting as more than any limit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// Sessions.
+    pub n: usize,
+    /// Sessions that did not reach the goal within the limit (errors included).
+    pub stuck: usize,
+    /// Sessions that stopped on a learner error.
+    pub errors: usize,
+    /// 25%, 50% and 75% quantiles (`None`: above the limit, more than that share being stuck).
+    pub quartiles: [Option<f64>; 3],
+}
+
+/// The `q`-quantile of sorted values by linear interpolation between order statistics
+/// (Hyndman and Fan's type 7, R's default); `None` when it involves a stuck session.
+fn quantile(sorted: &[Option<usize>], q: f64) -> Option<f64> {
+    let h = (sorted.len() - 1) as f64 * q;
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    let (a, b) = (sorted[lo]? as f64, sorted[hi]? as f64);
+    Some(a + (h - lo as f64) * (b - a))
+}
+
+/// The summary of `outcomes` (at least one).
+pub fn summarize(outcomes: &[&Outcome]) -> Summary {
+    let mut v: Vec<Option<usize>> = outcomes.iter().map(|o| o.shown).collect();
+    // reached sessions first, in order; stuck ones (None) after every number
+    v.sort_by_key(|x| (x.is_none(), *x));
+    Summary {
+        n: v.len(),
+        stuck: v.iter().filter(|x| x.is_none()).count(),
+        errors: outcomes.iter().filter(|o| o.error.is_some()).count(),
+        quartiles: [0.25, 0.5, 0.75].map(|q| if v.is_empty() { None } else { quantile(&v, q) }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings() -> Settings {
+        Settings {
+            particles: 300,
+            thin: 10,
+            restarts: 5,
+            samples: 2,
+            horizon: 40,
+            ..Settings::default()
+        }
+    }
+
+    #[test]
+    fn the_answer_leads_to_the_goal_only_along_the_arrows_and_stays_there() {
+        let world = GridWorld::paper(); // start C3 (12), goal E1 (4)
+        let mut pi = Policy(vec![4; 25]);
+        assert!(!leads_to_goal(&world, &pi), "staying at the start");
+        // up, up from 12 reaches 2; right, right reaches 4
+        pi.0[12] = 0;
+        pi.0[7] = 0;
+        pi.0[2] = 3;
+        pi.0[3] = 3;
+        assert!(leads_to_goal(&world, &pi), "stay at the goal");
+        pi.0[4] = 0; // up into the wall: still there
+        assert!(leads_to_goal(&world, &pi));
+        pi.0[4] = 2; // left: leaves the goal
+        assert!(!leads_to_goal(&world, &pi));
+        let centre = GridWorld {
+            goal: (2, 2),
+            ..GridWorld::paper()
+        };
+        assert!(!leads_to_goal(&centre, &Policy(vec![0; 25])));
+        assert!(leads_to_goal(&centre, &Policy(vec![4; 25])));
+    }
+
+    #[test]
+    fn the_persons_judge_as_described() {
+        let world = GridWorld::paper();
+        let rng = || stream(1, &[]);
+        let shown = |states: &'static [usize]| Shown { states, u: &[] };
+        let mut careful = ScriptedPerson::new(Person::Careful, world.clone(), rng());
+        let mut naive = ScriptedPerson::new(Person::Naive, world.clone(), rng());
+        // [12, 7, 2, 3] ends next to the goal; [12, 12, 12, 13] ends one cell closer than 12
+        let near: &[usize] = &[12, 7, 2, 3];
+        let far: &[usize] = &[12, 12, 12, 13];
+        assert_eq!(careful.judge(shown(near), shown(far)), Verdict::Better);
+        assert_eq!(careful.judge(shown(far), shown(near)), Verdict::Worse);
+        assert_eq!(careful.judge(shown(far), shown(far)), Verdict::CantTell);
+        assert_eq!(naive.judge(shown(near), shown(far)), Verdict::Better);
+        assert_eq!(naive.judge(shown(far), shown(near)), Verdict::CantTell);
+        // the mistaken person is wrong about one time in ten
+        let mut mistaken = ScriptedPerson::new(Person::Mistaken, world, rng());
+        let wrong = (0..2000)
+            .filter(|_| mistaken.judge(shown(near), shown(far)) == Verdict::Worse)
+            .count();
+        assert!((140..260).contains(&wrong), "{wrong} of 2000");
+    }
+
+    #[test]
+    fn quartiles_count_stuck_sessions_as_above_the_limit() {
+        let o = |shown| Outcome {
+            setting: 0,
+            person: Person::Careful,
+            goal: (0, 0),
+            repeat: 0,
+            shown,
+            error: None,
+        };
+        let xs = [o(Some(4)), o(None), o(Some(2)), o(Some(10)), o(Some(6))];
+        let s = summarize(&xs.iter().collect::<Vec<_>>());
+        assert_eq!(s.stuck, 1);
+        // sorted: 2, 4, 6, 10, stuck
+        assert_eq!(s.quartiles, [Some(4.0), Some(6.0), Some(10.0)]);
+        let ys = [o(None), o(None), o(Some(3))];
+        let s = summarize(&ys.iter().collect::<Vec<_>>());
+        assert_eq!(s.quartiles, [None, None, None]);
+    }
+
+    #[test]
+    fn a_careful_person_teaches_the_corner_and_sessions_are_reproducible() {
+        let a = teach(Person::Careful, (0, 4), settings(), 3, 40).unwrap();
+        let b = teach(Person::Careful, (0, 4), settings(), 3, 40).unwrap();
+        assert_eq!(a, b);
+        assert!(
+            a.is_some(),
+            "a careful person teaches the corner within 40 demonstrations"
+        );
+        // Before any judgment the answer follows the prior's mean, which rarely leads to a
+        // goal: over the 25 goals, most sessions need judgments.
+        let at_once = (0..25)
+            .filter(|k| teach(Person::Naive, (k / 5, k % 5), settings(), 5, 1).unwrap() == Some(1))
+            .count();
+        assert!(
+            at_once <= 5,
+            "{at_once} of 25 goals taught by the prior alone"
+        );
+    }
+}

@@ -11,14 +11,20 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ibps::World;
+use ibps::belief::Belief;
 use ibps::mdp::Layout;
+use ibps::pool::PoolLearner;
 use ibps::posterior::UpdateReport;
 use ibps::{Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
+mod pool;
+use pool::{grown_pool, pool_replay};
+
 pub use crate::fault::Fault;
 pub use crate::limits::Limits;
+use crate::pool::{Candidates, PoolNext};
 pub use crate::render::{Next, now_ms, render_next};
 use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
@@ -46,6 +52,9 @@ pub struct Posted {
     /// Or its feature vector `u`.
     #[serde(default)]
     pub features: Option<Vec<f64>>,
+    /// The pool candidate shown (pool sessions only; default: the one `/next` proposes).
+    #[serde(default)]
+    pub candidate: Option<usize>,
     /// A key that makes posting twice record once.
     #[serde(default)]
     pub idempotency_key: Option<String>,
@@ -68,15 +77,27 @@ pub struct Recorded {
     pub server_ms: f64,
 }
 
+/// What a session learns with: a tabular model and its world, or a pool of candidates.
+#[derive(Debug)]
+enum Engine {
+    /// A world with a model to plan in (grid world, uploaded MDP, reaching robot).
+    Tabular { world: Arc<World>, learner: Learner },
+    /// A pool of candidate behaviours, with the batches appended since the session was created.
+    Pool {
+        learner: PoolLearner,
+        appended: Vec<Candidates>,
+    },
+}
+
 /// A live session.
 #[derive(Debug)]
 pub struct Session {
     row: SessionRow,
     spec: EnvironmentSpec,
-    world: Arc<World>,
-    learner: Learner,
+    engine: Engine,
     demos: Vec<DemoRow>,
     next: Option<Next>,
+    pool_next: Option<PoolNext>,
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
@@ -118,10 +139,13 @@ impl Session {
         Ok(Session {
             row,
             spec,
-            world: Arc::new(world),
-            learner,
+            engine: Engine::Tabular {
+                world: Arc::new(world),
+                learner,
+            },
             demos: Vec::new(),
             next: None,
+            pool_next: None,
             update_ms: None,
             last_update: None,
             speculation: None,
@@ -145,24 +169,37 @@ impl Session {
 
     /// The estimated memory this session takes ([`crate::limits::estimate_bytes`]).
     pub fn bytes(&self, speculate: bool) -> usize {
-        crate::limits::estimate_bytes(
-            self.learner.settings(),
-            self.learner.mdp(),
-            self.demos.len(),
-            speculate,
-        )
+        match &self.engine {
+            Engine::Tabular { learner, .. } => crate::limits::estimate_bytes(
+                learner.settings(),
+                learner.mdp(),
+                self.demos.len(),
+                speculate,
+            ),
+            Engine::Pool { learner, .. } => {
+                crate::pool::bytes_of(learner.settings(), learner.pool(), self.demos.len())
+            }
+        }
     }
 
-    /// Rebuilds a stored session by replaying its demonstrations with its seed.
+    /// Rebuilds a stored session by replaying its demonstrations with its seed; a pool session's
+    /// pool is the stored one grown by its appended batches (`appended`, their JSON, in order).
     ///
     /// # Errors
     /// [`AppError::Internal`] when the stored rows do not replay.
-    pub fn restore(row: SessionRow, demos: Vec<DemoRow>) -> AppResult<Self> {
+    pub fn restore(
+        mut row: SessionRow,
+        demos: Vec<DemoRow>,
+        appended: &[String],
+    ) -> AppResult<Self> {
         let bad = |what: &str, e: serde_json::Error| {
             AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
         };
-        let spec: EnvironmentSpec =
-            serde_json::from_str(&row.environment).map_err(|e| bad("environment", e))?;
+        // Parsed, the environment's text (tens of megabytes for a large MDP or pool) is not kept.
+        let spec =
+            EnvironmentSpec::from_json(&std::mem::take(&mut row.environment)).map_err(|e| {
+                AppError::Internal(format!("session {}: stored environment: {e}", row.id))
+            })?;
         let settings: Settings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
         if let Some((i, d)) = demos.iter().enumerate().find(|(i, d)| d.step != *i) {
@@ -171,22 +208,40 @@ impl Session {
                 row.id, d.step
             )));
         }
-        let world = spec.build(row.seed)?;
-        let learner = replay(&row, world.model().clone(), settings, &demos)?;
-        let last_update = learner.last_update();
-        Ok(Session {
+        let engine = if spec.is_pool() {
+            let appended = appended
+                .iter()
+                .enumerate()
+                .map(|(k, b)| {
+                    serde_json::from_str(b).map_err(|e| bad(&format!("candidates (batch {k})"), e))
+                })
+                .collect::<AppResult<Vec<Candidates>>>()?;
+            let pool = grown_pool(&row, &spec, &appended)?;
+            let learner = pool_replay(&row, pool, settings, &demos)?;
+            Engine::Pool { learner, appended }
+        } else {
+            let world = spec.build(row.seed)?;
+            let learner = replay(&row, world.model().clone(), settings, &demos)?;
+            Engine::Tabular {
+                world: Arc::new(world),
+                learner,
+            }
+        };
+        let mut session = Session {
             row,
             spec,
-            world: Arc::new(world),
-            learner,
+            engine,
             demos,
             next: None,
+            pool_next: None,
             update_ms: None,
-            last_update,
+            last_update: None,
             speculation: None,
             used_speculation: false,
             fault: None,
-        })
+        };
+        session.last_update = session.belief().last_update();
+        Ok(session)
     }
 
     /// Injects a fault into this session's engine (tests only, see [`Fault`]).
@@ -194,17 +249,72 @@ impl Session {
         self.fault = fault;
     }
 
-    /// The stored row.
+    /// The stored row (its `environment` is empty once stored: the session keeps it parsed,
+    /// [`Session::spec`]).
     pub fn row(&self) -> &SessionRow {
         &self.row
+    }
+    /// Takes the environment's text out of the row (to store it).
+    pub fn take_environment(&mut self) -> String {
+        std::mem::take(&mut self.row.environment)
     }
     /// The environment.
     pub fn spec(&self) -> &EnvironmentSpec {
         &self.spec
     }
-    /// The learner.
-    pub fn learner(&self) -> &Learner {
-        &self.learner
+    /// The tabular learner.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a pool session, which has a pool learner
+    /// ([`Session::pool_learner`]).
+    pub fn learner(&self) -> AppResult<&Learner> {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => Ok(learner),
+            Engine::Pool { .. } => Err(AppError::Conflict(format!(
+                "session {} teaches over a pool of candidates, which has no model or policy: its answer is at /api/sessions/{}/best",
+                self.row.id, self.row.id
+            ))),
+        }
+    }
+    /// The pool learner.
+    ///
+    /// # Errors
+    /// [`AppError::Conflict`] for a session whose world is a model, not a pool.
+    pub fn pool_learner(&self) -> AppResult<&PoolLearner> {
+        match &self.engine {
+            Engine::Pool { learner, .. } => Ok(learner),
+            Engine::Tabular { .. } => Err(AppError::Conflict(format!(
+                "session {} teaches in a {} world, not over a pool of candidates: its answer is at /api/sessions/{}/policy",
+                self.row.id,
+                self.spec.kind(),
+                self.row.id
+            ))),
+        }
+    }
+    /// Whether the session teaches over a pool.
+    pub fn is_pool(&self) -> bool {
+        matches!(self.engine, Engine::Pool { .. })
+    }
+    /// The learner's settings.
+    pub fn settings(&self) -> &Settings {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => learner.settings(),
+            Engine::Pool { learner, .. } => learner.settings(),
+        }
+    }
+    /// What the learner believes: archive, judgments, posterior.
+    pub fn belief(&self) -> &Belief {
+        match &self.engine {
+            Engine::Tabular { learner, .. } => learner.belief(),
+            Engine::Pool { learner, .. } => learner.belief(),
+        }
+    }
+    /// The batches of candidates appended to a pool session since its creation.
+    pub fn appended(&self) -> &[Candidates] {
+        match &self.engine {
+            Engine::Pool { appended, .. } => appended,
+            Engine::Tabular { .. } => &[],
+        }
     }
     /// The demonstrations told so far.
     pub fn demos(&self) -> &[DemoRow] {
@@ -233,7 +343,12 @@ impl Session {
             if step > 0 && self.fault == Some(Fault::Panic) {
                 panic!("injected fault: the learner panics choosing demonstration {step}");
             }
-            let mut next = render_next(&self.learner, self.row.seed, &self.world)?;
+            let Engine::Tabular { world, learner } = &self.engine else {
+                return Err(AppError::Internal(
+                    "a pool session has candidates, not demonstrations to render".into(),
+                ));
+            };
+            let mut next = render_next(learner, self.row.seed, world)?;
             if step > 0 && self.fault == Some(Fault::NonFinite) {
                 next.features[0] = f64::NAN;
             }
@@ -252,7 +367,12 @@ impl Session {
     /// [`AppError::Internal`] if the pending demonstration cannot be computed.
     pub fn speculate(&mut self, pool: &Speculator) -> AppResult<()> {
         let step = self.step();
-        if step == 0 || self.speculation.as_ref().is_some_and(|s| s.step() == step) {
+        // Pool sessions do not speculate: their selection is an exact argmax over the pool (fast),
+        // and the rejuvenation after a verdict is computed when the verdict comes.
+        if self.is_pool()
+            || step == 0
+            || self.speculation.as_ref().is_some_and(|s| s.step() == step)
+        {
             return Ok(());
         }
         // A client that demonstrates on its own (a robot posting its states or features) will not
@@ -261,8 +381,9 @@ impl Session {
             return Ok(());
         }
         let features = self.pending()?.features.clone();
-        self.speculation =
-            Some(pool.start(step, &self.learner, features, self.row.seed, &self.world));
+        if let Engine::Tabular { world, learner } = &self.engine {
+            self.speculation = Some(pool.start(step, learner, features, self.row.seed, world));
+        }
         Ok(())
     }
 
@@ -306,7 +427,8 @@ impl Session {
                 .states
                 .as_ref()
                 .is_none_or(|s| Some(s) == prev.states.as_ref())
-            && posted.features.as_ref().is_none_or(|u| *u == prev.features);
+            && posted.features.as_ref().is_none_or(|u| *u == prev.features)
+            && posted.candidate.is_none_or(|c| Some(c) == prev.candidate);
         if !same {
             let verdict = prev.verdict.map_or("none", crate::store::verdict_str);
             return Err(AppError::Conflict(format!(
@@ -360,7 +482,28 @@ impl Session {
             }
             _ => {}
         }
-        let n_states = self.learner.mdp().n_states();
+        if self.is_pool() {
+            return self.tell_pool(posted);
+        }
+        if posted.candidate.is_some() {
+            return Err(AppError::Invalid(format!(
+                "`candidate`: only pool sessions have candidates; this session's world is {}: post `states` or `features`",
+                self.spec.kind()
+            )));
+        }
+        self.tell_tabular(posted)
+    }
+
+    fn tell_tabular(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        let Engine::Tabular { learner, .. } = &self.engine else {
+            return Err(AppError::Internal("not a tabular session".into()));
+        };
+        let (n_states, horizon, dim) = (
+            learner.mdp().n_states(),
+            learner.settings().horizon,
+            learner.mdp().dim(),
+        );
         let mut poses = None;
         let (states, features, shown_ms) = match (posted.states, posted.features) {
             (Some(_), Some(_)) => {
@@ -374,7 +517,6 @@ impl Session {
                         "`states` is empty: a trajectory visits at least one state".into(),
                     ));
                 }
-                let horizon = self.learner.settings().horizon;
                 if states.len() > horizon {
                     return Err(AppError::Invalid(format!(
                         "`states` has {} states, more than this session's horizon of {horizon}",
@@ -387,11 +529,10 @@ impl Session {
                         states[i]
                     )));
                 }
-                let u = self.learner.features(&states)?;
+                let u = self.learner()?.features(&states)?;
                 (Some(states), u, None)
             }
             (None, Some(u)) => {
-                let dim = self.learner.mdp().dim();
                 if u.len() != dim {
                     return Err(AppError::Invalid(format!(
                         "`features` has {} numbers, the MDP's features have {dim}",
@@ -435,7 +576,9 @@ impl Session {
             });
         }
         if let Some(ready) = self.take_speculation(&features, posted.verdict) {
-            self.learner = ready.learner;
+            if let Engine::Tabular { learner, .. } = &mut self.engine {
+                *learner = ready.learner;
+            }
             self.next = Some(Next {
                 shown_ms: now_ms(),
                 ..ready.next
@@ -446,7 +589,12 @@ impl Session {
         } else {
             self.used_speculation = false;
             let clock = Instant::now();
-            let report = self.learner.tell(&features, posted.verdict)?;
+            let report = match &mut self.engine {
+                Engine::Tabular { learner, .. } => learner.tell(&features, posted.verdict)?,
+                Engine::Pool { .. } => {
+                    return Err(AppError::Internal("not a tabular session".into()));
+                }
+            };
             self.update_ms = Some(clock.elapsed().as_secs_f64() * 1e3);
             self.last_update = report;
         }
@@ -459,6 +607,7 @@ impl Session {
             idempotency_key: posted.idempotency_key,
             shown_ms,
             recorded_ms: now_ms(),
+            candidate: None,
         };
         self.demos.push(row.clone());
         Ok(row)
@@ -506,14 +655,22 @@ impl Session {
 
     fn rebuild(&mut self) -> AppResult<()> {
         self.speculation = None;
-        let learner = replay(
-            &self.row,
-            self.learner.mdp().clone(),
-            *self.learner.settings(),
-            &self.demos,
-        )?;
-        self.last_update = learner.last_update();
-        self.learner = learner;
+        self.pool_next = None;
+        match &mut self.engine {
+            Engine::Tabular { learner, .. } => {
+                *learner = replay(
+                    &self.row,
+                    learner.mdp().clone(),
+                    *learner.settings(),
+                    &self.demos,
+                )?;
+            }
+            Engine::Pool { learner, appended } => {
+                let pool = grown_pool(&self.row, &self.spec, appended)?;
+                *learner = pool_replay(&self.row, pool, *learner.settings(), &self.demos)?;
+            }
+        }
+        self.last_update = self.belief().last_update();
         self.update_ms = None;
         Ok(())
     }
@@ -523,28 +680,40 @@ impl Session {
         if self.demos.is_empty() {
             return None;
         }
-        self.demos.get(self.learner.archive().best)
+        self.demos.get(self.belief().archive().best)
     }
 
-    /// The world.
-    pub fn world(&self) -> &World {
-        &self.world
+    /// The world (`None` for a pool session).
+    pub fn world(&self) -> Option<&World> {
+        match &self.engine {
+            Engine::Tabular { world, .. } => Some(world),
+            Engine::Pool { .. } => None,
+        }
     }
 
     /// Counts of verdicts: (better or worse, can't tell).
     pub fn n_judgments(&self) -> (usize, usize) {
-        let v = &self.learner.archive().verdicts;
+        let v = &self.belief().archive().verdicts;
         let cant = v.iter().filter(|&&v| v == Verdict::CantTell).count();
         (v.len() - cant, cant)
     }
 
     /// The layout to draw the states on: the world's, or one row.
     pub fn layout(&self) -> Layout {
-        let mdp = self.learner.mdp();
-        self.world.layout().unwrap_or_else(|| Layout {
+        let (world, n) = match &self.engine {
+            Engine::Tabular { world, learner } => (world, learner.mdp().n_states()),
+            Engine::Pool { .. } => {
+                return Layout {
+                    rows: 0,
+                    cols: 0,
+                    cells: Vec::new(),
+                };
+            }
+        };
+        world.layout().unwrap_or_else(|| Layout {
             rows: 1,
-            cols: mdp.n_states(),
-            cells: (0..mdp.n_states()).map(|s| (0, s)).collect(),
+            cols: n,
+            cells: (0..n).map(|s| (0, s)).collect(),
         })
     }
 }
@@ -613,11 +782,11 @@ mod tests {
     fn a_judgment_out_of_turn_changes_nothing() {
         let mut s = session();
         s.tell(posted(0, None)).unwrap();
-        let before = s.learner().posterior_mean();
+        let before = s.learner().unwrap().posterior_mean();
         conflict(s.tell(posted(2, Some(Verdict::Better))), "out of turn");
         conflict(s.tell(posted(0, None)), "out of turn");
         assert_eq!(s.step(), 1);
-        assert_eq!(s.learner().posterior_mean(), before);
+        assert_eq!(s.learner().unwrap().posterior_mean(), before);
     }
 
     #[test]
@@ -626,14 +795,14 @@ mod tests {
         conflict(s.undo(0), "nothing to undo");
         s.tell(posted(0, None)).unwrap();
         conflict(s.undo(0), "nothing to undo");
-        let after_baseline = s.learner().posterior_mean();
+        let after_baseline = s.learner().unwrap().posterior_mean();
         s.tell(posted(1, Some(Verdict::Better))).unwrap();
         s.tell(posted(2, Some(Verdict::Worse))).unwrap();
         conflict(s.undo(1), "not 1");
         assert_eq!(s.undo(2).unwrap(), 2);
         conflict(s.undo(2), "not 2");
         assert_eq!(s.undo(1).unwrap(), 1);
-        assert_eq!(s.learner().posterior_mean(), after_baseline);
+        assert_eq!(s.learner().unwrap().posterior_mean(), after_baseline);
     }
 
     #[test]

@@ -778,6 +778,7 @@ fn the_documented_settings_are_the_servers_settings() {
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
         moves: ibps::posterior::DEFAULT_MOVES + 1,
+        no_dead_ends: true,
         ..ibps::Settings::default()
     })
     .unwrap();
@@ -810,6 +811,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["proposal"] = json!(ibps::Settings::default().proposal);
     // and `moves` at its default
     defaults["moves"] = json!(ibps::Settings::default().moves);
+    // and `no_dead_ends` at its default
+    defaults["no_dead_ends"] = json!(ibps::Settings::default().no_dead_ends);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

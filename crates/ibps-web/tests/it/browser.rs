@@ -494,8 +494,12 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
     }
     let taught = taught.expect("the robot reaches the goal within 40 judgments");
     println!("the robot's policy reached the goal after {taught} judgments");
-    // The aim is under 30; with this person, seed 2 and the quick preset it takes 33 (docs/teach.md).
-    assert!(taught <= 35, "{taught} judgments");
+    // The aim is under 30. With this person (better when the demonstration ends closer, or as
+    // close and stays longer at the goal; never "can't tell"), seed 2 and the quick preset it
+    // took 33 with the paper's chain and takes 36 with the preset's resample-move, no dead ends
+    // and cant_tell = 0.5 (docs/teach.md): one seed, so the bound says the page still teaches,
+    // not which settings teach faster (the teach study does).
+    assert!(taught <= 38, "{taught} judgments");
     c.close().await.unwrap();
 }
 

@@ -76,9 +76,10 @@ fn benches(c: &mut Criterion) {
             },
         );
     }
-    {
-        let diffs = long.diffs();
-        let post = long.posterior();
+    // The paper's chain from the best particle, at 200 and at 60 judgments.
+    for learner in [&long, &small] {
+        let diffs = learner.diffs();
+        let post = learner.posterior();
         let start = post.point(post.best_index()).to_vec();
         group.bench_function(
             format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
@@ -96,21 +97,6 @@ fn benches(c: &mut Criterion) {
             },
         );
     }
-    group.bench_function(
-        format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
-        |b| {
-            b.iter(|| {
-                black_box(mcmc::rejuvenate_with_threads(
-                    &start,
-                    &diffs,
-                    &noise,
-                    &cfg,
-                    |c| stream(9, &[c as u64]),
-                    1,
-                ))
-            })
-        },
-    );
     // The vectorised chain, when built with `--features lanes`.
     #[cfg(feature = "lanes")]
     {

@@ -15,7 +15,9 @@ import ibps
 
 # Settings under which one `ask` takes about 2 s and one `tell` (which always rejuvenates) about
 # 6 s on a 15 x 15 grid world, on one core of the development machine.
-SLOW = dict(particles=20000, thin=200, restarts=400, samples=40, ess_ratio=1.001)
+# A learner whose every tell renews its particles with the paper's chain of 4,000,000 steps (the
+# default resample-move would finish before the interrupt).
+SLOW = dict(particles=20000, thin=200, restarts=400, samples=40, ess_ratio=1.001, rejuvenation="paper")
 
 
 def interrupt_after(delay, how):

@@ -164,3 +164,15 @@ def test_help_shows_the_api():
     for obj in [ibps, ibps.Mdp, ibps.Mdp.load, ibps.Mdp.from_gymnasium, ibps.Learner,
                 ibps.Learner.tell, ibps.run, ibps.read_results]:
         assert obj.__doc__ and len(obj.__doc__) > 20, obj
+
+
+def test_the_paper_preset_is_the_papers_chain_and_keywords_override_it(small):
+    mdp = ibps.Mdp.gridworld()
+    assert ibps.Learner(mdp, **small).settings["rejuvenation"] == "resample-move"
+    paper = ibps.Learner(mdp, preset="paper", **small).settings
+    assert paper["rejuvenation"] == "paper"
+    assert paper["particles"] == small["particles"]
+    over = ibps.Learner(mdp, preset="paper", rejuvenation="resample-move", **small).settings
+    assert over["rejuvenation"] == "resample-move"
+    with pytest.raises(ValueError, match="unknown preset"):
+        ibps.Learner(mdp, preset="fast")

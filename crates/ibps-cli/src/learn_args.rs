@@ -48,8 +48,14 @@ pub struct LearnArgs {
     /// How the particles are renewed: paper (one Metropolis chain of thin * n steps from the
     /// best particle) or resample-move (resampling, then --moves elliptical slice moves per
     /// particle; the same posterior at a fraction of the cost, docs/algorithm.md §3).
-    #[arg(long, default_value_t = DEFAULT.rejuvenation)]
-    pub rejuvenation: Rejuvenation,
+    /// [default: resample-move; paper with --preset paper]
+    #[arg(long)]
+    pub rejuvenation: Option<Rejuvenation>,
+    /// Start from a named preset: paper (the paper's settings exactly: its Metropolis chain in
+    /// place of resample-move, the only default that is not the paper's) or default. Flags given
+    /// with it override it.
+    #[arg(long, value_parser = ["paper", "default"])]
+    pub preset: Option<String>,
     /// Moves per particle of --rejuvenation resample-move.
     #[arg(long, default_value_t = DEFAULT.moves)]
     pub moves: usize,
@@ -98,7 +104,10 @@ impl TryFrom<&LearnArgs> for Settings {
             cant_tell: a.cant_tell,
             sampler: a.sampler,
             proposal: a.proposal,
-            rejuvenation: a.rejuvenation,
+            rejuvenation: match a.rejuvenation {
+                Some(r) => r,
+                None => Settings::preset(a.preset.as_deref().unwrap_or("default"))?.rejuvenation,
+            },
             moves: a.moves,
             restarts: a.restarts,
             k_max: a.k_max,
@@ -135,6 +144,22 @@ mod tests {
     #[test]
     fn the_flags_defaults_are_the_settings_defaults() {
         assert_eq!(parse(&[]), Settings::default());
+        assert_eq!(parse(&["--preset=default"]), Settings::default());
+    }
+
+    #[test]
+    fn the_paper_preset_is_the_papers_settings_and_flags_override_it() {
+        assert_eq!(parse(&["--preset=paper"]), Settings::paper());
+        assert_eq!(Settings::paper().rejuvenation, ibps::Rejuvenation::Paper);
+        let s = parse(&[
+            "--preset=paper",
+            "--rejuvenation=resample-move",
+            "--particles=7",
+        ]);
+        assert_eq!(s.rejuvenation, ibps::Rejuvenation::ResampleMove);
+        assert_eq!(s.particles, 7);
+        let cli = Cli::try_parse_from(["ibps", "--preset=fast"]);
+        assert!(cli.is_err(), "an unknown preset is refused");
     }
 
     #[test]

@@ -407,9 +407,18 @@ impl Plan {
             // A results header without `rejuvenation` means the paper's chain (the field's serde
             // default); a sweep file without it means the learner's default, as on the command
             // line.
+            let preset = match learner.remove("preset") {
+                None => Settings::DEFAULT,
+                Some(Value::String(name)) => {
+                    Settings::preset(&name).with_context(|| format!("{place}: learner"))?
+                }
+                Some(other) => {
+                    bail!("{place}: learner: `preset` is a name (paper or default), not {other}")
+                }
+            };
             learner
                 .entry("rejuvenation")
-                .or_insert_with(|| Value::String(Settings::DEFAULT.rejuvenation.name().into()));
+                .or_insert_with(|| Value::String(preset.rejuvenation.name().into()));
             let environment: EnvSpec = if env.is_empty() {
                 EnvSpec::default()
             } else {
@@ -453,6 +462,7 @@ impl Plan {
 mod tests {
     use super::*;
     use crate::world::GridUtility;
+    use ibps::Rejuvenation;
 
     const FILE: &str = r#"
 runs = 3
@@ -478,6 +488,37 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
     fn parse(text: &str, o: &[&str]) -> Result<Plan> {
         let o: Vec<Override> = o.iter().map(|s| s.parse().expect("override")).collect();
         Plan::parse(text, "x.toml", PathBuf::from("."), &o)
+    }
+
+    #[test]
+    fn a_sweep_file_gets_the_default_rejuvenation_or_its_presets() {
+        let p = parse(FILE, &[]).expect("valid");
+        assert_eq!(
+            p.settings[0].learner.rejuvenation,
+            Settings::DEFAULT.rejuvenation
+        );
+        let paper = FILE.replace("thin = 5", "thin = 5\npreset = \"paper\"");
+        let p = parse(&paper, &[]).expect("valid");
+        assert_eq!(p.settings[0].learner.rejuvenation, Rejuvenation::Paper);
+        assert_eq!(
+            p.settings[0].learner.thin, 5,
+            "the file's keys override the preset"
+        );
+        let pinned = paper.replace(
+            "preset = \"paper\"",
+            "preset = \"paper\"\nrejuvenation = \"resample-move\"",
+        );
+        let p = parse(&pinned, &[]).expect("valid");
+        assert_eq!(
+            p.settings[0].learner.rejuvenation,
+            Rejuvenation::ResampleMove
+        );
+        let bad = FILE.replace("thin = 5", "thin = 5\npreset = \"fast\"");
+        let e = format!("{:#}", parse(&bad, &[]).unwrap_err());
+        assert!(
+            e.contains("x.toml") && e.contains("unknown preset `fast`"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -315,7 +315,17 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
 /// `competence_prior` (`None` or `[lo, hi]`), and `rejuvenate` / `normalize` (the CLI's
 /// `--no-rejuvenate` / `--no-normalize`).
 pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
-    let defaults = serde_json::to_value(Settings::default()).expect("settings serialise");
+    // `preset="paper"` (or "default") picks the settings the other keywords override.
+    let base = match kwargs.map(|k| k.get_item("preset")).transpose()?.flatten() {
+        None => Settings::default(),
+        Some(v) => {
+            let name: String = v.extract().map_err(|_| {
+                PyTypeError::new_err("preset is a string, \"paper\" or \"default\"")
+            })?;
+            Settings::preset(&name).map_err(core_error)?
+        }
+    };
+    let defaults = serde_json::to_value(base).expect("settings serialise");
     let serde_json::Value::Object(mut fields) = defaults else {
         unreachable!("Settings serialises as an object")
     };
@@ -324,6 +334,9 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
     if let Some(kwargs) = kwargs {
         for (k, v) in kwargs.iter() {
             let name: String = k.extract()?;
+            if name == "preset" {
+                continue;
+            }
             let Some(like) = shapes.get(&name) else {
                 let known: Vec<&str> = shapes.keys().map(String::as_str).collect();
                 return Err(PyTypeError::new_err(format!(

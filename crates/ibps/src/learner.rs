@@ -148,6 +148,31 @@ impl Settings {
         }
     };
 
+    /// The paper's grid-world settings exactly (the preset `paper`): [`Settings::DEFAULT`] with
+    /// the paper's Metropolis chain instead of resample-move, the only default that is not the
+    /// paper's.
+    pub fn paper() -> Settings {
+        Settings {
+            rejuvenation: Rejuvenation::Paper,
+            ..Settings::DEFAULT
+        }
+    }
+
+    /// A named preset: `paper` ([`Settings::paper`]) or `default` ([`Settings::DEFAULT`]).
+    ///
+    /// # Errors
+    /// [`Error::Config`] for another name.
+    pub fn preset(name: &str) -> Result<Settings> {
+        match name.trim() {
+            "paper" => Ok(Settings::paper()),
+            "default" => Ok(Settings::DEFAULT),
+            other => Err(Error::Config {
+                name: "preset",
+                message: format!("unknown preset `{other}`; expected paper or default"),
+            }),
+        }
+    }
+
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
     /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
     /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human

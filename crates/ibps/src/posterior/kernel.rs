@@ -32,7 +32,7 @@ use rand::Rng;
 
 use super::backend::{Backend, BackendJob, run_fastest};
 use super::lanes::{self, Normals, V, W};
-use super::{Diffs, PosteriorConfig, Proposal, mcmc};
+use super::{Diffs, PosteriorConfig, Proposal, adapt};
 use crate::noise::Noise;
 
 /// Below this `ln p(w)` the chain works with logarithms (the probability may not be representable).
@@ -241,12 +241,12 @@ impl<'a> BlockChain<'a> {
         }
     }
 
-    /// With `proposal = adaptive`, the adaptation phase of [`mcmc::adapt_scale`] from the current
+    /// With `proposal = adaptive`, the adaptation phase of [`adapt::adapt_scale`] from the current
     /// state (the scalar chain's recursion, on this chain's steps); then the scale stays frozen.
     #[inline(always)]
     fn adapt<B: Backend>(&mut self, be: B, lane_p: &LaneP) {
         if self.adaptive {
-            let scale = mcmc::adapt_scale(mcmc::ADAPT_STEPS, |s| {
+            let scale = adapt::adapt_scale(adapt::ADAPT_STEPS, |s| {
                 self.scale = s;
                 self.step(be, lane_p)
             });

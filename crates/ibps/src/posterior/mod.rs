@@ -19,6 +19,7 @@
 //! tolerates) the posterior is recovered from a point of positive density found by
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
+pub mod adapt;
 #[cfg(feature = "lanes")]
 pub mod backend;
 pub mod early;

@@ -131,7 +131,9 @@ def test_every_setting_is_in_the_type_stubs():
         f for c in tree.body if isinstance(c, ast.ClassDef) and c.name == "Learner"
         for f in c.body if isinstance(f, ast.FunctionDef) and f.name == "__init__"
     )
-    assert kwonly(learner_init) - {"seed"} == names
+    # `preset` picks the settings the other keywords override; it is not one itself
+    assert "preset" in kwonly(learner_init)
+    assert kwonly(learner_init) - {"seed", "preset"} == names
     run = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "run")
     assert names <= kwonly(run)
 

@@ -29,7 +29,8 @@
 //!
 //! The particles are moved in blocks of [`BLOCK`] with one generator per block
 //! (`rng_for_chain(b)`, and `rng_for_chain(blocks)` for the resampling uniform); blocks run on
-//! scoped threads, so the result depends on `n`, never on the number of threads.
+//! the chains' threads (`mcmc::run_chains`), so the result depends on `n`, never on the number
+//! of threads.
 //!
 //! When every weight is zero there is nothing to resample: every particle starts at the point of
 //! positive density found by [`super::mcmc::find_feasible`] and makes [`BURN_IN`] more moves.
@@ -37,7 +38,7 @@
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{Diffs, PosteriorConfig, early};
+use super::{Diffs, PosteriorConfig, early, mcmc};
 use crate::noise::Noise;
 
 /// Particles per generator (and per unit of work on a thread).
@@ -529,7 +530,7 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     } = target;
     let blocks = n.div_ceil(BLOCK);
     let fixed = template.param().unwrap_or(0.0);
-    let (mut points, mut params, moves, frame) = match start {
+    let (points, params, moves, frame) = match start {
         Start::Cloud {
             points,
             weights,
@@ -562,7 +563,12 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         three,
         c: cfg.cant_tell,
     };
-    let run = |b: usize, w: &mut [f64], m: &mut [f64]| {
+    // Block `b` moves particles `b * BLOCK ..` with generator `b`; `run_chains` returns the
+    // blocks in order, whatever the number of threads.
+    let run = |b: usize| {
+        let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+        let mut w = points[lo * dim..hi * dim].to_vec();
+        let mut m = params[lo..hi].to_vec();
         let mut rng = rng_for_chain(b);
         let mut mover = Mover {
             lik,
@@ -581,29 +587,13 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
         for (p, m) in w.chunks_exact_mut(dim).zip(m.iter_mut()) {
             mover.run(p, m, moves, &mut rng);
         }
+        (w, m)
     };
-    let mut work: Vec<(usize, &mut [f64], &mut [f64])> = points
-        .chunks_mut(BLOCK * dim)
-        .zip(params.chunks_mut(BLOCK))
-        .enumerate()
-        .map(|(b, (w, m))| (b, w, m))
-        .collect();
-    if threads <= 1 || blocks == 1 {
-        for (b, w, m) in &mut work {
-            run(*b, w, m);
-        }
-    } else {
-        let per = work.len().div_ceil(threads.min(blocks));
-        std::thread::scope(|scope| {
-            for part in work.chunks_mut(per) {
-                let run = &run;
-                scope.spawn(move || {
-                    for (b, w, m) in part.iter_mut() {
-                        run(*b, w, m);
-                    }
-                });
-            }
-        });
+    let mut out_points = Vec::with_capacity(n * dim);
+    let mut out_params = Vec::with_capacity(n);
+    for (w, m) in mcmc::run_chains(blocks, threads, run) {
+        out_points.extend(w);
+        out_params.extend(m);
     }
-    (points, params)
+    (out_points, out_params)
 }

@@ -30,27 +30,36 @@ def test_ask_tell_loop(small):
     report = learner.tell(u, "better" if u @ w > u0 @ w else "worse")
     assert set(report) == {"ess", "rejuvenated", "degenerate"}
     assert 1.0 <= learner.ess <= small["particles"]
-    assert learner.tell(learner.features(mdp.sample(learner.ask(), 300, 2)), "cant_tell") is None
+    # "can't tell" informs the posterior by default (cant_tell = 1/2): an update report
+    cant = learner.tell(learner.features(mdp.sample(learner.ask(), 300, 2)), "cant_tell")
+    assert set(cant) == {"ess", "rejuvenated", "degenerate"}
     assert (learner.n_demonstrations, learner.n_judgments) == (3, 1)
     assert learner.verdicts[1] == "cant_tell"
     assert learner.best_policy().shape == (25,)
     assert learner.posterior_mean().shape == (25,)
+    # with cant_tell = 0 it is recorded and carries nothing
+    quiet = ibps.Learner(mdp, seed=5, cant_tell=0.0, **small)
+    quiet.tell(u0)
+    assert quiet.tell(quiet.features(mdp.sample(quiet.ask(), 300, 2)), "cant_tell") is None
 
 
 def test_a_noiseless_teacher_teaches_the_grid_world(small):
     mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
-    learner = ibps.Learner(mdp, seed=2, **small)
     optimum = mdp.expected_features(mdp.optimal_policy(w)) @ w
-    before = learner.expected_features(learner.best_policy()) @ w
-    teach(learner, mdp, w, 20)
-    after = learner.expected_features(learner.best_policy()) @ w
-    assert learner.n_judgments == 20
-    assert after > before
-    assert after > 0.8 * optimum, (before, after, optimum)
-    # the belief points towards the teacher's utility (cosine 0.49 with the default rejuvenation,
-    # 0.59 with the paper's chain, whose 1,500 steps from one particle make a tighter cloud)
-    mean = learner.posterior_mean()
-    assert mean @ w / np.linalg.norm(mean) / np.linalg.norm(w) > 0.3
+    # With these small settings (300 particles, 4 restarts) an answer after 20 judgments is
+    # either optimal or a near miss at 0.55 of the optimum: judged over four seeds.
+    befores, scores, cosines = [], [], []
+    for seed in range(4):
+        learner = ibps.Learner(mdp, seed=seed, **small)
+        befores.append(learner.expected_features(learner.best_policy()) @ w / optimum)
+        teach(learner, mdp, w, 20)
+        assert learner.n_judgments == 20
+        scores.append(learner.expected_features(learner.best_policy()) @ w / optimum)
+        mean = learner.posterior_mean()
+        cosines.append(mean @ w / np.linalg.norm(mean) / np.linalg.norm(w))
+    assert np.mean(scores) > 0.65 and np.mean(scores) > np.mean(befores), (befores, scores)
+    # the belief points towards the teacher's utility
+    assert np.mean(cosines) > 0.3, cosines
 
 
 def test_same_seed_same_learner(small):
@@ -96,11 +105,13 @@ def test_settings_are_keywords(small):
     assert learnt["competence_prior"] == [0.0625, 2.0] and learnt["cant_tell"] == 0.3
     ranged = ibps.Learner(mdp, agent_noise="ridge-integrated:learn", competence_prior=[0.1, 1.0], **small)
     assert ranged.settings["competence_prior"] == [0.1, 1.0]
-    # Defaults are the paper's.
+    # The defaults are made for people; the paper's are a preset.
     d = ibps.Learner(mdp).settings
     assert d["competence_prior"] is None and d["agent_noise"] == "ridge-integrated:0.25"
-    assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (10000, 500, 50, 300)
-    assert (d["proposal"], d["sampler"], d["cant_tell"]) == ("paper", "scalar", 0.0)
+    assert (d["particles"], d["thin"], d["restarts"], d["horizon"]) == (1000, 50, 20, 300)
+    assert (d["proposal"], d["sampler"], d["cant_tell"]) == ("paper", "scalar", 0.5)
+    p = ibps.Learner(mdp, preset="paper").settings
+    assert (p["particles"], p["thin"], p["restarts"], p["cant_tell"]) == (10000, 500, 50, 0.0)
 
 
 def test_the_adapted_proposal_is_a_keyword_for_both_samplers(small):
@@ -158,8 +169,24 @@ def test_the_type_stubs_defaults_are_the_engines():
         for f in c.body if isinstance(f, ast.FunctionDef) and f.name == "__init__"
     )
     run = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "run")
-    for fn in (learner_init, run):
-        assert defaults(fn) == engine, fn.name
+    assert defaults(learner_init) == engine
+    # `ibps.run`'s simulated expert never says "can't tell": its default is fitted to it (0)
+    ran = defaults(run)
+    assert ran.pop("cant_tell") is None
+    assert ran == {k: v for k, v in engine.items() if k != "cant_tell"}
+
+
+def test_the_defaults_are_made_for_people_and_the_paper_is_a_preset():
+    mdp = ibps.Mdp.gridworld()
+    people = ibps.Learner(mdp).settings
+    assert (people["particles"], people["cant_tell"], people["no_dead_ends"]) == (1000, 0.5, True)
+    paper = ibps.Learner(mdp, preset="paper").settings
+    assert (paper["particles"], paper["thin"], paper["restarts"]) == (10000, 500, 50)
+    assert (paper["cant_tell"], paper["no_dead_ends"], paper["rejuvenation"]) == (0.0, False, "paper")
+    # a model without a threshold has no three-answer form: the default "can't tell" gives way
+    assert ibps.Learner(mdp, agent_noise="logistic:0.05").settings["cant_tell"] == 0.0
+    with pytest.raises(ValueError, match="threshold"):
+        ibps.Learner(mdp, agent_noise="logistic:0.05", cant_tell=0.5)
 
 
 def test_help_shows_the_api():

@@ -7,27 +7,29 @@ use ibps::{AgentNoise, Proposal, Rejuvenation, Sampler, Settings, Strategy};
 /// The defaults of every flag: the learner's one source of defaults.
 const DEFAULT: Settings = Settings::DEFAULT;
 
-/// Settings of the learner (defaults: [`Settings::default`], the paper's grid-world study).
+/// Settings of the learner. The defaults are [`Settings::DEFAULT`] (made for people), or those
+/// of `--preset paper` ([`Settings::PAPER`]); the flags where the two differ are optional and say
+/// both values in their help.
 #[derive(Args, Debug, Clone)]
 pub struct LearnArgs {
     /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless), or MODEL:learn to infer the parameter from the judgments (log-uniform prior on [1/16, 2]).
     #[arg(long, default_value_t = DEFAULT.agent_noise_spec())]
     pub agent_noise: AgentNoise,
-    /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information).
-    #[arg(long, default_value_t = DEFAULT.cant_tell)]
-    pub cant_tell: f64,
+    /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information). [default: 0.5, or 0 with a noise model without a threshold; --preset paper: 0]
+    #[arg(long)]
+    pub cant_tell: Option<f64>,
     /// How the next policy is chosen.
     #[arg(long, default_value_t = DEFAULT.strategy)]
     pub strategy: Strategy,
-    /// Particles n.
-    #[arg(long, default_value_t = DEFAULT.particles)]
-    pub particles: usize,
+    /// Particles n. [default: 1000; --preset paper: 10000]
+    #[arg(long)]
+    pub particles: Option<usize>,
     /// Rejuvenate when ESS < n / r.
     #[arg(long, default_value_t = DEFAULT.ess_ratio)]
     pub ess_ratio: f64,
-    /// MCMC thinning: the chain runs thin * n steps.
-    #[arg(long, default_value_t = DEFAULT.thin)]
-    pub thin: usize,
+    /// MCMC thinning: the paper's chain runs thin * n steps. [default: 50; --preset paper: 500]
+    #[arg(long)]
+    pub thin: Option<usize>,
     /// Smallest MCMC proposal radius.
     #[arg(long, default_value_t = DEFAULT.d_min)]
     pub d_min: f64,
@@ -48,12 +50,12 @@ pub struct LearnArgs {
     /// How the particles are renewed: paper (one Metropolis chain of thin * n steps from the
     /// best particle) or resample-move (resampling, then --moves elliptical slice moves per
     /// particle; the same posterior at a fraction of the cost, docs/algorithm.md §3).
-    /// [default: resample-move; paper with --preset paper]
+    /// [default: resample-move; --preset paper: paper]
     #[arg(long)]
     pub rejuvenation: Option<Rejuvenation>,
-    /// Start from a named preset: paper (the paper's settings exactly: its Metropolis chain in
-    /// place of resample-move, the only default that is not the paper's) or default. Flags given
-    /// with it override it.
+    /// Start from a named preset: default (made for people: 1,000 particles renewed by
+    /// resample-move, 20 restarts, an informative "can't tell", no dead ends) or paper (the
+    /// paper's settings exactly). Flags given with it override it.
     #[arg(long, value_parser = ["paper", "default"])]
     pub preset: Option<String>,
     /// Moves per particle of --rejuvenation resample-move.
@@ -62,9 +64,9 @@ pub struct LearnArgs {
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
-    /// Restarts R of query iteration.
-    #[arg(long, default_value_t = DEFAULT.restarts)]
-    pub restarts: usize,
+    /// Restarts R of query iteration. [default: 20; --preset paper: 50]
+    #[arg(long)]
+    pub restarts: Option<usize>,
     /// Policy Iteration solves per restart, at most.
     #[arg(long, default_value_t = DEFAULT.k_max)]
     pub k_max: usize,
@@ -72,9 +74,10 @@ pub struct LearnArgs {
     #[arg(long, default_value_t = DEFAULT.samples)]
     pub samples: usize,
     /// No dead ends: never show again a behaviour equivalent to the best so far or to one
-    /// judged "can't tell" against it (docs/algorithm.md §5; off by default, as in the paper).
-    #[arg(long)]
-    pub no_dead_ends: bool,
+    /// judged "can't tell" against it (docs/algorithm.md §5); --no-dead-ends=false is the
+    /// paper's selection. [default: true; --preset paper: false]
+    #[arg(long, num_args = 0..=1, default_missing_value = "true", require_equals = true)]
+    pub no_dead_ends: Option<bool>,
     /// Demonstration horizon H.
     #[arg(long, default_value_t = DEFAULT.horizon)]
     pub horizon: usize,
@@ -89,35 +92,50 @@ pub struct LearnArgs {
 impl TryFrom<&LearnArgs> for Settings {
     type Error = anyhow::Error;
 
+    /// The settings for a person teaching ([`LearnArgs::settings_for`] with a teacher who may say
+    /// "can't tell").
     fn try_from(a: &LearnArgs) -> anyhow::Result<Settings> {
+        a.settings_for(true)
+    }
+}
+
+impl LearnArgs {
+    /// The validated settings; a `--cant-tell` not given is fitted to the teacher
+    /// ([`Settings::fit_default_cant_tell`]: 0 for one that never says "can't tell").
+    ///
+    /// # Errors
+    /// An invalid setting, named.
+    pub fn settings_for(&self, teacher_abstains: bool) -> anyhow::Result<Settings> {
+        let a = self;
+        let base = Settings::preset(a.preset.as_deref().unwrap_or("default"))?;
         let mut s = Settings {
             agent_noise: a.agent_noise.noise,
             strategy: a.strategy,
-            particles: a.particles,
+            particles: a.particles.unwrap_or(base.particles),
             ess_ratio: a.ess_ratio,
-            thin: a.thin,
+            thin: a.thin.unwrap_or(base.thin),
             d_min: a.d_min,
             d_max: a.d_max,
             chains: a.chains,
             rejuvenate: !a.no_rejuvenate,
             competence_prior: None,
-            cant_tell: a.cant_tell,
+            cant_tell: a.cant_tell.unwrap_or(base.cant_tell),
             sampler: a.sampler,
             proposal: a.proposal,
-            rejuvenation: match a.rejuvenation {
-                Some(r) => r,
-                None => Settings::preset(a.preset.as_deref().unwrap_or("default"))?.rejuvenation,
-            },
+            rejuvenation: a.rejuvenation.unwrap_or(base.rejuvenation),
             moves: a.moves,
-            restarts: a.restarts,
+            restarts: a.restarts.unwrap_or(base.restarts),
             k_max: a.k_max,
             samples: a.samples,
-            no_dead_ends: a.no_dead_ends,
+            no_dead_ends: a.no_dead_ends.unwrap_or(base.no_dead_ends),
             horizon: a.horizon,
             gamma: a.gamma,
             normalize: !a.no_normalize,
         };
         s.set_agent_noise(a.agent_noise);
+        if a.cant_tell.is_none() {
+            s.fit_default_cant_tell(teacher_abstains);
+        }
         s.validate()?;
         Ok(s)
     }
@@ -145,6 +163,71 @@ mod tests {
     fn the_flags_defaults_are_the_settings_defaults() {
         assert_eq!(parse(&[]), Settings::default());
         assert_eq!(parse(&["--preset=default"]), Settings::default());
+    }
+
+    /// The flags with a fixed default set the same value under either preset, so the presets
+    /// must agree there; the help states both values of the others.
+    #[test]
+    fn the_presets_differ_only_where_the_flags_are_optional_and_the_help_says_both() {
+        let (d, p) = (Settings::DEFAULT, Settings::PAPER);
+        let same = Settings {
+            particles: p.particles,
+            thin: p.thin,
+            restarts: p.restarts,
+            cant_tell: p.cant_tell,
+            rejuvenation: p.rejuvenation,
+            no_dead_ends: p.no_dead_ends,
+            ..d
+        };
+        assert_eq!(same, p, "the presets differ in a flag with a fixed default");
+        let help = <Cli as clap::CommandFactory>::command()
+            .render_long_help()
+            .to_string();
+        for (flag, dv, pv) in [
+            (
+                "particles",
+                d.particles.to_string(),
+                p.particles.to_string(),
+            ),
+            ("thin", d.thin.to_string(), p.thin.to_string()),
+            ("restarts", d.restarts.to_string(), p.restarts.to_string()),
+            (
+                "cant-tell",
+                d.cant_tell.to_string(),
+                p.cant_tell.to_string(),
+            ),
+            (
+                "no-dead-ends",
+                d.no_dead_ends.to_string(),
+                p.no_dead_ends.to_string(),
+            ),
+        ] {
+            let want = format!("[default: {dv}");
+            let at = help
+                .find(&format!("--{flag}"))
+                .expect("the flag is in the help");
+            let text = &help[at..];
+            let start = text.find("[default:").expect("the help states its default");
+            let end = start + text[start..].find(']').expect("a closing bracket");
+            let said = text[start..=end]
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ");
+            assert!(
+                said.contains(&want) && said.contains(&format!("paper: {pv}")),
+                "--{flag}'s help says {said:?}, not {want} and paper: {pv}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_noise_model_without_a_threshold_drops_the_default_cant_tell_but_not_a_given_one() {
+        assert_eq!(parse(&["--agent-noise=logistic:0.05"]).cant_tell, 0.0);
+        let cli = Cli::try_parse_from(["ibps", "--agent-noise=logistic:0.05", "--cant-tell=0.5"])
+            .expect("flags parse");
+        assert!(Settings::try_from(&cli.learn).is_err());
+        assert!(!parse(&["--no-dead-ends=false"]).no_dead_ends);
+        assert!(parse(&["--preset=paper", "--no-dead-ends"]).no_dead_ends);
     }
 
     #[test]
@@ -198,12 +281,14 @@ mod tests {
             horizon: 11,
             gamma: 0.9,
             normalize: false,
+            // `gaussian` has no threshold: the default "can't tell" is dropped.
+            cant_tell: 0.0,
             ..Settings::default()
         };
         expected.set_agent_noise("gaussian:learn".parse().expect("noise parses"));
         assert_eq!(s, expected);
-        let c = parse(&["--cant-tell=0.5"]);
-        assert_eq!(c.cant_tell, 0.5);
+        let c = parse(&["--cant-tell=0.25"]);
+        assert_eq!(c.cant_tell, 0.25);
     }
 
     #[test]

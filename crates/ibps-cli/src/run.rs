@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use ibps::{Noise, Settings};
+use ibps::Noise;
 use ibps_lab::config::Plan;
 use ibps_lab::world::{EnvSpec, GridUtility};
 use ibps_lab::{ResultsFile, SweepOptions};
@@ -68,7 +68,8 @@ pub struct RunArgs {
 
 /// Runs `ibps run`.
 pub fn run(args: RunArgs) -> Result<()> {
-    let settings = Settings::try_from(&args.learn)?;
+    // The simulated expert never says "can't tell": a default "can't tell" is fitted to it.
+    let settings = args.learn.settings_for(false)?;
     anyhow::ensure!(args.runs > 0, "--runs must be at least 1");
     let expert_noise = args.expert_noise.checked()?;
     let environment = match (&args.mdp, &args.pool, &args.utility) {

@@ -17,8 +17,9 @@ use ibps_lab::plot::taught_figure;
 use ibps_lab::stats::bootstrap_mean;
 use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
 
-/// The web page's quick preset on the grid world (page.html): 1,000 particles, 20 restarts,
-/// thin 50, the grid's 60-step horizon, 10 sampled trajectories; the rest the defaults.
+/// The web page's quick preset on the grid world as it was when the study ran: 1,000
+/// particles, 20 restarts, thin 50, the grid's 60-step horizon, 10 sampled trajectories,
+/// "can't tell" uninformative and the paper's selection; the rest the defaults.
 fn quick() -> Settings {
     Settings {
         particles: 1000,
@@ -26,6 +27,8 @@ fn quick() -> Settings {
         thin: 50,
         horizon: 60,
         samples: 10,
+        cant_tell: 0.0,
+        no_dead_ends: false,
         ..Settings::default()
     }
 }

@@ -404,9 +404,9 @@ impl Plan {
                 expand_noise(base).with_context(|| format!("{place}: {part}"))?;
             }
             let [(_, env, _), (_, mut learner, _), (_, teacher, _)] = parts;
-            // A results header without `rejuvenation` means the paper's chain (the field's serde
-            // default); a sweep file without it means the learner's default, as on the command
-            // line.
+            // A sweep file's missing keys take the preset's values (`preset = "paper"`, or the
+            // learner's defaults without one), as on the command line; a results header read
+            // back keeps its fields' serde defaults (the paper's values) instead.
             let preset = match learner.remove("preset") {
                 None => Settings::DEFAULT,
                 Some(Value::String(name)) => {
@@ -416,9 +416,13 @@ impl Plan {
                     bail!("{place}: learner: `preset` is a name (paper or default), not {other}")
                 }
             };
-            learner
-                .entry("rejuvenation")
-                .or_insert_with(|| Value::String(preset.rejuvenation.name().into()));
+            let given_cant_tell = learner.contains_key("cant_tell");
+            let Value::Table(base) = Value::try_from(preset).context("the preset as TOML")? else {
+                bail!("the preset is not a table");
+            };
+            for (k, v) in base {
+                learner.entry(k).or_insert(v);
+            }
             let environment: EnvSpec = if env.is_empty() {
                 EnvSpec::default()
             } else {
@@ -429,9 +433,6 @@ impl Plan {
             let learner: Settings = Value::Table(learner)
                 .try_into()
                 .map_err(|e: toml::de::Error| anyhow!("{place}: learner: {}", e.message()))?;
-            learner
-                .validate()
-                .with_context(|| format!("{place}: learner"))?;
             let teacher: TeacherSpec = if teacher.is_empty() {
                 TeacherSpec::default()
             } else {
@@ -439,6 +440,13 @@ impl Plan {
                     .try_into()
                     .map_err(|e: toml::de::Error| anyhow!("{place}: teacher: {}", e.message()))?
             };
+            let mut learner = learner;
+            if !given_cant_tell {
+                learner.fit_default_cant_tell(teacher.abstains());
+            }
+            learner
+                .validate()
+                .with_context(|| format!("{place}: learner"))?;
             settings.push(Setting {
                 label: s.label,
                 environment,
@@ -518,6 +526,35 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         assert!(
             e.contains("x.toml") && e.contains("unknown preset `fast`"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn a_preset_fills_every_missing_key_and_cant_tell_is_fitted_to_the_teacher() {
+        let paper = FILE.replace("thin = 5", "thin = 5\npreset = \"paper\"");
+        let p = parse(&paper, &[]).expect("valid");
+        let expected = Settings {
+            particles: 200,
+            thin: 5,
+            ..Settings::PAPER
+        };
+        assert_eq!(
+            p.settings[0].learner, expected,
+            "the paper's settings, keys over them"
+        );
+        let people = parse(FILE, &[]).expect("valid");
+        let l = &people.settings[0].learner;
+        assert_eq!(l.restarts, Settings::DEFAULT.restarts);
+        assert!(l.no_dead_ends);
+        assert_eq!(l.cant_tell, 0.0, "a noisy teacher never says can't tell");
+        let abstains = FILE.replace("kind = \"noisy\"", "kind = \"abstain\"\nequal = 0.05");
+        let p = parse(&abstains, &[]).expect("valid");
+        assert_eq!(p.settings[0].learner.cant_tell, Settings::DEFAULT.cant_tell);
+        let given = FILE.replace("thin = 5", "thin = 5\ncant_tell = 0.25");
+        let p = parse(&given, &[]).expect("valid");
+        assert_eq!(
+            p.settings[0].learner.cant_tell, 0.25,
+            "a given value is kept"
         );
     }
 

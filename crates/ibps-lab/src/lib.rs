@@ -10,13 +10,13 @@
 //! use ibps_lab::config::Plan;
 //!
 //! let plan = Plan::parse(
-//!     "runs = 2\ninteractions = 3\n[[setting]]\nlabel = \"paper\"\n",
+//!     "runs = 2\ninteractions = 3\n[learner]\npreset = \"paper\"\n[[setting]]\nlabel = \"paper\"\n",
 //!     "inline.toml",
 //!     ".".into(),
 //!     &[],
 //! )?;
 //! assert_eq!(plan.settings[0].label, "paper");
-//! assert_eq!(plan.settings[0].learner, ibps::Settings::default());
+//! assert_eq!(plan.settings[0].learner, ibps::Settings::PAPER);
 //! # Ok::<(), anyhow::Error>(())
 //! ```
 

@@ -308,13 +308,20 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
     }
 }
 
-/// The learner settings named by keyword arguments, over the paper's defaults, validated.
+/// The learner settings named by keyword arguments, over the preset's (`preset=`, by default the
+/// learner's defaults), validated.
 ///
 /// The keywords are the fields of [`ibps::Settings`]: `agent_noise` (`"MODEL[:PARAM]"` or
 /// `"MODEL:learn"`, as on the command line), `strategy` (its command-line name), the numbers,
 /// `competence_prior` (`None` or `[lo, hi]`), and `rejuvenate` / `normalize` (the CLI's
 /// `--no-rejuvenate` / `--no-normalize`).
-pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
+/// The learner settings of the keywords over the preset's; a `cant_tell` not given is fitted to
+/// the teacher ([`Settings::fit_default_cant_tell`]: `teacher_abstains` is false for the
+/// simulated expert of `ibps.run`, which never says "can't tell").
+pub(crate) fn settings_from(
+    kwargs: Option<&Bound<'_, PyDict>>,
+    teacher_abstains: bool,
+) -> PyResult<Settings> {
     // `preset="paper"` (or "default") picks the settings the other keywords override.
     let base = match kwargs.map(|k| k.get_item("preset")).transpose()?.flatten() {
         None => Settings::default(),
@@ -334,7 +341,8 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
     if let Some(kwargs) = kwargs {
         for (k, v) in kwargs.iter() {
             let name: String = k.extract()?;
-            if name == "preset" {
+            if name == "preset" || (name == "cant_tell" && v.is_none()) {
+                // `cant_tell=None`: not given, fitted to the teacher below.
                 continue;
             }
             let Some(like) = shapes.get(&name) else {
@@ -391,6 +399,13 @@ pub(crate) fn settings_from(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Sett
     {
         // As on the command line: `MODEL:learn` learns the parameter (an explicit prior range kept).
         settings.set_agent_noise(spec);
+    }
+    let given_cant_tell = kwargs
+        .and_then(|k| k.get_item("cant_tell").ok().flatten())
+        .is_some_and(|v| !v.is_none());
+    if !given_cant_tell {
+        // As on the command line (a given `cant_tell` is checked instead).
+        settings.fit_default_cant_tell(teacher_abstains);
     }
     settings.validate().map_err(core_error)?;
     check_horizon("horizon", settings.horizon)?;

@@ -62,7 +62,7 @@ pub(crate) fn run<'py>(
     settings: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyList>> {
     let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
-    let learner = settings_from(settings)?;
+    let learner = settings_from(settings, false)?;
     let runs = usize::try_from(runs)
         .ok()
         .filter(|r| (1..=MAX_RUNS).contains(r))

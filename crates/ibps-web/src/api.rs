@@ -159,8 +159,9 @@ pub struct CreateSession {
         deserialize_with = "EnvironmentSpec::deserialize_streamed"
     )]
     pub environment: EnvironmentSpec,
-    /// The learner's settings; omitted fields take the paper's values. `agent_noise` may also be
-    /// written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
+    /// The learner's settings; omitted fields take the learner's defaults ([`Settings::DEFAULT`],
+    /// made for people), or those of the preset named by `"preset"` (`"paper"`: the paper's
+    /// settings exactly, or `"default"`). `agent_noise` may also be written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
     /// competence).
     #[serde(default, deserialize_with = "settings_with_noise_string")]
     pub settings: Settings,
@@ -238,13 +239,34 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
 ) -> Result<Settings, D::Error> {
     use serde::de::Error as _;
     let mut v = serde_json::Value::deserialize(d)?;
-    // A stored session without `rejuvenation` was made with the paper's chain (the field's serde
-    // default); a new session without it gets the learner's default.
+    // A new session's missing settings take the learner's defaults ([`Settings::DEFAULT`]); a
+    // stored session is read with the fields' serde defaults (the paper's values) instead.
+    let mut given_cant_tell = false;
     if let Some(obj) = v.as_object_mut() {
-        obj.entry("rejuvenation").or_insert_with(|| {
-            serde_json::Value::String(Settings::DEFAULT.rejuvenation.name().into())
-        });
+        given_cant_tell = obj.contains_key("cant_tell");
+        let preset = match obj.remove("preset") {
+            None => Settings::DEFAULT,
+            Some(serde_json::Value::String(name)) => {
+                Settings::preset(&name).map_err(|e| D::Error::custom(format!("preset: {e}")))?
+            }
+            Some(other) => {
+                return Err(D::Error::custom(format!(
+                    "preset: a name (paper or default), not {other}"
+                )));
+            }
+        };
+        if let Ok(serde_json::Value::Object(base)) = serde_json::to_value(preset) {
+            for (k, x) in base {
+                obj.entry(k).or_insert(x);
+            }
+        }
     }
+    let fit = |mut s: Settings| {
+        if !given_cant_tell {
+            s.fit_default_cant_tell(true);
+        }
+        s
+    };
     let spec = match v.get("agent_noise") {
         Some(serde_json::Value::String(s)) => Some(
             s.parse::<ibps::AgentNoise>()
@@ -263,10 +285,12 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
                 "competence_prior is given but agent_noise does not learn (write MODEL:learn)",
             ));
         }
-        return Ok(settings);
+        return Ok(fit(settings));
     }
     // The field's name stays in the message (`gamma: invalid type ...`).
-    serde_path_to_error::deserialize(v).map_err(D::Error::custom)
+    serde_path_to_error::deserialize(v)
+        .map(fit)
+        .map_err(D::Error::custom)
 }
 
 /// How reliable the robot believes the teacher is, in words, from the posterior of the

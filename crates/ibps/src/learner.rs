@@ -28,7 +28,15 @@ use crate::posterior::{
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
 
-/// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
+/// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
+/// teaching (the teach study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's
+/// grid-world study with `M_A = 1/4`, the preset `paper`.
+///
+/// Read from a document (a results header, a stored web session, a pickled learner), a missing
+/// field that is not always written (`cant_tell`, `no_dead_ends`, `rejuvenation`, `moves`) means
+/// the paper's value, what files written before those fields existed used. Front ends that read
+/// partial settings from a person (sweep files, the robot API, Python keywords) first fill the
+/// missing fields from the preset ([`Settings::preset`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {
@@ -57,8 +65,9 @@ pub struct Settings {
     pub competence_prior: Option<[f64; 2]>,
     /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
     /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
-    /// 0 (the default): "can't tell" answers are recorded but carry no information.
-    #[serde(skip_serializing_if = "is_zero")]
+    /// 0 (the paper's): "can't tell" answers are recorded but carry no information; the default
+    /// is 1/2 ([`Settings::DEFAULT`]). Absent from a file means 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
     /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
     /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
@@ -88,7 +97,8 @@ pub struct Settings {
     pub samples: usize,
     /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
     /// so far, nor one already judged "can't tell" against it; the best-scoring different one
-    /// is shown instead. Off (the paper's selection) unless set; absent from a file means off.
+    /// is shown instead. On by default ([`Settings::DEFAULT`]); off in the paper's selection, and
+    /// absent from a file means off.
     #[serde(default, skip_serializing_if = "is_false")]
     pub no_dead_ends: bool,
     /// Demonstration horizon `H`.
@@ -114,12 +124,12 @@ impl Default for Settings {
 }
 
 impl Settings {
-    /// A learner's defaults, composed of the parts' own: [`PosteriorConfig::DEFAULT`] and
-    /// [`SelectOptions::DEFAULT`] (each part owns its parameters and their defaults; `Settings`
-    /// points down at them). The command line's flags, sweep files and the web API's settings
-    /// are views of it. The paper's grid-world study with `M_A = 1/4`, but the rejuvenation
-    /// (resample-move).
-    pub const DEFAULT: Settings = {
+    /// The paper's grid-world settings exactly (the preset `paper`), composed of the parts' own
+    /// defaults: [`PosteriorConfig::DEFAULT`] and [`SelectOptions::DEFAULT`] (each part owns its
+    /// parameters and their defaults; `Settings` points down at them), with the paper's
+    /// Metropolis chain: 10,000 particles, thin 500, `R = 50` restarts, "can't tell"
+    /// uninformative, the paper's selection.
+    pub const PAPER: Settings = {
         let p = PosteriorConfig::DEFAULT;
         let s = SelectOptions::DEFAULT;
         Settings {
@@ -133,10 +143,10 @@ impl Settings {
             chains: p.chains,
             rejuvenate: p.rejuvenate,
             competence_prior: p.competence_prior,
-            cant_tell: p.cant_tell,
+            cant_tell: 0.0,
             sampler: p.sampler,
             proposal: p.proposal,
-            rejuvenation: p.rejuvenation,
+            rejuvenation: Rejuvenation::Paper,
             moves: p.moves,
             restarts: s.restarts,
             k_max: s.k_max,
@@ -148,28 +158,53 @@ impl Settings {
         }
     };
 
-    /// The paper's grid-world settings exactly (the preset `paper`): [`Settings::DEFAULT`] with
-    /// the paper's Metropolis chain instead of resample-move, the only default that is not the
-    /// paper's.
+    /// The defaults, made for a person teaching (the preset `default`; the teach study of
+    /// docs/teach.md chose them): the paper's settings with 1,000 particles renewed by
+    /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
+    /// demonstrations are close (`cant_tell = 1/2`) and no dead ends (docs/algorithm.md §5). A
+    /// selection then takes tens of milliseconds on the grid world, where the paper's takes
+    /// seconds. The command line's flags, sweep files, the web API's settings and Python's
+    /// keywords are views of it.
+    pub const DEFAULT: Settings = Settings {
+        particles: 1000,
+        thin: 50,
+        restarts: 20,
+        cant_tell: 0.5,
+        rejuvenation: Rejuvenation::ResampleMove,
+        no_dead_ends: true,
+        ..Settings::PAPER
+    };
+
+    /// [`Settings::PAPER`].
     pub fn paper() -> Settings {
-        Settings {
-            rejuvenation: Rejuvenation::Paper,
-            ..Settings::DEFAULT
-        }
+        Settings::PAPER
     }
 
-    /// A named preset: `paper` ([`Settings::paper`]) or `default` ([`Settings::DEFAULT`]).
+    /// A named preset: `paper` ([`Settings::PAPER`]) or `default` ([`Settings::DEFAULT`]).
     ///
     /// # Errors
     /// [`Error::Config`] for another name.
     pub fn preset(name: &str) -> Result<Settings> {
         match name.trim() {
-            "paper" => Ok(Settings::paper()),
+            "paper" => Ok(Settings::PAPER),
             "default" => Ok(Settings::DEFAULT),
             other => Err(Error::Config {
                 name: "preset",
                 message: format!("unknown preset `{other}`; expected paper or default"),
             }),
+        }
+    }
+
+    /// Fits the default "can't tell" to the teacher, for front ends to call when `cant_tell` was
+    /// not given: it is 0 when the agent's noise model has no threshold (the three-answer model
+    /// needs one, so choosing, say, `logistic` does not trip over the default's 1/2), and when
+    /// the teacher never says "can't tell" (`teacher_abstains = false`: the paper's simulated
+    /// expert), whose answers the three-answer model would misread: a "better" from a teacher
+    /// who could have abstained says more than one from a teacher who must guess. A person, or a
+    /// simulated teacher that abstains, keeps the preset's value.
+    pub fn fit_default_cant_tell(&mut self, teacher_abstains: bool) {
+        if !self.agent_noise.has_threshold() || !teacher_abstains {
+            self.cant_tell = 0.0;
         }
     }
 
@@ -186,7 +221,7 @@ impl Settings {
             restarts: 50,
             gamma: 0.95,
             horizon: 80,
-            ..Settings::default()
+            ..Settings::PAPER
         }
     }
 

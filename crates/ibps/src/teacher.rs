@@ -96,6 +96,11 @@ impl TeacherSpec {
         }
     }
 
+    /// Whether the teacher ever says "can't tell" (only `abstain` does).
+    pub fn abstains(&self) -> bool {
+        matches!(self, TeacherSpec::Abstain { .. })
+    }
+
     /// The noise model the teacher answers with (before flips and abstentions).
     pub fn noise(&self) -> Noise {
         match *self {

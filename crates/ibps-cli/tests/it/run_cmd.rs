@@ -266,10 +266,12 @@ fn the_binarys_default_settings_are_the_engines() {
     let line: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
     let header = &line["header"];
     let setting = &header["settings"][0];
-    assert_eq!(
-        setting["learner"],
-        serde_json::to_value(ibps::Settings::default()).unwrap()
-    );
+    // The simulated expert never says "can't tell": the default is fitted to it.
+    let fitted = ibps::Settings {
+        cant_tell: 0.0,
+        ..ibps::Settings::default()
+    };
+    assert_eq!(setting["learner"], serde_json::to_value(fitted).unwrap());
     assert_eq!(
         setting["teacher"]["noise"],
         serde_json::to_value(ibps::Noise::default()).unwrap()

@@ -82,7 +82,7 @@ async fn a_session_runs_the_loop_and_counts_judgments() {
 }
 
 #[tokio::test]
-async fn cant_tell_is_recorded_and_adds_no_preference() {
+async fn cant_tell_is_recorded_and_informs_the_posterior_by_default() {
     let (app, id, secret) = started(2).await;
     let before = session(&app, &id, &secret).await;
     let (status, r) = post_demo(
@@ -96,7 +96,8 @@ async fn cant_tell_is_recorded_and_adds_no_preference() {
     let after = &r["session"];
     assert_eq!(after["belief"]["n_judgments"], 0);
     assert_eq!(after["belief"]["n_cant_tell"], 1);
-    assert_eq!(
+    // `cant_tell = 1/2` by default: "the two are close" moves the posterior
+    assert_ne!(
         after["belief"]["posterior_mean"],
         before["belief"]["posterior_mean"]
     );
@@ -771,6 +772,8 @@ fn the_documented_settings_are_the_servers_settings() {
     let documented = schema_at("/components/schemas/Settings/properties");
     let mut keys: Vec<&String> = documented.as_object().unwrap().keys().collect();
     keys.sort();
+    // `preset` names the settings the others override; it is read, not kept.
+    keys.retain(|k| k.as_str() != "preset");
     // Every field the server reads (the optional ones too), and nothing else.
     let mut all = serde_json::to_value(ibps::Settings {
         competence_prior: Some([0.1, 1.0]),
@@ -848,6 +851,61 @@ async fn a_session_without_settings_has_the_engines_defaults() {
         v["session"]["settings"],
         serde_json::to_value(ibps::Settings::default()).unwrap(),
         "{v}"
+    );
+}
+
+#[tokio::test]
+async fn omitted_settings_take_the_defaults_or_the_named_preset() {
+    let app = test_app(Config::default());
+    let post = |body: Value| request("POST", "/api/sessions", Some(&body.to_string()), None, None);
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "particles": 300 }, "seed": 1 })),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let people = ibps::Settings {
+        particles: 300,
+        ..ibps::Settings::DEFAULT
+    };
+    assert_eq!(
+        v["session"]["settings"],
+        serde_json::to_value(people).unwrap()
+    );
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "preset": "paper", "particles": 300 }, "seed": 1 })),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let paper = ibps::Settings {
+        particles: 300,
+        ..ibps::Settings::PAPER
+    };
+    assert_eq!(
+        v["session"]["settings"],
+        serde_json::to_value(paper).unwrap()
+    );
+    // a model without a threshold: the default "can't tell" gives way, a given one is refused
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "agent_noise": "logistic:0.05", "particles": 300 } })),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert!(v["session"]["settings"].get("cant_tell").is_none(), "{v}");
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "agent_noise": "logistic:0.05", "cant_tell": 0.5 } })),
+    )
+    .await;
+    assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "threshold");
+    let (status, v) = send(&app, post(json!({ "settings": { "preset": "fast" } }))).await;
+    assert_error(
+        status,
+        &v,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "unknown preset",
     );
 }
 

@@ -549,8 +549,11 @@ fn no_dead_ends_skips_the_argmax_and_its_copies_for_every_strategy() {
 #[test]
 fn a_pool_learner_with_no_dead_ends_never_shows_the_best_again_after_cant_tell() {
     let pool = random_pool(3, 60, 3);
+    // Uninformative "can't tell": thirteen of them about arbitrary candidates would otherwise
+    // rule out every utility (each says the two are within M of each other).
     let settings = Settings {
         no_dead_ends: true,
+        cant_tell: 0.0,
         ..small_settings(Strategy::Eus)
     };
     let mut learner = PoolLearner::new(pool, settings, 4).unwrap();

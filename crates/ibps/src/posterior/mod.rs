@@ -40,7 +40,8 @@ use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
 
-/// Settings of the particle posterior: a view of [`crate::Settings`], whose `Default` is the paper's.
+/// Settings of the particle posterior: a view of [`crate::Settings`]; `DEFAULT` holds the paper's
+/// values but the rejuvenation (resample-move).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PosteriorConfig {

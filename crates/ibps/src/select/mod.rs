@@ -449,6 +449,8 @@ mod tests {
             restarts: 5,
             samples: 2,
             horizon: 60,
+            // The simulated expert never says "can't tell" (`Settings::fit_default_cant_tell`).
+            cant_tell: 0.0,
             ..Settings::default()
         }
     }

@@ -14,6 +14,8 @@ fn quick(no_dead_ends: bool) -> Settings {
         thin: 50,
         horizon: 60,
         no_dead_ends,
+        // "can't tell" uninformative: the paper's selection then repeats itself
+        cant_tell: 0.0,
         ..Settings::default()
     }
 }

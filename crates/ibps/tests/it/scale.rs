@@ -24,9 +24,11 @@ fn a_particle_cloud_too_large_for_memory_is_refused_before_it_is_drawn() {
     assert!(e.contains("particles") && e.contains("features"), "{e}");
     // a 200 x 200 grid with one-hot features and 10,000 particles: 4 * 10^8 numbers
     let mdp = GridWorld::square(200).build().unwrap();
-    let e = Learner::new(mdp, Settings::default(), 0)
-        .unwrap_err()
-        .to_string();
+    let paper_scale = Settings {
+        particles: 10_000,
+        ..Settings::default()
+    };
+    let e = Learner::new(mdp, paper_scale, 0).unwrap_err().to_string();
     assert!(e.contains("particles"), "{e}");
 }
 

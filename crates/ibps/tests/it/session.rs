@@ -153,6 +153,8 @@ fn contradictory_verdicts_under_a_noiseless_agent_are_reported_and_lose_nothing(
     let mdp = g.build().unwrap();
     let s = Settings {
         agent_noise: Noise::Noiseless,
+        // `noiseless` has no three-answer form
+        cant_tell: 0.0,
         particles: 300,
         thin: 5,
         restarts: 3,

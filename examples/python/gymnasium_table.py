@@ -1,0 +1,174 @@
+"""How many answers a sparse-reward teacher needs on gymnasium's tabular tasks, with the defaults.
+
+For each task (FrozenLake 4x4 and 8x8, slippery; CliffWalking; Taxi) and seed, a learner plans in
+the task's own model (``ibps.Mdp.from_gymnasium``); each demonstration is played in gymnasium
+itself for the task's time limit, and the teacher judges it by gymnasium's own reward: "better"
+when its return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
+(two failed FrozenLake episodes, say). After each answer the learner's answer (``best_policy``) is
+scored by its mean return over gymnasium episodes; the task is **solved** at the first answer where
+``(R - R_random) / (R_opt - R_random) >= 0.9``, with ``R_opt`` the return of the optimal policy of
+the task's rewards (value iteration on ``env.unwrapped.P``) and ``R_random`` that of uniformly
+random actions, all estimated on the same episode seeds. Run from the repository's root after
+``pip install ./python gymnasium matplotlib``:
+
+    python examples/python/gymnasium_table.py                    # the table, 10 seeds, 30 answers
+    python examples/python/gymnasium_table.py --seeds 3 --tasks frozenlake4 --set gamma=0.99
+
+``--set KEY=VALUE`` passes learner settings (numbers or names) over the defaults; ``--figure
+FILE.png`` plots the share of seeds solved against the answers.
+"""
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import ibps
+
+TASKS = {
+    "frozenlake4": ("FrozenLake-v1", {"map_name": "4x4", "is_slippery": True}),
+    "frozenlake8": ("FrozenLake-v1", {"map_name": "8x8", "is_slippery": True}),
+    "cliffwalking": ("CliffWalking-v1", {}),
+    "taxi": ("Taxi-v3", {}),
+}
+# CliffWalking has no time limit of its own.
+DEFAULT_HORIZON = 100
+
+
+def make(task):
+    name, kwargs = TASKS[task]
+    try:
+        return gym.make(name, **kwargs)
+    except gym.error.Error:
+        return gym.make(name.replace("-v1", "-v0"), **kwargs)
+
+
+def horizon_of(env):
+    return env.spec.max_episode_steps or DEFAULT_HORIZON
+
+
+def play(env, behaviour, horizon, seed):
+    """Plays a behaviour (``"random"`` or one action per state) for at most ``horizon`` steps:
+    the visited states, padded with the last one after the episode ends, and the return."""
+    state, _ = env.reset(seed=int(seed))
+    rng = np.random.default_rng(seed)
+    states, ret = [state], 0.0
+    while len(states) < horizon:
+        if isinstance(behaviour, str):
+            action = int(rng.integers(env.action_space.n))
+        else:
+            action = int(behaviour[state])
+        state, reward, terminated, truncated, _ = env.step(action)
+        ret += float(reward)
+        states.append(state)
+        if terminated or truncated:
+            states += [state] * (horizon - len(states))
+            break
+    return np.array(states), ret
+
+
+def optimal_policy(env, horizon):
+    """Value iteration on the task's own rewards (``env.unwrapped.P``), discount 1 - 1/(4H)."""
+    P = env.unwrapped.P
+    n_s, n_a = len(P), len(P[0])
+    gamma = 1.0 - 1.0 / (4 * horizon)
+    v = np.zeros(n_s)
+    for _ in range(20 * horizon):
+        q = np.array([[sum(p * (r + (0.0 if done else gamma * v[t])) for p, t, r, done in P[s][a])
+                       for a in range(n_a)] for s in range(n_s)])
+        new = q.max(axis=1)
+        if np.max(np.abs(new - v)) < 1e-10:
+            break
+        v = new
+    return q.argmax(axis=1)
+
+
+def mean_return(env, behaviour, horizon, episodes):
+    return statistics.fmean(play(env, behaviour, horizon, 50_000 + e)[1] for e in range(episodes))
+
+
+def teach(task, seed, answers, settings, episodes):
+    env = make(task)
+    horizon = horizon_of(env)
+    mdp = ibps.Mdp.from_gymnasium(env)
+    r_opt = mean_return(env, optimal_policy(env, horizon), horizon, episodes)
+    r_random = mean_return(env, "random", horizon, episodes)
+    learner = ibps.Learner(mdp, seed=seed, **{"horizon": horizon, **settings})
+    rng = np.random.default_rng(seed)
+    states, best_return = play(env, learner.ask(), horizon, rng.integers(2**31))
+    learner.tell(learner.features(states))
+    scores, ask_s = [], []
+    for _ in range(answers):
+        start = time.perf_counter()
+        behaviour = learner.ask()
+        ask_s.append(time.perf_counter() - start)
+        states, ret = play(env, behaviour, horizon, rng.integers(2**31))
+        verdict = "better" if ret > best_return else "worse" if ret < best_return else "cant_tell"
+        learner.tell(learner.features(states), verdict)
+        if verdict == "better":
+            best_return = ret
+        r = mean_return(env, learner.best_policy(), horizon, episodes)
+        scores.append((r - r_random) / (r_opt - r_random))
+    solved = next((k + 1 for k, s in enumerate(scores) if s >= 0.9), None)
+    return {"task": task, "seed": seed, "dim": mdp.dim, "solved": solved, "scores": scores,
+            "ask_s": statistics.median(ask_s), "r_opt": r_opt, "r_random": r_random}
+
+
+def value(text):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False}.get(text, text)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tasks", default="frozenlake4,frozenlake8,cliffwalking,taxi")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--answers", type=int, default=30)
+    ap.add_argument("--episodes", type=int, default=100, help="episodes that score an answer")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--figure")
+    args = ap.parse_args()
+    settings = dict((kv.split("=", 1)[0], value(kv.split("=", 1)[1])) for kv in args.set)
+    print(f"settings over the defaults: {settings or 'none'}; {args.answers} answers, "
+          f"{args.seeds} seeds, answers scored over {args.episodes} episodes")
+    print("| task | D | solved within the answers | answers to solve: median (min to max) | "
+          "final score: median | ask: median s |")
+    print("|---|---|---|---|---|---|")
+    curves = {}
+    for task in args.tasks.split(","):
+        runs = [teach(task, s, args.answers, settings, args.episodes) for s in range(args.seeds)]
+        done = sorted(r["solved"] for r in runs if r["solved"] is not None)
+        spread = (f"{statistics.median(done):g} ({done[0]} to {done[-1]})" if done else "-")
+        final = statistics.median(r["scores"][-1] for r in runs)
+        ask = statistics.median(r["ask_s"] for r in runs)
+        print(f"| {task} | {runs[0]['dim']} | {len(done)} of {len(runs)} | {spread} | "
+              f"{final:.2f} | {ask:.3f} |", flush=True)
+        curves[task] = [sum(r["solved"] is not None and r["solved"] <= k for r in runs) / len(runs)
+                        for k in range(1, args.answers + 1)]
+    if args.figure:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for task, c in curves.items():
+            ax.step(range(1, args.answers + 1), c, where="post", label=task)
+        ax.set_xlabel("answers (better, worse or can't tell)")
+        ax.set_ylabel("share of seeds solved")
+        ax.set_ylim(-0.02, 1.02)
+        ax.legend()
+        ax.set_title("A sparse-reward teacher on gymnasium's tabular tasks")
+        fig.tight_layout()
+        fig.savefig(args.figure, dpi=120)
+        print("wrote", args.figure)
+
+
+if __name__ == "__main__":
+    main()

@@ -5,10 +5,10 @@ the task's own model (``ibps.Mdp.from_gymnasium``); each demonstration is played
 itself for the task's time limit, and the teacher judges it by gymnasium's own reward: "better"
 when its return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
 (two failed FrozenLake episodes, say). After each answer the learner's answer (``best_policy``) is
-scored by its mean return over gymnasium episodes; the task is **solved** at the first answer where
-``(R - R_random) / (R_opt - R_random) >= 0.9``, with ``R_opt`` the return of the optimal policy of
-the task's rewards (value iteration on ``env.unwrapped.P``) and ``R_random`` that of uniformly
-random actions, all estimated on the same episode seeds. Run from the repository's root after
+played in gymnasium episodes; the task is **solved** at the first answer whose success rate (the
+episode ends at the goal: FrozenLake's G, CliffWalking's corner, Taxi's drop-off) is at least 0.9
+of the optimal policy's (value iteration on the task's own rewards, ``env.unwrapped.P``), both
+estimated on the same episode seeds. Run from the repository's root after
 ``pip install ./python gymnasium matplotlib``:
 
     python examples/python/gymnasium_table.py                    # the table, 10 seeds, 30 answers
@@ -27,22 +27,23 @@ import numpy as np
 
 import ibps
 
+# Each task's ids, newest first (gymnasium renames versions).
 TASKS = {
-    "frozenlake4": ("FrozenLake-v1", {"map_name": "4x4", "is_slippery": True}),
-    "frozenlake8": ("FrozenLake-v1", {"map_name": "8x8", "is_slippery": True}),
-    "cliffwalking": ("CliffWalking-v1", {}),
-    "taxi": ("Taxi-v3", {}),
+    "frozenlake4": (["FrozenLake-v1"], {"map_name": "4x4", "is_slippery": True}),
+    "frozenlake8": (["FrozenLake-v1"], {"map_name": "8x8", "is_slippery": True}),
+    "cliffwalking": (["CliffWalking-v1", "CliffWalking-v0"], {}),
+    "taxi": (["Taxi-v4", "Taxi-v3"], {}),
 }
 # CliffWalking has no time limit of its own.
 DEFAULT_HORIZON = 100
 
 
 def make(task):
-    name, kwargs = TASKS[task]
-    try:
-        return gym.make(name, **kwargs)
-    except gym.error.Error:
-        return gym.make(name.replace("-v1", "-v0"), **kwargs)
+    names, kwargs = TASKS[task]
+    for name in names:
+        if name in gym.registry:
+            return gym.make(name, **kwargs)
+    raise SystemExit(f"none of {names} is registered in this gymnasium")
 
 
 def horizon_of(env):
@@ -54,7 +55,7 @@ def play(env, behaviour, horizon, seed):
     the visited states, padded with the last one after the episode ends, and the return."""
     state, _ = env.reset(seed=int(seed))
     rng = np.random.default_rng(seed)
-    states, ret = [state], 0.0
+    states, ret, success = [state], 0.0, False
     while len(states) < horizon:
         if isinstance(behaviour, str):
             action = int(rng.integers(env.action_space.n))
@@ -64,9 +65,11 @@ def play(env, behaviour, horizon, seed):
         ret += float(reward)
         states.append(state)
         if terminated or truncated:
+            # CliffWalking ends only at the goal; FrozenLake and Taxi pay on success alone
+            success = terminated and (reward > 0 or env.spec.id.startswith("CliffWalking"))
             states += [state] * (horizon - len(states))
             break
-    return np.array(states), ret
+    return np.array(states), ret, success
 
 
 def optimal_policy(env, horizon):
@@ -85,35 +88,33 @@ def optimal_policy(env, horizon):
     return q.argmax(axis=1)
 
 
-def mean_return(env, behaviour, horizon, episodes):
-    return statistics.fmean(play(env, behaviour, horizon, 50_000 + e)[1] for e in range(episodes))
+def success_rate(env, behaviour, horizon, episodes):
+    return statistics.fmean(play(env, behaviour, horizon, 50_000 + e)[2] for e in range(episodes))
 
 
 def teach(task, seed, answers, settings, episodes):
     env = make(task)
     horizon = horizon_of(env)
     mdp = ibps.Mdp.from_gymnasium(env)
-    r_opt = mean_return(env, optimal_policy(env, horizon), horizon, episodes)
-    r_random = mean_return(env, "random", horizon, episodes)
+    s_opt = success_rate(env, optimal_policy(env, horizon), horizon, episodes)
     learner = ibps.Learner(mdp, seed=seed, **{"horizon": horizon, **settings})
     rng = np.random.default_rng(seed)
-    states, best_return = play(env, learner.ask(), horizon, rng.integers(2**31))
+    states, best_return, _ = play(env, learner.ask(), horizon, rng.integers(2**31))
     learner.tell(learner.features(states))
     scores, ask_s = [], []
     for _ in range(answers):
         start = time.perf_counter()
         behaviour = learner.ask()
         ask_s.append(time.perf_counter() - start)
-        states, ret = play(env, behaviour, horizon, rng.integers(2**31))
+        states, ret, _ = play(env, behaviour, horizon, rng.integers(2**31))
         verdict = "better" if ret > best_return else "worse" if ret < best_return else "cant_tell"
         learner.tell(learner.features(states), verdict)
         if verdict == "better":
             best_return = ret
-        r = mean_return(env, learner.best_policy(), horizon, episodes)
-        scores.append((r - r_random) / (r_opt - r_random))
+        scores.append(success_rate(env, learner.best_policy(), horizon, episodes) / s_opt)
     solved = next((k + 1 for k, s in enumerate(scores) if s >= 0.9), None)
     return {"task": task, "seed": seed, "dim": mdp.dim, "solved": solved, "scores": scores,
-            "ask_s": statistics.median(ask_s), "r_opt": r_opt, "r_random": r_random}
+            "ask_s": statistics.median(ask_s), "s_opt": s_opt}
 
 
 def value(text):
@@ -138,8 +139,8 @@ def main():
     print(f"settings over the defaults: {settings or 'none'}; {args.answers} answers, "
           f"{args.seeds} seeds, answers scored over {args.episodes} episodes")
     print("| task | D | solved within the answers | answers to solve: median (min to max) | "
-          "final score: median | ask: median s |")
-    print("|---|---|---|---|---|---|")
+          "final success / optimal's: median | optimal success | ask: median s |")
+    print("|---|---|---|---|---|---|---|")
     curves = {}
     for task in args.tasks.split(","):
         runs = [teach(task, s, args.answers, settings, args.episodes) for s in range(args.seeds)]
@@ -148,7 +149,7 @@ def main():
         final = statistics.median(r["scores"][-1] for r in runs)
         ask = statistics.median(r["ask_s"] for r in runs)
         print(f"| {task} | {runs[0]['dim']} | {len(done)} of {len(runs)} | {spread} | "
-              f"{final:.2f} | {ask:.3f} |", flush=True)
+              f"{final:.2f} | {runs[0]['s_opt']:.2f} | {ask:.3f} |", flush=True)
         curves[task] = [sum(r["solved"] is not None and r["solved"] <= k for r in runs) / len(runs)
                         for k in range(1, args.answers + 1)]
     if args.figure:

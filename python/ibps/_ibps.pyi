@@ -193,7 +193,7 @@ class Learner:
         samples: int = 10,
         no_dead_ends: bool = True,
         horizon: int = 300,
-        gamma: float = 0.95,
+        gamma: Optional[float] = None,
         normalize: bool = True,
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
@@ -223,7 +223,7 @@ class Learner:
         samples: int = 10,
         no_dead_ends: bool = True,
         horizon: int = 300,
-        gamma: float = 0.95,
+        gamma: Optional[float] = None,
         normalize: bool = True,
         sampler: Sampler = "scalar",
         proposal: Proposal = "paper",
@@ -309,7 +309,7 @@ def run(
     samples: int = 10,
     no_dead_ends: bool = True,
     horizon: int = 300,
-    gamma: float = 0.95,
+    gamma: Optional[float] = None,
     normalize: bool = True,
     sampler: Sampler = "scalar",
     proposal: Proposal = "paper",
@@ -318,7 +318,8 @@ def run(
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes.
     ``cant_tell=None`` (the default) fits it to the simulated expert, which never says "can't
-    tell": 0."""
+    tell": 0. ``gamma=None`` (the default) is ``max(0.95, 1 - 2/horizon)`` (the paper's preset:
+    0.95)."""
 
 @overload
 def read_results(path: PathLike) -> list[dict[str, Any]]: ...

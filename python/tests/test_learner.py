@@ -169,11 +169,15 @@ def test_the_type_stubs_defaults_are_the_engines():
         for f in c.body if isinstance(f, ast.FunctionDef) and f.name == "__init__"
     )
     run = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "run")
-    assert defaults(learner_init) == engine
+    # `gamma=None` is fitted to the horizon: max(0.95, 1 - 2/H)
+    fitted = defaults(learner_init)
+    assert fitted.pop("gamma") is None
+    assert engine["gamma"] == max(0.95, 1 - 2 / engine["horizon"])
+    assert fitted == {k: v for k, v in engine.items() if k != "gamma"}
     # `ibps.run`'s simulated expert never says "can't tell": its default is fitted to it (0)
     ran = defaults(run)
-    assert ran.pop("cant_tell") is None
-    assert ran == {k: v for k, v in engine.items() if k != "cant_tell"}
+    assert ran.pop("cant_tell") is None and ran.pop("gamma") is None
+    assert ran == {k: v for k, v in engine.items() if k not in ("cant_tell", "gamma")}
 
 
 def test_the_defaults_are_made_for_people_and_the_paper_is_a_preset():

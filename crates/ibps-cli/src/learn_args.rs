@@ -81,9 +81,9 @@ pub struct LearnArgs {
     /// Demonstration horizon H.
     #[arg(long, default_value_t = DEFAULT.horizon)]
     pub horizon: usize,
-    /// Discount gamma in (0, 1].
-    #[arg(long, default_value_t = DEFAULT.gamma)]
-    pub gamma: f64,
+    /// Discount gamma in (0, 1]. [default: max(0.95, 1 - 2/H) for the horizon H; --preset paper: 0.95]
+    #[arg(long)]
+    pub gamma: Option<f64>,
     /// Do not L1-normalise trajectory features.
     #[arg(long)]
     pub no_normalize: bool,
@@ -129,12 +129,15 @@ impl LearnArgs {
             samples: a.samples,
             no_dead_ends: a.no_dead_ends.unwrap_or(base.no_dead_ends),
             horizon: a.horizon,
-            gamma: a.gamma,
+            gamma: a.gamma.unwrap_or(base.gamma),
             normalize: !a.no_normalize,
         };
         s.set_agent_noise(a.agent_noise);
         if a.cant_tell.is_none() {
             s.fit_default_cant_tell(teacher_abstains);
+        }
+        if a.gamma.is_none() && a.preset.as_deref() != Some("paper") {
+            s.fit_default_gamma();
         }
         s.validate()?;
         Ok(s)
@@ -177,6 +180,7 @@ mod tests {
             cant_tell: p.cant_tell,
             rejuvenation: p.rejuvenation,
             no_dead_ends: p.no_dead_ends,
+            gamma: p.gamma,
             ..d
         };
         assert_eq!(same, p, "the presets differ in a flag with a fixed default");
@@ -228,6 +232,11 @@ mod tests {
         assert!(Settings::try_from(&cli.learn).is_err());
         assert!(!parse(&["--no-dead-ends=false"]).no_dead_ends);
         assert!(parse(&["--preset=paper", "--no-dead-ends"]).no_dead_ends);
+        // the discount follows the horizon unless given, or under the paper's preset
+        assert_eq!(parse(&["--horizon=100"]).gamma, 0.98);
+        assert_eq!(parse(&["--horizon=20"]).gamma, 0.95);
+        assert_eq!(parse(&["--horizon=100", "--gamma=0.9"]).gamma, 0.9);
+        assert_eq!(parse(&["--horizon=100", "--preset=paper"]).gamma, 0.95);
     }
 
     #[test]

@@ -417,6 +417,7 @@ impl Plan {
                 }
             };
             let given_cant_tell = learner.contains_key("cant_tell");
+            let fit_gamma = !learner.contains_key("gamma") && preset != Settings::PAPER;
             let Value::Table(base) = Value::try_from(preset).context("the preset as TOML")? else {
                 bail!("the preset is not a table");
             };
@@ -443,6 +444,9 @@ impl Plan {
             let mut learner = learner;
             if !given_cant_tell {
                 learner.fit_default_cant_tell(teacher.abstains());
+            }
+            if fit_gamma {
+                learner.fit_default_gamma();
             }
             learner
                 .validate()

@@ -323,6 +323,11 @@ pub(crate) fn settings_from(
     teacher_abstains: bool,
 ) -> PyResult<Settings> {
     // `preset="paper"` (or "default") picks the settings the other keywords override.
+    let given = |key: &str| {
+        kwargs
+            .and_then(|k| k.get_item(key).ok().flatten())
+            .is_some_and(|v| !v.is_none())
+    };
     let base = match kwargs.map(|k| k.get_item("preset")).transpose()?.flatten() {
         None => Settings::default(),
         Some(v) => {
@@ -341,8 +346,8 @@ pub(crate) fn settings_from(
     if let Some(kwargs) = kwargs {
         for (k, v) in kwargs.iter() {
             let name: String = k.extract()?;
-            if name == "preset" || (name == "cant_tell" && v.is_none()) {
-                // `cant_tell=None`: not given, fitted to the teacher below.
+            if name == "preset" || (matches!(name.as_str(), "cant_tell" | "gamma") && v.is_none()) {
+                // `cant_tell=None`, `gamma=None`: not given, fitted below.
                 continue;
             }
             let Some(like) = shapes.get(&name) else {
@@ -400,10 +405,10 @@ pub(crate) fn settings_from(
         // As on the command line: `MODEL:learn` learns the parameter (an explicit prior range kept).
         settings.set_agent_noise(spec);
     }
-    let given_cant_tell = kwargs
-        .and_then(|k| k.get_item("cant_tell").ok().flatten())
-        .is_some_and(|v| !v.is_none());
-    if !given_cant_tell {
+    if !given("gamma") && base != Settings::PAPER {
+        settings.fit_default_gamma();
+    }
+    if !given("cant_tell") {
         // As on the command line (a given `cant_tell` is checked instead).
         settings.fit_default_cant_tell(teacher_abstains);
     }

@@ -242,6 +242,7 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
     // A new session's missing settings take the learner's defaults ([`Settings::DEFAULT`]); a
     // stored session is read with the fields' serde defaults (the paper's values) instead.
     let mut given_cant_tell = false;
+    let mut fit_gamma = false;
     if let Some(obj) = v.as_object_mut() {
         given_cant_tell = obj.contains_key("cant_tell");
         let preset = match obj.remove("preset") {
@@ -255,6 +256,7 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
                 )));
             }
         };
+        fit_gamma = !obj.contains_key("gamma") && preset != Settings::PAPER;
         if let Ok(serde_json::Value::Object(base)) = serde_json::to_value(preset) {
             for (k, x) in base {
                 obj.entry(k).or_insert(x);
@@ -264,6 +266,9 @@ fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
     let fit = |mut s: Settings| {
         if !given_cant_tell {
             s.fit_default_cant_tell(true);
+        }
+        if fit_gamma {
+            s.fit_default_gamma();
         }
         s
     };

@@ -161,7 +161,8 @@ impl Settings {
     /// The defaults, made for a person teaching (the preset `default`; the teach study of
     /// docs/teach.md chose them): the paper's settings with 1,000 particles renewed by
     /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
-    /// demonstrations are close (`cant_tell = 1/2`) and no dead ends (docs/algorithm.md §5). A
+    /// demonstrations are close (`cant_tell = 1/2`), no dead ends (docs/algorithm.md §5) and the
+    /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9933 for 300 steps). A
     /// selection then takes tens of milliseconds on the grid world, where the paper's takes
     /// seconds. The command line's flags, sweep files, the web API's settings and Python's
     /// keywords are views of it.
@@ -172,6 +173,8 @@ impl Settings {
         cant_tell: 0.5,
         rejuvenation: Rejuvenation::ResampleMove,
         no_dead_ends: true,
+        // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
+        gamma: 1.0 - 2.0 / 300.0,
         ..Settings::PAPER
     };
 
@@ -206,6 +209,17 @@ impl Settings {
         if !self.agent_noise.has_threshold() || !teacher_abstains {
             self.cant_tell = 0.0;
         }
+    }
+
+    /// Fits the default discount to the horizon, for front ends to call when `gamma` was not given
+    /// and the settings start from the default preset (not the paper's): `gamma = max(0.95,
+    /// 1 - 2/H)`, so that what a demonstration reaches late still counts (0.967 for the grid's
+    /// 60 steps, 0.99 for 200). With the paper's fixed 0.95, a goal reached after 100 steps
+    /// weighs 0.6% of one reached at once, and a teacher who only rewards reaching it teaches
+    /// little (docs/python.md, the gymnasium table).
+    pub fn fit_default_gamma(&mut self) {
+        let from_horizon = 1.0 - 2.0 / self.horizon.max(1) as f64;
+        self.gamma = Settings::PAPER.gamma.max(from_horizon);
     }
 
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`

@@ -19,7 +19,7 @@ use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
 
 /// The web page's quick preset on the grid world as it was when the study ran: 1,000
 /// particles, 20 restarts, thin 50, the grid's 60-step horizon, 10 sampled trajectories,
-/// "can't tell" uninformative and the paper's selection; the rest the defaults.
+/// "can't tell" uninformative, the paper's selection and `gamma = 0.95`; the rest the defaults.
 fn quick() -> Settings {
     Settings {
         particles: 1000,
@@ -29,6 +29,7 @@ fn quick() -> Settings {
         samples: 10,
         cant_tell: 0.0,
         no_dead_ends: false,
+        gamma: 0.95,
         ..Settings::default()
     }
 }

@@ -6,7 +6,6 @@ use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use ibps::Noise;
-#[cfg(feature = "lanes")]
 use ibps::posterior::Sampler;
 use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, mcmc, smc};
 use ibps::rng::stream;
@@ -97,8 +96,7 @@ fn benches(c: &mut Criterion) {
             },
         );
     }
-    // The vectorised chain, when built with `--features lanes`.
-    #[cfg(feature = "lanes")]
+    // The vectorised chain.
     {
         let lane_cfg = PosteriorConfig {
             sampler: Sampler::Lanes,
@@ -156,7 +154,6 @@ fn benches(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
-    #[cfg(feature = "lanes")]
     {
         let fresh_lanes = Posterior::prior(
             25,

@@ -20,7 +20,6 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::{Diffs, Posterior, PosteriorConfig, Proposal, early};
-#[cfg(feature = "lanes")]
 use super::{Sampler, kernel};
 use crate::error::{Error, Result};
 use crate::noise::Noise;
@@ -143,7 +142,6 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     let keep = |i: usize| n / c + usize::from(i < n % c);
     let run = |i: usize| -> Vec<f64> {
         let mut rng = rng_for_chain(i);
-        #[cfg(feature = "lanes")]
         if cfg.sampler == Sampler::Lanes {
             return kernel::run_chain(start, diffs, noise, cfg, keep(i), &mut rng);
         }

@@ -20,17 +20,13 @@
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
 pub mod adapt;
-#[cfg(feature = "lanes")]
 pub mod backend;
 pub mod early;
 pub mod joint;
-#[cfg(feature = "lanes")]
 pub mod kernel;
-#[cfg(feature = "lanes")]
 pub mod lanes;
 pub mod mcmc;
 pub mod smc;
-#[cfg(feature = "lanes")]
 pub mod update;
 
 use rand::{Rng, RngExt};
@@ -202,9 +198,9 @@ pub enum Sampler {
     /// The paper's chain, one scalar step at a time ([`mcmc`]); the default.
     #[default]
     Scalar,
-    /// The same chain and proposal vectorised (the module `kernel`, built with the `lanes` feature): judgments in blocks of eight lanes,
+    /// The same chain and proposal vectorised ([`kernel`]): judgments in blocks of eight lanes,
     /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update
-    /// (the module `update`).
+    /// ([`update`]).
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
     /// tell" answers run the joint chain of [`joint`] as with `scalar`.
     Lanes,
@@ -277,14 +273,6 @@ impl PosteriorConfig {
     /// [`Error::Config`] naming the first field out of range.
     pub fn validate(&self) -> Result<()> {
         let bad = |name, message: String| Err(Error::Config { name, message });
-        if self.sampler == Sampler::Lanes && !cfg!(feature = "lanes") {
-            return bad(
-                "sampler",
-                "`lanes` needs the ibps crate built with its `lanes` feature (the `ibps` command, \
-                 the web app and the Python package have it)"
-                    .into(),
-            );
-        }
         if self.particles == 0 {
             return bad("particles", "needs at least one particle".into());
         }
@@ -575,10 +563,9 @@ impl Posterior {
 
     /// [`Self::normalize`], given the largest log-weight when it is known (the lane update's
     /// first pass finds it; the scalar code always computes it).
-    fn normalize_with_max(&mut self, _max: Option<f64>) -> bool {
-        #[cfg(feature = "lanes")]
+    fn normalize_with_max(&mut self, max: Option<f64>) -> bool {
         if self.config.sampler == Sampler::Lanes {
-            return update::normalize(&self.ln_weights, &mut self.weights, _max);
+            return update::normalize(&self.ln_weights, &mut self.weights, max);
         }
         let max = self
             .ln_weights
@@ -698,7 +685,6 @@ impl Posterior {
     /// Effective sample size `1 / sum omega_i^2`, in `[1, n]` (with `sampler = "lanes"` the sum
     /// is taken over eight partial sums).
     pub fn ess(&self) -> f64 {
-        #[cfg(feature = "lanes")]
         if self.config.sampler == Sampler::Lanes {
             return 1.0 / update::sum_sq(&self.weights);
         }
@@ -816,11 +802,8 @@ impl Posterior {
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
         // The largest log-weight, when the lane update has found it, and the sum of the weights
         // when it has updated them multiplicatively.
-        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
         let mut max = None;
-        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
         let mut lane_sum: Option<f64> = None;
-        #[cfg(feature = "lanes")]
         let multiply = self.n_seen / update::REFRESH == diffs.len() / update::REFRESH;
         for j in self.n_seen..diffs.len() {
             let d = diffs.get(j);
@@ -834,7 +817,6 @@ impl Posterior {
                 }
                 continue;
             }
-            #[cfg(feature = "lanes")]
             if self.config.sampler == Sampler::Lanes {
                 if multiply {
                     let (m, sum) = update::add_ln_p_and_scale(
@@ -869,7 +851,6 @@ impl Posterior {
         }
         self.n_seen = diffs.len();
         let alive = match lane_sum {
-            #[cfg(feature = "lanes")]
             Some(sum) if sum >= update::MIN_SUM && sum.is_finite() => {
                 update::scale(&mut self.weights, 1.0 / sum);
                 true

@@ -535,7 +535,6 @@ fn archive(n: usize) -> Diffs {
 }
 
 // ---- the vectorised chain (`sampler = "lanes"`) ----
-#[cfg(feature = "lanes")]
 mod lane {
     use super::*;
 
@@ -1114,18 +1113,10 @@ fn the_paper_proposal_is_the_default_and_a_header_without_the_field_reads_as_it(
         proposal: Proposal::Adaptive,
         ..PosteriorConfig::default()
     };
-    // the lane chain adapts too; without the `lanes` feature the sampler is what is refused
-    let built_with_lanes = cfg!(feature = "lanes");
-    match lanes.validate() {
-        Ok(()) => assert!(built_with_lanes, "lanes accepted without the feature"),
-        Err(e) => {
-            assert!(!built_with_lanes, "{e}");
-            assert!(e.to_string().contains("sampler"), "{e}");
-        }
-    }
+    // the lane chain adapts too
+    lanes.validate().unwrap();
 }
 
-#[cfg(feature = "lanes")]
 #[test]
 fn the_lane_chain_adapts_like_the_scalar_one() {
     // on the circle, the adapted lane chain's kept states follow the quadrature

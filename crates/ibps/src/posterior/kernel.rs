@@ -12,7 +12,7 @@
 //!   a later block swaps that block's smallest factor with the previous block's largest, so the
 //!   judgments that reject most move to the front.
 //! - The Gaussian and uniform draws come in batches from eight xoshiro256++ generators seeded
-//!   from the chain's stream ([`lanes::Normals`]). A point uniform in the ball `B(w, d)` is
+//!   from the chain's stream ([`simd::Normals`]). A point uniform in the ball `B(w, d)` is
 //!   `w + d g_{1..D} / |g|` with `g` a standard Gaussian vector of `D + 2` coordinates (the
 //!   first `D` coordinates of a point uniform on the sphere `S^{D+1}` are uniform in the ball),
 //!   so no power `U^{1/D}` is needed.
@@ -20,9 +20,9 @@
 //!   unless it accepts; below that it sums `ln P` lane by lane with the scalar model.
 //!
 //! The hot functions (the margins' multiply-adds, `P` of `ridge-integrated`, the generators and
-//! the Box-Muller transform) come from a [`super::backend::Backend`]: explicit AVX2 + FMA
+//! the Box-Muller transform) come from a [`simd::Backend`]: explicit AVX2 + FMA
 //! instructions where the processor has them, else portable code with the same results bit for
-//! bit. Other models use their lane functions in [`lanes`].
+//! bit. Other models use their lane functions in [`simd::models`].
 //!
 //! The random stream differs from the scalar chain's, so a study run with `sampler = "lanes"`
 //! gives other (equally distributed) results than with `"scalar"`; the tests check the
@@ -30,8 +30,7 @@
 
 use rand::Rng;
 
-use super::backend::{Backend, BackendJob, run_fastest};
-use super::lanes::{self, Normals, V, W};
+use super::simd::{self, Backend, F8, Job, LaneP, Normals, W};
 use super::{Diffs, PosteriorConfig, Proposal, adapt};
 use crate::noise::Noise;
 
@@ -43,7 +42,7 @@ const LN_TINY: f64 = -650.0;
 #[derive(Debug, Clone)]
 struct Blocks {
     dim: usize,
-    data: Vec<V>,
+    data: Vec<F8>,
     /// Whether a slot holds a judgment (the last block may be partly empty).
     live: Vec<[bool; W]>,
 }
@@ -70,7 +69,7 @@ impl Blocks {
 
     /// The margins `<p, d_j>` of block `b`'s judgments (four partial sums per lane).
     #[inline(always)]
-    fn z<B: Backend>(&self, be: B, b: usize, p: &[f64]) -> V {
+    fn z<B: Backend>(&self, be: B, b: usize, p: &[f64]) -> F8 {
         let col = &self.data[b * self.dim..(b + 1) * self.dim];
         let mut a = [[0.0; W]; 4];
         let (cols, col_rest) = col.as_chunks::<4>();
@@ -120,7 +119,7 @@ fn sum_sq(x: &[f64]) -> f64 {
 
 /// The product of the eight lanes, in a fixed tree order.
 #[inline(always)]
-fn product(v: V) -> f64 {
+fn product(v: F8) -> f64 {
     ((v[0] * v[1]) * (v[2] * v[3])) * ((v[4] * v[5]) * (v[6] * v[7]))
 }
 
@@ -195,7 +194,7 @@ impl<'a> BlockChain<'a> {
             let mut prev = [1.0; W];
             for b in 0..nb {
                 let z = self.blocks.z(be, b, &self.proposal);
-                let raw = lane_p.p8(be, z);
+                let raw = lane_p.p(be, z);
                 let live = self.blocks.live[b];
                 let mut pv = [1.0; W];
                 for l in 0..W {
@@ -256,7 +255,7 @@ impl<'a> BlockChain<'a> {
 
     /// After a rejection in block `b > 0`: its smallest factor trades places with the largest
     /// factor of block `b - 1`.
-    fn demote(&mut self, b: usize, pv: &V, prev: &V) {
+    fn demote(&mut self, b: usize, pv: &F8, prev: &F8) {
         let mut s = 0;
         let mut t = 0;
         for l in 1..W {
@@ -273,57 +272,6 @@ impl<'a> BlockChain<'a> {
     }
 }
 
-/// The lane function of a noise model: vectorised for `ridge-integrated`, `ridge`, `logistic`
-/// and `noiseless`; the scalar `P` lane by lane for `gaussian` (whose `erfc` is not vectorised).
-#[derive(Debug, Clone, Copy)]
-enum LaneP {
-    RidgeIntegrated { m: f64, inv_m: f64 },
-    Ridge(f64),
-    Logistic { inv_t: f64 },
-    Noiseless,
-    Scalar(Noise),
-}
-
-impl LaneP {
-    fn new(noise: &Noise) -> Self {
-        match *noise {
-            Noise::RidgeIntegrated(m) => LaneP::RidgeIntegrated { m, inv_m: 1.0 / m },
-            Noise::Ridge(d) => LaneP::Ridge(d),
-            Noise::Logistic(t) => LaneP::Logistic { inv_t: 1.0 / t },
-            Noise::Noiseless => LaneP::Noiseless,
-            other @ Noise::Gaussian(_) => LaneP::Scalar(other),
-        }
-    }
-
-    /// `P(z)` for the eight lanes, with the backend's `ridge-integrated` model.
-    #[inline(always)]
-    fn p8<B: Backend>(&self, be: B, z: V) -> V {
-        if let LaneP::RidgeIntegrated { m, inv_m } = *self {
-            return be.ridge_integrated_p(z, m, inv_m);
-        }
-        self.p(z)
-    }
-
-    #[inline(always)]
-    fn p(&self, z: V) -> V {
-        match *self {
-            LaneP::RidgeIntegrated { m, inv_m } => {
-                lanes::map(z, |v| lanes::ridge_integrated_p1(v, m, inv_m))
-            }
-            LaneP::Ridge(d) => lanes::ridge_p(z, d),
-            LaneP::Logistic { inv_t } => lanes::logistic_p(z, inv_t),
-            LaneP::Noiseless => lanes::noiseless_p(z),
-            LaneP::Scalar(noise) => {
-                let mut o = [0.0; W];
-                for l in 0..W {
-                    o[l] = noise.p(z[l]);
-                }
-                o
-            }
-        }
-    }
-}
-
 /// `keep` kept states of a chain, every `thin` steps.
 struct ChainJob<'c, 'a> {
     chain: &'c mut BlockChain<'a>,
@@ -331,7 +279,7 @@ struct ChainJob<'c, 'a> {
     thin: usize,
 }
 
-impl BackendJob for ChainJob<'_, '_> {
+impl Job for ChainJob<'_, '_> {
     type Output = Vec<f64>;
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> Vec<f64> {
@@ -354,7 +302,7 @@ struct CountJob<'c, 'a> {
     steps: usize,
 }
 
-impl BackendJob for CountJob<'_, '_> {
+impl Job for CountJob<'_, '_> {
     type Output = usize;
     #[inline(always)]
     fn run<B: Backend>(self, be: B) -> usize {
@@ -394,7 +342,7 @@ pub fn run_chain_with<R: Rng + ?Sized>(
 ) -> Vec<f64> {
     let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
     chain.early = early;
-    run_fastest(ChainJob {
+    simd::dispatch(ChainJob {
         chain: &mut chain,
         keep,
         thin: cfg.thin,
@@ -412,7 +360,7 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
     rng: &mut R,
 ) -> f64 {
     let mut chain = BlockChain::new(start, diffs, noise, cfg, rng);
-    let accepted = run_fastest(CountJob {
+    let accepted = simd::dispatch(CountJob {
         chain: &mut chain,
         steps,
     });
@@ -430,7 +378,7 @@ pub fn profile_parts(dim: usize, calls: usize, clock: fn() -> u64) -> [f64; 4] {
         calls: usize,
         clock: fn() -> u64,
     }
-    impl BackendJob for Parts {
+    impl Job for Parts {
         type Output = [f64; 4];
         #[inline(always)]
         fn run<B: Backend>(self, be: B) -> [f64; 4] {
@@ -466,7 +414,7 @@ pub fn profile_parts(dim: usize, calls: usize, clock: fn() -> u64) -> [f64; 4] {
             for i in 0..self.calls {
                 let mut z = zs;
                 z[0] = i as f64 * 1e-9 - 0.1;
-                let pv = lane_p.p8(be, z);
+                let pv = lane_p.p(be, z);
                 for l in 0..W {
                     acc[l] += pv[l];
                 }
@@ -486,5 +434,5 @@ pub fn profile_parts(dim: usize, calls: usize, clock: fn() -> u64) -> [f64; 4] {
             [a, b, c, d]
         }
     }
-    run_fastest(Parts { dim, calls, clock })
+    simd::dispatch(Parts { dim, calls, clock })
 }

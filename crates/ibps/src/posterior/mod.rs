@@ -20,12 +20,11 @@
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
 pub mod adapt;
-pub mod backend;
 pub mod early;
 pub mod joint;
 pub mod kernel;
-pub mod lanes;
 pub mod mcmc;
+mod simd;
 pub mod smc;
 pub mod update;
 

@@ -2,14 +2,14 @@
 //! particle's log-weight, the weights renormalised, and the effective sample size.
 //!
 //! Three passes over the particles, each compiled for the widest instruction set by
-//! [`lanes::dispatch`]:
+//! `simd::dispatch` (the SIMD leaf's dispatcher):
 //!
 //! 1. [`add_ln_p`], by blocks of [`BLOCK`] particles: the margins `z_i = <w_i, d>`, four rows
 //!    at a time on 256-bit vectors with the products and sums of [`crate::sphere::dot`] in its
 //!    order, so the margins are the scalar update's to the bit; then, in one branch-free loop
 //!    over the block that the compiler runs on vector lanes, `ln P(z_i)` added to the
 //!    log-weights; then the running maximum. For `ridge-integrated`,
-//!    `ln P = `[`lanes::ln1`]`(`[`lanes::ridge_integrated_p1`]`(z))`: one logarithm of `P`
+//!    `ln P = ln1(ridge_integrated_p1(z))` (the SIMD leaf's scalar functions): one logarithm of `P`
 //!    (relative error below `1e-14`, tails included) instead of a second series for
 //!    `ln(1 - f/2)`; what the weights need is the absolute error of `ln P`, which is that
 //!    relative error of `P` plus a rounding (`P = 1 - f/2` is rounded above 0, as the scalar
@@ -19,16 +19,17 @@
 //!    divided by their sum ([`scale`]).
 //! 2. For the other models, every [`REFRESH`] judgments and whenever the sum of the multiplied
 //!    weights is below [`MIN_SUM`], [`normalize`] instead: `exp(ln_w_i - max)` by
-//!    [`lanes::exp1`] (relative error below `4e-16`; 0 below `exp(-708)` of the largest, where
+//!    the SIMD leaf's `exp1` (relative error below `4e-16`; 0 below `exp(-708)` of the largest, where
 //!    the scalar code keeps subnormals), the sum over eight partial sums, and the division.
 //! 3. [`sum_sq`]: `sum omega_i^2` over eight partial sums, for the ESS.
 //!
 //! Every sum has a fixed order and every element the same sequence of correctly rounded
 //! operations, so the results do not depend on the instruction set.
 
-use super::lanes::{self, W};
+use super::simd::models::ridge_integrated_p1;
+use super::simd::scalar::{exp1, ln1};
+use super::simd::{self, Backend, Job, W};
 use crate::noise::Noise;
-use crate::sphere;
 
 /// Particles per block of the first pass: the block's margins stay in the L1 cache between the
 /// dot products and the `ln P` loop.
@@ -40,95 +41,24 @@ fn total(acc: &[f64; W]) -> f64 {
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
-/// `z_i = <row_i, d>` for the rows of `rows` (`z.len() * dim` numbers), each as
-/// [`crate::sphere::dot`] computes it: four rows at a time on 256-bit vectors when the processor
-/// has them (AVX2), one at a time otherwise.
-#[inline(always)]
-fn dots(rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
-    let mut done = 0;
-    #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = pulp::x86::V3::try_new() {
-        done = avx2::dots(simd, rows, dim, d, z);
-    }
-    for (zi, p) in z[done..]
-        .iter_mut()
-        .zip(rows[done * dim..].chunks_exact(dim))
-    {
-        *zi = sphere::dot(p, d);
-    }
-}
-
 struct Margins<'a>(&'a [f64], usize, &'a [f64], &'a mut [f64]);
 
-impl lanes::Job for Margins<'_> {
+impl Job for Margins<'_> {
     type Output = ();
     #[inline(always)]
-    fn run(self) {
-        dots(self.0, self.1, self.2, self.3);
+    fn run<B: Backend>(self, be: B) {
+        simd::margins(be, self.0, self.1, self.2, self.3);
     }
 }
 
 /// `z_i = <w_i, d>` for the `z.len()` rows of `points` (`dim` numbers each), bit for bit the
 /// scalar [`crate::sphere::dot`]: the first step of [`add_ln_p`], alone (for tests and timing).
 pub fn margins(points: &[f64], dim: usize, d: &[f64], z: &mut [f64]) {
-    lanes::dispatch(Margins(points, dim, d, z));
-}
-
-#[cfg(target_arch = "x86_64")]
-mod avx2 {
-    use core::arch::x86_64::__m256d;
-    use pulp::x86::V3;
-
-    #[inline(always)]
-    fn load(x: &[f64; 4]) -> __m256d {
-        pulp::cast(*x)
-    }
-
-    /// The margins of the first `4 * (z.len() / 4)` rows, four rows at a time; returns how many
-    /// it computed. Lane `k` of row `i`'s accumulator is [`crate::sphere::dot`]'s `acc[k]`: the same
-    /// products and sums in the same order, then `(acc[0] + acc[1]) + (acc[2] + acc[3])` for four
-    /// rows at once by a horizontal add and a swap of halves, then the scalar tail.
-    #[inline(always)]
-    pub(super) fn dots(simd: V3, rows: &[f64], dim: usize, d: &[f64], z: &mut [f64]) -> usize {
-        let avx = simd.avx;
-        let (dc, d_rest) = d.as_chunks::<4>();
-        let (z4, _) = z.as_chunks_mut::<4>();
-        for (q, zq) in z4.iter_mut().enumerate() {
-            let block = &rows[4 * q * dim..4 * (q + 1) * dim];
-            let (r0, rest) = block.split_at(dim);
-            let (r1, rest) = rest.split_at(dim);
-            let (r2, r3) = rest.split_at(dim);
-            let rs = [r0, r1, r2, r3];
-            let chunks = rs.map(|r| r.as_chunks::<4>().0);
-            let zero: __m256d = pulp::cast([0.0f64; 4]);
-            let mut acc = [zero; 4];
-            for (c, dv) in dc.iter().enumerate() {
-                let dv = load(dv);
-                for i in 0..4 {
-                    let x = load(&chunks[i][c]);
-                    acc[i] = avx._mm256_add_pd(acc[i], avx._mm256_mul_pd(x, dv));
-                }
-            }
-            let h01 = avx._mm256_hadd_pd(acc[0], acc[1]);
-            let h23 = avx._mm256_hadd_pd(acc[2], acc[3]);
-            let lo = avx._mm256_permute2f128_pd::<0x20>(h01, h23);
-            let hi = avx._mm256_permute2f128_pd::<0x31>(h01, h23);
-            let s: [f64; 4] = pulp::cast(avx._mm256_add_pd(lo, hi));
-            for i in 0..4 {
-                let tail: f64 = rs[i][4 * dc.len()..]
-                    .iter()
-                    .zip(d_rest)
-                    .map(|(x, y)| x * y)
-                    .sum();
-                zq[i] = s[i] + tail;
-            }
-        }
-        4 * z4.len()
-    }
+    simd::dispatch(Margins(points, dim, d, z));
 }
 
 /// `ln_w_i += ln P(z_i)` where `ln_w_i` is not `-inf`: for `ridge-integrated`
-/// `ln P = `[`lanes::ln1`]`(`[`lanes::ridge_integrated_p1`]`(z))`, the other models their scalar
+/// `ln P = ln1(ridge_integrated_p1(z))` (the SIMD leaf's scalar functions), the other models their scalar
 /// `ln P`.
 #[inline(always)]
 fn add_ln_p_block(noise: &Noise, z: &[f64], ln_w: &mut [f64]) {
@@ -136,7 +66,7 @@ fn add_ln_p_block(noise: &Noise, z: &[f64], ln_w: &mut [f64]) {
         Noise::RidgeIntegrated(m) => {
             let inv_m = 1.0 / m;
             for (w, &z) in ln_w.iter_mut().zip(z) {
-                let v = *w + lanes::ln1(lanes::ridge_integrated_p1(z, m, inv_m));
+                let v = *w + ln1(ridge_integrated_p1(z, m, inv_m));
                 *w = if *w == f64::NEG_INFINITY { *w } else { v };
             }
         }
@@ -182,10 +112,10 @@ struct AddLnP<'a> {
     weights: Option<&'a mut [f64]>,
 }
 
-impl lanes::Job for AddLnP<'_> {
+impl Job for AddLnP<'_> {
     type Output = (f64, Option<f64>);
     #[inline(always)]
-    fn run(self) -> (f64, Option<f64>) {
+    fn run<B: Backend>(self, be: B) -> (f64, Option<f64>) {
         let dim = self.dim;
         let mut buf = [0.0; BLOCK];
         let mut max = [f64::NEG_INFINITY; W];
@@ -203,7 +133,7 @@ impl lanes::Job for AddLnP<'_> {
             .enumerate()
         {
             let z = &mut buf[..lw.len()];
-            dots(rows, dim, self.d, z);
+            simd::margins(be, rows, dim, self.d, z);
             match (ridge, weights.as_deref_mut()) {
                 (Some(m), Some(all)) => {
                     let om = &mut all[b * BLOCK..b * BLOCK + lw.len()];
@@ -223,7 +153,7 @@ impl lanes::Job for AddLnP<'_> {
 /// row-major) and returns the largest log-weight afterwards (`-inf` when all are, or `n = 0`).
 /// `ridge-integrated` is computed on vector lanes; the other models use their scalar `ln P`.
 pub fn add_ln_p(points: &[f64], dim: usize, d: &[f64], noise: &Noise, ln_w: &mut [f64]) -> f64 {
-    lanes::dispatch(AddLnP {
+    simd::dispatch(AddLnP {
         points,
         dim,
         d,
@@ -255,7 +185,7 @@ pub fn add_ln_p_and_scale(
     ln_w: &mut [f64],
     weights: &mut [f64],
 ) -> (f64, Option<f64>) {
-    lanes::dispatch(AddLnP {
+    simd::dispatch(AddLnP {
         points,
         dim,
         d,
@@ -270,9 +200,9 @@ pub fn add_ln_p_and_scale(
 fn ridge_integrated_block_scaled(z: &[f64], m: f64, ln_w: &mut [f64], omega: &mut [f64]) {
     let inv_m = 1.0 / m;
     for ((w, om), &z) in ln_w.iter_mut().zip(omega.iter_mut()).zip(z) {
-        let p = lanes::ridge_integrated_p1(z, m, inv_m);
+        let p = ridge_integrated_p1(z, m, inv_m);
         let dead = *w == f64::NEG_INFINITY;
-        let v = *w + lanes::ln1(p);
+        let v = *w + ln1(p);
         *w = if dead { *w } else { v };
         let o = *om * p;
         *om = if dead { 0.0 } else { o };
@@ -282,22 +212,22 @@ fn ridge_integrated_block_scaled(z: &[f64], m: f64, ln_w: &mut [f64], omega: &mu
 /// `weights_i *= factor`.
 pub fn scale(weights: &mut [f64], factor: f64) {
     struct Scale<'a>(&'a mut [f64], f64);
-    impl lanes::Job for Scale<'_> {
+    impl Job for Scale<'_> {
         type Output = ();
         #[inline(always)]
-        fn run(self) {
+        fn run<B: Backend>(self, _: B) {
             self.0.iter_mut().for_each(|w| *w *= self.1);
         }
     }
-    lanes::dispatch(Scale(weights, factor));
+    simd::dispatch(Scale(weights, factor));
 }
 
 struct Max<'a>(&'a [f64]);
 
-impl lanes::Job for Max<'_> {
+impl Job for Max<'_> {
     type Output = f64;
     #[inline(always)]
-    fn run(self) -> f64 {
+    fn run<B: Backend>(self, _: B) -> f64 {
         let mut max = [f64::NEG_INFINITY; W];
         max_into(self.0, &mut max);
         max.into_iter().fold(f64::NEG_INFINITY, f64::max)
@@ -306,7 +236,7 @@ impl lanes::Job for Max<'_> {
 
 /// The largest element, NaN ignored (`-inf` for an empty slice), eight at a time.
 pub fn max(x: &[f64]) -> f64 {
-    lanes::dispatch(Max(x))
+    simd::dispatch(Max(x))
 }
 
 struct Normalize<'a> {
@@ -315,13 +245,13 @@ struct Normalize<'a> {
     max: f64,
 }
 
-impl lanes::Job for Normalize<'_> {
+impl Job for Normalize<'_> {
     type Output = ();
     #[inline(always)]
-    fn run(self) {
+    fn run<B: Backend>(self, _: B) {
         let max = self.max;
         for (w, &lw) in self.weights.iter_mut().zip(self.ln_w) {
-            *w = lanes::exp1(lw - max);
+            *w = exp1(lw - max);
         }
         let inv = 1.0 / sum(self.weights);
         for w in self.weights.iter_mut() {
@@ -361,16 +291,16 @@ pub fn normalize(ln_w: &[f64], weights: &mut [f64], max: Option<f64>) -> bool {
         weights.iter_mut().for_each(|w| *w = 0.0);
         return false;
     }
-    lanes::dispatch(Normalize { ln_w, weights, max });
+    simd::dispatch(Normalize { ln_w, weights, max });
     true
 }
 
 struct SumSq<'a>(&'a [f64]);
 
-impl lanes::Job for SumSq<'_> {
+impl Job for SumSq<'_> {
     type Output = f64;
     #[inline(always)]
-    fn run(self) -> f64 {
+    fn run<B: Backend>(self, _: B) -> f64 {
         let mut acc = [0.0; W];
         let (x8, rest) = self.0.as_chunks::<W>();
         for x in x8 {
@@ -387,7 +317,7 @@ impl lanes::Job for SumSq<'_> {
 
 /// `sum x_i^2` over eight partial sums (for the ESS `1 / sum omega_i^2`).
 pub fn sum_sq(x: &[f64]) -> f64 {
-    lanes::dispatch(SumSq(x))
+    simd::dispatch(SumSq(x))
 }
 
 #[cfg(test)]
@@ -454,11 +384,11 @@ mod tests {
                 })
                 .collect();
             let omega0: Vec<f64> = (0..n).map(|i| 1.0 / (1 + i % 11) as f64).collect();
-            let p = |z: f64| lanes::ridge_integrated_p1(z, m, 1.0 / m);
+            let p = |z: f64| ridge_integrated_p1(z, m, 1.0 / m);
             let want_ln: Vec<u64> = (0..n)
                 .map(|i| match start[i] {
                     f64::NEG_INFINITY => f64::NEG_INFINITY,
-                    w => w + lanes::ln1(p(z[i])),
+                    w => w + ln1(p(z[i])),
                 })
                 .map(f64::to_bits)
                 .collect();

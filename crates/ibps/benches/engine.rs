@@ -7,7 +7,7 @@ use std::hint::black_box;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use ibps::Noise;
 use ibps::posterior::Sampler;
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, mcmc, smc};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, engine, mcmc, smc};
 use ibps::rng::stream;
 
 #[path = "shared/session.rs"]
@@ -84,7 +84,7 @@ fn benches(c: &mut Criterion) {
             format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
             |b| {
                 b.iter(|| {
-                    black_box(mcmc::rejuvenate_with_threads(
+                    black_box(engine::rejuvenate_with_threads(
                         &start,
                         diffs,
                         &noise,
@@ -106,7 +106,7 @@ fn benches(c: &mut Criterion) {
             format!("rejuvenate_lanes_n10000_thin500_{}judgments", diffs.len()),
             |b| {
                 b.iter(|| {
-                    black_box(mcmc::rejuvenate_with_threads(
+                    black_box(engine::rejuvenate_with_threads(
                         &start,
                         &diffs,
                         &noise,

@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use ibps::posterior::{Diffs, PosteriorConfig, Sampler, kernel, mcmc};
+use ibps::posterior::{Diffs, PosteriorConfig, Sampler, engine, kernel, mcmc};
 use ibps::rng::stream;
 use ibps::{Noise, Verdict};
 use rand::RngExt;
@@ -74,7 +74,7 @@ fn main() {
         };
         let t = Instant::now();
         let cpu = cpu_ns();
-        let out = mcmc::rejuvenate_with_threads(
+        let out = engine::rejuvenate_with_threads(
             &w_star,
             &diffs,
             &noise,

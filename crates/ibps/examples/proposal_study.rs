@@ -23,7 +23,7 @@
 
 use std::io::Write;
 
-use ibps::posterior::{PosteriorConfig, Proposal, mcmc};
+use ibps::posterior::{PosteriorConfig, Proposal, engine, mcmc};
 use ibps::rng::stream;
 use ibps::{GridWorld, Noise};
 
@@ -74,7 +74,7 @@ fn main() {
         for c in 0..TRUTH_CHAINS {
             let seed = 1000 + (k * TRUTH_CHAINS + c) as u64;
             let burn = cfg_of(Proposal::Paper, 1, TRUTH_BURN);
-            let start = mcmc::rejuvenate_with_threads(
+            let start = engine::rejuvenate_with_threads(
                 &w0,
                 &diffs,
                 &noise,
@@ -83,7 +83,7 @@ fn main() {
                 1,
             );
             let cfg = cfg_of(proposal, TRUTH_STEPS / TRUTH_THIN, TRUTH_THIN);
-            let states = mcmc::rejuvenate_with_threads(
+            let states = engine::rejuvenate_with_threads(
                 &start,
                 &diffs,
                 &noise,
@@ -164,7 +164,7 @@ fn main() {
                 let rep = timed;
                 let start = &truth_states[rep % truth_states.len()];
                 let cpu = cpu_ns();
-                let states = mcmc::rejuvenate_with_threads(
+                let states = engine::rejuvenate_with_threads(
                     start,
                     &diffs,
                     &noise,

@@ -28,7 +28,7 @@
 use std::io::Write;
 
 use ibps::mdp::policy_iteration;
-use ibps::posterior::{Posterior, PosteriorConfig, Rejuvenation, joint, mcmc, smc};
+use ibps::posterior::{Posterior, PosteriorConfig, Rejuvenation, engine, joint, smc};
 use ibps::rng::{role, stream};
 use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 
@@ -257,7 +257,7 @@ impl Truth {
                 points.extend(p);
                 params.extend(ms);
             } else {
-                let start = mcmc::rejuvenate_with_threads(
+                let start = engine::rejuvenate_with_threads(
                     &w0,
                     diffs,
                     noise,
@@ -265,7 +265,7 @@ impl Truth {
                     |_| stream(seed, &[0]),
                     1,
                 );
-                points.extend(mcmc::rejuvenate_with_threads(
+                points.extend(engine::rejuvenate_with_threads(
                     &start,
                     diffs,
                     noise,
@@ -355,7 +355,7 @@ fn renew(
                 (p, Some(ms))
             } else {
                 (
-                    mcmc::rejuvenate_with_threads(cloud.point(b), diffs, noise, cfg, rng, 1),
+                    engine::rejuvenate_with_threads(cloud.point(b), diffs, noise, cfg, rng, 1),
                     None,
                 )
             }

@@ -1,4 +1,7 @@
-//! Random-walk Metropolis rejuvenation on the sphere (paper section 2.4, docs/algorithm.md §3).
+//! The scalar random-walk Metropolis chain on the sphere (paper section 2.4, docs/algorithm.md
+//! §3): the chain of `sampler = "scalar"` in the paper's rejuvenation
+//! ([`super::engine::rejuvenate`], which splits the chains over threads with [`run_chains`]), and
+//! the proposal the joint chain shares.
 //!
 //! Proposal: a radius `d ~ U[d_min, d_max]`, a point uniform in the ball `B(w, d)`, projected back
 //! on the sphere by normalisation. The paper treats the proposal as symmetric, so a move is
@@ -20,7 +23,6 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::{Diffs, Posterior, PosteriorConfig, Proposal, early};
-use super::{Sampler, kernel};
 use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
@@ -113,50 +115,27 @@ pub(crate) fn propose<R: Rng + ?Sized>(
     norm2
 }
 
-/// Runs the chains from `start` and returns the `n` kept states (`n * D` coordinates).
-/// Chain `c` keeps `n_c` states (`n / C`, the first `n % C` chains one more) after every `thin`
-/// steps and uses the generator `rng_for_chain(c)`; chains run on scoped threads, so the result
-/// depends on the number of chains, never on the number of threads.
-pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+/// One scalar chain of the paper's rejuvenation (`sampler = "scalar"`) from `start`: with
+/// `proposal = adaptive` the adaptation phase first, then `keep` states, one after every
+/// `cfg.thin` steps (`keep * D` coordinates).
+pub(crate) fn run_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
     noise: &Noise,
     cfg: &PosteriorConfig,
-    rng_for_chain: F,
+    keep: usize,
+    rng: &mut R,
 ) -> Vec<f64> {
-    let threads = std::thread::available_parallelism().map_or(1, usize::from);
-    rejuvenate_with_threads(start, diffs, noise, cfg, rng_for_chain, threads)
-}
-
-/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
-pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
-    start: &[f64],
-    diffs: &Diffs,
-    noise: &Noise,
-    cfg: &PosteriorConfig,
-    rng_for_chain: F,
-    threads: usize,
-) -> Vec<f64> {
-    let n = cfg.particles;
-    let c = cfg.chains.clamp(1, n);
-    let keep = |i: usize| n / c + usize::from(i < n % c);
-    let run = |i: usize| -> Vec<f64> {
-        let mut rng = rng_for_chain(i);
-        if cfg.sampler == Sampler::Lanes {
-            return kernel::run_chain(start, diffs, noise, cfg, keep(i), &mut rng);
+    let mut chain = Chain::new(start, diffs, noise, cfg);
+    let scale = chain.scale(rng);
+    let mut out = Vec::with_capacity(keep * start.len());
+    for _ in 0..keep {
+        for _ in 0..cfg.thin {
+            chain.step(scale, rng);
         }
-        let mut chain = Chain::new(start, diffs, noise, cfg);
-        let scale = chain.scale(&mut rng);
-        let mut out = Vec::with_capacity(keep(i) * start.len());
-        for _ in 0..keep(i) {
-            for _ in 0..cfg.thin {
-                chain.step(scale, &mut rng);
-            }
-            out.extend_from_slice(&chain.w);
-        }
-        out
-    };
-    run_chains(c, threads, run).concat()
+        out.extend_from_slice(&chain.w);
+    }
+    out
 }
 
 /// Runs chains `0..c` on up to `threads` threads and returns their outputs in chain order, so the
@@ -196,8 +175,8 @@ pub(crate) fn run_chains<T: Send>(
 }
 
 /// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
-/// state. It draws random numbers exactly as [`rejuvenate`] does with `proposal = paper`, so the
-/// two chains must agree.
+/// state. It draws random numbers exactly as the scalar chain of
+/// [`super::engine::rejuvenate`] does with `proposal = paper`, so the two chains must agree.
 pub fn reference_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -245,7 +224,8 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
 }
 
 /// The scale a chain started at `start` uses: 1 with `proposal = paper`, the result of the
-/// adaptation phase with `adaptive` (a diagnostic; [`rejuvenate`] computes it per chain).
+/// adaptation phase with `adaptive` (a diagnostic; [`super::engine::rejuvenate`] computes it per
+/// chain).
 pub fn chain_scale<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,

@@ -21,6 +21,7 @@
 
 pub mod adapt;
 pub mod early;
+pub mod engine;
 pub mod joint;
 pub mod kernel;
 pub mod mcmc;
@@ -33,6 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::noise::Noise;
+use crate::rng::Rng64;
 use crate::sphere;
 
 /// Settings of the particle posterior: a view of [`crate::Settings`], whose `Default` is the paper's.
@@ -557,31 +559,12 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
-        self.normalize_with_max(None)
+        self.engine().normalize(&self.ln_weights, &mut self.weights)
     }
 
-    /// [`Self::normalize`], given the largest log-weight when it is known (the lane update's
-    /// first pass finds it; the scalar code always computes it).
-    fn normalize_with_max(&mut self, max: Option<f64>) -> bool {
-        if self.config.sampler == Sampler::Lanes {
-            return update::normalize(&self.ln_weights, &mut self.weights, max);
-        }
-        let max = self
-            .ln_weights
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        if max == f64::NEG_INFINITY {
-            self.weights.iter_mut().for_each(|w| *w = 0.0);
-            return false;
-        }
-        let mut sum = 0.0;
-        for (w, &l) in self.weights.iter_mut().zip(&self.ln_weights) {
-            *w = (l - max).exp();
-            sum += *w;
-        }
-        self.weights.iter_mut().for_each(|w| *w /= sum);
-        true
+    /// How the sampler computes ([`PosteriorConfig::sampler`]).
+    fn engine(&self) -> &'static dyn engine::Engine {
+        self.config.sampler.engine()
     }
 
     /// Number of particles.
@@ -684,10 +667,7 @@ impl Posterior {
     /// Effective sample size `1 / sum omega_i^2`, in `[1, n]` (with `sampler = "lanes"` the sum
     /// is taken over eight partial sums).
     pub fn ess(&self) -> f64 {
-        if self.config.sampler == Sampler::Lanes {
-            return 1.0 / update::sum_sq(&self.weights);
-        }
-        1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
+        1.0 / self.engine().sum_sq(&self.weights)
     }
 
     /// The posterior mean `w_bar = sum omega_i w_i` (not normalised).
@@ -786,7 +766,7 @@ impl Posterior {
     /// # Errors
     /// [`Error::Inconsistent`] when no point of the sphere has positive posterior density;
     /// [`Error::Dimension`] for a dimension mismatch.
-    pub fn observe<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    pub fn observe<F: Fn(usize) -> Rng64 + Sync>(
         &mut self,
         diffs: &Diffs,
         rng_for_chain: F,
@@ -799,63 +779,29 @@ impl Posterior {
             });
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
-        // The largest log-weight, when the lane update has found it, and the sum of the weights
-        // when it has updated them multiplicatively.
-        let mut max = None;
-        let mut lane_sum: Option<f64> = None;
-        let multiply = self.n_seen / update::REFRESH == diffs.len() / update::REFRESH;
-        for j in self.n_seen..diffs.len() {
-            let d = diffs.get(j);
-            if joint {
-                let c = self.config.cant_tell;
+        let alive = if joint {
+            let c = self.config.cant_tell;
+            for j in self.n_seen..diffs.len() {
                 for i in 0..self.ln_weights.len() {
                     if self.ln_weights[i] != f64::NEG_INFINITY {
                         let noise = self.noise_at(i);
                         self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
                     }
                 }
-                continue;
             }
-            if self.config.sampler == Sampler::Lanes {
-                if multiply {
-                    let (m, sum) = update::add_ln_p_and_scale(
-                        &self.points,
-                        self.dim,
-                        d,
-                        &self.noise,
-                        &mut self.ln_weights,
-                        &mut self.weights,
-                    );
-                    (max, lane_sum) = (Some(m), sum);
-                } else {
-                    max = Some(update::add_ln_p(
-                        &self.points,
-                        self.dim,
-                        d,
-                        &self.noise,
-                        &mut self.ln_weights,
-                    ));
-                }
-                continue;
-            }
-            for (p, lw) in self
-                .points
-                .chunks_exact(self.dim)
-                .zip(self.ln_weights.iter_mut())
-            {
-                if *lw != f64::NEG_INFINITY {
-                    *lw += self.noise.ln_p(sphere::dot(p, d));
-                }
-            }
-        }
-        self.n_seen = diffs.len();
-        let alive = match lane_sum {
-            Some(sum) if sum >= update::MIN_SUM && sum.is_finite() => {
-                update::scale(&mut self.weights, 1.0 / sum);
-                true
-            }
-            _ => self.normalize_with_max(max),
+            self.normalize()
+        } else {
+            self.engine().add_judgments(
+                &self.points,
+                self.dim,
+                diffs,
+                self.n_seen,
+                &self.noise,
+                &mut self.ln_weights,
+                &mut self.weights,
+            )
         };
+        self.n_seen = diffs.len();
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
@@ -890,7 +836,7 @@ impl Posterior {
                     self.point(self.best_index()).to_vec()
                 };
                 self.points =
-                    mcmc::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
+                    engine::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
             }
             self.ln_weights.iter_mut().for_each(|l| *l = 0.0);
             self.since = diffs.len();

@@ -205,9 +205,9 @@ fn parallel_chains_do_not_depend_on_the_thread_count() {
     };
     let start = [0.0, 0.0, 1.0];
     let f = |c: usize| stream(11, &[c as u64]);
-    let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
-    let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
-    let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+    let one = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+    let two = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+    let three = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
     assert_eq!(one.len(), 300);
     assert_eq!(one, two);
     assert_eq!(one, three);
@@ -229,7 +229,7 @@ fn early_rejection_gives_the_same_chain_as_the_full_sum() {
     );
     let cfg = config(1);
     let start = [0.6, 0.0, 0.8];
-    let fast = mcmc::rejuvenate_with_threads(
+    let fast = engine::rejuvenate_with_threads(
         &start,
         &diffs,
         &noise,
@@ -790,13 +790,13 @@ mod lane {
         });
         let start = [0.0, 0.0, 1.0];
         let f = |c: usize| stream(11, &[c as u64]);
-        let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
-        let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
-        let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+        let one = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+        let two = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+        let three = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
         assert_eq!(one.len(), 300);
         assert_eq!(one, two);
         assert_eq!(one, three);
-        let scalar = mcmc::rejuvenate_with_threads(
+        let scalar = engine::rejuvenate_with_threads(
             &start,
             &diffs,
             &noise,
@@ -846,7 +846,7 @@ mod lane {
         };
         let draw = |sampler, seed| {
             let cfg = PosteriorConfig { sampler, ..cfg };
-            mcmc::rejuvenate_with_threads(
+            engine::rejuvenate_with_threads(
                 &start,
                 &diffs,
                 &noise,
@@ -910,7 +910,7 @@ mod lane {
                 ..cfg
             };
             let noise = Noise::RidgeIntegrated(0.35);
-            mcmc::rejuvenate_with_threads(
+            engine::rejuvenate_with_threads(
                 &start,
                 &diffs,
                 &noise,
@@ -983,8 +983,14 @@ fn adaptive_rejuvenation_samples_the_posterior_on_the_circle_and_sphere() {
         acc > acc_paper,
         "acceptance {acc} (adaptive) vs {acc_paper} (paper)"
     );
-    let points =
-        mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, |c| stream(6, &[c as u64]), 2);
+    let points = engine::rejuvenate_with_threads(
+        &start,
+        &diffs,
+        &noise,
+        &cfg,
+        |c| stream(6, &[c as u64]),
+        2,
+    );
     let n = cfg.particles as f64;
     let moment = |f: &dyn Fn(&[f64]) -> f64| points.chunks(3).map(f).sum::<f64>() / n;
     for j in 0..3 {
@@ -1034,9 +1040,9 @@ fn adaptive_chains_do_not_depend_on_the_thread_count() {
     });
     let start = [0.0, 0.0, 1.0];
     let f = |c: usize| stream(11, &[c as u64]);
-    let one = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
-    let two = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
-    let three = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
+    let one = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 1);
+    let two = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 2);
+    let three = engine::rejuvenate_with_threads(&start, &diffs, &noise, &cfg, f, 3);
     assert_eq!(one.len(), 300);
     assert_eq!(one, two);
     assert_eq!(one, three);
@@ -1044,7 +1050,7 @@ fn adaptive_chains_do_not_depend_on_the_thread_count() {
         proposal: Proposal::Paper,
         ..cfg
     };
-    let other = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &paper, f, 1);
+    let other = engine::rejuvenate_with_threads(&start, &diffs, &noise, &paper, f, 1);
     assert_ne!(one, other, "the adaptation phase changes the chain");
 }
 
@@ -1061,7 +1067,8 @@ fn the_adaptation_reaches_the_target_acceptance_on_a_60_judgment_archive() {
         thin: 20_000,
         ..cfg
     };
-    let start = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
+    let start =
+        engine::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
     let paper = mcmc::acceptance_rate(&start, &diffs, &noise, &cfg, 20_000, &mut stream(6, &[]));
     let cfg = adaptive(cfg);
     let acc = mcmc::acceptance_rate(&start, &diffs, &noise, &cfg, 20_000, &mut stream(6, &[]));
@@ -1149,7 +1156,8 @@ fn the_lane_chain_adapts_like_the_scalar_one() {
         thin: 20_000,
         ..PosteriorConfig::default()
     };
-    let start = mcmc::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
+    let start =
+        engine::rejuvenate_with_threads(&start, &diffs, &noise, &burn, |_| stream(5, &[]), 1);
     let lanes = adaptive(PosteriorConfig {
         sampler: Sampler::Lanes,
         ..PosteriorConfig::default()

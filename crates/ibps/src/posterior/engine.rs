@@ -1,4 +1,4 @@
-//! The sampler of [`super::Sampler`] as one trait, [`Engine`], with its two implementations side
+//! The sampler of [`super::Sampler`] as one trait, `Engine`, with its two implementations side
 //! by side: how a posterior adds judgments to its weights, normalises them, sums their squares
 //! for the ESS, and runs one Metropolis chain of the paper's rejuvenation.
 //!
@@ -7,7 +7,7 @@
 //! - `Lanes` (`sampler = "lanes"`): the same posterior vectorised, the importance update of
 //!   [`super::update`] and the chain of [`super::kernel`].
 //!
-//! [`Sampler::engine`] is the one place that maps the setting to its implementation; the
+//! `Sampler::engine` is the one place that maps the setting to its implementation; the
 //! posterior and the rejuvenation ask it and never look at the setting again. Both samplers share
 //! what does not depend on them: the joint `(w, M)` chain, resample-move and the three-answer
 //! update are the same code whichever is chosen.

@@ -12,7 +12,7 @@
 //!   a later block swaps that block's smallest factor with the previous block's largest, so the
 //!   judgments that reject most move to the front.
 //! - The Gaussian and uniform draws come in batches from eight xoshiro256++ generators seeded
-//!   from the chain's stream ([`simd::Normals`]). A point uniform in the ball `B(w, d)` is
+//!   from the chain's stream (`simd::Normals`). A point uniform in the ball `B(w, d)` is
 //!   `w + d g_{1..D} / |g|` with `g` a standard Gaussian vector of `D + 2` coordinates (the
 //!   first `D` coordinates of a point uniform on the sphere `S^{D+1}` are uniform in the ball),
 //!   so no power `U^{1/D}` is needed.
@@ -20,9 +20,9 @@
 //!   unless it accepts; below that it sums `ln P` lane by lane with the scalar model.
 //!
 //! The hot functions (the margins' multiply-adds, `P` of `ridge-integrated`, the generators and
-//! the Box-Muller transform) come from a [`simd::Backend`]: explicit AVX2 + FMA
+//! the Box-Muller transform) come from a `simd::Backend`: explicit AVX2 + FMA
 //! instructions where the processor has them, else portable code with the same results bit for
-//! bit. Other models use their lane functions in [`simd::models`].
+//! bit. Other models use their lane functions in `simd::models`.
 //!
 //! The random stream differs from the scalar chain's, so a study run with `sampler = "lanes"`
 //! gives other (equally distributed) results than with `"scalar"`; the tests check the

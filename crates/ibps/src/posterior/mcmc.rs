@@ -1,6 +1,6 @@
 //! The scalar random-walk Metropolis chain on the sphere (paper section 2.4, docs/algorithm.md
 //! §3): the chain of `sampler = "scalar"` in the paper's rejuvenation
-//! ([`super::engine::rejuvenate`], which splits the chains over threads with [`run_chains`]), and
+//! ([`super::engine::rejuvenate`], which splits the chains over threads with `run_chains`), and
 //! the proposal the joint chain shares.
 //!
 //! Proposal: a radius `d ~ U[d_min, d_max]`, a point uniform in the ball `B(w, d)`, projected back

@@ -318,7 +318,7 @@ impl Job for CountJob<'_, '_> {
 
 /// Runs one blocked chain from `start` for `keep * cfg.thin` steps and returns the `keep` states
 /// kept after every `thin` steps (`keep * D` coordinates).
-pub fn run_chain<R: Rng + ?Sized>(
+pub(crate) fn run_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
     noise: &Noise,
@@ -331,7 +331,7 @@ pub fn run_chain<R: Rng + ?Sized>(
 
 /// [`run_chain`], with (`early = true`) or without early rejection (every judgment summed, the
 /// order never changed: for the tests).
-pub fn run_chain_with<R: Rng + ?Sized>(
+pub(crate) fn run_chain_with<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
     noise: &Noise,

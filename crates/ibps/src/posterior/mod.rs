@@ -192,7 +192,8 @@ impl std::str::FromStr for Proposal {
 
 /// How the posterior is computed. Every choice samples the same posterior; they differ in speed
 /// and in their random streams, so a study's results are reproduced only with the sampler that
-/// made them (a results header without the field means `scalar`).
+/// made them (a results header without the field means `scalar`). Each is an implementation of
+/// one trait in [`engine`], side by side there.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sampler {

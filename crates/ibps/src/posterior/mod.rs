@@ -760,6 +760,22 @@ impl Posterior {
         Ok(())
     }
 
+    /// The importance update of the judgments `diffs[n_seen..]` under the three-answer model, each
+    /// particle with its own noise parameter when it is learnt (the same code for every sampler);
+    /// returns false when every weight is zero.
+    fn add_judgments_joint(&mut self, diffs: &Diffs) -> bool {
+        let c = self.config.cant_tell;
+        for j in self.n_seen..diffs.len() {
+            for i in 0..self.ln_weights.len() {
+                if self.ln_weights[i] != f64::NEG_INFINITY {
+                    let noise = self.noise_at(i);
+                    self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
+                }
+            }
+        }
+        self.normalize()
+    }
+
     /// Brings the posterior up to date with every judgment in `diffs`: importance updates for
     /// the new ones, then a rejuvenation when ESS < n / r or when every weight is zero.
     /// `rng_for_chain(c)` gives chain `c`'s generator (derive it from the run's seed).
@@ -781,16 +797,7 @@ impl Posterior {
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
         let alive = if joint {
-            let c = self.config.cant_tell;
-            for j in self.n_seen..diffs.len() {
-                for i in 0..self.ln_weights.len() {
-                    if self.ln_weights[i] != f64::NEG_INFINITY {
-                        let noise = self.noise_at(i);
-                        self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
-                    }
-                }
-            }
-            self.normalize()
+            self.add_judgments_joint(diffs)
         } else {
             self.engine().add_judgments(
                 &self.points,

@@ -6,9 +6,8 @@ use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use ibps::Noise;
-#[cfg(feature = "lanes")]
 use ibps::posterior::Sampler;
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, mcmc, smc};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, engine, mcmc, smc};
 use ibps::rng::stream;
 
 #[path = "shared/session.rs"]
@@ -85,7 +84,7 @@ fn benches(c: &mut Criterion) {
             format!("rejuvenate_n10000_thin500_{}judgments", diffs.len()),
             |b| {
                 b.iter(|| {
-                    black_box(mcmc::rejuvenate_with_threads(
+                    black_box(engine::rejuvenate_with_threads(
                         &start,
                         diffs,
                         &noise,
@@ -97,8 +96,7 @@ fn benches(c: &mut Criterion) {
             },
         );
     }
-    // The vectorised chain, when built with `--features lanes`.
-    #[cfg(feature = "lanes")]
+    // The vectorised chain.
     {
         let lane_cfg = PosteriorConfig {
             sampler: Sampler::Lanes,
@@ -108,7 +106,7 @@ fn benches(c: &mut Criterion) {
             format!("rejuvenate_lanes_n10000_thin500_{}judgments", diffs.len()),
             |b| {
                 b.iter(|| {
-                    black_box(mcmc::rejuvenate_with_threads(
+                    black_box(engine::rejuvenate_with_threads(
                         &start,
                         &diffs,
                         &noise,
@@ -156,7 +154,6 @@ fn benches(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
-    #[cfg(feature = "lanes")]
     {
         let fresh_lanes = Posterior::prior(
             25,

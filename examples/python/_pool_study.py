@@ -12,7 +12,8 @@ import ibps
 STRATEGIES = ["eus", "thompson", "mutual-information", "random"]
 RUNS, INTERACTIONS = 21, 30
 # Lighter than the paper's 10,000 particles and thin 500: the pools have 4 features.
-SETTINGS = dict(particles=2000, thin=50, restarts=20)
+# The settings the documented study ran with: the paper's, renewed by resample-move.
+SETTINGS = dict(preset="paper", rejuvenation="resample-move", particles=2000, thin=50, restarts=20)
 
 
 def normalised_curves(pool: ibps.Pool, w_star: Sequence[float], strategy: str) -> np.ndarray:

@@ -17,6 +17,7 @@ import ibps
 curves = {}
 for strategy in ["eus", "thompson", "random"]:
     rows = ibps.run(runs=8, interactions=30, seed=1, strategy=strategy, setting=strategy,
+                    preset="paper", rejuvenation="resample-move",  # as when documented
                     particles=2000, thin=50, restarts=20, samples=5)
     ratio = np.array([r["true_utility"] / r["optimal_true_utility"] for r in rows]).reshape(8, 30)
     curves[strategy] = ratio.mean(axis=0)

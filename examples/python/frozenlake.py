@@ -31,7 +31,9 @@ w_star = np.array([-1.0 if name.endswith("H") else 2.0 ** -(abs(3 - s // 4) + ab
                    for s, name in enumerate(mdp.state_names)])
 w_star /= np.linalg.norm(w_star)
 
-learner = ibps.Learner(mdp, seed=SEED, particles=3000, thin=50, restarts=20, horizon=HORIZON,
+# The paper's settings, renewed by resample-move, as when the result below was documented.
+learner = ibps.Learner(mdp, seed=SEED, preset="paper", rejuvenation="resample-move",
+                       particles=3000, thin=50, restarts=20, horizon=HORIZON,
                        gamma=GAMMA, agent_noise="ridge-integrated:0.5")
 teacher_rng = np.random.default_rng(SEED)
 

@@ -186,3 +186,15 @@ def test_rollouts_of_a_continuous_gymnasium_task_are_reproducible():
         ibps.gymnasium.rollouts(env, 3, lambda t: next(rows), horizon=4)
     with pytest.raises(ValueError, match="n must be"):
         ibps.gymnasium.rollouts(env, 0, features, horizon=5)
+
+
+def test_few_particles_for_many_features_warn_as_the_command_line_does():
+    import warnings
+
+    rng = np.random.default_rng(0)
+    wide = ibps.Pool(rng.normal(size=(50, 100)))
+    with pytest.warns(UserWarning, match="D = 100 utility dimensions is large for 300 particles"):
+        ibps.Learner(wide, particles=300)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ibps.Learner(ibps.Pool(rng.normal(size=(50, 4))), particles=300)

@@ -247,15 +247,17 @@ impl Learner {
         let seed = seed.map(|s| seed_from("seed", s)).transpose()?.unwrap_or(0);
         let settings = settings_from(settings, true)?;
         if let Ok(pool) = world.cast::<Pool>() {
-            return Ok(Learner::from_pool(PoolState::build(
-                py,
-                pool.get(),
-                settings,
-                seed,
-                None,
-            )?));
+            let learner =
+                Learner::from_pool(PoolState::build(py, pool.get(), settings, seed, None)?);
+            let dim: usize = pool.getattr("dim")?.extract()?;
+            warn_dimension(py, dim, &settings)?;
+            return Ok(learner);
         }
-        Learner::build(py, &mdp_of(world)?.borrow(), settings, seed, Vec::new())
+        let mdp = mdp_of(world)?;
+        let dim = mdp.borrow().inner.dim();
+        let learner = Learner::build(py, &mdp.borrow(), settings, seed, Vec::new())?;
+        warn_dimension(py, dim, &settings)?;
+        Ok(learner)
     }
 
     /// The learner that `history` (what `Learner.history()` returns, or `(features, verdict)`
@@ -597,4 +599,15 @@ impl Learner {
             l.posterior().ess()
         ))
     }
+}
+
+/// A `UserWarning` when the particles are few for the dimension ([`ibps::dimension_warning`]),
+/// as the command line and the web app warn.
+fn warn_dimension(py: Python<'_>, dim: usize, settings: &Settings) -> PyResult<()> {
+    let Some(text) = ibps::dimension_warning(dim, settings.particles) else {
+        return Ok(());
+    };
+    let message = std::ffi::CString::new(text).map_err(|e| value_error(e.to_string()))?;
+    let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+    PyErr::warn(py, category.as_any(), &message, 1)
 }

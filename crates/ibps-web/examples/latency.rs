@@ -97,8 +97,7 @@ async fn main() {
     .expect("state"));
 
     let seed = 1u64;
-    let settings =
-        json!({ "particles": particles, "restarts": restarts, "rejuvenation": rejuvenation });
+    let settings = json!({ "preset": "paper", "particles": particles, "restarts": restarts, "rejuvenation": rejuvenation });
     let created = call(
         &router,
         "POST",

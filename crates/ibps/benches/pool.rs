@@ -31,7 +31,8 @@ fn learner(n: usize, dim: usize) -> PoolLearner {
     let settings = Settings {
         particles: 10_000,
         thin: 5,
-        ..Settings::default()
+        rejuvenation: ibps::Rejuvenation::ResampleMove,
+        ..Settings::PAPER
     };
     let mut learner = PoolLearner::new(pool(n, dim), settings, 3).expect("learner");
     let w_star: Vec<f64> = (0..dim).map(|j| ((j * 7 % 5) as f64) - 2.0).collect();

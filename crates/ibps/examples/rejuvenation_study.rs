@@ -61,7 +61,7 @@ fn main() {
     let archive_settings = Settings {
         particles: 2_000,
         rejuvenation: Rejuvenation::ResampleMove,
-        ..Settings::default()
+        ..Settings::PAPER
     };
     let mut learner = Learner::new(mdp.clone(), archive_settings, 1).expect("settings");
     let mut expert =
@@ -72,11 +72,11 @@ fn main() {
     run_simulated(&mdp, &mut learner, &mut expert, last, &mut world, &mut ()).expect("session");
     let all = learner.diffs().clone();
     let dim = all.dim;
-    let pi = Settings::default().select().pi();
+    let pi = Settings::PAPER.select().pi();
     let answer = |mean: &[f64]| {
         policy_iteration(&mdp, &mdp.reward(mean).expect("dim"), &pi).expect("policy")
     };
-    let s = Settings::default();
+    let s = Settings::PAPER;
     let value = |policy: &ibps::Policy, w: &[f64]| {
         let u = ibps::mdp::expected_features(&mdp, policy, s.gamma, s.horizon, s.normalize);
         ibps::sphere::dot(&u, w)

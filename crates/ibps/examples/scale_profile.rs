@@ -39,7 +39,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mdp = g.build_tiled(tiles)?;
     let settings = Settings {
         particles,
-        ..Settings::default()
+        // the paper's settings renewed by resample-move, as when docs/scale.md was measured
+        rejuvenation: ibps::Rejuvenation::ResampleMove,
+        ..Settings::PAPER
     };
     let mut learner = Learner::new(mdp.clone(), settings, 1)?;
     let mut expert = SimulatedExpert::new(

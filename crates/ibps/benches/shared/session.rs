@@ -18,7 +18,7 @@ pub fn learner_after((side, tiles): (usize, Option<usize>), t: usize, particles:
     let settings = Settings {
         particles,
         rejuvenation: Rejuvenation::Paper,
-        ..Settings::default()
+        ..Settings::PAPER
     };
     let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
     let mut expert = SimulatedExpert::new(

@@ -15,7 +15,7 @@ pub struct LearnArgs {
     /// The agent's noise model, MODEL or MODEL:PARAM (ridge-integrated:0.25, ridge:0.1, gaussian:0.1, logistic:0.05, noiseless), or MODEL:learn to infer the parameter from the judgments (log-uniform prior on [1/16, 2]).
     #[arg(long, default_value_t = DEFAULT.agent_noise_spec())]
     pub agent_noise: AgentNoise,
-    /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information). [default: 0.5, or 0 with a noise model without a threshold; --preset paper: 0]
+    /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information). [default: 0.5 for a teacher who may say "can't tell"; 0 for `ibps run`'s simulated expert, which never does, and for a noise model without a threshold; --preset paper: 0]
     #[arg(long)]
     pub cant_tell: Option<f64>,
     /// How the next policy is chosen.

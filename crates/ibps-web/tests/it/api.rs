@@ -1001,3 +1001,61 @@ async fn a_session_can_learn_the_teachers_competence_and_says_so_in_words() {
     .await;
     assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "lern");
 }
+
+/// Sessions stored by an earlier server (tests/fixtures/sessions-v3.db, made by the server of
+/// the commit before the environment became the core's `WorldSpec`: a 4x4 grid world of 2x2
+/// tiles, a three-state MDP, the reaching robot and a pool, each with two verdicts) restore to
+/// the belief and the next demonstration they had (tests/fixtures/sessions-v3.json), and their
+/// export gives back the stored environment as it was written.
+#[tokio::test]
+async fn sessions_stored_before_the_core_world_spec_restore_as_they_were() {
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(fixtures.join("sessions-v3.db"), &db).unwrap();
+    let stored: Vec<(String, String)> = {
+        let conn = rusqlite::Connection::open(&db).unwrap();
+        let mut q = conn
+            .prepare("SELECT session_id, environment FROM environments ORDER BY session_id")
+            .unwrap();
+        q.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect()
+    };
+    let expected: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixtures.join("sessions-v3.json")).unwrap())
+            .unwrap();
+    let app = ibps_web::app(
+        ibps_web::AppState::new(
+            ibps_web::store::Store::open(&db).unwrap(),
+            Config::default(),
+        )
+        .unwrap(),
+    );
+    let kinds = expected.as_object().unwrap();
+    assert_eq!(kinds.len(), 4);
+    for (kind, e) in kinds {
+        let (id, secret) = (e["id"].as_str().unwrap(), e["secret"].as_str().unwrap());
+        let uri = format!("/api/sessions/{id}");
+        let (status, v) = send(&app, request("GET", &uri, None, Some(secret), None)).await;
+        assert_eq!(status, StatusCode::OK, "{kind}: {v}");
+        assert_eq!(v["environment"], e["environment"], "{kind}");
+        assert_eq!(v["step"], e["step"], "{kind}");
+        for (field, value) in e["next"].as_object().unwrap() {
+            assert_eq!(&v["next"][field], value, "{kind}: next.{field}");
+        }
+        for (field, value) in e["belief"].as_object().unwrap() {
+            assert_eq!(&v["belief"][field], value, "{kind}: belief.{field}");
+        }
+        let (status, x) = send(
+            &app,
+            request("GET", &format!("{uri}/export"), None, Some(secret), None),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{kind}: {x}");
+        let text = &stored.iter().find(|(s, _)| s == id).unwrap().1;
+        let text: Value = serde_json::from_str(text).unwrap();
+        assert_eq!(x["environment"], text, "{kind}: exported environment");
+    }
+}

@@ -188,12 +188,14 @@ impl World {
     /// The world of a tabular model given as such (demonstrations sampled in it), named `name`.
     ///
     /// # Errors
-    /// None today; building goes through the core's [`WorldSpec`].
+    /// None today.
     pub fn from_model(model: ibps::Mdp, w_star: Vec<f64>, name: String) -> Result<World> {
-        let env = WorldSpec::Model(model)
-            .build(&mut stream(0, &[]))?
-            .into_model()?;
-        Ok(World::new(env, w_star, name, true))
+        Ok(World::new(
+            ibps::World::from_model(model),
+            w_star,
+            name,
+            true,
+        ))
     }
 
     /// The world of a pool of candidate behaviours, named `name`, with the unit-normalised true
@@ -243,9 +245,9 @@ impl EnvSpec {
                 size,
                 tiles,
             } => {
-                let n = size.unwrap_or(5);
+                let n = size.unwrap_or(ibps::env::GRID_SIZE);
                 let env = WorldSpec::Gridworld {
-                    size: n,
+                    size: *size,
                     tiles: *tiles,
                 }
                 .build(&mut stream(0, &[]))?

@@ -156,7 +156,7 @@ pub struct CreateSession {
     /// The world (default: the grid world).
     #[serde(
         default = "default_env",
-        deserialize_with = "EnvironmentSpec::deserialize_streamed"
+        deserialize_with = "crate::world::deserialize_streamed"
     )]
     pub environment: EnvironmentSpec,
     /// The learner's settings; omitted fields take the paper's values. `agent_noise` may also be

@@ -131,7 +131,7 @@ impl Session {
         limits: &Limits,
         fits: impl FnOnce(&Settings, &Mdp) -> AppResult<()>,
     ) -> AppResult<Self> {
-        let world = spec.build(row.seed)?;
+        let world = crate::world::build(&spec, row.seed)?;
         limits.check(&settings, world.model())?;
         fits(&settings, world.model())?;
         let learner = Learner::new(world.model().clone(), settings, row.seed)
@@ -196,10 +196,9 @@ impl Session {
             AppError::Internal(format!("session {}: stored {what}: {e}", row.id))
         };
         // Parsed, the environment's text (tens of megabytes for a large MDP or pool) is not kept.
-        let spec =
-            EnvironmentSpec::from_json(&std::mem::take(&mut row.environment)).map_err(|e| {
-                AppError::Internal(format!("session {}: stored environment: {e}", row.id))
-            })?;
+        let spec = crate::world::from_json(&std::mem::take(&mut row.environment)).map_err(|e| {
+            AppError::Internal(format!("session {}: stored environment: {e}", row.id))
+        })?;
         let settings: Settings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
         if let Some((i, d)) = demos.iter().enumerate().find(|(i, d)| d.step != *i) {
@@ -220,7 +219,7 @@ impl Session {
             let learner = pool_replay(&row, pool, settings, &demos)?;
             Engine::Pool { learner, appended }
         } else {
-            let world = spec.build(row.seed)?;
+            let world = crate::world::build(&spec, row.seed)?;
             let learner = replay(&row, world.model().clone(), settings, &demos)?;
             Engine::Tabular {
                 world: Arc::new(world),

@@ -41,8 +41,7 @@ pub(super) fn grown_pool(
     spec: &EnvironmentSpec,
     appended: &[Candidates],
 ) -> AppResult<ibps::Pool> {
-    let mut pool = spec
-        .build_pool()
+    let mut pool = crate::world::build_pool(spec)
         .map_err(|e| AppError::Internal(format!("session {}: stored pool: {e}", row.id)))?;
     for (k, batch) in appended.iter().enumerate() {
         let rows: Vec<Vec<f64>> = batch.features.clone();
@@ -83,7 +82,7 @@ impl Session {
                 fits(crate::pool::pool_bytes(&settings, n, dim, text, 0))?;
             }
         }
-        let pool = spec.build_pool()?;
+        let pool = crate::world::build_pool(&spec)?;
         limits.check_pool(&settings, pool.len(), pool.dim())?;
         let learner = PoolLearner::new(pool, settings, row.seed)
             .map_err(|e| AppError::Invalid(e.to_string()))?;

@@ -1059,3 +1059,22 @@ async fn sessions_stored_before_the_core_world_spec_restore_as_they_were() {
         assert_eq!(x["environment"], text, "{kind}: exported environment");
     }
 }
+
+#[tokio::test]
+async fn a_reaching_robot_other_than_the_papers_is_refused_naming_the_fields() {
+    let app = test_app(Config::default());
+    for env in [
+        json!({ "kind": "reaching", "model_samples": 1000 }),
+        json!({ "kind": "reaching", "robot": { "start_sigma": 0.5 } }),
+    ] {
+        let body = json!({ "environment": env, "settings": small_settings() }).to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{env}: {v}");
+        let e = v["error"].as_str().unwrap();
+        assert!(e.contains("`robot`, `model_samples`"), "{env}: {e}");
+    }
+}

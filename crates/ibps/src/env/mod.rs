@@ -8,4 +8,4 @@ pub mod world;
 
 pub use gridworld::GridWorld;
 pub use reaching::{ReachingRobot, ReachingWorld};
-pub use world::{Built, World, WorldSpec};
+pub use world::{Built, GRID_SIZE, World, WorldSpec};

@@ -1,43 +1,85 @@
-//! One catalogue of worlds: the value that names a world ([`WorldSpec`]) and what it builds
-//! ([`World`]: the learner's model, how demonstrations run, how to draw them).
+//! One catalogue of worlds: the value that names a world ([`WorldSpec`], with its JSON form) and
+//! what it builds ([`World`]: the learner's model, how demonstrations run, how to draw them).
 //!
-//! The sweep files of `ibps-lab` and the web app's setup both describe their worlds in their own
-//! formats and build them here, so a world added to [`WorldSpec`] is written once.
+//! The web app's sessions and API hold a [`WorldSpec`] as it is; the sweep files of `ibps-lab`
+//! resolve their file paths and teacher into one. A world added to [`WorldSpec`] is written once.
+//!
+//! The JSON form is tagged by `kind`:
+//! ```json
+//! {"kind": "gridworld", "size": 6, "tiles": 3}
+//! {"kind": "mdp", "mdp": {"format": "ibps-mdp/1", "...": "..."}}
+//! {"kind": "reaching"}
+//! {"kind": "pool", "pool": {"format": "ibps-pool/1", "features": [[0.1, 2.0], [0.3, 1.0]]}}
+//! ```
+//! Documents are held as written and validated when the world is built ([`WorldSpec::build`]),
+//! each failure naming its place in the document.
 
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use super::gridworld::GridWorld;
 use super::reaching::{self, Pose, ReachingRobot, ReachingWorld};
 use crate::error::{Error, Result};
+use crate::mdp::file::MdpFile;
 use crate::mdp::{Behaviour, Environment, Layout, Mdp, sample_trajectory};
-use crate::pool::Pool;
+use crate::pool::{Pool, PoolFile};
 use crate::rng::Rng64;
 
-/// A world a learner can be taught in.
-#[derive(Debug, Clone, PartialEq)]
+/// The side of the paper's grid world (section 3.2), a grid world's default size.
+pub const GRID_SIZE: usize = 5;
+
+/// A world a learner can be taught in, as its JSON names it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum WorldSpec {
-    /// The grid world of the paper's section 3.2 on `size x size` cells (the paper's: 5), its
-    /// cells one-hot or described by a `tiles x tiles` tiling (`D = tiles^2`).
+    /// The grid world of the paper's section 3.2 on `size x size` cells (default: the paper's
+    /// [`GRID_SIZE`]), its cells one-hot or described by a `tiles x tiles` tiling
+    /// (`D = tiles^2`).
     Gridworld {
-        /// Side of the square grid.
-        size: usize,
+        /// Side of the square grid (`None`: [`GRID_SIZE`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        size: Option<usize>,
         /// Tiles per side (`None`: one feature per cell).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
         tiles: Option<usize>,
     },
-    /// A tabular model given as such (an `ibps-mdp/1` document, a generated MDP); demonstrations
-    /// are sampled in it.
-    Model(Mdp),
+    /// A tabular model, an `ibps-mdp/1` document (docs/algorithm.md §9) held as written;
+    /// demonstrations are sampled in it.
+    Mdp {
+        /// The document itself.
+        mdp: serde_json::Value,
+    },
     /// The reaching robot of the paper's section 3.1: demonstrations run in the simulator, the
-    /// learner plans in a model estimated from `model_samples` simulated transitions.
+    /// learner plans in a model estimated from `model_samples` simulated transitions. Both fields
+    /// are left out of the JSON when they are the paper's.
     Reaching {
-        /// The simulator's geometry and noise.
+        /// The simulator's geometry and noise (default: [`ReachingRobot::paper`]).
+        #[serde(default, skip_serializing_if = "is_paper_robot")]
         robot: ReachingRobot,
-        /// Simulated transitions the model is estimated from.
+        /// Simulated transitions the model is estimated from (default:
+        /// [`reaching::MODEL_SAMPLES`]).
+        #[serde(
+            default = "default_model_samples",
+            skip_serializing_if = "is_default_model_samples"
+        )]
         model_samples: usize,
     },
-    /// A pool of candidate behaviours given by their features (no model: the learner chooses
-    /// among them, [`crate::PoolLearner`]).
-    Pool(Pool),
+    /// A pool of candidate behaviours, an `ibps-pool/1` document (no model: the learner chooses
+    /// among its candidates, [`crate::PoolLearner`]).
+    Pool {
+        /// The document itself (its rows checked for shape and limits while they are read).
+        pool: PoolFile,
+    },
+}
+
+fn is_paper_robot(robot: &ReachingRobot) -> bool {
+    *robot == ReachingRobot::paper()
+}
+fn default_model_samples() -> usize {
+    reaching::MODEL_SAMPLES
+}
+fn is_default_model_samples(n: &usize) -> bool {
+    *n == reaching::MODEL_SAMPLES
 }
 
 /// What a [`WorldSpec`] builds: a tabular world, or a pool.
@@ -76,25 +118,70 @@ impl WorldSpec {
         }
     }
 
-    /// Builds the world; a model that is estimated (the reaching robot's) draws from `model_rng`.
+    /// The document of a tabular model (as [`MdpFile::from_mdp`] writes it).
+    pub fn mdp(mdp: &Mdp) -> WorldSpec {
+        WorldSpec::Mdp {
+            mdp: serde_json::to_value(MdpFile::from_mdp(mdp)).expect("an MDP serialises"),
+        }
+    }
+
+    /// The document of a pool (as [`PoolFile::from_pool`] writes it).
+    pub fn pool(pool: &Pool) -> WorldSpec {
+        WorldSpec::Pool {
+            pool: PoolFile::from_pool(pool),
+        }
+    }
+
+    /// The world's `kind`, as in the JSON.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            WorldSpec::Gridworld { .. } => "gridworld",
+            WorldSpec::Mdp { .. } => "mdp",
+            WorldSpec::Reaching { .. } => "reaching",
+            WorldSpec::Pool { .. } => "pool",
+        }
+    }
+
+    /// Whether the world is a pool of candidates (taught by a pool learner, not planned in).
+    pub fn is_pool(&self) -> bool {
+        matches!(self, WorldSpec::Pool { .. })
+    }
+
+    /// Validates the pool document and builds the [`Pool`].
     ///
     /// # Errors
-    /// An invalid grid (size, tiles) or model estimation.
+    /// [`Error::Config`] for a world that is not a pool; the errors of [`PoolFile::into_pool`],
+    /// each naming its place in the document (`format`, `features[3][1]`, `ids[2]`, ...).
+    pub fn build_pool(&self) -> Result<Pool> {
+        match self {
+            WorldSpec::Pool { pool } => pool.clone().into_pool(),
+            other => Err(Error::Config {
+                name: "environment",
+                message: format!("a {} world is not a pool of candidates", other.kind()),
+            }),
+        }
+    }
+
+    /// Validates and builds the world; a model that is estimated (the reaching robot's) draws
+    /// from `model_rng`.
+    ///
+    /// # Errors
+    /// An invalid grid (size, tiles); an invalid MDP or pool document, naming the place (as
+    /// [`crate::mdp::parse_mdp`] and [`PoolFile::into_pool`]); model estimation.
     pub fn build(&self, model_rng: &mut Rng64) -> Result<Built> {
         Ok(Built::Model(Box::new(match self {
             WorldSpec::Gridworld { size, tiles } => {
+                let size = size.unwrap_or(GRID_SIZE);
                 let tiling = tiles.map_or_else(String::new, |k| format!(", {k}x{k} tiles"));
                 World {
-                    model: GridWorld::square(*size).build_tiled(*tiles)?,
+                    model: GridWorld::square(size).build_tiled(*tiles)?,
                     robot: None,
                     name: format!("gridworld {size}x{size}{tiling}"),
                 }
             }
-            WorldSpec::Model(mdp) => World {
-                name: mdp.name().to_string(),
-                model: mdp.clone(),
-                robot: None,
-            },
+            // Through the text, so that the declared counts are checked before the arrays are
+            // built and a malformed document is reported with its line and column.
+            WorldSpec::Mdp { mdp } => World::from_model(crate::mdp::parse_mdp(&mdp.to_string())?),
             WorldSpec::Reaching {
                 robot,
                 model_samples,
@@ -106,7 +193,7 @@ impl WorldSpec {
                     name: format!("reaching robot, model from {model_samples} transitions"),
                 }
             }
-            WorldSpec::Pool(pool) => return Ok(Built::Pool(pool.clone())),
+            WorldSpec::Pool { .. } => return Ok(Built::Pool(self.build_pool()?)),
         })))
     }
 }
@@ -122,6 +209,16 @@ pub struct World {
 }
 
 impl World {
+    /// The world of a tabular model given as such, named by the model: demonstrations are
+    /// sampled in it.
+    pub fn from_model(model: Mdp) -> World {
+        World {
+            name: model.name().to_string(),
+            model,
+            robot: None,
+        }
+    }
+
     /// The learner's tabular model.
     pub fn model(&self) -> &Mdp {
         &self.model
@@ -190,7 +287,7 @@ mod tests {
     #[test]
     fn each_world_builds_its_model_and_demonstrates_in_it() {
         let grid = WorldSpec::Gridworld {
-            size: 6,
+            size: Some(6),
             tiles: Some(3),
         }
         .build(&mut stream(1, &[]))
@@ -217,5 +314,123 @@ mod tests {
             assert_eq!(states, world.demonstrate(&b, 30, &mut stream(2, &[])));
             assert_eq!(poses.map(|p| p.len()), world.robot().map(|_| 30));
         }
+    }
+
+    #[test]
+    fn the_json_form_is_tagged_by_kind_and_leaves_defaults_out() {
+        let mdp = GridWorld::square(2)
+            .build_tiled(None)
+            .unwrap()
+            .with_name("two");
+        let pool = Pool::from_flat(vec![1.0, 0.0, 0.5, 0.5], 2).unwrap();
+        let cases = [
+            (
+                r#"{"kind":"gridworld"}"#,
+                WorldSpec::Gridworld {
+                    size: None,
+                    tiles: None,
+                },
+            ),
+            (
+                r#"{"kind":"gridworld","size":6,"tiles":3}"#,
+                WorldSpec::Gridworld {
+                    size: Some(6),
+                    tiles: Some(3),
+                },
+            ),
+            (r#"{"kind":"reaching"}"#, WorldSpec::reaching()),
+            (
+                r#"{"kind":"reaching","model_samples":2000}"#,
+                WorldSpec::Reaching {
+                    robot: ReachingRobot::paper(),
+                    model_samples: 2_000,
+                },
+            ),
+            (
+                r#"{"kind":"pool","pool":{"format":"ibps-pool/1","features":[[1.0,0.0],[0.5,0.5]]}}"#,
+                WorldSpec::pool(&pool),
+            ),
+        ];
+        for (json, spec) in cases {
+            assert_eq!(serde_json::to_string(&spec).unwrap(), json);
+            assert_eq!(
+                serde_json::from_str::<WorldSpec>(json).unwrap(),
+                spec,
+                "{json}"
+            );
+        }
+        // A model's document is held as written, and builds the model it describes.
+        let spec = WorldSpec::mdp(&mdp);
+        let back: WorldSpec = serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(back, spec);
+        let built = back
+            .build(&mut stream(0, &[]))
+            .and_then(Built::into_model)
+            .unwrap();
+        assert_eq!(built.model(), &mdp);
+        assert_eq!(built.name(), "two");
+        assert_eq!(
+            WorldSpec::pool(&pool).build_pool().unwrap().features(),
+            pool.features()
+        );
+        for (json, wanted) in [
+            (
+                r#"{"kind":"gridworld","colour":1}"#,
+                "unknown field `colour`",
+            ),
+            (r#"{"kind":"maze"}"#, "unknown variant `maze`"),
+            (r#"{"size":5}"#, "missing field `kind`"),
+            (r#"{"kind":"mdp"}"#, "missing field `mdp`"),
+            (
+                r#"{"kind":"reaching","robot":{"arm":2}}"#,
+                "unknown field `arm`",
+            ),
+        ] {
+            let e = serde_json::from_str::<WorldSpec>(json)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(wanted), "{json}: {e}");
+        }
+    }
+
+    #[test]
+    fn invalid_documents_fail_when_built_naming_the_place() {
+        let build = |json: &str| {
+            serde_json::from_str::<WorldSpec>(json)
+                .unwrap()
+                .build(&mut stream(0, &[]))
+                .map(|_| ())
+                .unwrap_err()
+                .to_string()
+        };
+        let e = build(
+            r#"{"kind":"mdp","mdp":{"format":"ibps-mdp/1","num_states":2,"num_actions":1,
+                "start":[[0,1]],"transitions":[[[[1,1]]],[[[5,1]]]]}}"#,
+        );
+        assert!(
+            e.contains("transitions[1][0][0]") && e.contains("out of range"),
+            "{e}"
+        );
+        let e = build(r#"{"kind":"pool","pool":{"format":"ibps-pool/2","features":[[1]]}}"#);
+        assert!(e.contains("format") && e.contains("ibps-pool/1"), "{e}");
+        let e = build(r#"{"kind":"gridworld","size":0}"#);
+        assert!(!e.is_empty());
+        // A pool's rows are checked while they are read.
+        let e = serde_json::from_str::<WorldSpec>(
+            r#"{"kind":"pool","pool":{"format":"ibps-pool/1","features":[[1,2],[3]]}}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("features[1]"), "{e}");
+        let grid = WorldSpec::Gridworld {
+            size: None,
+            tiles: None,
+        };
+        assert!(
+            grid.build_pool()
+                .unwrap_err()
+                .to_string()
+                .contains("not a pool")
+        );
     }
 }

@@ -1,5 +1,11 @@
 //! The worlds of sweep files: the `[environment]` table ([`EnvSpec`]) and what it builds
 //! ([`World`]: the environment that demonstrates, the teacher's true utility, the metrics).
+//!
+//! An `[environment]` table is the world as the core names it ([`WorldSpec`], its documents
+//! given by file paths relative to the sweep file) with the teacher's part beside it (the true
+//! utility, the reaching robot's model seed and goal rollouts): [`EnvSpec::resolve`] separates
+//! the two, and every world is built by the core. The table's form is what results headers
+//! carry, so it names the files, not their contents.
 
 use std::path::{Path, PathBuf};
 
@@ -75,6 +81,47 @@ pub enum EnvSpec {
         #[serde(default = "default_goal_rollouts")]
         goal_rollouts: usize,
     },
+    /// A world given in memory with its true utility (`ibps.run` in Python on a model or a pool
+    /// object), named `name`: the plan names it, and runs are given the built [`World`]; it
+    /// cannot be built from a sweep file.
+    Given {
+        /// What the world is (the model's name, or the pool's size).
+        name: String,
+    },
+}
+
+/// The teacher's part of an environment: where its true utility comes from, and what the
+/// reaching robot's metric needs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Teacher {
+    /// A grid world's utility of the given kind, on the grid's cells or tiles.
+    Grid(GridUtility),
+    /// An `ibps-utility/1` file (a model's or a pool's), named by its path as written and where
+    /// it is read from.
+    File {
+        /// The path as the sweep file writes it (what the world is named by).
+        world: PathBuf,
+        /// The utility file, resolved.
+        utility: PathBuf,
+    },
+    /// The reaching robot's `w*` ([`ReachingRobot::true_utility`]) and `goal_visits` over
+    /// `goal_rollouts` simulated demonstrations.
+    Reaching {
+        /// Simulated demonstrations of the current answer that `goal_visits` averages.
+        goal_rollouts: usize,
+    },
+}
+
+/// An environment resolved: the core's world, the seed its model is estimated with, and the
+/// teacher's part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    /// The world, its documents read.
+    pub world: WorldSpec,
+    /// Seed of the model estimation (the reaching robot's; 0 for the others, which draw none).
+    pub model_seed: u64,
+    /// The teacher's part.
+    pub teacher: Teacher,
 }
 
 fn default_model_samples() -> usize {
@@ -233,26 +280,87 @@ impl World {
 }
 
 impl EnvSpec {
-    /// Builds the environment through the core's [`WorldSpec`]; relative paths are taken from
-    /// `base_dir`.
+    /// Separates the world, as the core names it, from the teacher's part; the MDP or pool file
+    /// is read (relative to `base_dir`), and validated when the world is built.
     ///
     /// # Errors
-    /// Files that cannot be loaded, named.
-    pub fn build(&self, base_dir: &Path) -> Result<World> {
-        match self {
+    /// Files that cannot be read, named; a world given in memory, which has nothing to read.
+    pub fn resolve(&self, base_dir: &Path) -> Result<Resolved> {
+        let (world, model_seed, teacher) = match self {
             EnvSpec::Gridworld {
                 utility,
                 size,
                 tiles,
-            } => {
-                let n = size.unwrap_or(ibps::env::GRID_SIZE);
-                let env = WorldSpec::Gridworld {
+            } => (
+                WorldSpec::Gridworld {
                     size: *size,
                     tiles: *tiles,
-                }
-                .build(&mut stream(0, &[]))?
-                .into_model()?;
-                let g = GridWorld::square(n);
+                },
+                0,
+                Teacher::Grid(*utility),
+            ),
+            EnvSpec::Reaching {
+                robot,
+                model_samples,
+                model_seed,
+                goal_rollouts,
+            } => (
+                WorldSpec::Reaching {
+                    robot: *robot,
+                    model_samples: *model_samples,
+                },
+                *model_seed,
+                Teacher::Reaching {
+                    goal_rollouts: *goal_rollouts,
+                },
+            ),
+            EnvSpec::File { mdp, utility } => {
+                let m = base_dir.join(mdp);
+                let document = ibps::mdp::read_mdp_document(&m)
+                    .with_context(|| format!("cannot load the MDP {}", m.display()))?;
+                let teacher = Teacher::File {
+                    world: mdp.clone(),
+                    utility: base_dir.join(utility),
+                };
+                (WorldSpec::Mdp { mdp: document }, 0, teacher)
+            }
+            EnvSpec::Pool { pool, utility } => {
+                let p = base_dir.join(pool);
+                let candidates = ibps::pool::load_pool(&p)
+                    .with_context(|| format!("cannot load the pool {}", p.display()))?;
+                let teacher = Teacher::File {
+                    world: pool.clone(),
+                    utility: base_dir.join(utility),
+                };
+                (WorldSpec::pool(&candidates), 0, teacher)
+            }
+            EnvSpec::Given { name } => anyhow::bail!(
+                "the world `{name}` was given in memory: it has no file to be built from"
+            ),
+        };
+        Ok(Resolved {
+            world,
+            model_seed,
+            teacher,
+        })
+    }
+
+    /// Builds the environment: its world through the core's [`WorldSpec`], then the teacher's
+    /// true utility and metrics; relative paths are taken from `base_dir`.
+    ///
+    /// # Errors
+    /// Files that cannot be loaded, named; an invalid world.
+    pub fn build(&self, base_dir: &Path) -> Result<World> {
+        let Resolved {
+            world,
+            model_seed,
+            teacher,
+        } = self.resolve(base_dir)?;
+        let built = world.build(&mut stream(model_seed, &[]));
+        match (teacher, &world) {
+            (Teacher::Grid(utility), WorldSpec::Gridworld { size, tiles }) => {
+                let env = built?.into_model()?;
+                let g = GridWorld::square(size.unwrap_or(ibps::env::GRID_SIZE));
                 let (w_star, what) = match utility {
                     GridUtility::Distance => (g.true_utility_tiled(*tiles)?, "w* ~ 2^-d"),
                     GridUtility::GoalOnly => (g.goal_only_utility_tiled(*tiles)?, "goal-only w*"),
@@ -262,54 +370,165 @@ impl EnvSpec {
                 world.state_names = None;
                 Ok(world)
             }
-            EnvSpec::Reaching {
-                robot,
-                model_samples,
-                model_seed,
-                goal_rollouts,
-            } => {
-                let env = WorldSpec::Reaching {
-                    robot: *robot,
-                    model_samples: *model_samples,
-                }
-                .build(&mut stream(*model_seed, &[]))
-                .and_then(ibps::env::Built::into_model)
-                .context("cannot estimate the reaching robot's model")?;
-                let (robot, rollouts) = (*robot, *goal_rollouts);
+            (Teacher::Reaching { goal_rollouts }, WorldSpec::Reaching { robot, .. }) => {
+                let env = built
+                    .and_then(ibps::env::Built::into_model)
+                    .context("cannot estimate the reaching robot's model")?;
+                let robot = *robot;
                 let metric = move |l: &ibps::Learner| {
                     // Seeded by the run and the interaction: reproducible, thread-independent.
                     let mut rng =
                         stream(l.seed(), &[role::GOAL_VISITS, l.n_demonstrations() as u64]);
                     let behaviour = Behaviour::Policy(l.best_policy());
-                    robot.goal_visits(&behaviour, l.settings().horizon, rollouts, &mut rng)
+                    robot.goal_visits(&behaviour, l.settings().horizon, goal_rollouts, &mut rng)
                 };
                 let name = env.name().to_string();
                 let mut world = World::new(env, ReachingRobot::true_utility(), name, false);
                 world.goal_visits = Some(Box::new(metric));
                 Ok(world)
             }
-            EnvSpec::File { mdp, utility } => {
-                let (m, u) = (base_dir.join(mdp), base_dir.join(utility));
-                let model = ibps::mdp::load_mdp(&m)
-                    .with_context(|| format!("cannot load the MDP {}", m.display()))?;
-                let w_star = ibps::mdp::load_utility(&u, model.dim())
-                    .with_context(|| format!("cannot load the utility {}", u.display()))?;
-                World::from_model(model, w_star, mdp.display().to_string())
+            (
+                Teacher::File {
+                    world: path,
+                    utility,
+                },
+                WorldSpec::Mdp { .. },
+            ) => {
+                let m = built
+                    .and_then(ibps::env::Built::into_model)
+                    .with_context(|| format!("cannot load the MDP {}", path.display()))?;
+                let w_star = ibps::mdp::load_utility(&utility, m.model().dim())
+                    .with_context(|| format!("cannot load the utility {}", utility.display()))?;
+                Ok(World::new(m, w_star, path.display().to_string(), true))
             }
-            EnvSpec::Pool { pool, utility } => {
-                let (p, u) = (base_dir.join(pool), base_dir.join(utility));
-                let candidates = ibps::pool::load_pool(&p)
-                    .with_context(|| format!("cannot load the pool {}", p.display()))?;
-                let w_star = ibps::mdp::load_utility(&u, candidates.dim())
-                    .with_context(|| format!("cannot load the utility {}", u.display()))?;
+            (
+                Teacher::File {
+                    world: path,
+                    utility,
+                },
+                WorldSpec::Pool { .. },
+            ) => {
+                let candidates = built
+                    .and_then(ibps::env::Built::into_pool)
+                    .with_context(|| format!("cannot load the pool {}", path.display()))?;
+                let w_star = ibps::mdp::load_utility(&utility, candidates.dim())
+                    .with_context(|| format!("cannot load the utility {}", utility.display()))?;
                 let name = format!(
                     "{} ({} candidates, D = {})",
-                    pool.display(),
+                    path.display(),
                     candidates.len(),
                     candidates.dim()
                 );
                 World::from_pool(candidates, w_star, name)
             }
+            (teacher, world) => Err(anyhow::anyhow!(
+                "a {} world cannot have the teacher {teacher:?}",
+                world.kind()
+            )),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tables_keep_the_form_results_headers_carry() {
+        // As committed results files write them (results/noiseless-agent.jsonl,
+        // scale-grid20.jsonl, scale-taxi.jsonl, pools.jsonl).
+        for json in [
+            r#"{"kind":"gridworld","utility":"distance"}"#,
+            r#"{"kind":"gridworld","utility":"distance","size":20,"tiles":4}"#,
+            r#"{"kind":"file","mdp":"taxi.json","utility":"taxi-utility.json"}"#,
+            r#"{"kind":"pool","pool":"p.npy","utility":"u.json"}"#,
+        ] {
+            let spec: EnvSpec = serde_json::from_str(json).unwrap();
+            assert_eq!(serde_json::to_string(&spec).unwrap(), json);
+        }
+        // The reaching robot's is written in full, whatever the core's form leaves out.
+        let reaching: EnvSpec = serde_json::from_str(r#"{"kind":"reaching"}"#).unwrap();
+        let json = serde_json::to_string(&reaching).unwrap();
+        assert!(
+            json.starts_with(r#"{"kind":"reaching","robot":{"camera":"#),
+            "{json}"
+        );
+        assert!(
+            json.ends_with(r#","model_samples":200000,"model_seed":0,"goal_rollouts":20}"#),
+            "{json}"
+        );
+    }
+
+    #[test]
+    fn resolving_separates_the_cores_world_from_the_teacher() {
+        let grid = EnvSpec::Gridworld {
+            utility: GridUtility::GoalOnly,
+            size: Some(4),
+            tiles: None,
+        };
+        let r = grid.resolve(Path::new(".")).unwrap();
+        assert_eq!(
+            r.world,
+            WorldSpec::Gridworld {
+                size: Some(4),
+                tiles: None
+            }
+        );
+        assert_eq!(r.teacher, Teacher::Grid(GridUtility::GoalOnly));
+        let reaching = EnvSpec::Reaching {
+            robot: ReachingRobot::paper(),
+            model_samples: 3_000,
+            model_seed: 9,
+            goal_rollouts: 4,
+        };
+        let r = reaching.resolve(Path::new(".")).unwrap();
+        assert_eq!(
+            (r.world.kind(), r.model_seed, r.teacher),
+            ("reaching", 9, Teacher::Reaching { goal_rollouts: 4 })
+        );
+        // An MDP file is read as its document, validated when built, naming the file.
+        let dir = std::env::temp_dir().join(format!("ibps-lab-world-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mdp = ibps::GridWorld::square(2).build_tiled(None).unwrap();
+        std::fs::write(
+            dir.join("m.json"),
+            serde_json::to_string(&ibps::mdp::MdpFile::from_mdp(&mdp)).unwrap(),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("u.json"),
+            r#"{"format":"ibps-utility/1","weights":[0,0,0,1]}"#,
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("bad.json"),
+            r#"{"format":"ibps-mdp/1","num_states":1,"num_actions":1,"start":[[0,1]],"transitions":[[[[3,1]]]]}"#,
+        )
+        .unwrap();
+        let file = |m: &str| EnvSpec::File {
+            mdp: m.into(),
+            utility: "u.json".into(),
+        };
+        let r = file("m.json").resolve(&dir).unwrap();
+        assert!(matches!(r.world, WorldSpec::Mdp { .. }));
+        let world = file("m.json").build(&dir).unwrap();
+        assert_eq!(world.env.model(), Some(&mdp));
+        assert_eq!(world.name, "m.json");
+        let e = format!("{:#}", file("bad.json").build(&dir).err().unwrap());
+        assert!(
+            e.contains("bad.json") && e.contains("transitions[0][0][0]"),
+            "{e}"
+        );
+        let e = format!("{:#}", file("none.json").build(&dir).err().unwrap());
+        assert!(e.contains("none.json"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+        // A world given in memory is named by the plan, never built from it.
+        let given = EnvSpec::Given { name: "m".into() };
+        assert_eq!(
+            serde_json::to_string(&given).unwrap(),
+            r#"{"kind":"given","name":"m"}"#
+        );
+        let e = given.build(Path::new(".")).err().unwrap().to_string();
+        assert!(e.contains("given in memory"), "{e}");
     }
 }

@@ -92,6 +92,20 @@ pub enum Built {
 }
 
 impl Built {
+    /// The pool of candidates.
+    ///
+    /// # Errors
+    /// [`Error::Config`] for a tabular world, which is not a pool.
+    pub fn into_pool(self) -> Result<Pool> {
+        match self {
+            Built::Pool(p) => Ok(p),
+            Built::Model(w) => Err(Error::Config {
+                name: "environment",
+                message: format!("the {} is a model, not a pool of candidates", w.name()),
+            }),
+        }
+    }
+
     /// The tabular world.
     ///
     /// # Errors
@@ -101,7 +115,7 @@ impl Built {
             Built::Model(w) => Ok(*w),
             Built::Pool(_) => Err(Error::Config {
                 name: "environment",
-                message: "a pool of candidate behaviours has no model to plan in;                           teach it with a pool learner"
+                message: "a pool of candidate behaviours has no model to plan in; teach it with a pool learner"
                     .into(),
             }),
         }

@@ -234,6 +234,21 @@ pub fn parse_mdp(text: &str) -> Result<Mdp> {
         .into_mdp()
 }
 
+/// Reads an MDP file's text, refusing one larger than [`MAX_FILE_BYTES`] before it is read.
+fn read_mdp_text(path: &Path) -> Result<String> {
+    let m = std::fs::metadata(path)?;
+    if m.len() > MAX_FILE_BYTES {
+        return Err(Error::invalid(
+            "file",
+            format!(
+                "{} bytes: larger than the {MAX_FILE_BYTES} bytes an MDP file may have",
+                m.len()
+            ),
+        ));
+    }
+    Ok(std::fs::read_to_string(path)?)
+}
+
 /// Reads, parses and validates an `ibps-mdp/1` file; errors name the file.
 ///
 /// # Errors
@@ -241,23 +256,25 @@ pub fn parse_mdp(text: &str) -> Result<Mdp> {
 /// [`MAX_FILE_BYTES`] (checked before it is read).
 pub fn load_mdp(path: impl AsRef<Path>) -> Result<Mdp> {
     let path = path.as_ref();
-    std::fs::metadata(path)
-        .map_err(Error::from)
-        .and_then(|m| {
-            if m.len() > MAX_FILE_BYTES {
-                Err(Error::invalid(
-                    "file",
-                    format!(
-                        "{} bytes: larger than the {MAX_FILE_BYTES} bytes an MDP file may have",
-                        m.len()
-                    ),
-                ))
-            } else {
-                Ok(())
-            }
-        })
-        .and_then(|()| std::fs::read_to_string(path).map_err(Error::from))
+    read_mdp_text(path)
         .and_then(|t| parse_mdp(&t))
+        .map_err(|e| e.in_file(path.display().to_string()))
+}
+
+/// Reads an `ibps-mdp/1` file as the document it is, to be validated when its world is built
+/// ([`crate::WorldSpec::Mdp`]); errors name the file.
+///
+/// # Errors
+/// [`Error::File`] wrapping an I/O or JSON error, a file larger than [`MAX_FILE_BYTES`]
+/// (checked before it is read) or declared counts beyond [`MAX_STATES`] and
+/// [`MAX_STATE_ACTIONS`] (checked before its arrays are read).
+pub fn read_mdp_document(path: impl AsRef<Path>) -> Result<serde_json::Value> {
+    let path = path.as_ref();
+    read_mdp_text(path)
+        .and_then(|t| {
+            check_counts(&t)?;
+            serde_json::from_str(&t).map_err(|e| json_error(&e))
+        })
         .map_err(|e| e.in_file(path.display().to_string()))
 }
 

@@ -29,7 +29,7 @@ mod solve;
 
 pub use file::{
     MAX_FILE_BYTES, MAX_STATE_ACTIONS, MAX_STATES, MdpFile, load_mdp, load_utility, parse_mdp,
-    parse_utility,
+    parse_utility, read_mdp_document,
 };
 pub use rollout::{Behaviour, Environment, sample_start, sample_step, sample_trajectory};
 pub use solve::{

@@ -81,7 +81,9 @@ pub(crate) fn run<'py>(
         .parse()
         .and_then(Noise::checked)
         .map_err(core_error)?;
-    let world = match (mdp, utility) {
+    // The plan names the world its runs are given: the paper's grid world as a sweep file
+    // writes it, or a model or pool given in memory.
+    let (environment, world) = match (mdp, utility) {
         (Some(_), _) if pool.is_some() => {
             return Err(value_error("give mdp or pool, not both"));
         }
@@ -94,16 +96,22 @@ pub(crate) fn run<'py>(
                 candidates.len(),
                 candidates.dim()
             );
-            World::from_pool(candidates, u, name).map_err(|e| Failure::Lab(e).into_py())?
+            let world = World::from_pool(candidates, u, name.clone())
+                .map_err(|e| Failure::Lab(e).into_py())?;
+            (EnvSpec::Given { name }, world)
         }
         (None, None) if pool.is_some() => {
             return Err(value_error(
                 "a simulated run on a pool needs the expert's true utility",
             ));
         }
-        (None, None) => EnvSpec::default()
-            .build(Path::new("."))
-            .map_err(|e| Failure::Lab(e).into_py())?,
+        (None, None) => {
+            let environment = EnvSpec::default();
+            let world = environment
+                .build(Path::new("."))
+                .map_err(|e| Failure::Lab(e).into_py())?;
+            (environment, world)
+        }
         (None, Some(_)) => return Err(value_error("utility needs mdp")),
         (Some(_), None) => {
             return Err(value_error(
@@ -115,17 +123,18 @@ pub(crate) fn run<'py>(
             let u = float_vector("utility", u, Some(model.dim()))?;
             let w_star = ibps::sphere::unit(&u, model.dim(), "utility").map_err(core_error)?;
             let name = model.name().to_string();
-            World::from_model(model, w_star, name).map_err(|e| Failure::Lab(e).into_py())?
+            let world = World::from_model(model, w_star, name.clone())
+                .map_err(|e| Failure::Lab(e).into_py())?;
+            (EnvSpec::Given { name }, world)
         }
     };
-    // The environment is given as `world`; the plan's is not read.
     let plan = Arc::new(Plan::single_run(
         seed,
         runs,
         interactions,
         posterior_all,
         setting,
-        EnvSpec::default(),
+        environment,
         expert_noise,
         learner,
     ));

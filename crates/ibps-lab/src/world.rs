@@ -394,9 +394,12 @@ impl EnvSpec {
                 },
                 WorldSpec::Mdp { .. },
             ) => {
+                // Named as loading the file names it: the document was read from it.
+                let file = base_dir.join(&path);
                 let m = built
                     .and_then(ibps::env::Built::into_model)
-                    .with_context(|| format!("cannot load the MDP {}", path.display()))?;
+                    .map_err(|e| e.in_file(file.display().to_string()))
+                    .with_context(|| format!("cannot load the MDP {}", file.display()))?;
                 let w_star = ibps::mdp::load_utility(&utility, m.model().dim())
                     .with_context(|| format!("cannot load the utility {}", utility.display()))?;
                 Ok(World::new(m, w_star, path.display().to_string(), true))
@@ -408,9 +411,11 @@ impl EnvSpec {
                 },
                 WorldSpec::Pool { .. },
             ) => {
+                let file = base_dir.join(&path);
                 let candidates = built
                     .and_then(ibps::env::Built::into_pool)
-                    .with_context(|| format!("cannot load the pool {}", path.display()))?;
+                    .map_err(|e| e.in_file(file.display().to_string()))
+                    .with_context(|| format!("cannot load the pool {}", file.display()))?;
                 let w_star = ibps::mdp::load_utility(&utility, candidates.dim())
                     .with_context(|| format!("cannot load the utility {}", utility.display()))?;
                 let name = format!(
@@ -515,10 +520,8 @@ mod tests {
         assert_eq!(world.env.model(), Some(&mdp));
         assert_eq!(world.name, "m.json");
         let e = format!("{:#}", file("bad.json").build(&dir).err().unwrap());
-        assert!(
-            e.contains("bad.json") && e.contains("transitions[0][0][0]"),
-            "{e}"
-        );
+        let bad = dir.join("bad.json").display().to_string();
+        assert!(e.contains(&format!("{bad}: transitions[0][0][0]")), "{e}");
         let e = format!("{:#}", file("none.json").build(&dir).err().unwrap());
         assert!(e.contains("none.json"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();

@@ -447,4 +447,35 @@ mod tests {
                 .contains("not a pool")
         );
     }
+
+    #[test]
+    fn an_mdp_world_builds_the_model_its_text_describes_to_the_last_bit() {
+        // Features of 17 significant digits, which a parser that is not exact gets wrong in the
+        // last bit now and then: the document read back from its JSON gives the same numbers.
+        let mut rng = stream(3, &[]);
+        let n = 400;
+        let features: Vec<String> = (0..n)
+            .map(|_| {
+                let x: f64 = rand::RngExt::random::<f64>(&mut rng) * 1_000.0;
+                format!("[{x:.16e},{:.16e}]", 1.0 / (1.0 + x))
+            })
+            .collect();
+        let transitions = vec!["[[[0,1]]]"; n].join(",");
+        let doc = format!(
+            r#"{{"format":"ibps-mdp/1","num_states":{n},"num_actions":1,"start":[[0,1]],
+                "transitions":[{transitions}],"features":[{}]}}"#,
+            features.join(",")
+        );
+        let spec: WorldSpec =
+            serde_json::from_str(&format!(r#"{{"kind":"mdp","mdp":{doc}}}"#)).unwrap();
+        let built = spec
+            .build(&mut stream(0, &[]))
+            .and_then(Built::into_model)
+            .unwrap();
+        let direct = crate::mdp::parse_mdp(&doc).unwrap();
+        assert!(
+            built.model() == &direct,
+            "a number changed on the way through the JSON"
+        );
+    }
 }

@@ -34,6 +34,83 @@ impl std::str::FromStr for Verdict {
     }
 }
 
+/// The answer to a choice among several demonstrations: which of the best so far and the new
+/// ones shown with it is best (docs/algorithm.md §11).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Choice {
+    /// The best so far stays the best: every new demonstration is worse.
+    Kept,
+    /// The new demonstration of this index (0-based, in the order shown) is the best.
+    New(usize),
+    /// The expert cannot tell which is best.
+    CantTell,
+}
+
+impl Choice {
+    /// The choice as a verdict on a single new demonstration: `New(0)` is "better", `Kept`
+    /// "worse" (a choice between the best so far and one new demonstration is a pairwise
+    /// verdict).
+    pub fn of_verdict(v: Verdict) -> Choice {
+        match v {
+            Verdict::Better => Choice::New(0),
+            Verdict::Worse => Choice::Kept,
+            Verdict::CantTell => Choice::CantTell,
+        }
+    }
+}
+
+impl Choice {
+    /// The pairwise tells a choice among the best so far and `k` new demonstrations stands for
+    /// (docs/algorithm.md §11, the rank-breaking approximation), in the order to tell them, as
+    /// (index of the new demonstration, verdict against the best so far at that point):
+    /// `New(c)` is `(c, Better)` then `(j, Worse)` for every other `j` (each then against `c`);
+    /// `Kept` is `(j, Worse)` for every `j`; `CantTell` is `(j, CantTell)` for every `j`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Invalid`] naming `choice` when `New(c)` has `c >= k`, or when `k = 0`.
+    pub fn tells(&self, k: usize) -> crate::Result<Vec<(usize, Verdict)>> {
+        if k == 0 {
+            return Err(crate::Error::invalid(
+                "choice",
+                "a choice needs at least one new demonstration",
+            ));
+        }
+        Ok(match *self {
+            Choice::New(c) if c >= k => {
+                return Err(crate::Error::invalid(
+                    "choice",
+                    format!("new demonstration {c} (0-based) of only {k} shown"),
+                ));
+            }
+            Choice::New(c) => std::iter::once((c, Verdict::Better))
+                .chain((0..k).filter(|&j| j != c).map(|j| (j, Verdict::Worse)))
+                .collect(),
+            Choice::Kept => (0..k).map(|j| (j, Verdict::Worse)).collect(),
+            Choice::CantTell => (0..k).map(|j| (j, Verdict::CantTell)).collect(),
+        })
+    }
+}
+
+impl std::str::FromStr for Choice {
+    type Err = String;
+    /// `kept` (or `0`: the best so far), `1` ... `K` (the new demonstrations, 1-based as a person
+    /// counts them), `cant_tell`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "kept" | "0" => Ok(Choice::Kept),
+            "cant_tell" | "cant-tell" => Ok(Choice::CantTell),
+            other => match other.parse::<usize>() {
+                Ok(k) if k >= 1 => Ok(Choice::New(k - 1)),
+                _ => Err(format!(
+                    "unknown choice `{other}`; expected kept (or 0), 1 to K for the new \
+                     demonstrations, or cant_tell"
+                )),
+            },
+        }
+    }
+}
+
 /// A demonstration as the expert sees it: the visited states and their feature vector.
 #[derive(Debug, Clone, Copy)]
 pub struct Shown<'a> {
@@ -47,6 +124,30 @@ pub struct Shown<'a> {
 pub trait Expert {
     /// Judges `new` against `best`.
     fn judge(&mut self, new: Shown<'_>, best: Shown<'_>) -> Verdict;
+    /// Names the best of `best` and the demonstrations `new` shown together. The default is a
+    /// tournament of [`Expert::judge`]: each new demonstration in turn is judged against the
+    /// current winner (the best so far first) and becomes the winner when "better"; the answer
+    /// is the last winner, or "can't tell" when every judgment was "can't tell".
+    fn choose(&mut self, new: &[Shown<'_>], best: Shown<'_>) -> Choice {
+        let mut winner: Option<usize> = None;
+        let mut told = false;
+        for (j, &shown) in new.iter().enumerate() {
+            let against = winner.map_or(best, |w| new[w]);
+            match self.judge(shown, against) {
+                Verdict::Better => {
+                    winner = Some(j);
+                    told = true;
+                }
+                Verdict::Worse => told = true,
+                Verdict::CantTell => {}
+            }
+        }
+        match winner {
+            Some(j) => Choice::New(j),
+            None if told => Choice::Kept,
+            None => Choice::CantTell,
+        }
+    }
     /// The expert's true utility, when known (simulation), for the metrics (docs/algorithm.md §7).
     fn true_utility(&self) -> Option<&[f64]> {
         None

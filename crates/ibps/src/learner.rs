@@ -28,6 +28,9 @@ use crate::posterior::{
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
 
+mod choice;
+pub use choice::run_simulated_choosing;
+
 /// Every setting of a learning session; `Default` is the paper's grid-world study with `M_A = 1/4`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -339,6 +342,9 @@ pub struct Learner {
     /// The `u_bar` of the policy [`Learner::ask`] chose at this many demonstrations, so that
     /// [`Learner::tell`] need not choose it again (a cache: a pure function of the learner).
     chosen: std::sync::OnceLock<(usize, Vec<f64>)>,
+    /// The same for [`Learner::ask_set`]: at this many demonstrations, for this many shown, the
+    /// `u_bar` of each policy chosen.
+    chosen_set: std::sync::OnceLock<(usize, usize, Vec<Vec<f64>>)>,
 }
 
 impl Learner {
@@ -359,6 +365,7 @@ impl Learner {
             belief,
             asked: Vec::new(),
             chosen: std::sync::OnceLock::new(),
+            chosen_set: std::sync::OnceLock::new(),
         })
     }
 
@@ -515,11 +522,23 @@ impl Learner {
         } else {
             None
         };
+        self.tell_asked(u, verdict, asked)
+    }
+
+    /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
+    /// with [`Settings::no_dead_ends`]).
+    fn tell_asked(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        asked: Option<Vec<f64>>,
+    ) -> Result<Option<UpdateReport>> {
         let report = self.belief.tell(u, verdict)?;
         if self.settings.no_dead_ends {
             self.asked.push(asked);
         }
         self.chosen = std::sync::OnceLock::new();
+        self.chosen_set = std::sync::OnceLock::new();
         Ok(report)
     }
 

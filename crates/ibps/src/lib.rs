@@ -45,17 +45,20 @@ pub mod teacher;
 
 pub use env::{GridWorld, ReachingRobot, ReachingWorld, World, WorldSpec};
 pub use error::{Error, Result};
-pub use expert::{Expert, Shown, SimulatedExpert, Verdict};
+pub use expert::{Choice, Expert, Shown, SimulatedExpert, Verdict};
 pub use learner::{
     Archive, Judgment, Learner, Observer, Settings, Step, check_memory, dimension_warning,
-    run_simulated,
+    run_simulated, run_simulated_choosing,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use pool::{Pool, PoolLearner};
 pub use posterior::{Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler};
-pub use select::{SelectOptions, Selection, Strategy, select, select_avoiding, select_with};
+pub use select::{
+    SelectOptions, Selection, SetSelection, Strategy, select, select_avoiding, select_set,
+    select_with,
+};
 pub use teacher::{FallibleExpert, TeacherSpec};
 
 /// The README's examples, compiled and run as doc tests.

@@ -150,6 +150,42 @@ impl<'a> Scorer<'a> {
         next
     }
 
+    /// The set `EUS` of several demonstrations shown together,
+    /// `E_w[max(<w, u_best>, <w, u_1>, ..., <w, u_K>)]` (docs/algorithm.md §11); `EUS_NL(u)` for
+    /// one.
+    pub fn eus_set(&self, us: &[&[f64]]) -> f64 {
+        let mut top = self.best.clone();
+        for u in us {
+            self.raise(&mut top, &self.utilities(u));
+        }
+        self.expect(&top)
+    }
+
+    /// `top_i = max(top_i, b_i)`.
+    pub(crate) fn raise(&self, top: &mut [f64], b: &[f64]) {
+        top.iter_mut().zip(b).for_each(|(t, &x)| *t = t.max(x));
+    }
+
+    /// `sum omega_i max(top_i, b_i)`: the set `EUS` of the set whose per-particle maximum is
+    /// `top`, with one more demonstration of utilities `b` added.
+    pub(crate) fn expect_raised(&self, top: &[f64], b: &[f64]) -> f64 {
+        top.iter()
+            .zip(b)
+            .zip(&self.weights)
+            .map(|((&t, &x), &w)| w * t.max(x))
+            .sum()
+    }
+
+    /// `sum omega_i top_i`.
+    pub(crate) fn expect(&self, top: &[f64]) -> f64 {
+        top.iter().zip(&self.weights).map(|(&t, &w)| w * t).sum()
+    }
+
+    /// `<w_i, u_best>` for the live particles.
+    pub(crate) fn best_utilities(&self) -> &[f64] {
+        &self.best
+    }
+
     /// `EUS_NL(u; u_best)` and `w_next = sum omega_i w_i 1{<w_i, u - u_best> > 0}`.
     pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
         let b = self.utilities(u);

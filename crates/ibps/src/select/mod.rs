@@ -24,10 +24,12 @@ use crate::mdp::{
 use crate::posterior::Posterior;
 
 mod query;
+mod set;
 mod strategy;
 
 pub use crate::criteria::{Criterion, Scorer};
 pub use query::QueryCache;
+pub use set::{MAX_CHOICE, SetSelection, check_choice, select_set};
 pub use strategy::Strategy;
 
 /// Settings of the selection step; `Default` is the paper's.

@@ -7,6 +7,10 @@
 //! ```sh
 //! cargo run --release --example teach_study -- --repeats 2 --max-shown 60 --figure docs/teach-study.png
 //! ```
+//!
+//! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
+//! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
+//! several"), the differences taken against pairwise.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -42,41 +46,58 @@ fn settings() -> Vec<StudySetting> {
         ..quick
     };
     vec![
-        StudySetting {
-            label: "quick (the web preset)".into(),
-            settings: quick,
-        },
-        StudySetting {
-            label: "quick, no dead ends".into(),
-            settings: Settings {
+        StudySetting::pairwise("quick (the web preset)", quick),
+        StudySetting::pairwise(
+            "quick, no dead ends",
+            Settings {
                 no_dead_ends: true,
                 ..quick
             },
-        },
-        StudySetting {
-            label: "quick, no dead ends, c = 1/2".into(),
-            settings: Settings {
+        ),
+        StudySetting::pairwise(
+            "quick, no dead ends, c = 1/2",
+            Settings {
                 no_dead_ends: true,
                 cant_tell: 0.5,
                 ..quick
             },
-        },
-        StudySetting {
-            label: "people: 500 particles, no dead ends, c = 1/2, gamma = 1 - 2/H".into(),
-            settings: people(1.0 - 2.0 / h),
-        },
-        StudySetting {
-            label: "people, gamma = 1 - 1/H".into(),
-            settings: people(1.0 - 1.0 / h),
-        },
-        StudySetting {
-            label: "people, gamma = 1 - 2/H, 1,000 particles".into(),
-            settings: Settings {
+        ),
+        StudySetting::pairwise(
+            "people: 500 particles, no dead ends, c = 1/2, gamma = 1 - 2/H",
+            people(1.0 - 2.0 / h),
+        ),
+        StudySetting::pairwise("people, gamma = 1 - 1/H", people(1.0 - 1.0 / h)),
+        StudySetting::pairwise(
+            "people, gamma = 1 - 2/H, 1,000 particles",
+            Settings {
                 particles: 1000,
                 ..people(1.0 - 2.0 / h)
             },
-        },
+        ),
     ]
+}
+
+/// The choice study (`--choice`): "quick, no dead ends, c = 1/2" with pairwise verdicts, and the
+/// same with the person choosing the best of 2 and of 3 new demonstrations and the best so far
+/// (docs/algorithm.md §11).
+fn choice_settings() -> Vec<StudySetting> {
+    let base = Settings {
+        no_dead_ends: true,
+        cant_tell: 0.5,
+        ..quick()
+    };
+    let mut out = vec![StudySetting::pairwise(
+        "quick, no dead ends, c = 1/2: pairwise",
+        base,
+    )];
+    for k in [2, 3] {
+        out.push(StudySetting {
+            label: format!("the same, choice of the best of {k} new"),
+            settings: base,
+            choose: k,
+        });
+    }
+    out
 }
 
 struct Args {
@@ -84,6 +105,7 @@ struct Args {
     repeats: usize,
     max_shown: usize,
     figure: Option<PathBuf>,
+    choice: bool,
 }
 
 fn parse() -> Result<Args> {
@@ -92,6 +114,7 @@ fn parse() -> Result<Args> {
         repeats: 2,
         max_shown: 60,
         figure: None,
+        choice: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -103,8 +126,9 @@ fn parse() -> Result<Args> {
                 a.max_shown = value()?.parse().context("--max-shown: not an integer")?
             }
             "--figure" => a.figure = Some(value()?.into()),
+            "--choice" => a.choice = true,
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice)"
             ),
         }
     }
@@ -116,7 +140,16 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let settings = settings();
+    let settings = if args.choice {
+        choice_settings()
+    } else {
+        settings()
+    };
+    let baseline = if args.choice {
+        "pairwise's"
+    } else {
+        "the web preset's"
+    };
     let clock = std::time::Instant::now();
     let outcomes = run_study(&settings, args.seed, args.repeats, args.max_shown);
     eprintln!(
@@ -154,14 +187,14 @@ fn run() -> Result<()> {
             );
         }
     }
-    // Paired differences against the web preset: the sessions of two settings share their
+    // Paired differences against the first setting: the sessions of two settings share their
     // goal and seed (the same first demonstration and prior particles).
     let capped = |o: &&ibps_lab::teach_study::Outcome| {
         o.shown.map_or(args.max_shown as f64 + 1.0, |k| k as f64)
     };
     println!();
     println!(
-        "| setting | person | mean watched | minus the web preset's: mean [95% percentile bootstrap] |"
+        "| setting | person | mean watched | minus {baseline}: mean [95% percentile bootstrap] |"
     );
     println!("|---|---|---|---|");
     for (s, setting) in settings.iter().enumerate().skip(1) {

@@ -12,6 +12,14 @@
 //!   far, "can't tell" otherwise (never "worse");
 //! - **mistaken**: careful, but "better" and "worse" are swapped with probability 1/10.
 //!
+//! Shown `K` new demonstrations at once and asked which of them and the best so far is best
+//! (docs/algorithm.md §11), the persons answer by the same scores ([`ScriptedPerson`]'s
+//! [`Expert::choose`]): careful names the highest mean utility (the best so far when it ties
+//! for the highest, "can't tell" when all are equal); naive names the one that ends closest to
+//! the goal if it ends closer than the best so far, "can't tell" otherwise; mistaken answers
+//! as careful but, with probability 1/10, names one of the `K` other demonstrations, uniformly
+//! (a careful "can't tell" stays one). With `K = 1` these are the pairwise answers.
+//!
 //! The learner's answer [`leads_to_goal`] when following its policy's intended moves from the
 //! start reaches the goal cell and its action there keeps the robot in the cell.
 
@@ -19,7 +27,7 @@ use anyhow::{Context, Result};
 use ibps::env::GridWorld;
 use ibps::mdp::{Behaviour, Policy, sample_trajectory};
 use ibps::rng::{Rng64, derive, role, stream};
-use ibps::{Expert, Learner, Settings, Shown, Verdict};
+use ibps::{Choice, Expert, Learner, Settings, Shown, Verdict};
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -91,7 +99,77 @@ impl ScriptedPerson {
     }
 }
 
+impl ScriptedPerson {
+    /// Careful's choice: the highest score, the best so far when it ties for the highest,
+    /// "can't tell" when every score is equal.
+    fn careful_choice(&self, new: &[Shown<'_>], best: Shown<'_>) -> Choice {
+        let b = self.utility(best.states);
+        let scores: Vec<f64> = new.iter().map(|s| self.utility(s.states)).collect();
+        let same = |x: f64, y: f64| (x - y).abs() <= 1e-12;
+        if scores.iter().all(|&a| same(a, b)) {
+            return Choice::CantTell;
+        }
+        let (j, top) =
+            scores
+                .iter()
+                .copied()
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |acc, (j, a)| {
+                    if a > acc.1 && !same(a, acc.1) {
+                        (j, a)
+                    } else {
+                        acc
+                    }
+                });
+        if top > b && !same(top, b) {
+            Choice::New(j)
+        } else {
+            Choice::Kept
+        }
+    }
+}
+
 impl Expert for ScriptedPerson {
+    fn choose(&mut self, new: &[Shown<'_>], best: Shown<'_>) -> Choice {
+        match self.person {
+            Person::Careful => self.careful_choice(new, best),
+            Person::Naive => {
+                let end = |xs: &[usize]| xs.last().map_or(usize::MAX, |&s| self.distance(s));
+                let (j, closest) = new
+                    .iter()
+                    .enumerate()
+                    .map(|(j, s)| (j, end(s.states)))
+                    .min_by_key(|&(j, d)| (d, j))
+                    .unwrap_or((0, usize::MAX));
+                if closest < end(best.states) {
+                    Choice::New(j)
+                } else {
+                    Choice::CantTell
+                }
+            }
+            Person::Mistaken => {
+                let c = self.careful_choice(new, best);
+                if c == Choice::CantTell || self.rng.random::<f64>() >= MISTAKE_RATE {
+                    return c;
+                }
+                // one of the K other options (the best so far counts as option K), uniformly
+                let own = match c {
+                    Choice::New(j) => j,
+                    _ => new.len(),
+                };
+                let mut other = self.rng.random_range(0..new.len());
+                if other >= own {
+                    other += 1;
+                }
+                if other == new.len() {
+                    Choice::Kept
+                } else {
+                    Choice::New(other)
+                }
+            }
+        }
+    }
+
     fn judge(&mut self, new: Shown<'_>, best: Shown<'_>) -> Verdict {
         match self.person {
             Person::Careful => self.careful(new.states, best.states),
@@ -156,6 +234,25 @@ pub fn teach(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
+    teach_choosing(person, goal, settings, 1, seed, max_shown)
+}
+
+/// [`teach`] with the person shown `choose` new demonstrations at once and naming the best of
+/// them and the best so far ([`Learner::ask_set`], [`Expert::choose`], [`Learner::tell_choice`]);
+/// `choose = 1` is [`teach`]'s pairwise session exactly. Every demonstration shown counts as
+/// one watched; the answer is checked after each choice, and the last choice shows no more
+/// than the limit leaves.
+///
+/// # Errors
+/// As [`teach`]; `choose` out of range.
+pub fn teach_choosing(
+    person: Person,
+    goal: (usize, usize),
+    settings: Settings,
+    choose: usize,
+    seed: u64,
+    max_shown: usize,
+) -> Result<Option<usize>> {
     let world = GridWorld {
         goal,
         ..GridWorld::paper()
@@ -174,6 +271,33 @@ pub fn teach(
         }
         if shown >= max_shown {
             return Ok(None);
+        }
+        if choose > 1 {
+            let k = choose.min(max_shown - shown);
+            let behaviours = learner.ask_set(k)?;
+            let states: Vec<Vec<usize>> = behaviours
+                .iter()
+                .map(|b| sample_trajectory(&mdp, b, horizon, &mut rng))
+                .collect();
+            let shown_now: Vec<Shown<'_>> =
+                states.iter().map(|s| Shown { states: s, u: &[] }).collect();
+            let choice = judge.choose(
+                &shown_now,
+                Shown {
+                    states: &best,
+                    u: &[],
+                },
+            );
+            let us = states
+                .iter()
+                .map(|s| learner.features(s))
+                .collect::<ibps::Result<Vec<_>>>()?;
+            learner.tell_choice(&us, choice)?;
+            shown += us.len();
+            if let Choice::New(j) = choice {
+                best = states[j].clone();
+            }
+            continue;
         }
         let behaviour = learner.ask()?;
         let states = sample_trajectory(&mdp, &behaviour, horizon, &mut rng);
@@ -202,6 +326,19 @@ pub struct StudySetting {
     pub label: String,
     /// The learner's settings.
     pub settings: Settings,
+    /// New demonstrations shown at once for a choice (1: the pairwise verdict).
+    pub choose: usize,
+}
+
+impl StudySetting {
+    /// A setting with pairwise verdicts.
+    pub fn pairwise(label: impl Into<String>, settings: Settings) -> StudySetting {
+        StudySetting {
+            label: label.into(),
+            settings,
+            choose: 1,
+        }
+    }
 }
 
 /// One session of the study.
@@ -251,8 +388,16 @@ pub fn run_study(
     jobs.into_par_iter()
         .map(|(s, person, goal, repeat)| {
             let seed = session_seed(master, goal, repeat);
-            let result = teach(person, goal, settings[s].settings, seed, max_shown)
-                .with_context(|| format!("goal {goal:?}, seed {seed}"));
+            let setting = &settings[s];
+            let result = teach_choosing(
+                person,
+                goal,
+                setting.settings,
+                setting.choose,
+                seed,
+                max_shown,
+            )
+            .with_context(|| format!("goal {goal:?}, seed {seed}"));
             let (shown, error) = match result {
                 Ok(shown) => (shown, None),
                 Err(e) => (None, Some(format!("{e:#}"))),
@@ -363,6 +508,73 @@ mod tests {
             .filter(|_| mistaken.judge(shown(near), shown(far)) == Verdict::Worse)
             .count();
         assert!((140..260).contains(&wrong), "{wrong} of 2000");
+    }
+
+    #[test]
+    fn the_persons_choose_as_described() {
+        let world = GridWorld::paper(); // goal E1 (4)
+        let rng = || stream(2, &[]);
+        let shown = |states: &'static [usize]| Shown { states, u: &[] };
+        let mut careful = ScriptedPerson::new(Person::Careful, world.clone(), rng());
+        let mut naive = ScriptedPerson::new(Person::Naive, world.clone(), rng());
+        let near: &[usize] = &[12, 7, 2, 3]; // ends next to the goal
+        let mid: &[usize] = &[12, 12, 12, 13];
+        let far: &[usize] = &[12, 12, 12, 11];
+        let (n, m, f) = (shown(near), shown(mid), shown(far));
+        assert_eq!(careful.choose(&[f, n], m), Choice::New(1));
+        assert_eq!(careful.choose(&[n, f], m), Choice::New(0));
+        assert_eq!(careful.choose(&[f, f], m), Choice::Kept);
+        // a tie with the best so far keeps it; all equal is "can't tell"
+        assert_eq!(careful.choose(&[f, n], n), Choice::Kept);
+        assert_eq!(careful.choose(&[f, f], f), Choice::CantTell);
+        // one new demonstration: the pairwise verdict
+        for (a, b) in [(n, m), (m, n), (m, m)] {
+            let v = careful.judge(a, b);
+            assert_eq!(careful.choose(&[a], b), Choice::of_verdict(v));
+        }
+        assert_eq!(naive.choose(&[f, n], m), Choice::New(1));
+        assert_eq!(naive.choose(&[f, m], n), Choice::CantTell);
+        assert_eq!(naive.choose(&[m, m], f), Choice::New(0));
+        // mistaken: careful nine times in ten, otherwise one of the others uniformly
+        let mut mistaken = ScriptedPerson::new(Person::Mistaken, world, rng());
+        let mut counts = [0usize; 3];
+        for _ in 0..3000 {
+            match mistaken.choose(&[f, n], m) {
+                Choice::New(j) => counts[j] += 1,
+                Choice::Kept => counts[2] += 1,
+                Choice::CantTell => panic!("careful can tell these"),
+            }
+        }
+        assert!((2600..2800).contains(&counts[1]), "{counts:?}");
+        assert!(
+            (100..200).contains(&counts[0]) && (100..200).contains(&counts[2]),
+            "{counts:?}"
+        );
+        assert_eq!(mistaken.choose(&[f, f], f), Choice::CantTell);
+    }
+
+    #[test]
+    fn a_choosing_session_counts_every_demonstration_and_is_reproducible() {
+        let a = teach_choosing(Person::Careful, (0, 4), settings(), 2, 3, 40).unwrap();
+        assert_eq!(
+            a,
+            teach_choosing(Person::Careful, (0, 4), settings(), 2, 3, 40).unwrap()
+        );
+        assert!(
+            a.is_some(),
+            "a careful person teaches the corner choosing among 2"
+        );
+        // one new demonstration at a time is the pairwise session
+        assert_eq!(
+            teach_choosing(Person::Careful, (0, 4), settings(), 1, 3, 40).unwrap(),
+            teach(Person::Careful, (0, 4), settings(), 3, 40).unwrap()
+        );
+        // the limit is never passed
+        for k in [2, 3] {
+            if let Some(n) = teach_choosing(Person::Naive, (4, 0), settings(), k, 4, 5).unwrap() {
+                assert!(n <= 5, "{n}");
+            }
+        }
     }
 
     #[test]

@@ -235,14 +235,26 @@ class Learner:
     def history(self) -> Union[list[Demonstration], list[PoolDemonstration]]:
         """Every demonstration so far: features, verdict, states (when known); over a pool,
         the candidate's index (None for features told directly), features and verdict."""
+    @overload
     def ask(self) -> Union[str, IntArray, int]:
         """"random" for the first demonstration, then a policy (one action per state); over a
         pool, a candidate's index (the first drawn uniformly)."""
+    @overload
+    def ask(self, k: int) -> list[Union[str, IntArray]]:
+        """At most k (1 to 8) policies to show together for a choice (``choose``), greedy on
+        their set EUS; ``["random"]`` before the first demonstration. Tabular models only."""
     def features(self, states: IntVector) -> FloatArray:
         """The feature vector u of a trajectory of model states."""
     def tell(self, features: Union[FloatVector, int], verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
         """Records a demonstration and the verdict on it (None for the first); over a pool, a
         candidate's index or the features of a behaviour outside the pool."""
+    def choose(
+        self, features: Sequence[FloatVector], choice: Union[int, Literal["kept", "cant_tell"]]
+    ) -> list[Optional[dict[str, Any]]]:
+        """Records the demonstrations shown together (one feature vector per behaviour of
+        ``ask(k=K)``, in its order) and the choice among them and the best so far: the 0-based
+        index of the new one named best, "kept" or "cant_tell"; told as one pairwise verdict
+        per demonstration, whose updates it returns."""
     def undo(self) -> None:
         """Removes the last verdict and its demonstration."""
     def best_policy(self) -> IntArray:

@@ -58,6 +58,33 @@ pub(crate) fn verdict_from(v: Option<&str>) -> PyResult<Option<Verdict>> {
         .transpose()
 }
 
+/// A choice from Python: the 0-based index of a new demonstration, `"kept"` or `"cant_tell"`.
+fn choice_from(choice: &Bound<'_, PyAny>) -> PyResult<ibps::Choice> {
+    if let Ok(s) = choice.extract::<String>() {
+        return match s.as_str() {
+            "kept" => Ok(ibps::Choice::Kept),
+            "cant_tell" => Ok(ibps::Choice::CantTell),
+            other => Err(value_error(format!(
+                "unknown choice {other:?}; expected the 0-based index of a new demonstration, \
+                 \"kept\" or \"cant_tell\""
+            ))),
+        };
+    }
+    if choice.is_instance_of::<pyo3::types::PyBool>() {
+        return Err(type_error("choice: a bool is not an index"));
+    }
+    match choice.extract::<i64>() {
+        Ok(j) if j >= 0 => Ok(ibps::Choice::New(j as usize)),
+        Ok(j) => Err(value_error(format!(
+            "choice {j}: the index of a new demonstration is 0 or more"
+        ))),
+        Err(_) => Err(type_error(format!(
+            "choice must be the 0-based index of a new demonstration, \"kept\" or \"cant_tell\", got {}",
+            type_name(choice)
+        ))),
+    }
+}
+
 /// What a Python learner holds.
 #[derive(Clone)]
 struct State {
@@ -291,7 +318,24 @@ impl Learner {
     /// What to demonstrate next: `"random"` (a uniformly random behaviour) for the first
     /// demonstration, then a policy (an integer array, one action per state). Changes nothing:
     /// asking twice gives the same answer.
-    fn ask<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+    ///
+    /// `ask(k=K)` (1 <= K <= 8) asks for `K` behaviours to show together, for the expert to
+    /// name the best of them and the best so far (`choose`): a list of at most `K` policies
+    /// chosen greedily on their set EUS (docs/algorithm.md §11; fewer when there are not `K`
+    /// distinct behaviours to show), `["random"]` before the first demonstration (told alone
+    /// with `tell`). `ask(k=1)` is `[ask()]`.
+    #[pyo3(signature = (k = None))]
+    fn ask<'py>(&self, py: Python<'py>, k: Option<usize>) -> PyResult<Bound<'py, PyAny>> {
+        if let Some(k) = k {
+            self.mdp_state("ask(k=...)")?;
+            let l = self.snapshot(py)?;
+            let bs = native::call(py, move |_| Ok(l.ask_set(k)?))?;
+            let items = bs
+                .into_iter()
+                .map(|b| behaviour_to_py(py, b))
+                .collect::<PyResult<Vec<_>>>()?;
+            return Ok(PyList::new(py, items)?.into_any());
+        }
         if let Some(p) = self.pool_state() {
             let i = native::lock(py, p)?.ask(py)?;
             return Ok(i.into_pyobject(py)?.into_any());
@@ -348,6 +392,50 @@ impl Learner {
         g.learner = Arc::new(l);
         g.states.push(states);
         report.map(|r| report_to_py(py, r)).transpose()
+    }
+
+    /// Records the demonstrations shown together (`features`: one feature vector for each
+    /// behaviour `ask(k=K)` gave, in its order) and the expert's choice among them and the best
+    /// so far: the 0-based index of the new demonstration named best, `"kept"` (the best so far
+    /// stays best) or `"cant_tell"`. The choice is told as pairwise verdicts, one per
+    /// demonstration (docs/algorithm.md §11): the chosen one "better" than the best so far, then
+    /// every other one "worse" than it; or every one "worse" (`"kept"`) or "cant_tell". Returns
+    /// each of those tells' updates (a dict, or None), in that order; `history()` lists the
+    /// demonstrations in that order too. On an error (or Ctrl-C) the learner is unchanged.
+    fn choose<'py>(
+        &self,
+        py: Python<'py>,
+        features: &Bound<'py, PyAny>,
+        choice: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let choice = choice_from(choice)?;
+        let mut g = native::lock(py, self.mdp_state("choose")?)?;
+        let dim = g.learner.mdp().dim();
+        let us = features
+            .try_iter()
+            .map_err(|_| {
+                type_error(format!(
+                    "features must be a sequence of feature vectors, got {}",
+                    type_name(features)
+                ))
+            })?
+            .enumerate()
+            .map(|(i, u)| float_vector(&format!("features[{i}]"), &u?, Some(dim)))
+            .collect::<PyResult<Vec<_>>>()?;
+        let n = us.len();
+        let mut l = (*g.learner).clone();
+        let (l, reports) = native::call(py, move |_| {
+            let r = l.tell_choice(&us, choice)?;
+            Ok((l, r))
+        })?;
+        g.learner = Arc::new(l);
+        g.states.extend(std::iter::repeat_n(None, n));
+        g.last_features = None;
+        let items = reports
+            .into_iter()
+            .map(|r| r.map(|r| report_to_py(py, r)).transpose())
+            .collect::<PyResult<Vec<_>>>()?;
+        PyList::new(py, items)
     }
 
     /// Removes the last verdict and its demonstration: the learner becomes exactly the one it

@@ -94,19 +94,18 @@ impl Choice {
 
 impl std::str::FromStr for Choice {
     type Err = String;
-    /// `kept` (or `0`: the best so far), `1` ... `K` (the new demonstrations, 1-based as a person
-    /// counts them), `cant_tell`.
+    /// `kept` (the best so far), `0` ... `K - 1` (the new demonstrations, 0-based in the order
+    /// shown), `cant_tell`.
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
-            "kept" | "0" => Ok(Choice::Kept),
+            "kept" => Ok(Choice::Kept),
             "cant_tell" | "cant-tell" => Ok(Choice::CantTell),
-            other => match other.parse::<usize>() {
-                Ok(k) if k >= 1 => Ok(Choice::New(k - 1)),
-                _ => Err(format!(
-                    "unknown choice `{other}`; expected kept (or 0), 1 to K for the new \
-                     demonstrations, or cant_tell"
-                )),
-            },
+            other => other.parse::<usize>().map(Choice::New).map_err(|_| {
+                format!(
+                    "unknown choice `{other}`; expected kept, the 0-based index of a new \
+                     demonstration, or cant_tell"
+                )
+            }),
         }
     }
 }

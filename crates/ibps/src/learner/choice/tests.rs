@@ -96,9 +96,9 @@ fn a_choice_stands_for_the_pairwise_tells_and_bad_ones_are_refused() {
     assert_eq!(Choice::New(0).tells(1).unwrap(), vec![(0, Better)]);
     assert!(Choice::New(3).tells(3).is_err());
     assert!(Choice::Kept.tells(0).is_err());
-    assert_eq!("2".parse::<Choice>().unwrap(), Choice::New(1));
+    assert_eq!("1".parse::<Choice>().unwrap(), Choice::New(1));
     assert_eq!("kept".parse::<Choice>().unwrap(), Choice::Kept);
-    assert_eq!("0".parse::<Choice>().unwrap(), Choice::Kept);
+    assert!("-1".parse::<Choice>().is_err());
     assert_eq!("cant_tell".parse::<Choice>().unwrap(), Choice::CantTell);
     assert!("x".parse::<Choice>().is_err());
     assert_eq!(

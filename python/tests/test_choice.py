@@ -1,0 +1,76 @@
+"""The choice of the best of several demonstrations shown together: ask(k=K) and choose."""
+
+import numpy as np
+import pytest
+
+import ibps
+
+
+def started(small, seed=3, **settings):
+    mdp = ibps.Mdp.gridworld()
+    learner = ibps.Learner(mdp, seed=seed, **small, **settings)
+    assert learner.ask(k=3) == ["random"]
+    learner.tell(learner.features(mdp.sample(learner.ask(), 300, 0)))
+    return mdp, learner
+
+
+def test_a_noiseless_teacher_chooses_and_the_learner_learns(small):
+    mdp, w = ibps.Mdp.gridworld(), ibps.gridworld_utility()
+    _, learner = started(small, seed=4, no_dead_ends=True)
+    optimum = mdp.expected_features(mdp.optimal_policy(w)) @ w
+    np.testing.assert_array_equal(learner.ask(k=1)[0], learner.ask())
+    before = learner.expected_features(learner.best_policy()) @ w
+    for t in range(8):
+        policies = learner.ask(k=3)
+        assert 1 <= len(policies) <= 3
+        # asking changes nothing
+        for a, b in zip(policies, learner.ask(k=3)):
+            np.testing.assert_array_equal(a, b)
+        us = [learner.features(mdp.sample(p, 300, 10 * t + j)) for j, p in enumerate(policies)]
+        scores = [u @ w for u in us]
+        best = int(np.argmax(scores))
+        choice = best if scores[best] > learner.u_best @ w else "kept"
+        n = learner.n_demonstrations
+        reports = learner.choose(us, choice)
+        assert len(reports) == len(us)
+        assert learner.n_demonstrations == n + len(us)
+        if choice != "kept":
+            np.testing.assert_array_equal(learner.u_best, us[best])
+            assert learner.verdicts[n - 1] == "better"
+            assert all(v == "worse" for v in learner.verdicts[n:])
+    after = learner.expected_features(learner.best_policy()) @ w
+    # measured: 0.012 before, the optimum 0.557 after 24 demonstrations (8 choices of 3)
+    assert before < 0.5 * optimum < 0.8 * optimum < after
+    # the history replays to the same posterior
+    again = ibps.Learner.replay(mdp, learner.history(), seed=learner.seed, **learner.settings)
+    np.testing.assert_array_equal(again.posterior_mean(), learner.posterior_mean())
+
+
+def test_bad_choices_are_refused_and_change_nothing(small):
+    mdp, learner = started(small)
+    us = [learner.features(mdp.sample(p, 300, j)) for j, p in enumerate(learner.ask(k=2))]
+    n, mean = learner.n_demonstrations, learner.posterior_mean()
+    with pytest.raises(ValueError):
+        learner.choose(us, len(us))  # no such new demonstration
+    with pytest.raises(ValueError):
+        learner.choose(us, -1)
+    with pytest.raises(ValueError):
+        learner.choose(us, "better")
+    with pytest.raises(TypeError):
+        learner.choose(us, True)
+    with pytest.raises(TypeError):
+        learner.choose(5, 0)
+    with pytest.raises(ValueError):
+        learner.choose([us[0], [np.nan] * 25], "kept")
+    with pytest.raises(ValueError):
+        learner.ask(k=0)
+    with pytest.raises(ValueError):
+        learner.ask(k=9)
+    assert learner.n_demonstrations == n
+    np.testing.assert_array_equal(learner.posterior_mean(), mean)
+    assert learner.choose(us, "cant_tell") == [None, None]
+    assert learner.verdicts[-2:] == ["cant_tell", "cant_tell"]
+    # a fresh learner has no best so far to choose against
+    fresh = ibps.Learner(mdp, **small)
+    with pytest.raises(ValueError):
+        fresh.choose(us, 0)

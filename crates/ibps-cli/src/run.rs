@@ -46,6 +46,12 @@ pub struct RunArgs {
     /// Write JSON Lines here (default: standard output). An existing file of the same run is resumed.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Show K new demonstrations at once (1 to 8) and let the simulated expert choose the best of
+    /// them and the best so far, by a tournament of its pairwise judgments (docs/algorithm.md
+    /// §11); 1: pairwise verdicts. Interactions still count the demonstrations judged (one row
+    /// each). Tabular models only.
+    #[arg(long, default_value_t = 1, conflicts_with = "pool")]
+    pub choose: usize,
     /// The simulated expert's noise model, MODEL or MODEL:PARAM.
     #[arg(long, default_value_t = Noise::DEFAULT)]
     pub expert_noise: Noise,
@@ -87,7 +93,8 @@ pub fn run(args: RunArgs) -> Result<()> {
             tiles: args.tiles,
         },
     };
-    let plan = Plan::single_run(
+    ibps::select::check_choice(args.choose)?;
+    let mut plan = Plan::single_run(
         args.seed,
         args.runs,
         args.interactions,
@@ -97,6 +104,10 @@ pub fn run(args: RunArgs) -> Result<()> {
         expert_noise,
         settings,
     );
+    plan.settings[0].choose = args.choose;
+    if args.choose > 1 && args.setting.is_none() {
+        plan.settings[0].label += &format!(" choose={}", args.choose);
+    }
     eprintln!(
         "ibps run: {} run(s) x {} interactions, seed {}, expert {expert_noise}, agent {}",
         args.runs,

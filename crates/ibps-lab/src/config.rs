@@ -25,6 +25,8 @@
 //! label = "ME=1 MA=1"
 //! teacher = { noise = "ridge-integrated:1" }
 //! learner = { agent_noise = "ridge-integrated:1" }
+//! # choose = 3                     # the teacher chooses the best of 3 new demonstrations and
+//!                                  # the best so far (docs/algorithm.md §11); 1, pairwise, if absent
 //! ```
 //!
 //! A setting's `learner`, `teacher` and `environment` tables are merged key by key over the shared
@@ -100,6 +102,20 @@ pub struct Setting {
     pub teacher: TeacherSpec,
     /// The learner's settings.
     pub learner: Settings,
+    /// New demonstrations the teacher is shown at once, choosing the best of them and the best
+    /// so far (docs/algorithm.md §11); 1 (the default, left out of files): pairwise verdicts.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub choose: usize,
+}
+
+/// The default of [`Setting::choose`].
+pub(crate) fn one() -> usize {
+    1
+}
+
+/// Whether `k` is 1, the pairwise default of [`Setting::choose`].
+pub(crate) fn is_one(k: &usize) -> bool {
+    *k == 1
 }
 
 /// A validated sweep: every setting resolved.
@@ -162,6 +178,8 @@ struct RawSetting {
     learner: Table,
     #[serde(default)]
     teacher: Table,
+    #[serde(default = "one")]
+    choose: usize,
 }
 
 /// An override `KEY=VALUE` from the command line.
@@ -315,6 +333,7 @@ impl Plan {
                     noise: expert_noise,
                 },
                 learner,
+                choose: 1,
             }],
             base_dir: PathBuf::from("."),
         }
@@ -439,11 +458,13 @@ impl Plan {
                     .try_into()
                     .map_err(|e: toml::de::Error| anyhow!("{place}: teacher: {}", e.message()))?
             };
+            ibps::select::check_choice(s.choose).with_context(|| format!("{place}: choose"))?;
             settings.push(Setting {
                 label: s.label,
                 environment,
                 teacher,
                 learner,
+                choose: s.choose,
             });
         }
         Ok(Plan {

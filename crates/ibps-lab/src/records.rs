@@ -44,6 +44,13 @@ pub struct SettingHeader {
     pub teacher: TeacherSpec,
     /// Every learner setting, the strategy included.
     pub learner: Settings,
+    /// New demonstrations shown at once for a choice (docs/algorithm.md §11); left out when 1,
+    /// pairwise verdicts, and read as 1 when absent.
+    #[serde(
+        default = "crate::config::one",
+        skip_serializing_if = "crate::config::is_one"
+    )]
+    pub choose: usize,
     /// The teacher's true utility `w*`, unit-normalised.
     pub true_utility: Vec<f64>,
     /// The true utility of a uniformly random behaviour, where it is known (for a pool, the

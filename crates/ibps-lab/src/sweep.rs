@@ -29,7 +29,7 @@ use std::sync::Mutex;
 use anyhow::{Context, Result, bail};
 use ibps::pool::{PoolLearner, PoolRecorder, PoolStep, run_pool_simulated};
 use ibps::rng::{derive, role, stream};
-use ibps::{InteractionRecord, Learner, Recorder, Step, run_simulated};
+use ibps::{InteractionRecord, Learner, Recorder, Step, run_simulated, run_simulated_choosing};
 use rayon::prelude::*;
 
 use crate::config::{Plan, Setting};
@@ -93,6 +93,7 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 environment_name: w.name.clone(),
                 teacher: s.teacher.clone(),
                 learner: s.learner.clone(),
+                choose: s.choose,
                 true_utility: w.w_star.clone(),
                 random_true_utility: w.random_utility.or_else(|| {
                     let model = w.env.model().filter(|_| plan.record.random_baseline)?;
@@ -173,14 +174,26 @@ pub fn run_one(
             record,
         });
     };
-    run_simulated(
-        model,
-        &mut learner,
-        &mut *expert,
-        plan.interactions,
-        &mut world_rng,
-        &mut observer,
-    )?;
+    if setting.choose > 1 {
+        run_simulated_choosing(
+            model,
+            &mut learner,
+            &mut *expert,
+            setting.choose,
+            plan.interactions,
+            &mut world_rng,
+            &mut observer,
+        )?;
+    } else {
+        run_simulated(
+            model,
+            &mut learner,
+            &mut *expert,
+            plan.interactions,
+            &mut world_rng,
+            &mut observer,
+        )?;
+    }
     Ok(rows)
 }
 
@@ -194,6 +207,14 @@ fn run_one_pool(
     timing: bool,
     on_interaction: &(dyn Fn(&InteractionRecord) + Sync),
 ) -> Result<Vec<Row>> {
+    if setting.choose > 1 {
+        bail!(
+            "setting `{}`: a choice among several demonstrations (choose = {}) is for tabular \
+             models; a pool's learner takes pairwise verdicts",
+            setting.label,
+            setting.choose
+        );
+    }
     if matches!(setting.teacher, ibps::TeacherSpec::Myopic { .. }) {
         bail!(
             "a myopic teacher weighs the states of a trajectory, and a pool's candidates have none: \

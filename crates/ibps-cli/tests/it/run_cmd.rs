@@ -277,3 +277,62 @@ fn the_binarys_default_settings_are_the_engines() {
     assert_eq!(header["interactions"], 1);
     assert_eq!(header["seed"], 0);
 }
+
+#[test]
+fn run_with_choose_writes_one_row_per_demonstration_judged_and_records_the_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |choose: &str, out: &str| {
+        let mut args = vec![
+            "run",
+            "--interactions",
+            "7",
+            "--seed",
+            "3",
+            "--no-timing",
+            "--choose",
+            choose,
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(SMALL);
+        let o = ibps(dir.path(), &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(dir.path().join(out)).unwrap()
+    };
+    let text = run("3", "c3.jsonl");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + 7, "one row per demonstration judged");
+    let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    assert_eq!(header["header"]["settings"][0]["choose"], 3);
+    for (i, l) in lines[1..].iter().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(v["interaction"], i + 1);
+        assert!(v.get("shown").is_none(), "shown is interaction + 1");
+    }
+    assert_eq!(run("3", "again.jsonl"), text, "reproducible");
+    // a choice of 1 is the pairwise run, header included
+    let one = run("1", "c1.jsonl");
+    assert!(!one.lines().next().unwrap().contains("choose"));
+    let mut args = vec![
+        "run",
+        "--interactions",
+        "7",
+        "--seed",
+        "3",
+        "--no-timing",
+        "--out",
+        "p.jsonl",
+    ];
+    args.extend_from_slice(SMALL);
+    assert!(ibps(dir.path(), &args).status.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("p.jsonl")).unwrap(),
+        one
+    );
+    // out of range
+    let mut args = vec!["run", "--interactions", "2", "--choose", "0"];
+    args.extend_from_slice(SMALL);
+    let o = ibps(dir.path(), &args);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("choose"), "{}", stderr(&o));
+}

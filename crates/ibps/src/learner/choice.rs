@@ -140,12 +140,14 @@ impl Learner {
 }
 
 /// [`super::run_simulated`] with the expert choosing among `k` new demonstrations and the best
-/// so far ([`Expert::choose`]): `queries` rounds, each showing the behaviours of
-/// [`Learner::ask_set`] and telling the choice. `observer` is called after each pairwise tell
-/// the choice stands for ([`Choice::tells`]), as for one interaction of the pairwise loop:
-/// its `interaction` counts the tells, so `interaction + 1` demonstrations have been watched.
-/// `select_ms` is the set selection's time on the round's first tell, 0 on the others;
-/// `update_ms` each tell's own.
+/// so far ([`Expert::choose`]): rounds that each show the behaviours of [`Learner::ask_set`] and
+/// tell the choice, until `interactions` pairwise tells ([`Choice::tells`], one per
+/// demonstration shown after the first) have been made; the last round asks for no more
+/// demonstrations than are left. `observer` is called after each tell, as for one interaction
+/// of the pairwise loop: its `interaction` counts the tells, so `interaction + 1`
+/// demonstrations have been watched. `select_ms` is the set selection's time on the round's
+/// first tell, 0 on the others; `update_ms` each tell's own. With `k = 1` this is
+/// [`super::run_simulated`]'s session.
 ///
 /// # Errors
 /// [`Error::Config`] for `k` out of range; errors of the learner.
@@ -155,7 +157,7 @@ pub fn run_simulated_choosing(
     learner: &mut Learner,
     expert: &mut dyn Expert,
     k: usize,
-    queries: usize,
+    interactions: usize,
     world_rng: &mut Rng64,
     observer: &mut dyn Observer,
 ) -> Result<()> {
@@ -170,10 +172,10 @@ pub fn run_simulated_choosing(
         Vec::new()
     };
     let mut interaction = 0;
-    for _ in 0..queries {
+    while interaction < interactions {
         let clock = Instant::now();
         let sel = learner
-            .set_selection(k)?
+            .set_selection(k.min(interactions - interaction))?
             .expect("the first demonstration was told");
         let mut select_ms = clock.elapsed().as_secs_f64() * 1e3;
         let behaviours: Vec<Behaviour> = sel.policies.into_iter().map(Behaviour::Policy).collect();

@@ -257,13 +257,13 @@ fn a_simulated_choosing_session_tells_each_demonstration_and_is_reproducible() {
         let mut watch = |l: &Learner, s: &Step<'_>| {
             steps.push((s.interaction, l.n_demonstrations(), s.verdict));
         };
-        run_simulated_choosing(&mdp, &mut learner, &mut expert, 3, 4, &mut rng, &mut watch)
+        run_simulated_choosing(&mdp, &mut learner, &mut expert, 3, 11, &mut rng, &mut watch)
             .unwrap();
         (steps, learner.posterior().mean())
     };
     let (steps, mean) = session();
     assert_eq!(session(), (steps.clone(), mean));
-    assert!(steps.len() <= 12 && steps.len() >= 8, "{}", steps.len());
+    assert_eq!(steps.len(), 11, "11 tells, the last round of 2");
     for (i, &(interaction, shown, _)) in steps.iter().enumerate() {
         assert_eq!(interaction, i + 1);
         assert_eq!(shown, interaction + 1, "one demonstration per tell");
@@ -281,4 +281,23 @@ fn a_simulated_choosing_session_tells_each_demonstration_and_is_reproducible() {
         &mut (),
     );
     assert!(err.is_err());
+    // one demonstration at a time is the pairwise session
+    let pairwise = |choosing: bool| {
+        let mut learner = Learner::new(mdp.clone(), small(), 2).unwrap();
+        let mut expert = SimulatedExpert::new(
+            &world.true_utility(),
+            Noise::RidgeIntegrated(0.25),
+            stream(2, &[role::EXPERT]),
+        )
+        .unwrap();
+        let mut rng = stream(2, &[role::WORLD]);
+        if choosing {
+            run_simulated_choosing(&mdp, &mut learner, &mut expert, 1, 5, &mut rng, &mut ())
+        } else {
+            super::super::run_simulated(&mdp, &mut learner, &mut expert, 5, &mut rng, &mut ())
+        }
+        .unwrap();
+        learner.history()
+    };
+    assert_eq!(pairwise(true), pairwise(false));
 }

@@ -240,19 +240,22 @@ class Learner:
         """"random" for the first demonstration, then a policy (one action per state); over a
         pool, a candidate's index (the first drawn uniformly)."""
     @overload
-    def ask(self, k: int) -> list[Union[str, IntArray]]:
+    def ask(self, k: int) -> list[Union[str, IntArray, int]]:
         """At most k (1 to 8) policies to show together for a choice (``choose``), greedy on
-        their set EUS; ``["random"]`` before the first demonstration. Tabular models only."""
+        their set EUS; ``["random"]`` before the first demonstration. Over a pool, candidates'
+        indices."""
     def features(self, states: IntVector) -> FloatArray:
         """The feature vector u of a trajectory of model states."""
     def tell(self, features: Union[FloatVector, int], verdict: Optional[Verdict] = None) -> Optional[dict[str, Any]]:
         """Records a demonstration and the verdict on it (None for the first); over a pool, a
         candidate's index or the features of a behaviour outside the pool."""
     def choose(
-        self, features: Sequence[FloatVector], choice: Union[int, Literal["kept", "cant_tell"]]
+        self,
+        features: Union[Sequence[FloatVector], Sequence[int]],
+        choice: Union[int, Literal["kept", "cant_tell"]],
     ) -> list[Optional[dict[str, Any]]]:
         """Records the demonstrations shown together (one feature vector per behaviour of
-        ``ask(k=K)``, in its order) and the choice among them and the best so far: the 0-based
+        ``ask(k=K)``, in its order; over a pool, the candidates' indices) and the choice among them and the best so far: the 0-based
         index of the new one named best, "kept" or "cant_tell"; told as one pairwise verdict
         per demonstration, whose updates it returns."""
     def undo(self) -> None:

@@ -74,3 +74,33 @@ def test_bad_choices_are_refused_and_change_nothing(small):
     fresh = ibps.Learner(mdp, **small)
     with pytest.raises(ValueError):
         fresh.choose(us, 0)
+
+
+def test_a_choice_over_a_pool_takes_the_candidates_indices(small):
+    angles = np.linspace(0.0, 3.0, 30)
+    features = np.stack([np.cos(angles), np.sin(angles), 0.1 * (np.arange(30) % 3)], axis=1)
+    pool = ibps.Pool(features)
+    w = np.array([0.3, 0.9, 0.1])
+    learner = ibps.Learner(pool, seed=2, **small)
+    first = learner.ask(k=2)
+    assert first == [learner.ask()]
+    learner.tell(first[0])
+    for _ in range(4):
+        shown = learner.ask(k=3)
+        assert shown == learner.ask(k=3) and len(set(shown)) == len(shown) <= 3
+        assert all(isinstance(c, int) for c in shown)
+        scores = features[shown] @ w
+        best = int(np.argmax(scores))
+        n = learner.n_demonstrations
+        learner.choose(shown, best if scores[best] > learner.u_best @ w else "kept")
+        assert learner.n_demonstrations == n + len(shown)
+    # the history holds the candidates shown, in the order told
+    assert sorted(d["candidate"] for d in learner.history()[-len(shown):]) == sorted(shown)
+    with pytest.raises(ValueError):
+        learner.choose([0, 1000], "kept")
+    with pytest.raises(ValueError):
+        learner.choose([0, -1], "kept")
+    with pytest.raises(TypeError):
+        learner.choose([0, True], "kept")
+    again = ibps.Learner.replay(pool, learner.history(), seed=2, **small)
+    assert again.ask(k=3) == learner.ask(k=3)

@@ -209,8 +209,8 @@ fn run_one_pool(
 ) -> Result<Vec<Row>> {
     if setting.choose > 1 {
         bail!(
-            "setting `{}`: a choice among several demonstrations (choose = {}) is for tabular \
-             models; a pool's learner takes pairwise verdicts",
+            "setting `{}`: a simulated choice among several demonstrations (choose = {}) runs \
+             on tabular models only; over a pool, sweeps take pairwise verdicts",
             setting.label,
             setting.choose
         );

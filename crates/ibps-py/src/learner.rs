@@ -323,11 +323,15 @@ impl Learner {
     /// name the best of them and the best so far (`choose`): a list of at most `K` policies
     /// chosen greedily on their set EUS (docs/algorithm.md §11; fewer when there are not `K`
     /// distinct behaviours to show), `["random"]` before the first demonstration (told alone
-    /// with `tell`). `ask(k=1)` is `[ask()]`.
+    /// with `tell`). `ask(k=1)` is `[ask()]`. Over a pool, a list of candidates' indices (the
+    /// first demonstration's uniform draw alone before it is told).
     #[pyo3(signature = (k = None))]
     fn ask<'py>(&self, py: Python<'py>, k: Option<usize>) -> PyResult<Bound<'py, PyAny>> {
         if let Some(k) = k {
-            self.mdp_state("ask(k=...)")?;
+            if let Some(p) = self.pool_state() {
+                let indices = native::lock(py, p)?.ask_set(py, k)?;
+                return Ok(PyList::new(py, indices)?.into_any());
+            }
             let l = self.snapshot(py)?;
             let bs = native::call(py, move |_| Ok(l.ask_set(k)?))?;
             let items = bs
@@ -395,7 +399,7 @@ impl Learner {
     }
 
     /// Records the demonstrations shown together (`features`: one feature vector for each
-    /// behaviour `ask(k=K)` gave, in its order) and the expert's choice among them and the best
+    /// behaviour `ask(k=K)` gave, in its order; over a pool, the candidates' indices) and the expert's choice among them and the best
     /// so far: the 0-based index of the new demonstration named best, `"kept"` (the best so far
     /// stays best) or `"cant_tell"`. The choice is told as pairwise verdicts, one per
     /// demonstration (docs/algorithm.md §11): the chosen one "better" than the best so far, then
@@ -409,6 +413,43 @@ impl Learner {
         choice: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyList>> {
         let choice = choice_from(choice)?;
+        if let Some(p) = self.pool_state() {
+            let indices = features
+                .try_iter()
+                .and_then(|it| {
+                    it.map(|i| {
+                        let i = i?;
+                        if i.is_instance_of::<pyo3::types::PyBool>() {
+                            return Err(type_error("a candidate's index is not a bool"));
+                        }
+                        i.extract::<i64>()
+                    })
+                    .collect::<PyResult<Vec<i64>>>()
+                })
+                .map_err(|_| {
+                    type_error(format!(
+                        "over a pool, choose takes the indices of the candidates shown, got {}",
+                        type_name(features)
+                    ))
+                })?;
+            let indices = indices
+                .into_iter()
+                .enumerate()
+                .map(|(j, i)| {
+                    usize::try_from(i).map_err(|_| {
+                        value_error(format!(
+                            "indices[{j}]: {i} is not a candidate (indices are from 0)"
+                        ))
+                    })
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            let reports = native::lock(py, p)?.tell_choice(py, indices, choice)?;
+            let items = reports
+                .into_iter()
+                .map(|r| r.map(|r| report_to_py(py, r)).transpose())
+                .collect::<PyResult<Vec<_>>>()?;
+            return PyList::new(py, items);
+        }
         let mut g = native::lock(py, self.mdp_state("choose")?)?;
         let dim = g.learner.mdp().dim();
         let us = features

@@ -383,6 +383,27 @@ impl PoolState {
         native::call(py, move |_| Ok(l.ask()?))
     }
 
+    pub(crate) fn ask_set(&mut self, py: Python<'_>, k: usize) -> PyResult<Vec<usize>> {
+        let l = self.synced(py)?;
+        native::call(py, move |_| Ok(l.ask_set(k)?))
+    }
+
+    /// `choose(indices, choice)`: the candidates shown together and the choice among them.
+    pub(crate) fn tell_choice(
+        &mut self,
+        py: Python<'_>,
+        indices: Vec<usize>,
+        choice: ibps::Choice,
+    ) -> PyResult<Vec<Option<ibps::posterior::UpdateReport>>> {
+        let mut l = (*self.synced(py)?).clone();
+        let (l, reports) = native::call(py, move |_| {
+            let r = l.tell_choice(&indices, choice)?;
+            Ok((l, r))
+        })?;
+        self.learner = Arc::new(l);
+        Ok(reports)
+    }
+
     /// `tell(index, verdict)` or `tell(features, verdict)`.
     pub(crate) fn tell<'py>(
         &mut self,

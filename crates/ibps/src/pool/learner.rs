@@ -17,6 +17,9 @@ use crate::rng::{Rng64, role, stream};
 use crate::sphere::dot;
 use rand::RngExt;
 
+mod choice;
+pub use choice::{PoolSetSelection, select_pool_set};
+
 /// One demonstration of a pool session, as [`PoolLearner::history`] gives it and
 /// [`PoolLearner::replay`] takes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -29,7 +29,8 @@ use crate::mdp::MAX_FEATURE;
 pub use argmax::Blocks;
 pub use file::{POOL_FORMAT, PoolFile, load_pool};
 pub use learner::{
-    PoolDemo, PoolLearner, PoolRecorder, PoolStep, run_pool_recorded, run_pool_simulated,
+    PoolDemo, PoolLearner, PoolRecorder, PoolSetSelection, PoolStep, run_pool_recorded,
+    run_pool_simulated, select_pool_set,
 };
 pub use select::{PoolCandidate, PoolSelection, select_pool, select_pool_avoiding};
 

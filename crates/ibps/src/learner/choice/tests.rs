@@ -23,12 +23,14 @@ fn circle_mean(f: impl Fn(&[f64]) -> f64) -> [f64; 2] {
     [num[0] / den, num[1] / den]
 }
 
-/// A belief on the circle weighting 40,000 prior particles, never rejuvenated.
+/// A belief on the circle weighting 40,000 prior particles, never rejuvenated, under the
+/// binary answer model (`cant_tell = 0`), whose "better" has probability `P_A(z)`.
 fn circle_belief(seed: u64) -> Belief {
     let settings = Settings {
         agent_noise: Noise::RidgeIntegrated(0.5),
         particles: 40_000,
         rejuvenate: false,
+        cant_tell: 0.0,
         ..Settings::default()
     };
     Belief::new(2, &settings, seed).unwrap()

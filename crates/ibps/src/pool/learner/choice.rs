@@ -29,8 +29,9 @@ pub struct PoolSetSelection {
 /// Up to `k` candidates to show together: the first is [`select_pool_avoiding`]'s choice (with
 /// the same random numbers), each further one the candidate that raises the set `EUS` most
 /// among those query iteration found, then (when fewer than `k - 1` are left) the argmaxes of
-/// `restarts` more particles drawn by weight; none [`equivalent`] to another or to one of
-/// `avoid` (docs/algorithm.md §11).
+/// `restarts` more particles drawn by weight, and when those run out too, the candidates of the
+/// whole pool; none [`equivalent`] to another or to one of `avoid` (docs/algorithm.md §11). The
+/// set has fewer than `k` members only when the pool has fewer usable candidates.
 ///
 /// # Errors
 /// [`Error::Config`] for `k` out of range; the errors of [`select_pool_avoiding`].
@@ -93,12 +94,32 @@ pub fn select_pool_set<R: Rng + ?Sized>(
             .filter(|&i| !taken[i])
             .map(|i| (i, scorer.expect_raised(&top, &utilities[i])))
             .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
-        let Some((i, eus)) = best else {
+        if let Some((i, eus)) = best {
+            taken[i] = true;
+            scorer.raise(&mut top, &utilities[i]);
+            out.indices.push(found[i]);
+            out.set_eus.push(eus);
+            continue;
+        }
+        // Nothing left that query iteration or the argmaxes found: the candidate of the whole
+        // pool that raises the set EUS most (one pass over the pool, the lowest index among
+        // ties), as `select_pool_avoiding` falls back on the whole pool.
+        let mut best: Option<(usize, f64, Vec<f64>)> = None;
+        for c in 0..pool.len() {
+            if !usable(c, &out.indices, &[]) {
+                continue;
+            }
+            let b = scorer.utilities(pool.row(c));
+            let eus = scorer.expect_raised(&top, &b);
+            if best.as_ref().is_none_or(|(_, e, _)| eus > *e) {
+                best = Some((c, eus, b));
+            }
+        }
+        let Some((c, eus, b)) = best else {
             break;
         };
-        taken[i] = true;
-        scorer.raise(&mut top, &utilities[i]);
-        out.indices.push(found[i]);
+        scorer.raise(&mut top, &b);
+        out.indices.push(c);
         out.set_eus.push(eus);
     }
     Ok(out)

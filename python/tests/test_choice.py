@@ -68,8 +68,13 @@ def test_bad_choices_are_refused_and_change_nothing(small):
         learner.ask(k=9)
     assert learner.n_demonstrations == n
     np.testing.assert_array_equal(learner.posterior_mean(), mean)
-    assert learner.choose(us, "cant_tell") == [None, None]
+    # "can't tell" informs the posterior under the default c = 1/2, and is recorded only with c = 0
+    reports = learner.choose(us, "cant_tell")
+    assert len(reports) == 2 and all(set(r) >= {"ess"} for r in reports)
     assert learner.verdicts[-2:] == ["cant_tell", "cant_tell"]
+    _, binary = started(small, cant_tell=0.0)
+    us = [binary.features(mdp.sample(p, 300, j)) for j, p in enumerate(binary.ask(k=2))]
+    assert binary.choose(us, "cant_tell") == [None] * len(us)
     # a fresh learner has no best so far to choose against
     fresh = ibps.Learner(mdp, **small)
     with pytest.raises(ValueError):

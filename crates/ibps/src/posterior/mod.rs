@@ -20,17 +20,13 @@
 //! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
 
 pub mod adapt;
-#[cfg(feature = "lanes")]
-pub mod backend;
 pub mod early;
+pub mod engine;
 pub mod joint;
-#[cfg(feature = "lanes")]
 pub mod kernel;
-#[cfg(feature = "lanes")]
-pub mod lanes;
 pub mod mcmc;
+mod simd;
 pub mod smc;
-#[cfg(feature = "lanes")]
 pub mod update;
 
 use rand::{Rng, RngExt};
@@ -38,6 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::noise::Noise;
+use crate::rng::Rng64;
 use crate::sphere;
 
 /// Settings of the particle posterior: a view of [`crate::Settings`]; `DEFAULT` holds the paper's
@@ -196,16 +193,17 @@ impl std::str::FromStr for Proposal {
 
 /// How the posterior is computed. Every choice samples the same posterior; they differ in speed
 /// and in their random streams, so a study's results are reproduced only with the sampler that
-/// made them (a results header without the field means `scalar`).
+/// made them (a results header without the field means `scalar`). Each is an implementation of
+/// one trait in [`engine`], side by side there.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sampler {
     /// The paper's chain, one scalar step at a time ([`mcmc`]); the default.
     #[default]
     Scalar,
-    /// The same chain and proposal vectorised (the module `kernel`, built with the `lanes` feature): judgments in blocks of eight lanes,
+    /// The same chain and proposal vectorised ([`kernel`]): judgments in blocks of eight lanes,
     /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update
-    /// (the module `update`).
+    /// ([`update`]).
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
     /// tell" answers run the joint chain of [`joint`] as with `scalar`.
     Lanes,
@@ -278,14 +276,6 @@ impl PosteriorConfig {
     /// [`Error::Config`] naming the first field out of range.
     pub fn validate(&self) -> Result<()> {
         let bad = |name, message: String| Err(Error::Config { name, message });
-        if self.sampler == Sampler::Lanes && !cfg!(feature = "lanes") {
-            return bad(
-                "sampler",
-                "`lanes` needs the ibps crate built with its `lanes` feature (the `ibps` command, \
-                 the web app and the Python package have it)"
-                    .into(),
-            );
-        }
         if self.particles == 0 {
             return bad("particles", "needs at least one particle".into());
         }
@@ -571,32 +561,12 @@ impl Posterior {
 
     /// Recomputes the normalised weights; returns false when every weight is zero.
     fn normalize(&mut self) -> bool {
-        self.normalize_with_max(None)
+        self.engine().normalize(&self.ln_weights, &mut self.weights)
     }
 
-    /// [`Self::normalize`], given the largest log-weight when it is known (the lane update's
-    /// first pass finds it; the scalar code always computes it).
-    fn normalize_with_max(&mut self, _max: Option<f64>) -> bool {
-        #[cfg(feature = "lanes")]
-        if self.config.sampler == Sampler::Lanes {
-            return update::normalize(&self.ln_weights, &mut self.weights, _max);
-        }
-        let max = self
-            .ln_weights
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max);
-        if max == f64::NEG_INFINITY {
-            self.weights.iter_mut().for_each(|w| *w = 0.0);
-            return false;
-        }
-        let mut sum = 0.0;
-        for (w, &l) in self.weights.iter_mut().zip(&self.ln_weights) {
-            *w = (l - max).exp();
-            sum += *w;
-        }
-        self.weights.iter_mut().for_each(|w| *w /= sum);
-        true
+    /// How the sampler computes ([`PosteriorConfig::sampler`]).
+    fn engine(&self) -> &'static dyn engine::Engine {
+        self.config.sampler.engine()
     }
 
     /// Number of particles.
@@ -699,11 +669,7 @@ impl Posterior {
     /// Effective sample size `1 / sum omega_i^2`, in `[1, n]` (with `sampler = "lanes"` the sum
     /// is taken over eight partial sums).
     pub fn ess(&self) -> f64 {
-        #[cfg(feature = "lanes")]
-        if self.config.sampler == Sampler::Lanes {
-            return 1.0 / update::sum_sq(&self.weights);
-        }
-        1.0 / self.weights.iter().map(|w| w * w).sum::<f64>()
+        1.0 / self.engine().sum_sq(&self.weights)
     }
 
     /// The posterior mean `w_bar = sum omega_i w_i` (not normalised).
@@ -795,6 +761,22 @@ impl Posterior {
         Ok(())
     }
 
+    /// The importance update of the judgments `diffs[n_seen..]` under the three-answer model, each
+    /// particle with its own noise parameter when it is learnt (the same code for every sampler);
+    /// returns false when every weight is zero.
+    fn add_judgments_joint(&mut self, diffs: &Diffs) -> bool {
+        let c = self.config.cant_tell;
+        for j in self.n_seen..diffs.len() {
+            for i in 0..self.ln_weights.len() {
+                if self.ln_weights[i] != f64::NEG_INFINITY {
+                    let noise = self.noise_at(i);
+                    self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
+                }
+            }
+        }
+        self.normalize()
+    }
+
     /// Brings the posterior up to date with every judgment in `diffs`: importance updates for
     /// the new ones, then a rejuvenation when ESS < n / r or when every weight is zero.
     /// `rng_for_chain(c)` gives chain `c`'s generator (derive it from the run's seed).
@@ -802,7 +784,7 @@ impl Posterior {
     /// # Errors
     /// [`Error::Inconsistent`] when no point of the sphere has positive posterior density;
     /// [`Error::Dimension`] for a dimension mismatch.
-    pub fn observe<R: Rng + Send, F: Fn(usize) -> R + Sync>(
+    pub fn observe<F: Fn(usize) -> Rng64 + Sync>(
         &mut self,
         diffs: &Diffs,
         rng_for_chain: F,
@@ -815,68 +797,20 @@ impl Posterior {
             });
         }
         let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
-        // The largest log-weight, when the lane update has found it, and the sum of the weights
-        // when it has updated them multiplicatively.
-        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
-        let mut max = None;
-        #[cfg_attr(not(feature = "lanes"), allow(unused_mut))]
-        let mut lane_sum: Option<f64> = None;
-        #[cfg(feature = "lanes")]
-        let multiply = self.n_seen / update::REFRESH == diffs.len() / update::REFRESH;
-        for j in self.n_seen..diffs.len() {
-            let d = diffs.get(j);
-            if joint {
-                let c = self.config.cant_tell;
-                for i in 0..self.ln_weights.len() {
-                    if self.ln_weights[i] != f64::NEG_INFINITY {
-                        let noise = self.noise_at(i);
-                        self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
-                    }
-                }
-                continue;
-            }
-            #[cfg(feature = "lanes")]
-            if self.config.sampler == Sampler::Lanes {
-                if multiply {
-                    let (m, sum) = update::add_ln_p_and_scale(
-                        &self.points,
-                        self.dim,
-                        d,
-                        &self.noise,
-                        &mut self.ln_weights,
-                        &mut self.weights,
-                    );
-                    (max, lane_sum) = (Some(m), sum);
-                } else {
-                    max = Some(update::add_ln_p(
-                        &self.points,
-                        self.dim,
-                        d,
-                        &self.noise,
-                        &mut self.ln_weights,
-                    ));
-                }
-                continue;
-            }
-            for (p, lw) in self
-                .points
-                .chunks_exact(self.dim)
-                .zip(self.ln_weights.iter_mut())
-            {
-                if *lw != f64::NEG_INFINITY {
-                    *lw += self.noise.ln_p(sphere::dot(p, d));
-                }
-            }
-        }
-        self.n_seen = diffs.len();
-        let alive = match lane_sum {
-            #[cfg(feature = "lanes")]
-            Some(sum) if sum >= update::MIN_SUM && sum.is_finite() => {
-                update::scale(&mut self.weights, 1.0 / sum);
-                true
-            }
-            _ => self.normalize_with_max(max),
+        let alive = if joint {
+            self.add_judgments_joint(diffs)
+        } else {
+            self.engine().add_judgments(
+                &self.points,
+                self.dim,
+                diffs,
+                self.n_seen,
+                &self.noise,
+                &mut self.ln_weights,
+                &mut self.weights,
+            )
         };
+        self.n_seen = diffs.len();
         let threshold = self.n_particles() as f64 / self.config.ess_ratio;
         let degenerate = !alive;
         if degenerate || (self.config.rejuvenate && self.ess() < threshold) {
@@ -911,7 +845,7 @@ impl Posterior {
                     self.point(self.best_index()).to_vec()
                 };
                 self.points =
-                    mcmc::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
+                    engine::rejuvenate(&start, diffs, &self.noise, &self.config, rng_for_chain);
             }
             self.ln_weights.iter_mut().for_each(|l| *l = 0.0);
             self.since = diffs.len();

@@ -28,6 +28,9 @@ use crate::posterior::{
 use crate::rng::{Rng64, role, stream};
 use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
 
+mod choice;
+pub use choice::run_simulated_choosing;
+
 /// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
 /// teaching (the teach study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's
 /// grid-world study with `M_A = 1/4`, the preset `paper`.
@@ -388,6 +391,9 @@ pub struct Learner {
     /// The `u_bar` of the policy [`Learner::ask`] chose at this many demonstrations, so that
     /// [`Learner::tell`] need not choose it again (a cache: a pure function of the learner).
     chosen: std::sync::OnceLock<(usize, Vec<f64>)>,
+    /// The same for [`Learner::ask_set`]: at this many demonstrations, for this many shown, the
+    /// `u_bar` of each policy chosen.
+    chosen_set: std::sync::OnceLock<(usize, usize, Vec<Vec<f64>>)>,
 }
 
 impl Learner {
@@ -408,6 +414,7 @@ impl Learner {
             belief,
             asked: Vec::new(),
             chosen: std::sync::OnceLock::new(),
+            chosen_set: std::sync::OnceLock::new(),
         })
     }
 
@@ -564,11 +571,23 @@ impl Learner {
         } else {
             None
         };
+        self.tell_asked(u, verdict, asked)
+    }
+
+    /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
+    /// with [`Settings::no_dead_ends`]).
+    fn tell_asked(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        asked: Option<Vec<f64>>,
+    ) -> Result<Option<UpdateReport>> {
         let report = self.belief.tell(u, verdict)?;
         if self.settings.no_dead_ends {
             self.asked.push(asked);
         }
         self.chosen = std::sync::OnceLock::new();
+        self.chosen_set = std::sync::OnceLock::new();
         Ok(report)
     }
 

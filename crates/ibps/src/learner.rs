@@ -353,8 +353,9 @@ pub fn dimension_warning(dim: usize, particles: usize) -> Option<String> {
         format!(
             "D = {dim} utility dimensions is large for {particles} particles (the nearest \
              particle of the prior lies at a cosine of about {cosine:.2} from any utility), so \
-             the learner may learn little; describe the states by a few features (an \
-             ibps-mdp/1 `features` table, or --tiles for the grid world), or use more particles \
+             the learner may learn little; describe the states or behaviours by a few features \
+             (an ibps-mdp/1 `features` table, --tiles for the grid world, fewer columns for a \
+             pool), or use more particles \
              (D <= 8 ln n takes {} particles for D = {dim})",
             particles_for(dim)
         )

@@ -532,21 +532,7 @@ impl Session {
                 (Some(states), u, None)
             }
             (None, Some(u)) => {
-                if u.len() != dim {
-                    return Err(AppError::Invalid(format!(
-                        "`features` has {} numbers, the MDP's features have {dim}",
-                        u.len()
-                    )));
-                }
-                if let Some(i) = u
-                    .iter()
-                    .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
-                {
-                    return Err(AppError::Invalid(format!(
-                        "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
-                        u[i]
-                    )));
-                }
+                check_posted_features(&u, dim, &format!("the MDP's features have {dim}"))?;
                 (None, u, None)
             }
             (None, None) => {
@@ -715,6 +701,30 @@ impl Session {
             cells: (0..n).map(|s| (0, s)).collect(),
         })
     }
+}
+
+/// Checks posted `features` (of a tabular or a pool session): `dim` numbers (`expected` says
+/// whose, in the message), each finite and of magnitude at most [`MAX_FEATURE`].
+///
+/// # Errors
+/// [`AppError::Invalid`] naming the count or the first bad number (`features[3] = ...`).
+fn check_posted_features(u: &[f64], dim: usize, expected: &str) -> AppResult<()> {
+    if u.len() != dim {
+        return Err(AppError::Invalid(format!(
+            "`features` has {} numbers, {expected}",
+            u.len()
+        )));
+    }
+    if let Some(i) = u
+        .iter()
+        .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
+    {
+        return Err(AppError::Invalid(format!(
+            "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
+            u[i]
+        )));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

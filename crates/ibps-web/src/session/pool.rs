@@ -7,7 +7,7 @@ use std::time::Instant;
 use ibps::Settings;
 use ibps::pool::{PoolDemo, PoolLearner};
 
-use super::{Engine, EnvironmentSpec, Limits, MAX_FEATURE, Posted, Session};
+use super::{Engine, EnvironmentSpec, Limits, Posted, Session};
 use crate::error::{AppError, AppResult};
 use crate::pool::{Candidates, PoolNext, render_pool_next};
 use crate::render::now_ms;
@@ -139,21 +139,11 @@ impl Session {
                 ));
             }
             (None, Some(u), None) => {
-                if u.len() != dim {
-                    return Err(AppError::Invalid(format!(
-                        "`features` has {} numbers, the pool's candidates have D = {dim}",
-                        u.len()
-                    )));
-                }
-                if let Some(i) = u
-                    .iter()
-                    .position(|x| !x.is_finite() || x.abs() > MAX_FEATURE)
-                {
-                    return Err(AppError::Invalid(format!(
-                        "features[{i}] = {:e} is not a finite number of magnitude at most {MAX_FEATURE:e}",
-                        u[i]
-                    )));
-                }
+                super::check_posted_features(
+                    &u,
+                    dim,
+                    &format!("the pool's candidates have D = {dim}"),
+                )?;
                 (u, None, None)
             }
             (None, None, Some(c)) => {

@@ -27,11 +27,15 @@ python3 -m venv "$work/venv"
 
 cargo build --quiet -p ibps-cli
 bin=target/debug/ibps
+# The files exist before the server starts: the shell opens a background job's redirections in
+# the child, so without this the first read below can come before the file is there.
+: >"$work/server.out"
+: >"$work/server.err"
 "$bin" teach --port 0 --db "$work/teach.db" >"$work/server.out" 2>"$work/server.err" &
 pid=$!
 url=
 for _ in $(seq 1 100); do
-  url=$(sed -n 's/^ibps teach: serving \(http:[^ #]*\).*/\1/p' "$work/server.out" | head -n 1)
+  url=$(sed -n 's/^ibps teach: serving \(http:[^ #]*\).*/\1/p' "$work/server.out" | head -n 1 || true)
   [ -n "$url" ] && break
   sleep 0.1
 done

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 from ._ibps import Learner, Mdp, Pool
@@ -23,4 +24,8 @@ def restore_learner(state: dict[str, Any]) -> Learner:
     if state.get("format") != "ibps-learner/1":
         raise ValueError(f"not a pickled ibps learner: format {state.get('format')!r}")
     world = Pool.from_json(state["pool"]) if "pool" in state else Mdp.from_json(state["mdp"])
-    return Learner.replay(world, state["history"], seed=state["seed"], **state["settings"])
+    # The settings' warnings (few particles for D, a short discount) were given when the learner
+    # was made; a restore does not repeat them.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return Learner.replay(world, state["history"], seed=state["seed"], **state["settings"])

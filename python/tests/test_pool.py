@@ -198,3 +198,21 @@ def test_few_particles_for_many_features_warn_as_the_command_line_does():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         ibps.Learner(ibps.Pool(rng.normal(size=(50, 4))), particles=300)
+
+
+def test_a_short_discount_given_explicitly_warns_and_a_restore_does_not():
+    import pickle
+    import warnings
+
+    mdp = ibps.Mdp.gridworld()
+    small = dict(particles=50, restarts=1, samples=1)
+    with pytest.warns(UserWarning, match=r"gamma = 0.95 weighs step 150 of a 300-step demonstration"):
+        learner = ibps.Learner(mdp, gamma=0.95, **small)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # Fitted, the paper's preset, or a discount that keeps late steps: no warning.
+        ibps.Learner(mdp, **small)
+        ibps.Learner(mdp, preset="paper", gamma=0.95, **small)
+        ibps.Learner(mdp, gamma=0.999, **small)
+        again = pickle.loads(pickle.dumps(learner))
+    assert again.settings == learner.settings

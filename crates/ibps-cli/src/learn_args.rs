@@ -2,7 +2,10 @@
 //! validated [`Settings`].
 
 use clap::Args;
-use ibps::{AgentNoise, Proposal, Rejuvenation, Sampler, Settings, Strategy};
+use ibps::learner::GivenNoise;
+use ibps::{
+    AgentNoise, PartialSettings, Proposal, Rejuvenation, Sampler, Settings, Strategy, ValidSettings,
+};
 
 /// The defaults of every flag: the learner's one source of defaults.
 const DEFAULT: Settings = Settings::DEFAULT;
@@ -89,12 +92,12 @@ pub struct LearnArgs {
     pub no_normalize: bool,
 }
 
-impl TryFrom<&LearnArgs> for Settings {
+impl TryFrom<&LearnArgs> for ValidSettings {
     type Error = anyhow::Error;
 
     /// The settings for a person teaching ([`LearnArgs::settings_for`] with a teacher who may say
     /// "can't tell").
-    fn try_from(a: &LearnArgs) -> anyhow::Result<Settings> {
+    fn try_from(a: &LearnArgs) -> anyhow::Result<ValidSettings> {
         a.settings_for(true)
     }
 }
@@ -105,42 +108,38 @@ impl LearnArgs {
     ///
     /// # Errors
     /// An invalid setting, named.
-    pub fn settings_for(&self, teacher_abstains: bool) -> anyhow::Result<Settings> {
+    pub fn settings_for(&self, teacher_abstains: bool) -> anyhow::Result<ValidSettings> {
         let a = self;
-        let base = Settings::preset(a.preset.as_deref().unwrap_or("default"))?;
-        let mut s = Settings {
-            agent_noise: a.agent_noise.noise,
-            strategy: a.strategy,
-            particles: a.particles.unwrap_or(base.particles),
-            ess_ratio: a.ess_ratio,
-            thin: a.thin.unwrap_or(base.thin),
-            d_min: a.d_min,
-            d_max: a.d_max,
-            chains: a.chains,
-            rejuvenate: !a.no_rejuvenate,
+        let given = PartialSettings {
+            preset: a.preset.clone(),
+            agent_noise: Some(GivenNoise::Spec(a.agent_noise)),
+            strategy: Some(a.strategy),
+            particles: a.particles,
+            ess_ratio: Some(a.ess_ratio),
+            thin: a.thin,
+            d_min: Some(a.d_min),
+            d_max: Some(a.d_max),
+            chains: Some(a.chains),
+            rejuvenate: Some(!a.no_rejuvenate),
             competence_prior: None,
-            cant_tell: a.cant_tell.unwrap_or(base.cant_tell),
-            sampler: a.sampler,
-            proposal: a.proposal,
-            rejuvenation: a.rejuvenation.unwrap_or(base.rejuvenation),
-            moves: a.moves,
-            restarts: a.restarts.unwrap_or(base.restarts),
-            k_max: a.k_max,
-            samples: a.samples,
-            no_dead_ends: a.no_dead_ends.unwrap_or(base.no_dead_ends),
-            horizon: a.horizon,
-            gamma: a.gamma.unwrap_or(base.gamma),
-            normalize: !a.no_normalize,
+            cant_tell: a.cant_tell,
+            sampler: Some(a.sampler),
+            proposal: Some(a.proposal),
+            rejuvenation: a.rejuvenation,
+            moves: Some(a.moves),
+            restarts: a.restarts,
+            k_max: Some(a.k_max),
+            samples: Some(a.samples),
+            no_dead_ends: a.no_dead_ends,
+            horizon: Some(a.horizon),
+            gamma: a.gamma,
+            normalize: Some(!a.no_normalize),
         };
-        s.set_agent_noise(a.agent_noise);
-        if a.cant_tell.is_none() {
-            s.fit_default_cant_tell(teacher_abstains);
+        let settings = given.complete(teacher_abstains)?;
+        if let Some(w) = given.discount_warning(&settings) {
+            eprintln!("warning: {w}");
         }
-        if a.gamma.is_none() && a.preset.as_deref() != Some("paper") {
-            s.fit_default_gamma();
-        }
-        s.validate()?;
-        Ok(s)
+        Ok(settings)
     }
 }
 
@@ -159,7 +158,9 @@ mod tests {
     fn parse(args: &[&str]) -> Settings {
         let cli = Cli::try_parse_from(std::iter::once("ibps").chain(args.iter().copied()))
             .expect("flags parse");
-        Settings::try_from(&cli.learn).expect("valid settings")
+        ValidSettings::try_from(&cli.learn)
+            .expect("valid settings")
+            .into_inner()
     }
 
     #[test]
@@ -229,7 +230,7 @@ mod tests {
         assert_eq!(parse(&["--agent-noise=logistic:0.05"]).cant_tell, 0.0);
         let cli = Cli::try_parse_from(["ibps", "--agent-noise=logistic:0.05", "--cant-tell=0.5"])
             .expect("flags parse");
-        assert!(Settings::try_from(&cli.learn).is_err());
+        assert!(ValidSettings::try_from(&cli.learn).is_err());
         assert!(!parse(&["--no-dead-ends=false"]).no_dead_ends);
         assert!(parse(&["--preset=paper", "--no-dead-ends"]).no_dead_ends);
         // the discount follows the horizon unless given, or under the paper's preset
@@ -304,7 +305,7 @@ mod tests {
     fn the_adaptive_proposal_reaches_either_sampler_and_a_wrong_name_is_refused() {
         let cli = Cli::try_parse_from(["ibps", "--sampler=lanes", "--proposal=adaptive"])
             .expect("flags parse");
-        let s = Settings::try_from(&cli.learn).expect("adaptive with lanes");
+        let s = ValidSettings::try_from(&cli.learn).expect("adaptive with lanes");
         assert_eq!(s.proposal, Proposal::Adaptive);
         assert_eq!(s.sampler, Sampler::Lanes);
         assert!(Cli::try_parse_from(["ibps", "--proposal=wide"]).is_err());

@@ -38,7 +38,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
-use ibps::{AgentNoise, Noise, Settings, TeacherSpec};
+use ibps::{AgentNoise, Noise, PartialSettings, TeacherSpec, ValidSettings};
 
 use crate::world::EnvSpec;
 use serde::{Deserialize, Serialize};
@@ -101,11 +101,16 @@ pub struct Setting {
     /// The simulated teacher.
     pub teacher: TeacherSpec,
     /// The learner's settings.
-    pub learner: Settings,
+    pub learner: ValidSettings,
     /// New demonstrations the teacher is shown at once, choosing the best of them and the best
     /// so far (docs/algorithm.md §11); 1 (the default, left out of files): pairwise verdicts.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub choose: usize,
+    /// A warning for a discount given explicitly that makes late steps count for little
+    /// ([`ibps::PartialSettings::discount_warning`]): printed when the sweep starts, never
+    /// written to the records (it is a property of the file, not of the runs).
+    #[serde(skip)]
+    pub discount_warning: Option<String>,
 }
 
 /// The default of [`Setting::choose`].
@@ -312,7 +317,7 @@ impl Plan {
         label: Option<String>,
         environment: EnvSpec,
         expert_noise: Noise,
-        learner: Settings,
+        learner: ValidSettings,
     ) -> Plan {
         let label = label
             .unwrap_or_else(|| format!("ME={} MA={}", expert_noise, learner.agent_noise_spec()));
@@ -334,6 +339,7 @@ impl Plan {
                 },
                 learner,
                 choose: 1,
+                discount_warning: None,
             }],
             base_dir: PathBuf::from("."),
         }
@@ -420,29 +426,13 @@ impl Plan {
                     set_path(base, &o.path[1..], o.value.clone())
                         .with_context(|| format!("--set {}", o.path.join(".")))?;
                 }
-                expand_noise(base).with_context(|| format!("{place}: {part}"))?;
-            }
-            let [(_, env, _), (_, mut learner, _), (_, teacher, _)] = parts;
-            // A sweep file's missing keys take the preset's values (`preset = "paper"`, or the
-            // learner's defaults without one), as on the command line; a results header read
-            // back keeps its fields' serde defaults (the paper's values) instead.
-            let preset = match learner.remove("preset") {
-                None => Settings::DEFAULT,
-                Some(Value::String(name)) => {
-                    Settings::preset(&name).with_context(|| format!("{place}: learner"))?
+                // The learner's `agent_noise` string is read by `PartialSettings`, which also
+                // checks it against `competence_prior`.
+                if *part != "learner" {
+                    expand_noise(base).with_context(|| format!("{place}: {part}"))?;
                 }
-                Some(other) => {
-                    bail!("{place}: learner: `preset` is a name (paper or default), not {other}")
-                }
-            };
-            let given_cant_tell = learner.contains_key("cant_tell");
-            let fit_gamma = !learner.contains_key("gamma") && preset != Settings::PAPER;
-            let Value::Table(base) = Value::try_from(preset).context("the preset as TOML")? else {
-                bail!("the preset is not a table");
-            };
-            for (k, v) in base {
-                learner.entry(k).or_insert(v);
             }
+            let [(_, env, _), (_, learner, _), (_, teacher, _)] = parts;
             let environment: EnvSpec = if env.is_empty() {
                 EnvSpec::default()
             } else {
@@ -450,7 +440,10 @@ impl Plan {
                     anyhow!("{place}: environment: {}", e.message())
                 })?
             };
-            let learner: Settings = Value::Table(learner)
+            // A sweep file's missing keys take the preset's values (`preset = "paper"`, or the
+            // learner's defaults without one), as on the command line; a results header read
+            // back keeps its fields' serde defaults (the paper's values) instead.
+            let learner: PartialSettings = Value::Table(learner)
                 .try_into()
                 .map_err(|e: toml::de::Error| anyhow!("{place}: learner: {}", e.message()))?;
             let teacher: TeacherSpec = if teacher.is_empty() {
@@ -461,15 +454,9 @@ impl Plan {
                     .map_err(|e: toml::de::Error| anyhow!("{place}: teacher: {}", e.message()))?
             };
             ibps::select::check_choice(s.choose).with_context(|| format!("{place}: choose"))?;
-            let mut learner = learner;
-            if !given_cant_tell {
-                learner.fit_default_cant_tell(teacher.abstains());
-            }
-            if fit_gamma {
-                learner.fit_default_gamma();
-            }
-            learner
-                .validate()
+            let given = learner;
+            let learner = given
+                .complete(teacher.abstains())
                 .with_context(|| format!("{place}: learner"))?;
             settings.push(Setting {
                 label: s.label,
@@ -477,6 +464,7 @@ impl Plan {
                 teacher,
                 learner,
                 choose: s.choose,
+                discount_warning: given.discount_warning(&learner),
             });
         }
         Ok(Plan {
@@ -495,7 +483,7 @@ impl Plan {
 mod tests {
     use super::*;
     use crate::world::GridUtility;
-    use ibps::Rejuvenation;
+    use ibps::{Rejuvenation, Settings};
 
     const FILE: &str = r#"
 runs = 3

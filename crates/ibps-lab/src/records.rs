@@ -22,7 +22,7 @@ use std::str::FromStr;
 
 use anyhow::{Context, Result, bail, ensure};
 use ibps::mdp::Layout;
-use ibps::{InteractionRecord, Settings, TeacherSpec};
+use ibps::{InteractionRecord, TeacherSpec, ValidSettings};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{PosteriorRecording, RecordOptions};
@@ -43,7 +43,7 @@ pub struct SettingHeader {
     /// The simulated teacher.
     pub teacher: TeacherSpec,
     /// Every learner setting, the strategy included.
-    pub learner: Settings,
+    pub learner: ValidSettings,
     /// New demonstrations shown at once for a choice (docs/algorithm.md §11); left out when 1,
     /// pairwise verdicts, and read as 1 when absent.
     #[serde(

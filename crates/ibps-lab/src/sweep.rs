@@ -92,7 +92,7 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 environment: s.environment.clone(),
                 environment_name: w.name.clone(),
                 teacher: s.teacher.clone(),
-                learner: s.learner.clone(),
+                learner: s.learner,
                 choose: s.choose,
                 true_utility: w.w_star.clone(),
                 random_true_utility: w.random_utility.or_else(|| {
@@ -294,6 +294,11 @@ pub fn sweep(plan: &Plan, opts: &SweepOptions, progress: &dyn Progress) -> Resul
     let header = header(plan, opts, &worlds);
     for s in &header.settings {
         if let Some(w) = &s.warning {
+            progress.warning(&s.label, w);
+        }
+    }
+    for s in plan.settings.iter() {
+        if let Some(w) = &s.discount_warning {
             progress.warning(&s.label, w);
         }
     }

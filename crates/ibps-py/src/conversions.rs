@@ -1,7 +1,9 @@
 //! Conversions between Python values and the core's: indices, policies, behaviours, arrays,
 //! the learner settings (keyword arguments) and JSON.
 
-use ibps::{AgentNoise, Behaviour, Noise, Policy, Settings, Strategy};
+use ibps::{
+    AgentNoise, Behaviour, Noise, PartialSettings, Policy, Settings, Strategy, ValidSettings,
+};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
@@ -321,33 +323,21 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
 pub(crate) fn settings_from(
     kwargs: Option<&Bound<'_, PyDict>>,
     teacher_abstains: bool,
-) -> PyResult<Settings> {
+) -> PyResult<ValidSettings> {
     // `preset="paper"` (or "default") picks the settings the other keywords override.
-    let given = |key: &str| {
-        kwargs
-            .and_then(|k| k.get_item(key).ok().flatten())
-            .is_some_and(|v| !v.is_none())
-    };
-    let base = match kwargs.map(|k| k.get_item("preset")).transpose()?.flatten() {
-        None => Settings::default(),
-        Some(v) => {
-            let name: String = v.extract().map_err(|_| {
-                PyTypeError::new_err("preset is a string, \"paper\" or \"default\"")
-            })?;
-            Settings::preset(&name).map_err(core_error)?
-        }
-    };
-    let defaults = serde_json::to_value(base).expect("settings serialise");
-    let serde_json::Value::Object(mut fields) = defaults else {
-        unreachable!("Settings serialises as an object")
-    };
+    let mut fields = serde_json::Map::new();
+    if let Some(v) = kwargs.map(|k| k.get_item("preset")).transpose()?.flatten() {
+        let name: String = v
+            .extract()
+            .map_err(|_| PyTypeError::new_err("preset is a string, \"paper\" or \"default\""))?;
+        fields.insert("preset".into(), serde_json::Value::String(name));
+    }
     let shapes = setting_shapes();
-    let mut agent_noise: Option<AgentNoise> = None;
     if let Some(kwargs) = kwargs {
         for (k, v) in kwargs.iter() {
             let name: String = k.extract()?;
             if name == "preset" || (matches!(name.as_str(), "cant_tell" | "gamma") && v.is_none()) {
-                // `cant_tell=None`, `gamma=None`: not given, fitted below.
+                // `cant_tell=None`, `gamma=None`: not given, fitted by `complete`.
                 continue;
             }
             let Some(like) = shapes.get(&name) else {
@@ -371,19 +361,15 @@ pub(crate) fn settings_from(
                             format!("invalid setting `agent_noise`: {e}"),
                         )
                     })?;
-                    agent_noise = Some(AgentNoise {
-                        noise,
-                        learn: false,
-                    });
                     serde_json::to_value(noise).expect("noise serialises")
                 }
                 "agent_noise" => {
                     let s: String = v.extract().map_err(|_| {
                         PyTypeError::new_err("agent_noise is a string MODEL, MODEL:PARAM or MODEL:learn, as in \"ridge-integrated:0.25\"")
                     })?;
-                    let spec: AgentNoise = s.parse().map_err(core_error)?;
-                    agent_noise = Some(spec);
-                    serde_json::to_value(spec.noise).expect("noise serialises")
+                    // Checked here for the error's class; `PartialSettings` reads the string.
+                    s.parse::<AgentNoise>().map_err(core_error)?;
+                    serde_json::Value::String(s)
                 }
                 "strategy" => {
                     let s: String = v.extract().map_err(|_| {
@@ -397,22 +383,18 @@ pub(crate) fn settings_from(
             fields.insert(name, value);
         }
     }
-    let mut settings: Settings = serde_json::from_value(serde_json::Value::Object(fields))
+    let given: PartialSettings = serde_json::from_value(serde_json::Value::Object(fields))
         .map_err(|e| value_error(format!("invalid settings: {e}")))?;
-    if let Some(spec) = agent_noise
-        && spec.learn
-    {
-        // As on the command line: `MODEL:learn` learns the parameter (an explicit prior range kept).
-        settings.set_agent_noise(spec);
+    // As on the command line: the preset's values for what is not given, then fitted
+    // (`cant_tell` to the teacher, `gamma` to the horizon) and validated.
+    let settings = given.complete(teacher_abstains).map_err(core_error)?;
+    if let (Some(text), Some(kwargs)) = (given.discount_warning(&settings), kwargs) {
+        // A `UserWarning`, as the command line warns on its standard error.
+        let py = kwargs.py();
+        let message = std::ffi::CString::new(text).map_err(|e| value_error(e.to_string()))?;
+        let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+        PyErr::warn(py, category.as_any(), &message, 1)?;
     }
-    if !given("gamma") && base != Settings::PAPER {
-        settings.fit_default_gamma();
-    }
-    if !given("cant_tell") {
-        // As on the command line (a given `cant_tell` is checked instead).
-        settings.fit_default_cant_tell(teacher_abstains);
-    }
-    settings.validate().map_err(core_error)?;
     check_horizon("horizon", settings.horizon)?;
     Ok(settings)
 }

@@ -8,7 +8,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use ibps::{Settings, Verdict};
+use ibps::{Settings, ValidSettings, Verdict};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -227,7 +227,7 @@ impl Learner {
     fn build(
         py: Python<'_>,
         mdp: &Mdp,
-        settings: Settings,
+        settings: ValidSettings,
         seed: u64,
         demos: Vec<Demo>,
     ) -> PyResult<Learner> {

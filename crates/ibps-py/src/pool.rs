@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use ibps::Settings;
+use ibps::ValidSettings;
 use ibps::pool::{Media, PoolDemo};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -339,7 +339,7 @@ impl PoolState {
     pub(crate) fn build(
         py: Python<'_>,
         pool: &Pool,
-        settings: Settings,
+        settings: ValidSettings,
         seed: u64,
         history: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PoolState> {

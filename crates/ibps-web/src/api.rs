@@ -14,7 +14,7 @@ use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use ibps::posterior::UpdateReport;
-use ibps::{Settings, Verdict};
+use ibps::{PartialSettings, Settings, Verdict};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -163,8 +163,9 @@ pub struct CreateSession {
     /// made for people), or those of the preset named by `"preset"` (`"paper"`: the paper's
     /// settings exactly, or `"default"`). `agent_noise` may also be written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
     /// competence).
-    #[serde(default, deserialize_with = "settings_with_noise_string")]
-    pub settings: Settings,
+    /// They are completed when the session is created ([`PartialSettings::complete`]).
+    #[serde(default)]
+    pub settings: PartialSettings,
     /// The learner's seed, a number or a decimal string from 0 to 2^64 - 1 (default: drawn from
     /// the operating system, and returned, as a string: JavaScript's numbers are exact only below
     /// 2^53).
@@ -231,71 +232,6 @@ pub struct BestView {
     /// The reaching robot's poses and camera images, when the server rendered it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub frames: Option<Vec<crate::world::Frame>>,
-}
-
-/// [`Settings`] whose `agent_noise` may be a command-line string (`"ridge-integrated:learn"`).
-fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
-    d: D,
-) -> Result<Settings, D::Error> {
-    use serde::de::Error as _;
-    let mut v = serde_json::Value::deserialize(d)?;
-    // A new session's missing settings take the learner's defaults ([`Settings::DEFAULT`]); a
-    // stored session is read with the fields' serde defaults (the paper's values) instead.
-    let mut given_cant_tell = false;
-    let mut fit_gamma = false;
-    if let Some(obj) = v.as_object_mut() {
-        given_cant_tell = obj.contains_key("cant_tell");
-        let preset = match obj.remove("preset") {
-            None => Settings::DEFAULT,
-            Some(serde_json::Value::String(name)) => {
-                Settings::preset(&name).map_err(|e| D::Error::custom(format!("preset: {e}")))?
-            }
-            Some(other) => {
-                return Err(D::Error::custom(format!(
-                    "preset: a name (paper or default), not {other}"
-                )));
-            }
-        };
-        fit_gamma = !obj.contains_key("gamma") && preset != Settings::PAPER;
-        if let Ok(serde_json::Value::Object(base)) = serde_json::to_value(preset) {
-            for (k, x) in base {
-                obj.entry(k).or_insert(x);
-            }
-        }
-    }
-    let fit = |mut s: Settings| {
-        if !given_cant_tell {
-            s.fit_default_cant_tell(true);
-        }
-        if fit_gamma {
-            s.fit_default_gamma();
-        }
-        s
-    };
-    let spec = match v.get("agent_noise") {
-        Some(serde_json::Value::String(s)) => Some(
-            s.parse::<ibps::AgentNoise>()
-                .map_err(|e| D::Error::custom(format!("agent_noise = \"{s}\": {e}")))?,
-        ),
-        _ => None,
-    };
-    if let (Some(spec), Some(obj)) = (spec, v.as_object_mut()) {
-        obj.remove("agent_noise");
-        let learn_range = obj.contains_key("competence_prior");
-        let mut settings: Settings =
-            serde_path_to_error::deserialize(v).map_err(D::Error::custom)?;
-        settings.set_agent_noise(spec);
-        if learn_range && !spec.learn {
-            return Err(D::Error::custom(
-                "competence_prior is given but agent_noise does not learn (write MODEL:learn)",
-            ));
-        }
-        return Ok(fit(settings));
-    }
-    // The field's name stays in the message (`gamma: invalid type ...`).
-    serde_path_to_error::deserialize(v)
-        .map(fit)
-        .map_err(D::Error::custom)
 }
 
 /// How reliable the robot believes the teacher is, in words, from the posterior of the
@@ -469,7 +405,7 @@ pub fn tabular_view(s: &mut Session, speculate: Option<&Speculator>) -> AppResul
         mdp_name: mdp.name().to_string(),
         warning: ibps::dimension_warning(mdp.dim(), learner.settings().particles),
         seed: s.row().seed.to_string(),
-        settings: *learner.settings(),
+        settings: learner.settings().into_inner(),
         n_states: mdp.n_states(),
         n_actions: mdp.n_actions(),
         action_names,
@@ -518,6 +454,12 @@ pub async fn create(
                 "`name` is longer than {MAX_NAME_CHARS} characters (Unicode scalar values)"
             )));
         }
+        // A person never says "can't tell" only by choice: a missing `cant_tell` keeps the
+        // preset's value (with a threshold model).
+        let settings = req
+            .settings
+            .complete(true)
+            .map_err(|e| AppError::Invalid(format!("settings: {e}")))?;
         let row = SessionRow {
             id: random_hex(8)?,
             secret: random_hex(16)?,
@@ -528,24 +470,20 @@ pub async fn create(
                 _ => u64::from_str_radix(&random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
-            settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,
+            settings: serde_json::to_string(&settings).map_err(AppError::internal)?,
         };
         let speculate = state.config().speculate;
         let registry = state.registry();
         let (id, secret) = (row.id.clone(), row.secret.clone());
         let mut session = if req.environment.is_pool() {
-            Session::create_pool(
-                row,
-                req.environment,
-                req.settings,
-                &state.limits(),
-                |bytes| registry.check_size(bytes),
-            )?
+            Session::create_pool(row, req.environment, settings, &state.limits(), |bytes| {
+                registry.check_size(bytes)
+            })?
         } else {
             Session::create(
                 row,
                 req.environment,
-                req.settings,
+                settings,
                 &state.limits(),
                 |settings, mdp| {
                     registry.check_size(crate::limits::estimate_bytes(settings, mdp, 0, speculate))

@@ -2,7 +2,7 @@
 //! settings ([`Limits`]), the memory budget ([`Budget`]) and the estimate it is checked against
 //! ([`estimate_bytes`]).
 
-use ibps::{Mdp, Settings};
+use ibps::{Mdp, Settings, ValidSettings};
 
 use crate::error::{AppError, AppResult};
 
@@ -52,7 +52,7 @@ impl Limits {
     ///
     /// # Errors
     /// [`AppError::Invalid`] naming the first setting out of range.
-    pub fn check(&self, settings: &Settings, mdp: &Mdp) -> AppResult<()> {
+    pub fn check(&self, settings: &ValidSettings, mdp: &Mdp) -> AppResult<()> {
         self.check_learner(settings)?;
         let over = |name: &str, got: usize, max: usize| {
             Err(AppError::Invalid(format!(
@@ -77,7 +77,7 @@ impl Limits {
     /// # Errors
     /// [`AppError::Invalid`] naming the first setting out of range, or the pool's size when its
     /// argmaxes would take more than [`Limits::max_pool_work`].
-    pub fn check_pool(&self, settings: &Settings, n: usize, dim: usize) -> AppResult<()> {
+    pub fn check_pool(&self, settings: &ValidSettings, n: usize, dim: usize) -> AppResult<()> {
         self.check_learner(settings)?;
         let work = settings
             .restarts
@@ -94,10 +94,7 @@ impl Limits {
     }
 
     /// The checks of the learner's own settings, common to models and pools.
-    fn check_learner(&self, settings: &Settings) -> AppResult<()> {
-        settings
-            .validate()
-            .map_err(|e| AppError::Invalid(e.to_string()))?;
+    fn check_learner(&self, settings: &ValidSettings) -> AppResult<()> {
         let over = |name: &str, got: usize, max: usize| {
             Err(AppError::Invalid(format!(
                 "setting `{name}` is {got}, above this server's limit of {max}"

@@ -110,7 +110,7 @@ pub fn pool_view(s: &mut Session) -> AppResult<PoolView> {
         environment: s.spec().kind(),
         warning: ibps::dimension_warning(pool.dim(), learner.settings().particles),
         seed: s.row().seed.to_string(),
-        settings: *learner.settings(),
+        settings: learner.settings().into_inner(),
         n_candidates: pool.len(),
         dim: pool.dim(),
         feature_names,

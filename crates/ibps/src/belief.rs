@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::expert::Verdict;
-use crate::learner::{Settings, check_memory};
+use crate::learner::{IntoValidSettings, check_memory};
 use crate::mdp::MAX_FEATURE;
 use crate::posterior::{Diffs, Posterior, UpdateReport};
 use crate::rng::{role, stream};
@@ -55,10 +55,10 @@ impl Belief {
     ///
     /// # Errors
     /// [`Error::Config`] for invalid settings or a particle cloud too large for memory.
-    pub fn new(dim: usize, settings: &Settings, seed: u64) -> Result<Belief> {
-        settings.validate()?;
+    pub fn new(dim: usize, settings: impl IntoValidSettings, seed: u64) -> Result<Belief> {
+        let settings = settings.into_valid()?;
         check_memory(dim, settings.particles)?;
-        let posterior = Posterior::prior(
+        let posterior = Posterior::prior_valid(
             dim,
             settings.posterior(),
             settings.agent_noise,

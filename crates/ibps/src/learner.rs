@@ -13,310 +13,22 @@
 
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
 pub use crate::belief::{Archive, Belief, Judgment};
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
 use crate::mdp::{
     Behaviour, Environment, MAX_FEATURE, Mdp, Policy, expected_features, policy_iteration,
 };
-use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{
-    DEFAULT_MOVES, Diffs, Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler, UpdateReport,
-};
+use crate::posterior::{Diffs, Posterior, UpdateReport};
 use crate::rng::{Rng64, role, stream};
-use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
+use crate::select::{Selection, select_avoiding};
 
 mod choice;
+mod settings;
 pub use choice::run_simulated_choosing;
-
-/// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
-/// teaching (the teach study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's
-/// grid-world study with `M_A = 1/4`, the preset `paper`.
-///
-/// Read from a document (a results header, a stored web session, a pickled learner), a missing
-/// field that is not always written (`cant_tell`, `no_dead_ends`, `rejuvenation`, `moves`) means
-/// the paper's value, what files written before those fields existed used. Front ends that read
-/// partial settings from a person (sweep files, the robot API, Python keywords) first fill the
-/// missing fields from the preset ([`Settings::preset`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Settings {
-    /// The agent's model of the expert's noise (`M_A` for `ridge-integrated`).
-    pub agent_noise: Noise,
-    /// How the next policy is chosen (the paper's EUS by default).
-    pub strategy: Strategy,
-    /// Particles `n`.
-    pub particles: usize,
-    /// Rejuvenate when ESS < n / ess_ratio.
-    pub ess_ratio: f64,
-    /// MCMC thinning.
-    pub thin: usize,
-    /// Smallest MCMC proposal radius.
-    pub d_min: f64,
-    /// Largest MCMC proposal radius.
-    pub d_max: f64,
-    /// Parallel MCMC chains.
-    pub chains: usize,
-    /// Whether to rejuvenate at all.
-    pub rejuvenate: bool,
-    /// `Some([lo, hi])`: the agent's noise parameter (`M_A`) is unknown, log-uniform on
-    /// `[lo, hi]`, and learnt with `w` (`MODEL:learn` on the command line sets
-    /// [`DEFAULT_COMPETENCE_PRIOR`]); `None`: it is `agent_noise`'s.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub competence_prior: Option<[f64; 2]>,
-    /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
-    /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
-    /// 0 (the paper's): "can't tell" answers are recorded but carry no information; the default
-    /// is 1/2 ([`Settings::DEFAULT`]). Absent from a file means 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub cant_tell: f64,
-    /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
-    /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
-    #[serde(skip_serializing_if = "Sampler::is_scalar")]
-    pub sampler: Sampler,
-    /// The Metropolis proposal: `paper` (the radius `d ~ U[d_min, d_max]`, the default) or
-    /// `adaptive` (the radius scaled by a factor tuned per chain towards an acceptance rate of
-    /// 0.234 before sampling; docs/algorithm.md §3).
-    #[serde(skip_serializing_if = "Proposal::is_paper")]
-    pub proposal: Proposal,
-    /// How the particles are renewed: `paper` (one Metropolis chain of `thin * n` steps) or
-    /// `resample-move` (resampling, then `moves` elliptical slice moves per particle;
-    /// docs/algorithm.md §3). A file without the field means `paper`.
-    #[serde(
-        default = "Rejuvenation::paper",
-        skip_serializing_if = "Rejuvenation::is_paper"
-    )]
-    pub rejuvenation: Rejuvenation,
-    /// Moves per particle of `resample-move`.
-    #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
-    pub moves: usize,
-    /// Restarts `R` of query iteration.
-    pub restarts: usize,
-    /// Policy Iteration solves per restart, at most.
-    pub k_max: usize,
-    /// Trajectories `m` that score a candidate.
-    pub samples: usize,
-    /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
-    /// so far, nor one already judged "can't tell" against it; the best-scoring different one
-    /// is shown instead. On by default ([`Settings::DEFAULT`]); off in the paper's selection, and
-    /// absent from a file means off.
-    #[serde(default, skip_serializing_if = "is_false")]
-    pub no_dead_ends: bool,
-    /// Demonstration horizon `H`.
-    pub horizon: usize,
-    /// Discount `gamma`.
-    pub gamma: f64,
-    /// L1-normalise trajectory features.
-    pub normalize: bool,
-}
-
-fn default_moves() -> usize {
-    DEFAULT_MOVES
-}
-
-fn is_default_moves(m: &usize) -> bool {
-    *m == DEFAULT_MOVES
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        Settings::DEFAULT
-    }
-}
-
-impl Settings {
-    /// The paper's grid-world settings exactly (the preset `paper`), composed of the parts' own
-    /// defaults: [`PosteriorConfig::DEFAULT`] and [`SelectOptions::DEFAULT`] (each part owns its
-    /// parameters and their defaults; `Settings` points down at them), with the paper's
-    /// Metropolis chain: 10,000 particles, thin 500, `R = 50` restarts, "can't tell"
-    /// uninformative, the paper's selection.
-    pub const PAPER: Settings = {
-        let p = PosteriorConfig::DEFAULT;
-        let s = SelectOptions::DEFAULT;
-        Settings {
-            agent_noise: Noise::DEFAULT,
-            strategy: Strategy::Eus,
-            particles: p.particles,
-            ess_ratio: p.ess_ratio,
-            thin: p.thin,
-            d_min: p.d_min,
-            d_max: p.d_max,
-            chains: p.chains,
-            rejuvenate: p.rejuvenate,
-            competence_prior: p.competence_prior,
-            cant_tell: 0.0,
-            sampler: p.sampler,
-            proposal: p.proposal,
-            rejuvenation: Rejuvenation::Paper,
-            moves: p.moves,
-            restarts: s.restarts,
-            k_max: s.k_max,
-            samples: s.samples,
-            no_dead_ends: false,
-            horizon: s.horizon,
-            gamma: s.gamma,
-            normalize: s.normalize,
-        }
-    };
-
-    /// The defaults, made for a person teaching (the preset `default`; the teach study of
-    /// docs/teach.md chose them): the paper's settings with 1,000 particles renewed by
-    /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
-    /// demonstrations are close (`cant_tell = 1/2`), no dead ends (docs/algorithm.md §5) and the
-    /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9933 for 300 steps). A
-    /// selection then takes tens of milliseconds on the grid world, where the paper's takes
-    /// seconds. The command line's flags, sweep files, the web API's settings and Python's
-    /// keywords are views of it.
-    pub const DEFAULT: Settings = Settings {
-        particles: 1000,
-        thin: 50,
-        restarts: 20,
-        cant_tell: 0.5,
-        rejuvenation: Rejuvenation::ResampleMove,
-        no_dead_ends: true,
-        // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
-        gamma: 1.0 - 2.0 / 300.0,
-        ..Settings::PAPER
-    };
-
-    /// [`Settings::PAPER`].
-    pub fn paper() -> Settings {
-        Settings::PAPER
-    }
-
-    /// A named preset: `paper` ([`Settings::PAPER`]) or `default` ([`Settings::DEFAULT`]).
-    ///
-    /// # Errors
-    /// [`Error::Config`] for another name.
-    pub fn preset(name: &str) -> Result<Settings> {
-        match name.trim() {
-            "paper" => Ok(Settings::PAPER),
-            "default" => Ok(Settings::DEFAULT),
-            other => Err(Error::Config {
-                name: "preset",
-                message: format!("unknown preset `{other}`; expected paper or default"),
-            }),
-        }
-    }
-
-    /// Fits the default "can't tell" to the teacher, for front ends to call when `cant_tell` was
-    /// not given: it is 0 when the agent's noise model has no threshold (the three-answer model
-    /// needs one, so choosing, say, `logistic` does not trip over the default's 1/2), and when
-    /// the teacher never says "can't tell" (`teacher_abstains = false`: the paper's simulated
-    /// expert), whose answers the three-answer model would misread: a "better" from a teacher
-    /// who could have abstained says more than one from a teacher who must guess. A person, or a
-    /// simulated teacher that abstains, keeps the preset's value.
-    pub fn fit_default_cant_tell(&mut self, teacher_abstains: bool) {
-        if !self.agent_noise.has_threshold() || !teacher_abstains {
-            self.cant_tell = 0.0;
-        }
-    }
-
-    /// Fits the default discount to the horizon, for front ends to call when `gamma` was not given
-    /// and the settings start from the default preset (not the paper's): `gamma = max(0.95,
-    /// 1 - 2/H)`, so that what a demonstration reaches late still counts (0.967 for the grid's
-    /// 60 steps, 0.99 for 200). With the paper's fixed 0.95, a goal reached after 100 steps
-    /// weighs 0.6% of one reached at once, and a teacher who only rewards reaching it teaches
-    /// little (docs/python.md, the gymnasium table).
-    pub fn fit_default_gamma(&mut self) {
-        let from_horizon = 1.0 - 2.0 / self.horizon.max(1) as f64;
-        self.gamma = Settings::PAPER.gamma.max(from_horizon);
-    }
-
-    /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
-    /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
-    /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human
-    /// expert is read with `M = 1/2`; a simulated study gives its expert `M_E = 1/2` too and makes
-    /// 5 runs.
-    pub fn reaching() -> Settings {
-        Settings {
-            agent_noise: Noise::RidgeIntegrated(0.5),
-            particles: 50_000,
-            rejuvenate: false,
-            restarts: 50,
-            gamma: 0.95,
-            horizon: 80,
-            ..Settings::PAPER
-        }
-    }
-
-    /// The posterior's part.
-    pub fn posterior(&self) -> PosteriorConfig {
-        PosteriorConfig {
-            particles: self.particles,
-            ess_ratio: self.ess_ratio,
-            thin: self.thin,
-            d_min: self.d_min,
-            d_max: self.d_max,
-            chains: self.chains,
-            rejuvenate: self.rejuvenate,
-            competence_prior: self.competence_prior,
-            cant_tell: self.cant_tell,
-            sampler: self.sampler,
-            proposal: self.proposal,
-            rejuvenation: self.rejuvenation,
-            moves: self.moves,
-        }
-    }
-
-    /// The agent's noise model as written on the command line (`MODEL:learn` when learnt).
-    pub fn agent_noise_spec(&self) -> AgentNoise {
-        AgentNoise {
-            noise: self.agent_noise,
-            learn: self.competence_prior.is_some(),
-        }
-    }
-
-    /// Sets the agent's noise model from its command-line form: `MODEL:learn` learns the
-    /// parameter under [`DEFAULT_COMPETENCE_PRIOR`] (an existing prior range is kept).
-    pub fn set_agent_noise(&mut self, spec: AgentNoise) {
-        self.agent_noise = spec.noise;
-        self.competence_prior = if spec.learn {
-            Some(self.competence_prior.unwrap_or(DEFAULT_COMPETENCE_PRIOR))
-        } else {
-            None
-        };
-    }
-
-    /// The selection's part.
-    pub fn select(&self) -> SelectOptions {
-        SelectOptions {
-            restarts: self.restarts,
-            k_max: self.k_max,
-            samples: self.samples,
-            horizon: self.horizon,
-            gamma: self.gamma,
-            normalize: self.normalize,
-        }
-    }
-
-    /// Checks every setting.
-    ///
-    /// # Errors
-    /// [`Error::Config`] naming the first bad one.
-    pub fn validate(&self) -> Result<()> {
-        self.agent_noise.checked()?;
-        self.posterior().validate()?;
-        if self.competence_prior.is_some() && self.agent_noise.param().is_none() {
-            return Err(Error::Config {
-                name: "competence_prior",
-                message: format!("`{}` has no parameter to learn", self.agent_noise.name()),
-            });
-        }
-        if self.cant_tell > 0.0 && !self.agent_noise.has_threshold() {
-            return Err(Error::Config {
-                name: "cant_tell",
-                message: format!(
-                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
-                    self.agent_noise.name()
-                ),
-            });
-        }
-        self.select().validate()
-    }
-}
+pub use settings::{
+    GivenNoise, IntoValidSettings, PartialSettings, Settings, ValidSettings, discount_warning,
+};
 
 /// The most particle coordinates (`particles x D`) a learner holds: 10^8 numbers, 800 MB, held
 /// about twice (the particles and the selection's column copy).
@@ -372,19 +84,11 @@ fn particles_for(dim: usize) -> String {
     }
 }
 
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
-fn is_false(x: &bool) -> bool {
-    !*x
-}
-
 /// The IBPS learner for one tabular model.
 #[derive(Debug, Clone)]
 pub struct Learner {
     mdp: Mdp,
-    settings: Settings,
+    settings: ValidSettings,
     belief: Belief,
     /// With [`Settings::no_dead_ends`]: for each demonstration, the `u_bar` of the policy the
     /// learner asked for (`None` for the first, a random walk).
@@ -402,9 +106,10 @@ impl Learner {
     ///
     /// # Errors
     /// [`Error::Config`] for invalid settings.
-    pub fn new(mdp: Mdp, settings: Settings, seed: u64) -> Result<Self> {
+    pub fn new(mdp: Mdp, settings: impl IntoValidSettings, seed: u64) -> Result<Self> {
+        let settings = settings.into_valid()?;
         let belief =
-            Belief::new(mdp.dim(), &settings, seed)?.with_max_feature(if settings.normalize {
+            Belief::new(mdp.dim(), settings, seed)?.with_max_feature(if settings.normalize {
                 MAX_FEATURE
             } else {
                 MAX_FEATURE * (settings.horizon as f64 + 1.0)
@@ -424,7 +129,7 @@ impl Learner {
         &self.mdp
     }
     /// The settings.
-    pub fn settings(&self) -> &Settings {
+    pub fn settings(&self) -> &ValidSettings {
         &self.settings
     }
     /// The seed.
@@ -599,7 +304,7 @@ impl Learner {
     /// Errors of [`Learner::new`] and [`Learner::tell`].
     pub fn replay(
         mdp: Mdp,
-        settings: Settings,
+        settings: impl IntoValidSettings,
         seed: u64,
         demos: &[(Vec<f64>, Option<Verdict>)],
     ) -> Result<Self> {

@@ -281,6 +281,49 @@ fn the_binarys_default_settings_are_the_engines() {
 }
 
 #[test]
+fn a_short_discount_given_on_the_command_line_is_warned_of_and_the_papers_is_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = std::cell::Cell::new(0);
+    let run = |extra: &[&str]| {
+        runs.set(runs.get() + 1);
+        let out = format!("out{}.jsonl", runs.get());
+        // 300 steps, the default horizon; few particles and restarts for speed.
+        let mut args = vec![
+            "run",
+            "--interactions",
+            "1",
+            "-q",
+            "--out",
+            &out,
+            "--particles",
+            "100",
+            "--restarts",
+            "2",
+            "--samples",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        let o = ibps(dir.path(), &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let short = run(&["--gamma", "0.95"]);
+    assert!(
+        short.contains("warning: gamma = 0.95 weighs step 150 of a 300-step demonstration"),
+        "{short}"
+    );
+    assert!(short.contains("leave gamma out"), "{short}");
+    for quiet in [
+        &[][..],
+        &["--preset", "paper", "--gamma", "0.95"][..],
+        &["--gamma", "0.999"][..],
+    ] {
+        let err = run(quiet);
+        assert!(!err.contains("gamma ="), "{quiet:?}: {err}");
+    }
+}
+
+#[test]
 fn run_with_choose_writes_one_row_per_demonstration_judged_and_records_the_choice() {
     let dir = tempfile::tempdir().unwrap();
     let run = |choose: &str, out: &str| {

@@ -15,7 +15,7 @@ use ibps::belief::Belief;
 use ibps::mdp::Layout;
 use ibps::pool::PoolLearner;
 use ibps::posterior::UpdateReport;
-use ibps::{Learner, Mdp, Settings, Verdict};
+use ibps::{IntoValidSettings, Learner, Mdp, Settings, ValidSettings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
@@ -105,7 +105,12 @@ pub struct Session {
     fault: Option<Fault>,
 }
 
-fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
+fn replay(
+    row: &SessionRow,
+    mdp: Mdp,
+    settings: ValidSettings,
+    demos: &[DemoRow],
+) -> AppResult<Learner> {
     let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
         .iter()
         .map(|d| (d.features.clone(), d.verdict))
@@ -127,10 +132,13 @@ impl Session {
     pub fn create(
         row: SessionRow,
         spec: EnvironmentSpec,
-        settings: Settings,
+        settings: impl IntoValidSettings,
         limits: &Limits,
         fits: impl FnOnce(&Settings, &Mdp) -> AppResult<()>,
     ) -> AppResult<Self> {
+        let settings = settings
+            .into_valid()
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
         let world = crate::world::build(&spec, row.seed)?;
         limits.check(&settings, world.model())?;
         fits(&settings, world.model())?;
@@ -160,10 +168,9 @@ impl Session {
     /// # Errors
     /// [`AppError::Internal`] naming what cannot be read.
     pub fn check_settings(id: &str, settings: &str) -> AppResult<()> {
-        let settings: Settings = serde_json::from_str(settings)
-            .map_err(|e| AppError::Internal(format!("session {id}: stored settings: {e}")))?;
-        settings
-            .validate()
+        // Reading `ValidSettings` validates them.
+        serde_json::from_str::<ValidSettings>(settings)
+            .map(drop)
             .map_err(|e| AppError::Internal(format!("session {id}: stored settings: {e}")))
     }
 
@@ -199,7 +206,7 @@ impl Session {
         let spec = crate::world::from_json(&std::mem::take(&mut row.environment)).map_err(|e| {
             AppError::Internal(format!("session {}: stored environment: {e}", row.id))
         })?;
-        let settings: Settings =
+        let settings: ValidSettings =
             serde_json::from_str(&row.settings).map_err(|e| bad("settings", e))?;
         if let Some((i, d)) = demos.iter().enumerate().find(|(i, d)| d.step != *i) {
             return Err(AppError::Internal(format!(

@@ -4,8 +4,8 @@
 
 use std::time::Instant;
 
-use ibps::Settings;
 use ibps::pool::{PoolDemo, PoolLearner};
+use ibps::{IntoValidSettings, ValidSettings};
 
 use super::{Engine, EnvironmentSpec, Limits, Posted, Session};
 use crate::error::{AppError, AppResult};
@@ -16,7 +16,7 @@ use crate::store::{DemoRow, SessionRow};
 pub(super) fn pool_replay(
     row: &SessionRow,
     pool: ibps::Pool,
-    settings: Settings,
+    settings: ValidSettings,
     demos: &[DemoRow],
 ) -> AppResult<PoolLearner> {
     let history: Vec<PoolDemo> = demos
@@ -68,10 +68,13 @@ impl Session {
     pub fn create_pool(
         row: SessionRow,
         spec: EnvironmentSpec,
-        settings: Settings,
+        settings: impl IntoValidSettings,
         limits: &Limits,
         fits: impl FnOnce(usize) -> AppResult<()>,
     ) -> AppResult<Self> {
+        let settings = settings
+            .into_valid()
+            .map_err(|e| AppError::Invalid(e.to_string()))?;
         // The limits and the budget first, from the document's size: a pool refused for its size
         // is never built.
         if let EnvironmentSpec::Pool { pool } = &spec {

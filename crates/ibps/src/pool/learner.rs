@@ -10,7 +10,7 @@ use super::{Media, Pool};
 use crate::belief::Belief;
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Shown, Verdict};
-use crate::learner::Settings;
+use crate::learner::{IntoValidSettings, ValidSettings};
 use crate::metrics::{InteractionRecord, Judged};
 use crate::posterior::{Posterior, UpdateReport};
 use crate::rng::{Rng64, role, stream};
@@ -45,7 +45,7 @@ pub struct PoolDemo {
 #[derive(Debug, Clone)]
 pub struct PoolLearner {
     pool: Pool,
-    settings: Settings,
+    settings: ValidSettings,
     belief: Belief,
     shown: Vec<Option<usize>>,
 }
@@ -56,8 +56,9 @@ impl PoolLearner {
     ///
     /// # Errors
     /// [`Error::Config`] for invalid settings or a particle cloud too large for memory.
-    pub fn new(pool: Pool, settings: Settings, seed: u64) -> Result<PoolLearner> {
-        let belief = Belief::new(pool.dim(), &settings, seed)?;
+    pub fn new(pool: Pool, settings: impl IntoValidSettings, seed: u64) -> Result<PoolLearner> {
+        let settings = settings.into_valid()?;
+        let belief = Belief::new(pool.dim(), settings, seed)?;
         Ok(PoolLearner {
             pool,
             settings,
@@ -71,7 +72,7 @@ impl PoolLearner {
         &self.pool
     }
     /// The settings.
-    pub fn settings(&self) -> &Settings {
+    pub fn settings(&self) -> &ValidSettings {
         &self.settings
     }
     /// The seed.
@@ -242,7 +243,7 @@ impl PoolLearner {
     /// recorded ones.
     pub fn replay(
         pool: Pool,
-        settings: Settings,
+        settings: impl IntoValidSettings,
         seed: u64,
         history: &[PoolDemo],
     ) -> Result<PoolLearner> {

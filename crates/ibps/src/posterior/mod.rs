@@ -270,6 +270,32 @@ impl PosteriorConfig {
         moves: DEFAULT_MOVES,
     };
 
+    /// Checks every field and that the noise model the answers are read with fits them: a
+    /// parameter to learn when `competence_prior` is set, a threshold when `cant_tell > 0`.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first field out of range.
+    pub fn validate_with(&self, noise: Noise) -> Result<()> {
+        self.validate()?;
+        noise.checked()?;
+        if self.competence_prior.is_some() && noise.param().is_none() {
+            return Err(Error::Config {
+                name: "competence_prior",
+                message: format!("`{}` has no parameter to learn", noise.name()),
+            });
+        }
+        if self.cant_tell > 0.0 && !noise.has_threshold() {
+            return Err(Error::Config {
+                name: "cant_tell",
+                message: format!(
+                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
+                    noise.name()
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Checks every field.
     ///
     /// # Errors
@@ -465,23 +491,18 @@ impl Posterior {
         noise: Noise,
         rng: &mut R,
     ) -> Result<Self> {
-        config.validate()?;
-        noise.checked()?;
-        if config.competence_prior.is_some() && noise.param().is_none() {
-            return Err(Error::Config {
-                name: "competence_prior",
-                message: format!("`{}` has no parameter to learn", noise.name()),
-            });
-        }
-        if config.cant_tell > 0.0 && !noise.has_threshold() {
-            return Err(Error::Config {
-                name: "cant_tell",
-                message: format!(
-                    "\"can't tell\" answers need a threshold model (ridge-integrated or ridge), not `{}`",
-                    noise.name()
-                ),
-            });
-        }
+        config.validate_with(noise)?;
+        Posterior::prior_valid(dim, config, noise, rng)
+    }
+
+    /// [`Posterior::prior`] for a configuration already checked with its noise model
+    /// ([`PosteriorConfig::validate_with`], as [`crate::ValidSettings`] are).
+    pub(crate) fn prior_valid<R: Rng + ?Sized>(
+        dim: usize,
+        config: PosteriorConfig,
+        noise: Noise,
+        rng: &mut R,
+    ) -> Result<Self> {
         if dim == 0 {
             return Err(Error::Config {
                 name: "dim",

@@ -33,7 +33,7 @@ fn circle_belief(seed: u64) -> Belief {
         cant_tell: 0.0,
         ..Settings::default()
     };
-    Belief::new(2, &settings, seed).unwrap()
+    Belief::new(2, settings, seed).unwrap()
 }
 
 /// The choice among the best so far `u_0` and two new demonstrations, told as its pairwise

@@ -1,0 +1,736 @@
+//! The settings of a learning session (docs/algorithm.md §6): [`Settings`], composed of the
+//! posterior's part ([`PosteriorConfig`]) and the selection's ([`SelectOptions`]), each of which
+//! owns its parameters and defaults; [`ValidSettings`], settings that passed
+//! [`Settings::validate`], which the constructors ([`crate::Learner::new`],
+//! [`crate::Belief::new`], [`crate::pool::PoolLearner::new`]) take, so the rules are checked once
+//! where settings enter; and [`PartialSettings`], settings a person gave in part (a sweep file's
+//! `[learner]` table, the robot API's `settings`, Python's keywords, the command line's flags),
+//! which [`PartialSettings::complete`] fills from a preset and fits, the one place every front
+//! end does that.
+
+use std::fmt;
+use std::ops::Deref;
+
+use serde::de::{self, Deserializer, MapAccess, Visitor};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
+use crate::posterior::{DEFAULT_MOVES, PosteriorConfig, Proposal, Rejuvenation, Sampler};
+use crate::select::{SelectOptions, Strategy};
+
+/// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
+/// teaching (the teach study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's
+/// grid-world study with `M_A = 1/4`, the preset `paper`.
+///
+/// Read from a document (a results header, a stored web session, a pickled learner), a missing
+/// field that is not always written (`cant_tell`, `no_dead_ends`, `rejuvenation`, `moves`) means
+/// the paper's value, what files written before those fields existed used. Front ends that read
+/// partial settings from a person (sweep files, the robot API, Python keywords) first fill the
+/// missing fields from the preset ([`Settings::preset`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// The agent's model of the expert's noise (`M_A` for `ridge-integrated`).
+    pub agent_noise: Noise,
+    /// How the next policy is chosen (the paper's EUS by default).
+    pub strategy: Strategy,
+    /// Particles `n`.
+    pub particles: usize,
+    /// Rejuvenate when ESS < n / ess_ratio.
+    pub ess_ratio: f64,
+    /// MCMC thinning.
+    pub thin: usize,
+    /// Smallest MCMC proposal radius.
+    pub d_min: f64,
+    /// Largest MCMC proposal radius.
+    pub d_max: f64,
+    /// Parallel MCMC chains.
+    pub chains: usize,
+    /// Whether to rejuvenate at all.
+    pub rejuvenate: bool,
+    /// `Some([lo, hi])`: the agent's noise parameter (`M_A`) is unknown, log-uniform on
+    /// `[lo, hi]`, and learnt with `w` (`MODEL:learn` on the command line sets
+    /// [`DEFAULT_COMPETENCE_PRIOR`]); `None`: it is `agent_noise`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub competence_prior: Option<[f64; 2]>,
+    /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
+    /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
+    /// 0 (the paper's): "can't tell" answers are recorded but carry no information; the default
+    /// is 1/2 ([`Settings::DEFAULT`]). Absent from a file means 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cant_tell: f64,
+    /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
+    /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
+    #[serde(skip_serializing_if = "Sampler::is_scalar")]
+    pub sampler: Sampler,
+    /// The Metropolis proposal: `paper` (the radius `d ~ U[d_min, d_max]`, the default) or
+    /// `adaptive` (the radius scaled by a factor tuned per chain towards an acceptance rate of
+    /// 0.234 before sampling; docs/algorithm.md §3).
+    #[serde(skip_serializing_if = "Proposal::is_paper")]
+    pub proposal: Proposal,
+    /// How the particles are renewed: `paper` (one Metropolis chain of `thin * n` steps) or
+    /// `resample-move` (resampling, then `moves` elliptical slice moves per particle;
+    /// docs/algorithm.md §3). A file without the field means `paper`.
+    #[serde(
+        default = "Rejuvenation::paper",
+        skip_serializing_if = "Rejuvenation::is_paper"
+    )]
+    pub rejuvenation: Rejuvenation,
+    /// Moves per particle of `resample-move`.
+    #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
+    pub moves: usize,
+    /// Restarts `R` of query iteration.
+    pub restarts: usize,
+    /// Policy Iteration solves per restart, at most.
+    pub k_max: usize,
+    /// Trajectories `m` that score a candidate.
+    pub samples: usize,
+    /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
+    /// so far, nor one already judged "can't tell" against it; the best-scoring different one
+    /// is shown instead. On by default ([`Settings::DEFAULT`]); off in the paper's selection, and
+    /// absent from a file means off.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub no_dead_ends: bool,
+    /// Demonstration horizon `H`.
+    pub horizon: usize,
+    /// Discount `gamma`.
+    pub gamma: f64,
+    /// L1-normalise trajectory features.
+    pub normalize: bool,
+}
+
+fn default_moves() -> usize {
+    DEFAULT_MOVES
+}
+
+fn is_default_moves(m: &usize) -> bool {
+    *m == DEFAULT_MOVES
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings::DEFAULT
+    }
+}
+
+impl Settings {
+    /// The paper's grid-world settings exactly (the preset `paper`), composed of the parts' own
+    /// defaults: [`PosteriorConfig::DEFAULT`] and [`SelectOptions::DEFAULT`] (each part owns its
+    /// parameters and their defaults; `Settings` points down at them), with the paper's
+    /// Metropolis chain: 10,000 particles, thin 500, `R = 50` restarts, "can't tell"
+    /// uninformative, the paper's selection.
+    pub const PAPER: Settings = {
+        let p = PosteriorConfig::DEFAULT;
+        let s = SelectOptions::DEFAULT;
+        Settings {
+            agent_noise: Noise::DEFAULT,
+            strategy: Strategy::Eus,
+            particles: p.particles,
+            ess_ratio: p.ess_ratio,
+            thin: p.thin,
+            d_min: p.d_min,
+            d_max: p.d_max,
+            chains: p.chains,
+            rejuvenate: p.rejuvenate,
+            competence_prior: p.competence_prior,
+            cant_tell: 0.0,
+            sampler: p.sampler,
+            proposal: p.proposal,
+            rejuvenation: Rejuvenation::Paper,
+            moves: p.moves,
+            restarts: s.restarts,
+            k_max: s.k_max,
+            samples: s.samples,
+            no_dead_ends: false,
+            horizon: s.horizon,
+            gamma: s.gamma,
+            normalize: s.normalize,
+        }
+    };
+
+    /// The defaults, made for a person teaching (the preset `default`; the teach study of
+    /// docs/teach.md chose them): the paper's settings with 1,000 particles renewed by
+    /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
+    /// demonstrations are close (`cant_tell = 1/2`), no dead ends (docs/algorithm.md §5) and the
+    /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9933 for 300 steps). A
+    /// selection then takes tens of milliseconds on the grid world, where the paper's takes
+    /// seconds. The command line's flags, sweep files, the web API's settings and Python's
+    /// keywords are views of it.
+    pub const DEFAULT: Settings = Settings {
+        particles: 1000,
+        thin: 50,
+        restarts: 20,
+        cant_tell: 0.5,
+        rejuvenation: Rejuvenation::ResampleMove,
+        no_dead_ends: true,
+        // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
+        gamma: 1.0 - 2.0 / 300.0,
+        ..Settings::PAPER
+    };
+
+    /// [`Settings::PAPER`].
+    pub fn paper() -> Settings {
+        Settings::PAPER
+    }
+
+    /// A named preset: `paper` ([`Settings::PAPER`]) or `default` ([`Settings::DEFAULT`]).
+    ///
+    /// # Errors
+    /// [`Error::Config`] for another name.
+    pub fn preset(name: &str) -> Result<Settings> {
+        match name.trim() {
+            "paper" => Ok(Settings::PAPER),
+            "default" => Ok(Settings::DEFAULT),
+            other => Err(Error::Config {
+                name: "preset",
+                message: format!("unknown preset `{other}`; expected paper or default"),
+            }),
+        }
+    }
+
+    /// Fits the default "can't tell" to the teacher, for front ends to call when `cant_tell` was
+    /// not given: it is 0 when the agent's noise model has no threshold (the three-answer model
+    /// needs one, so choosing, say, `logistic` does not trip over the default's 1/2), and when
+    /// the teacher never says "can't tell" (`teacher_abstains = false`: the paper's simulated
+    /// expert), whose answers the three-answer model would misread: a "better" from a teacher
+    /// who could have abstained says more than one from a teacher who must guess. A person, or a
+    /// simulated teacher that abstains, keeps the preset's value.
+    pub fn fit_default_cant_tell(&mut self, teacher_abstains: bool) {
+        if !self.agent_noise.has_threshold() || !teacher_abstains {
+            self.cant_tell = 0.0;
+        }
+    }
+
+    /// Fits the default discount to the horizon, for front ends to call when `gamma` was not given
+    /// and the settings start from the default preset (not the paper's): `gamma = max(0.95,
+    /// 1 - 2/H)`, so that what a demonstration reaches late still counts (0.967 for the grid's
+    /// 60 steps, 0.99 for 200). With the paper's fixed 0.95, a goal reached after 100 steps
+    /// weighs 0.6% of one reached at once, and a teacher who only rewards reaching it teaches
+    /// little (docs/python.md, the gymnasium table).
+    pub fn fit_default_gamma(&mut self) {
+        let from_horizon = 1.0 - 2.0 / self.horizon.max(1) as f64;
+        self.gamma = Settings::PAPER.gamma.max(from_horizon);
+    }
+
+    /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
+    /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
+    /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human
+    /// expert is read with `M = 1/2`; a simulated study gives its expert `M_E = 1/2` too and makes
+    /// 5 runs.
+    pub fn reaching() -> Settings {
+        Settings {
+            agent_noise: Noise::RidgeIntegrated(0.5),
+            particles: 50_000,
+            rejuvenate: false,
+            restarts: 50,
+            gamma: 0.95,
+            horizon: 80,
+            ..Settings::PAPER
+        }
+    }
+
+    /// The posterior's part.
+    pub fn posterior(&self) -> PosteriorConfig {
+        PosteriorConfig {
+            particles: self.particles,
+            ess_ratio: self.ess_ratio,
+            thin: self.thin,
+            d_min: self.d_min,
+            d_max: self.d_max,
+            chains: self.chains,
+            rejuvenate: self.rejuvenate,
+            competence_prior: self.competence_prior,
+            cant_tell: self.cant_tell,
+            sampler: self.sampler,
+            proposal: self.proposal,
+            rejuvenation: self.rejuvenation,
+            moves: self.moves,
+        }
+    }
+
+    /// The agent's noise model as written on the command line (`MODEL:learn` when learnt).
+    pub fn agent_noise_spec(&self) -> AgentNoise {
+        AgentNoise {
+            noise: self.agent_noise,
+            learn: self.competence_prior.is_some(),
+        }
+    }
+
+    /// Sets the agent's noise model from its command-line form: `MODEL:learn` learns the
+    /// parameter under [`DEFAULT_COMPETENCE_PRIOR`] (an existing prior range is kept).
+    pub fn set_agent_noise(&mut self, spec: AgentNoise) {
+        self.agent_noise = spec.noise;
+        self.competence_prior = if spec.learn {
+            Some(self.competence_prior.unwrap_or(DEFAULT_COMPETENCE_PRIOR))
+        } else {
+            None
+        };
+    }
+
+    /// The selection's part.
+    pub fn select(&self) -> SelectOptions {
+        SelectOptions {
+            restarts: self.restarts,
+            k_max: self.k_max,
+            samples: self.samples,
+            horizon: self.horizon,
+            gamma: self.gamma,
+            normalize: self.normalize,
+        }
+    }
+
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        self.posterior().validate_with(self.agent_noise)?;
+        self.select().validate()
+    }
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+fn is_false(x: &bool) -> bool {
+    !*x
+}
+
+/// [`Settings`] that passed [`Settings::validate`]. Constructors take it (or plain [`Settings`],
+/// which they validate, through [`IntoValidSettings`]), so settings are checked once, where they
+/// enter, and the parts built from them need not check again. It reads as [`Settings`]
+/// (`Deref`), serialises as them, and deserialising one validates it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct ValidSettings(Settings);
+
+impl ValidSettings {
+    /// The settings.
+    pub fn get(&self) -> &Settings {
+        &self.0
+    }
+
+    /// The settings, to change them (they must then be validated again).
+    pub fn into_inner(self) -> Settings {
+        self.0
+    }
+}
+
+impl Deref for ValidSettings {
+    type Target = Settings;
+
+    fn deref(&self) -> &Settings {
+        &self.0
+    }
+}
+
+impl PartialEq<Settings> for ValidSettings {
+    fn eq(&self, other: &Settings) -> bool {
+        self.0 == *other
+    }
+}
+
+impl Default for ValidSettings {
+    fn default() -> Self {
+        ValidSettings(Settings::DEFAULT)
+    }
+}
+
+impl Settings {
+    /// These settings, checked ([`Settings::validate`]).
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad setting.
+    pub fn validated(self) -> Result<ValidSettings> {
+        self.validate()?;
+        Ok(ValidSettings(self))
+    }
+}
+
+impl TryFrom<Settings> for ValidSettings {
+    type Error = Error;
+
+    fn try_from(s: Settings) -> Result<ValidSettings> {
+        s.validated()
+    }
+}
+
+impl<'de> Deserialize<'de> for ValidSettings {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<ValidSettings, D::Error> {
+        Settings::deserialize(d)?
+            .validated()
+            .map_err(de::Error::custom)
+    }
+}
+
+/// What the constructors take: [`ValidSettings`] as they are, or [`Settings`], which are
+/// validated first.
+pub trait IntoValidSettings {
+    /// The settings, validated.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad setting.
+    fn into_valid(self) -> Result<ValidSettings>;
+}
+
+impl IntoValidSettings for ValidSettings {
+    fn into_valid(self) -> Result<ValidSettings> {
+        Ok(self)
+    }
+}
+
+impl IntoValidSettings for Settings {
+    fn into_valid(self) -> Result<ValidSettings> {
+        self.validated()
+    }
+}
+
+impl IntoValidSettings for &Settings {
+    fn into_valid(self) -> Result<ValidSettings> {
+        self.validated()
+    }
+}
+
+impl IntoValidSettings for &ValidSettings {
+    fn into_valid(self) -> Result<ValidSettings> {
+        Ok(*self)
+    }
+}
+
+/// The agent's noise model as a person writes it: the command line's `"MODEL[:PARAM]"` or
+/// `"MODEL:learn"` ([`AgentNoise`]), or the serde form `{"model": ..., "param": ...}` of a
+/// results header ([`Noise`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GivenNoise {
+    /// The command line's form.
+    Spec(AgentNoise),
+    /// The serde form.
+    Model(Noise),
+}
+
+impl<'de> Deserialize<'de> for GivenNoise {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<GivenNoise, D::Error> {
+        struct Form;
+        impl<'de> Visitor<'de> for Form {
+            type Value = GivenNoise;
+
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str(
+                    "a noise model: a string MODEL, MODEL:PARAM or MODEL:learn (as in \
+                     \"ridge-integrated:0.25\"), or {\"model\": ..., \"param\": ...}",
+                )
+            }
+
+            fn visit_str<E: de::Error>(self, s: &str) -> std::result::Result<GivenNoise, E> {
+                s.parse::<AgentNoise>()
+                    .map(GivenNoise::Spec)
+                    .map_err(|e| E::custom(format!("\"{s}\": {e}")))
+            }
+
+            fn visit_map<A: MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> std::result::Result<GivenNoise, A::Error> {
+                Noise::deserialize(de::value::MapAccessDeserializer::new(map))
+                    .map(GivenNoise::Model)
+            }
+        }
+        d.deserialize_any(Form)
+    }
+}
+
+/// Settings a person gave in part, with the preset they start from: a sweep file's `[learner]`
+/// table, the robot API's `settings`, Python's keywords, the command line's flags. Every field is
+/// optional (absent or `null`: not given); unknown fields are refused. [`PartialSettings::complete`]
+/// makes them whole, the same way for every front end.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct PartialSettings {
+    /// The preset the missing fields come from: `paper` or `default` (the default).
+    pub preset: Option<String>,
+    pub agent_noise: Option<GivenNoise>,
+    pub strategy: Option<Strategy>,
+    pub particles: Option<usize>,
+    pub ess_ratio: Option<f64>,
+    pub thin: Option<usize>,
+    pub d_min: Option<f64>,
+    pub d_max: Option<f64>,
+    pub chains: Option<usize>,
+    pub rejuvenate: Option<bool>,
+    pub competence_prior: Option<[f64; 2]>,
+    pub cant_tell: Option<f64>,
+    pub sampler: Option<Sampler>,
+    pub proposal: Option<Proposal>,
+    pub rejuvenation: Option<Rejuvenation>,
+    pub moves: Option<usize>,
+    pub restarts: Option<usize>,
+    pub k_max: Option<usize>,
+    pub samples: Option<usize>,
+    pub no_dead_ends: Option<bool>,
+    pub horizon: Option<usize>,
+    pub gamma: Option<f64>,
+    pub normalize: Option<bool>,
+}
+
+impl PartialSettings {
+    /// The whole settings: the preset's, with every given field over them, then fitted and
+    /// validated. The fitting is the defaults' ([`Settings::fit_default_cant_tell`] when
+    /// `cant_tell` is not given, with `teacher_abstains` saying whether the teacher ever says
+    /// "can't tell"; [`Settings::fit_default_gamma`] when `gamma` is not given and the preset is
+    /// not the paper's). The noise parameter is learnt when `competence_prior` is given (a range,
+    /// whatever form `agent_noise` takes: a pickled or stored learner writes its learnt model
+    /// that way) or when `agent_noise` is `MODEL:learn` (under [`DEFAULT_COMPETENCE_PRIOR`] when
+    /// no range is given).
+    ///
+    /// # Errors
+    /// [`Error::Config`] for an unknown preset or a bad setting.
+    pub fn complete(&self, teacher_abstains: bool) -> Result<ValidSettings> {
+        let preset = match &self.preset {
+            None => Settings::DEFAULT,
+            Some(name) => Settings::preset(name)?,
+        };
+        let mut s = preset;
+        macro_rules! over {
+            ($($field:ident),*) => { $( if let Some(v) = self.$field { s.$field = v; } )* };
+        }
+        over!(
+            strategy,
+            particles,
+            ess_ratio,
+            thin,
+            d_min,
+            d_max,
+            chains,
+            rejuvenate,
+            cant_tell,
+            sampler,
+            proposal,
+            rejuvenation,
+            moves,
+            restarts,
+            k_max,
+            samples,
+            no_dead_ends,
+            horizon,
+            gamma,
+            normalize
+        );
+        if let Some(range) = self.competence_prior {
+            s.competence_prior = Some(range);
+        }
+        match self.agent_noise {
+            Some(GivenNoise::Spec(spec)) => {
+                s.agent_noise = spec.noise;
+                if spec.learn && s.competence_prior.is_none() {
+                    s.competence_prior = Some(DEFAULT_COMPETENCE_PRIOR);
+                }
+            }
+            Some(GivenNoise::Model(noise)) => s.agent_noise = noise,
+            None => {}
+        }
+        if self.cant_tell.is_none() {
+            s.fit_default_cant_tell(teacher_abstains);
+        }
+        if self.gamma.is_none() && preset != Settings::PAPER {
+            s.fit_default_gamma();
+        }
+        s.validated()
+    }
+}
+
+impl PartialSettings {
+    /// A warning for a discount given explicitly that makes the second half of a demonstration
+    /// count for little ([`discount_warning`]), unless the preset is the paper's (whose 0.95 is
+    /// reproduced on purpose); `None` otherwise, and always when `gamma` was left to be fitted.
+    pub fn discount_warning(&self, settings: &Settings) -> Option<String> {
+        let paper = self.preset.as_deref().map(str::trim) == Some("paper");
+        if self.gamma.is_none() || paper {
+            return None;
+        }
+        discount_warning(settings.gamma, settings.horizon)
+    }
+}
+
+/// Returns a warning when the discount `gamma` weighs the middle of an `horizon`-step
+/// demonstration at less than 1% of its first step and is below the default's fit to the horizon
+/// ([`Settings::fit_default_gamma`]); `None` otherwise. Under such a discount what a
+/// demonstration reaches late (a goal, a sparse reward) barely enters its features, and a teacher
+/// who judges by it teaches little: the gymnasium table of docs/python.md went wrong that way.
+pub fn discount_warning(gamma: f64, horizon: usize) -> Option<String> {
+    let mid = horizon / 2;
+    let weight = gamma.powi(i32::try_from(mid).unwrap_or(i32::MAX));
+    let mut fitted = Settings::DEFAULT;
+    fitted.horizon = horizon;
+    fitted.fit_default_gamma();
+    if mid == 0 || weight >= 0.01 || gamma >= fitted.gamma {
+        return None;
+    }
+    let percent = if weight * 100.0 < 0.01 {
+        "less than 0.01%".to_string()
+    } else {
+        format!("{:.2}%", weight * 100.0)
+    };
+    Some(format!(
+        "gamma = {gamma:?} weighs step {mid} of a {horizon}-step demonstration at {percent} of its \
+         first step, so what a demonstration reaches late (a goal, a sparse reward) barely counts \
+         and a teacher who judges by it teaches little; leave gamma out to fit it to the horizon \
+         ({:.4} here), or raise it",
+        fitted.gamma
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn given(json: &str) -> PartialSettings {
+        serde_json::from_str(json).unwrap()
+    }
+
+    #[test]
+    fn nothing_given_is_the_default_preset_fitted_to_the_teacher() {
+        let person = given("{}").complete(true).unwrap();
+        assert_eq!(person, Settings::DEFAULT);
+        // A teacher who never abstains: "can't tell" is uninformative.
+        let expert = given("{}").complete(false).unwrap();
+        assert_eq!(expert.cant_tell, 0.0);
+        assert_eq!(expert.particles, Settings::DEFAULT.particles);
+    }
+
+    #[test]
+    fn the_paper_preset_is_the_paper_exactly_and_fits_nothing() {
+        let paper = given(r#"{"preset": "paper"}"#).complete(true).unwrap();
+        assert_eq!(paper, Settings::PAPER);
+        // Not even the discount to a longer horizon.
+        let long = given(r#"{"preset": "paper", "horizon": 600}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(long.gamma, Settings::PAPER.gamma);
+        assert_eq!(long.horizon, 600);
+    }
+
+    #[test]
+    fn given_fields_override_and_are_not_fitted() {
+        let s = given(r#"{"particles": 77, "gamma": 0.9, "cant_tell": 0.25, "horizon": 40}"#)
+            .complete(false)
+            .unwrap();
+        assert_eq!((s.particles, s.gamma, s.cant_tell), (77, 0.9, 0.25));
+        // Without `gamma`, the default's discount follows the given horizon.
+        let fitted = given(r#"{"horizon": 200}"#).complete(true).unwrap();
+        assert!((fitted.gamma - 0.99).abs() < 1e-12);
+        // `null` is not given.
+        let null = given(r#"{"gamma": null, "cant_tell": null}"#)
+            .complete(false)
+            .unwrap();
+        assert_eq!(null.cant_tell, 0.0);
+        assert_eq!(null.gamma, Settings::DEFAULT.gamma);
+    }
+
+    #[test]
+    fn agent_noise_takes_both_forms_and_learn_brings_a_prior() {
+        let learn = given(r#"{"agent_noise": "ridge-integrated:learn"}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(learn.competence_prior, Some(DEFAULT_COMPETENCE_PRIOR));
+        let ranged =
+            given(r#"{"agent_noise": "ridge-integrated:learn", "competence_prior": [0.1, 1.0]}"#)
+                .complete(true)
+                .unwrap();
+        assert_eq!(ranged.competence_prior, Some([0.1, 1.0]));
+        // A range alone learns too (how a stored learner writes its learnt model).
+        let stored =
+            given(r#"{"agent_noise": "ridge-integrated:0.25", "competence_prior": [0.1, 1.0]}"#)
+                .complete(true)
+                .unwrap();
+        assert_eq!(stored.competence_prior, Some([0.1, 1.0]));
+        assert_eq!(stored.agent_noise, Noise::RidgeIntegrated(0.25));
+        let fixed = given(r#"{"agent_noise": "ridge:0.1"}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(fixed.competence_prior, None);
+        let model = given(r#"{"agent_noise": {"model": "logistic", "param": 0.5}}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(model.agent_noise, Noise::Logistic(0.5));
+        // A model without a threshold: the default's "can't tell" is fitted away.
+        assert_eq!(model.cant_tell, 0.0);
+    }
+
+    #[test]
+    fn contradictions_and_bad_values_are_refused_with_their_name() {
+        // A range with a noise model that has no parameter to learn.
+        let err = given(r#"{"agent_noise": "noiseless", "competence_prior": [0.1, 1.0]}"#)
+            .complete(false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("competence_prior"), "{err}");
+        let err = given(r#"{"particles": 0}"#)
+            .complete(true)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("particles"), "{err}");
+        let err = given(r#"{"preset": "fast"}"#)
+            .complete(true)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("preset"), "{err}");
+        let err = given(r#"{"cant_tell": 0.5, "agent_noise": "logistic:1"}"#)
+            .complete(true)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("cant_tell"), "{err}");
+        let unknown = serde_json::from_str::<PartialSettings>(r#"{"particle": 3}"#);
+        assert!(unknown.unwrap_err().to_string().contains("particle"));
+        let noise = serde_json::from_str::<PartialSettings>(r#"{"agent_noise": "ridge-ish"}"#);
+        assert!(noise.unwrap_err().to_string().contains("ridge-ish"));
+    }
+
+    #[test]
+    fn a_short_discount_given_explicitly_is_warned_of() {
+        // The gymnasium table's case: 0.95 over 300 steps weighs step 150 at 0.05%.
+        let short = given(r#"{"gamma": 0.95, "horizon": 300}"#);
+        let w = short
+            .discount_warning(&short.complete(true).unwrap())
+            .expect("a warning");
+        assert!(w.contains("step 150") && w.contains("0.9933"), "{w}");
+        // Not when fitted, not under the paper's preset, not for a short horizon or a long
+        // discount.
+        for quiet in [
+            r#"{"horizon": 300}"#,
+            r#"{"preset": "paper", "gamma": 0.95, "horizon": 300}"#,
+            r#"{"gamma": 0.95, "horizon": 60}"#,
+            r#"{"gamma": 0.999, "horizon": 300}"#,
+        ] {
+            let g = given(quiet);
+            assert_eq!(
+                g.discount_warning(&g.complete(true).unwrap()),
+                None,
+                "{quiet}"
+            );
+        }
+        assert_eq!(discount_warning(0.5, 1), None);
+        assert!(
+            discount_warning(0.5, 40)
+                .unwrap()
+                .contains("less than 0.01%")
+        );
+    }
+
+    #[test]
+    fn valid_settings_are_checked_when_made_and_when_read() {
+        let bad = Settings {
+            thin: 0,
+            ..Settings::DEFAULT
+        };
+        assert!(bad.validated().is_err());
+        let good = Settings::DEFAULT.validated().unwrap();
+        let text = serde_json::to_string(&good).unwrap();
+        assert_eq!(text, serde_json::to_string(&Settings::DEFAULT).unwrap());
+        assert_eq!(serde_json::from_str::<ValidSettings>(&text).unwrap(), good);
+        let bad_text = serde_json::to_string(&bad).unwrap();
+        assert!(serde_json::from_str::<ValidSettings>(&bad_text).is_err());
+    }
+}

@@ -22,7 +22,7 @@ use serde_json::json;
 use crate::auth::{SESSION_SECRET_HEADER, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::registry::Cell;
-use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
+use crate::session::{EnvironmentSpec, Next, Posted, PostedChoice, Recorded, Session, now_ms};
 use crate::speculate::Speculator;
 use crate::state::AppState;
 use crate::store::{DemoRow, SessionRow};
@@ -219,6 +219,37 @@ pub struct LastJudgment {
     pub step: usize,
     /// The verdict.
     pub verdict: Option<Verdict>,
+    /// The choice of the best it was shown for, when it was shown with others (undo removes the
+    /// whole choice).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub choice: Option<LastChoice>,
+}
+
+/// The choice of the best the last judged demonstration was shown for.
+#[derive(Debug, Clone, Serialize)]
+pub struct LastChoice {
+    /// The step of its first demonstration.
+    pub step: usize,
+    /// How many new demonstrations were shown together.
+    pub k: usize,
+    /// The choice.
+    #[serde(with = "crate::choice_json")]
+    pub choice: ibps::Choice,
+}
+
+impl LastJudgment {
+    /// The last judgment of a session whose last row is `d`.
+    pub fn of(d: &DemoRow) -> LastJudgment {
+        LastJudgment {
+            step: d.step,
+            verdict: d.verdict,
+            choice: d.choice.map(|m| LastChoice {
+                step: m.first,
+                k: m.k,
+                choice: m.choice,
+            }),
+        }
+    }
 }
 
 /// The best-so-far demonstration.
@@ -416,6 +447,17 @@ pub enum AnyNext {
     Pool(Box<crate::pool::PoolNext>),
 }
 
+/// What a session shows together for a choice of the best: demonstrations, or a pool's
+/// candidates.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum AnyNextSet {
+    /// The demonstrations of a tabular world.
+    Tabular(Box<crate::render::NextSet>),
+    /// The candidates of a pool.
+    Pool(Box<crate::pool::PoolNextSet>),
+}
+
 /// Builds the session's view, of a tabular world or of a pool ([`tabular_view`],
 /// [`crate::pool_api::pool_view`]).
 pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<AnyView> {
@@ -475,10 +517,7 @@ pub fn tabular_view(s: &mut Session, speculate: Option<&Speculator>) -> AppResul
         action_names,
         layout: s.layout(),
         step: s.step(),
-        last: s.demos().last().map(|d| LastJudgment {
-            step: d.step,
-            verdict: d.verdict,
-        }),
+        last: s.demos().last().map(LastJudgment::of),
         best: s.best().map(|d| BestView {
             step: d.step,
             states: d.states.clone(),
@@ -699,6 +738,97 @@ pub async fn post_demo(
     .await
 }
 
+/// `GET /api/sessions/{id}/choice?k=K`: the `K` new demonstrations (or a pool's candidates) to
+/// show together with the best so far for a choice of the best.
+pub async fn next_set(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> AppResult<Json<AnyNextSet>> {
+    let k = query_k(&q)?;
+    blocking(move || {
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        let set = if s.is_pool() {
+            AnyNextSet::Pool(Box::new(s.pool_pending_set(k)?.clone()))
+        } else {
+            AnyNextSet::Tabular(Box::new(s.pending_set(k)?.clone()))
+        };
+        Ok(Json(finite(set)?))
+    })
+    .await
+}
+
+/// The `k` of `?k=K`.
+fn query_k(q: &HashMap<String, String>) -> AppResult<usize> {
+    if let Some(other) = q.keys().find(|name| *name != "k") {
+        return Err(AppError::BadRequest(format!(
+            "unknown query parameter `{}`; this route takes `k`",
+            other.chars().take(40).collect::<String>()
+        )));
+    }
+    let text = q.get("k").ok_or_else(|| {
+        AppError::BadRequest(
+            "give `k`, the number of new demonstrations to show at once: `?k=3`".into(),
+        )
+    })?;
+    let k: usize = text.trim().parse().map_err(|_| {
+        AppError::BadRequest(format!(
+            "`k` = `{}` is not a whole number: give the number of new demonstrations to show at once",
+            text.chars().take(40).collect::<String>()
+        ))
+    })?;
+    crate::session::check_k(k)?;
+    Ok(k)
+}
+
+/// `POST /api/sessions/{id}/choice`: the choice of the best among the new demonstrations shown
+/// together and the best so far.
+pub async fn post_choice(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    headers: HeaderMap,
+    ApiJson(posted): ApiJson<PostedChoice>,
+) -> AppResult<Json<serde_json::Value>> {
+    let clock = std::time::Instant::now();
+    blocking(move || {
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        if let Some(mut recorded) = s.repeated_choice(&posted)? {
+            recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
+            return Ok(Json(
+                json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
+            ));
+        }
+        let (mut recorded, rows) = s.tell_choice(posted)?;
+        // As for a verdict: the learner goes on from the choice before anything is stored.
+        let session = match view(&mut s, None) {
+            Ok(v) => v,
+            Err(e) => {
+                s.rollback_to(recorded.step)?;
+                return Err(e);
+            }
+        };
+        let stored = {
+            let store = state.store()?;
+            store.insert_demos(&id, &rows).map_err(|e| match store.exists(&id) {
+                Ok(false) => AppError::NotFound(format!(
+                    "no session `{id}` on this server (it was deleted while this choice was computed)"
+                )),
+                _ => e,
+            })
+        };
+        if let Err(e) = stored {
+            s.rollback_to(recorded.step)?;
+            return Err(e);
+        }
+        recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
+        Ok(Json(json!({ "recorded": recorded, "session": session })))
+    })
+    .await
+}
+
 /// The body of an undo: the judgment the client means to remove.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -730,7 +860,8 @@ pub async fn undo(
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
         s.check_undo(req.step)?;
-        state.store()?.delete_demo(&id, req.step)?;
+        // A choice is undone whole: its demonstrations from its first on.
+        state.store()?.delete_demos_from(&id, s.undo_from())?;
         let removed = s.undo(req.step)?;
         Ok(Json(
             json!({ "undone": removed, "session": view(&mut s, state.speculator())? }),
@@ -754,6 +885,14 @@ pub async fn delete(
 }
 
 fn demo_json(d: &DemoRow, pool: bool) -> serde_json::Value {
+    let mut v = demo_json_alone(d, pool);
+    if let Some(mark) = d.choice {
+        v["choice"] = json!(mark);
+    }
+    v
+}
+
+fn demo_json_alone(d: &DemoRow, pool: bool) -> serde_json::Value {
     if pool {
         return json!({
             "step": d.step,

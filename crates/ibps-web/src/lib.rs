@@ -16,6 +16,9 @@
 //! - Security: each session has its own secret (header [`SESSION_SECRET_HEADER`]); an optional
 //!   server token (`Authorization: Bearer ...`) guards every `/api` route but the OpenAPI file,
 //!   and is required to bind a non-loopback address ([`Config::check`]); bodies are limited in size.
+//! - The choice of the best of several (docs/algorithm.md §11): `GET /api/sessions/{id}/choice?k=K`
+//!   shows up to `K` new demonstrations at once, `POST /api/sessions/{id}/choice` names the best
+//!   of them and the best so far ([`session::PostedChoice`]).
 //!
 //! ```
 //! # tokio::runtime::Runtime::new().unwrap().block_on(async {
@@ -29,6 +32,7 @@
 
 pub mod api;
 pub mod auth;
+pub mod choice_json;
 pub mod config;
 pub mod conn;
 pub mod error;

@@ -88,6 +88,43 @@ pub fn render_pool_next(learner: &PoolLearner) -> AppResult<PoolNext> {
     })
 }
 
+/// The candidates a pool session shows together for a choice of the best (docs/algorithm.md
+/// §11).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PoolNextSet {
+    /// The step of the first of them (the `step` to post with the choice).
+    pub step: usize,
+    /// How many were asked for; `candidates` has fewer when the pool has fewer worth showing.
+    pub k: usize,
+    /// The candidates to show, in order (the `choice` that names one best is its place here).
+    pub candidates: Vec<Candidate>,
+    /// When they were first computed, milliseconds since the Unix epoch.
+    pub shown_ms: i64,
+    /// Time the learner spent choosing them, in milliseconds.
+    pub select_ms: f64,
+}
+
+/// The `k` candidates `learner` asks to show together next ([`PoolLearner::ask_set`]).
+///
+/// # Errors
+/// [`AppError::Internal`] if the learner fails to choose.
+pub fn render_pool_set(learner: &PoolLearner, k: usize) -> AppResult<PoolNextSet> {
+    let step = learner.n_demonstrations();
+    let clock = Instant::now();
+    let indices = learner.ask_set(k).map_err(AppError::internal)?;
+    let select_ms = clock.elapsed().as_secs_f64() * 1e3;
+    Ok(PoolNextSet {
+        step,
+        k,
+        candidates: indices
+            .into_iter()
+            .map(|c| Candidate::of(learner.pool(), c))
+            .collect::<AppResult<Vec<_>>>()?,
+        shown_ms: now_ms(),
+        select_ms,
+    })
+}
+
 /// Candidates a robot appends to its pool session (`POST /api/sessions/{id}/candidates`): rows of
 /// `D` features, with ids and media when the pool has them (and only then).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -115,10 +115,7 @@ pub fn pool_view(s: &mut Session) -> AppResult<PoolView> {
         dim: pool.dim(),
         feature_names,
         step: s.step(),
-        last: s.demos().last().map(|d| LastJudgment {
-            step: d.step,
-            verdict: d.verdict,
-        }),
+        last: s.demos().last().map(LastJudgment::of),
         best: best_so_far,
         next,
         belief,

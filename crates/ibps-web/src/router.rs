@@ -117,6 +117,10 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/next", get(api::next))
         .route("/sessions/{id}/policy", get(api::policy))
         .route("/sessions/{id}/demonstrations", post(api::post_demo))
+        .route(
+            "/sessions/{id}/choice",
+            get(api::next_set).post(api::post_choice),
+        )
         .route("/sessions/{id}/undo", post(api::undo))
         .route("/sessions/{id}/export", get(api::export))
         .route("/sessions/{id}/candidates", post(pool_api::append))

@@ -15,12 +15,14 @@ use rusqlite::{Connection, OptionalExtension, params};
 
 use crate::error::{AppError, AppResult};
 
-/// The schema; `user_version` 3. A session's environment (an uploaded MDP can take tens of
+/// The schema; `user_version` 4. A session's environment (an uploaded MDP can take tens of
 /// megabytes) has its own table, and its kind a column: the listing, the start and the checks read
 /// the `sessions` rows and an index of the demonstrations' verdicts, never an MDP or a feature blob.
 /// A pool session's demonstrations name the candidate shown (`candidate`), and the candidates it
 /// was given after its creation are stored batch by batch (`candidates`, an `ibps-pool/1`-shaped
-/// JSON of `features` with their `ids` and `media`), so a restored pool is the grown pool.
+/// JSON of `features` with their `ids` and `media`), so a restored pool is the grown pool. The
+/// demonstrations shown together for a choice of the best (docs/algorithm.md §11) each carry the
+/// choice (`choice`, [`ChoiceMark`] as JSON): a restored session tells the choice as it was made.
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS sessions (
     id          TEXT PRIMARY KEY,
@@ -46,6 +48,7 @@ CREATE TABLE IF NOT EXISTS demonstrations (
     shown_ms        INTEGER,
     recorded_ms     INTEGER NOT NULL,
     candidate       INTEGER,
+    choice          TEXT,
     PRIMARY KEY (session_id, step),
     UNIQUE (session_id, idempotency_key)
 );
@@ -56,7 +59,7 @@ CREATE TABLE IF NOT EXISTS candidates (
     body        TEXT NOT NULL,
     PRIMARY KEY (session_id, batch)
 );
-PRAGMA user_version = 3;
+PRAGMA user_version = 4;
 ";
 
 /// From `user_version` 1 (the environment inside the `sessions` row) to 2, in one transaction.
@@ -88,6 +91,14 @@ CREATE TABLE candidates (
     PRIMARY KEY (session_id, batch)
 );
 PRAGMA user_version = 3;
+COMMIT;
+";
+
+/// From `user_version` 3 to 4 (the choice a demonstration was shown for), in one transaction.
+const MIGRATE_3_TO_4: &str = "
+BEGIN;
+ALTER TABLE demonstrations ADD COLUMN choice TEXT;
+PRAGMA user_version = 4;
 COMMIT;
 ";
 
@@ -142,6 +153,27 @@ pub struct DemoRow {
     pub recorded_ms: i64,
     /// The pool candidate shown (pool sessions; `None` for a behaviour told by its features).
     pub candidate: Option<usize>,
+    /// The choice of the best this demonstration was shown for, with others (`None` for a
+    /// demonstration judged alone).
+    pub choice: Option<ChoiceMark>,
+}
+
+/// What a demonstration shown for a choice of the best records (docs/algorithm.md §11): the
+/// choice as it was made, and the demonstration's place in it. The `k` demonstrations of one
+/// choice are `k` consecutive rows from `first`, in the order of the choice's pairwise tells
+/// ([`ibps::Choice::tells`]); each row's verdict is its tell's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChoiceMark {
+    /// The step of the choice's first row.
+    pub first: usize,
+    /// How many new demonstrations were shown together.
+    pub k: usize,
+    /// This demonstration's 0-based index in the order shown.
+    pub shown: usize,
+    /// The choice: the index of the new demonstration named best, `"kept"` or `"cant_tell"`.
+    #[serde(with = "crate::choice_json")]
+    pub choice: ibps::Choice,
 }
 
 /// A session as listed: its row's public part and counts of its demonstrations.
@@ -212,7 +244,7 @@ impl Store {
     }
 
     /// Refuses a database that is not ibps's: one with tables of its own, or another
-    /// `user_version` than 1 or 2 (migrated to 3 on open) or 3. An empty file (or a new one) is
+    /// `user_version` than 1 to 3 (migrated to 4 on open) or 4. An empty file (or a new one) is
     /// fine.
     fn check_ours(conn: &Connection) -> AppResult<()> {
         let version: i64 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
@@ -225,7 +257,7 @@ impl Store {
         if tables.is_empty() && version == 0 {
             return Ok(());
         }
-        let ours = (1..=3).contains(&version)
+        let ours = (1..=4).contains(&version)
             && tables.iter().all(|t| {
                 t == "sessions" || t == "demonstrations" || t == "environments" || t == "candidates"
             });
@@ -285,6 +317,11 @@ impl Store {
         }
         if version == 1 || version == 2 {
             conn.execute_batch(MIGRATE_2_TO_3).inspect_err(|_| {
+                let _ = conn.execute_batch("ROLLBACK");
+            })?;
+        }
+        if (1..=3).contains(&version) {
+            conn.execute_batch(MIGRATE_3_TO_4).inspect_err(|_| {
                 let _ = conn.execute_batch("ROLLBACK");
             })?;
         }
@@ -393,6 +430,22 @@ impl Store {
     /// # Errors
     /// [`AppError::Internal`] if SQLite fails (including a duplicate step).
     pub fn insert_demo(&self, session: &str, d: &DemoRow) -> AppResult<()> {
+        self.insert_demo_row(session, d)
+    }
+
+    /// Durably records the demonstrations of one choice, all or none.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails (including a duplicate step); nothing is recorded.
+    pub fn insert_demos(&self, session: &str, rows: &[DemoRow]) -> AppResult<()> {
+        let tx = self.conn.unchecked_transaction()?;
+        for d in rows {
+            self.insert_demo_row(session, d)?;
+        }
+        tx.commit().map_err(|e| self.write_error(e))
+    }
+
+    fn insert_demo_row(&self, session: &str, d: &DemoRow) -> AppResult<()> {
         let json = |v: Option<String>| v;
         let states = json(
             d.states
@@ -407,8 +460,8 @@ impl Store {
         self.conn
             .execute(
                 "INSERT INTO demonstrations
-                 (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                 (session_id, step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate, choice)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
                 params![
                     session,
                     d.step as i64,
@@ -419,7 +472,9 @@ impl Store {
                     d.idempotency_key,
                     d.shown_ms,
                     d.recorded_ms,
-                    d.candidate.map(|c| c as i64)
+                    d.candidate.map(|c| c as i64),
+                    d.choice
+                        .map(|c| serde_json::to_string(&c).expect("a choice serialises"))
                 ],
             )
             .map_err(|e| self.write_error(e))?;
@@ -433,6 +488,18 @@ impl Store {
     pub fn delete_demo(&self, session: &str, step: usize) -> AppResult<()> {
         self.conn.execute(
             "DELETE FROM demonstrations WHERE session_id = ?1 AND step = ?2",
+            params![session, step as i64],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes the demonstrations of a session from `step` on (undo of a choice).
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if SQLite fails.
+    pub fn delete_demos_from(&self, session: &str, step: usize) -> AppResult<()> {
+        self.conn.execute(
+            "DELETE FROM demonstrations WHERE session_id = ?1 AND step >= ?2",
             params![session, step as i64],
         )?;
         Ok(())
@@ -561,7 +628,7 @@ impl Store {
     /// [`AppError::Internal`] if SQLite fails or a row is corrupt.
     pub fn demos(&self, session: &str) -> AppResult<Vec<DemoRow>> {
         let mut st = self.conn.prepare(
-            "SELECT step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate
+            "SELECT step, states, poses, features, verdict, idempotency_key, shown_ms, recorded_ms, candidate, choice
              FROM demonstrations WHERE session_id = ?1 ORDER BY step",
         )?;
         let mut rows = st.query(params![session])?;
@@ -576,6 +643,7 @@ impl Store {
             let states: Option<String> = r.get(1)?;
             let poses: Option<String> = r.get(2)?;
             let verdict: Option<String> = r.get(4)?;
+            let choice: Option<String> = r.get(9)?;
             out.push(DemoRow {
                 step: step as usize,
                 states: states
@@ -595,6 +663,10 @@ impl Store {
                 shown_ms: r.get(6)?,
                 recorded_ms: r.get(7)?,
                 candidate: r.get::<_, Option<i64>>(8)?.map(|c| c as usize),
+                choice: choice
+                    .map(|s| serde_json::from_str(&s))
+                    .transpose()
+                    .map_err(|e| corrupt("choice", &e))?,
             });
         }
         Ok(out)
@@ -672,6 +744,7 @@ mod tests {
             shown_ms: None,
             recorded_ms: 2,
             candidate: None,
+            choice: None,
         };
         let e = store.insert_demo("a", &big).unwrap_err();
         assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);
@@ -722,6 +795,12 @@ mod tests {
             shown_ms: None,
             recorded_ms: 5,
             candidate: Some(4),
+            choice: Some(ChoiceMark {
+                first: 0,
+                k: 3,
+                shown: 2,
+                choice: ibps::Choice::New(2),
+            }),
         };
         store.insert_demo("a", &d).unwrap();
         assert_eq!(store.demos("a").unwrap(), vec![d]);
@@ -757,7 +836,7 @@ mod tests {
             .conn
             .pragma_query_value(None, "user_version", |r| r.get(0))
             .unwrap();
-        assert_eq!(version, 3);
+        assert_eq!(version, 4);
         let row = store.session("a").unwrap().unwrap();
         assert_eq!(row.environment, "{\"kind\":\"gridworld\"}");
         assert_eq!(row.settings, "{}");
@@ -840,6 +919,7 @@ mod tests {
             shown_ms: None,
             recorded_ms: 2,
             candidate: None,
+            choice: None,
         };
         let e = store.insert_demo("a", &big).unwrap_err();
         assert_eq!(e.status(), axum::http::StatusCode::INSUFFICIENT_STORAGE);

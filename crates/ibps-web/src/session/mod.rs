@@ -19,13 +19,16 @@ use ibps::{Learner, Mdp, Settings, Verdict};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AppError, AppResult};
+mod choice;
 mod pool;
+use choice::Told;
+pub use choice::{PostedChoice, PostedShown, RecordedChoice, Tell, check_k};
 use pool::{grown_pool, pool_replay};
 
 pub use crate::fault::Fault;
 pub use crate::limits::Limits;
-use crate::pool::{Candidates, PoolNext};
-pub use crate::render::{Next, now_ms, render_next};
+use crate::pool::{Candidates, PoolNext, PoolNextSet};
+pub use crate::render::{Next, NextSet, ShownDemo, now_ms, render_next};
 use crate::speculate::{Outcome, Ready, Speculation, Speculator};
 use crate::store::{DemoRow, SessionRow};
 pub use crate::world::{EnvironmentSpec, Frame, frames};
@@ -98,6 +101,8 @@ pub struct Session {
     demos: Vec<DemoRow>,
     next: Option<Next>,
     pool_next: Option<PoolNext>,
+    next_set: Option<NextSet>,
+    pool_next_set: Option<PoolNextSet>,
     update_ms: Option<f64>,
     last_update: Option<UpdateReport>,
     speculation: Option<Speculation>,
@@ -106,16 +111,24 @@ pub struct Session {
 }
 
 fn replay(row: &SessionRow, mdp: Mdp, settings: Settings, demos: &[DemoRow]) -> AppResult<Learner> {
-    let history: Vec<(Vec<f64>, Option<Verdict>)> = demos
-        .iter()
-        .map(|d| (d.features.clone(), d.verdict))
-        .collect();
-    Learner::replay(mdp, settings, row.seed, &history).map_err(|e| {
+    let failed = |e: ibps::Error| {
         AppError::Internal(format!(
             "session {}: replaying its archive failed: {e}",
             row.id
         ))
-    })
+    };
+    let mut learner = Learner::new(mdp, settings, row.seed).map_err(failed)?;
+    for told in choice::told(row, demos)? {
+        match told {
+            Told::One(d) => learner.tell(&d.features, d.verdict).map(|_| ()),
+            Told::Choice { choice, shown } => {
+                let us: Vec<Vec<f64>> = shown.iter().map(|d| d.features.clone()).collect();
+                learner.tell_choice(&us, choice).map(|_| ())
+            }
+        }
+        .map_err(failed)?;
+    }
+    Ok(learner)
 }
 
 impl Session {
@@ -146,6 +159,8 @@ impl Session {
             demos: Vec::new(),
             next: None,
             pool_next: None,
+            next_set: None,
+            pool_next_set: None,
             update_ms: None,
             last_update: None,
             speculation: None,
@@ -233,6 +248,8 @@ impl Session {
             demos,
             next: None,
             pool_next: None,
+            next_set: None,
+            pool_next_set: None,
             update_ms: None,
             last_update: None,
             speculation: None,
@@ -379,6 +396,10 @@ impl Session {
         if self.demos.last().is_some_and(|d| d.shown_ms.is_none()) {
             return Ok(());
         }
+        // Nor while a client chooses among several: its next answer is a choice, not a verdict.
+        if self.demos.last().is_some_and(|d| d.choice.is_some()) {
+            return Ok(());
+        }
         let features = self.pending()?.features.clone();
         if let Engine::Tabular { world, learner } = &self.engine {
             self.speculation = Some(pool.start(step, learner, features, self.row.seed, world));
@@ -461,13 +482,7 @@ impl Session {
                 posted.step
             )));
         }
-        if let Some(k) = &posted.idempotency_key
-            && (k.is_empty() || k.chars().count() > MAX_KEY_CHARS)
-        {
-            return Err(AppError::BadRequest(format!(
-                "`idempotency_key` must have 1 to {MAX_KEY_CHARS} characters (Unicode scalar values)"
-            )));
-        }
+        check_key(posted.idempotency_key.as_deref())?;
         match (step, posted.verdict) {
             (0, Some(_)) => {
                 return Err(AppError::Conflict(
@@ -481,6 +496,9 @@ impl Session {
             }
             _ => {}
         }
+        // The demonstrations a choice would show follow from the learner as it is now.
+        self.next_set = None;
+        self.pool_next_set = None;
         if self.is_pool() {
             return self.tell_pool(posted);
         }
@@ -493,48 +511,70 @@ impl Session {
         self.tell_tabular(posted)
     }
 
-    fn tell_tabular(&mut self, posted: Posted) -> AppResult<DemoRow> {
-        let step = self.step();
-        let Engine::Tabular { learner, .. } = &self.engine else {
-            return Err(AppError::Internal("not a tabular session".into()));
-        };
+    /// Checks a trajectory a client posted to a tabular session, as `states` or `features`
+    /// (`place` prefixes the fields' names in the messages: `demonstrations[1].`); returns its
+    /// states, when given, and its features.
+    ///
+    /// # Errors
+    /// [`AppError::BadRequest`] for both or neither; [`AppError::Invalid`] naming the bad part.
+    fn client_trajectory(
+        &self,
+        place: &str,
+        states: Option<Vec<usize>>,
+        features: Option<Vec<f64>>,
+    ) -> AppResult<(Option<Vec<usize>>, Vec<f64>)> {
+        let learner = self.learner()?;
         let (n_states, horizon, dim) = (
             learner.mdp().n_states(),
             learner.settings().horizon,
             learner.mdp().dim(),
         );
-        let mut poses = None;
-        let (states, features, shown_ms) = match (posted.states, posted.features) {
-            (Some(_), Some(_)) => {
-                return Err(AppError::BadRequest(
-                    "give either `states` or `features`, not both".into(),
-                ));
-            }
+        match (states, features) {
+            (Some(_), Some(_)) => Err(AppError::BadRequest(format!(
+                "give either `{place}states` or `{place}features`, not both"
+            ))),
+            (None, None) => Err(AppError::BadRequest(format!(
+                "give `{place}states` or `{place}features`"
+            ))),
             (Some(states), None) => {
                 if states.is_empty() {
-                    return Err(AppError::Invalid(
-                        "`states` is empty: a trajectory visits at least one state".into(),
-                    ));
+                    return Err(AppError::Invalid(format!(
+                        "`{place}states` is empty: a trajectory visits at least one state"
+                    )));
                 }
                 if states.len() > horizon {
                     return Err(AppError::Invalid(format!(
-                        "`states` has {} states, more than this session's horizon of {horizon}",
+                        "`{place}states` has {} states, more than this session's horizon of {horizon}",
                         states.len()
                     )));
                 }
                 if let Some(i) = states.iter().position(|&s| s >= n_states) {
                     return Err(AppError::Invalid(format!(
-                        "states[{i}] = {} is out of range: the MDP has {n_states} states",
+                        "{place}states[{i}] = {} is out of range: the MDP has {n_states} states",
                         states[i]
                     )));
                 }
-                let u = self.learner()?.features(&states)?;
-                (Some(states), u, None)
+                let u = learner.features(&states)?;
+                Ok((Some(states), u))
             }
             (None, Some(u)) => {
-                check_posted_features(&u, dim, &format!("the MDP's features have {dim}"))?;
-                (None, u, None)
+                check_posted_features(&u, dim, &format!("the MDP's features have {dim}")).map_err(
+                    |e| match e {
+                        AppError::Invalid(m) if !place.is_empty() => {
+                            AppError::Invalid(format!("in `{}`: {m}", place.trim_end_matches('.')))
+                        }
+                        e => e,
+                    },
+                )?;
+                Ok((None, u))
             }
+        }
+    }
+
+    fn tell_tabular(&mut self, posted: Posted) -> AppResult<DemoRow> {
+        let step = self.step();
+        let mut poses = None;
+        let (states, features, shown_ms) = match (posted.states, posted.features) {
             (None, None) => {
                 let next = self.pending()?;
                 poses = next
@@ -546,6 +586,10 @@ impl Session {
                     next.features.clone(),
                     Some(next.shown_ms),
                 )
+            }
+            (states, features) => {
+                let (states, u) = self.client_trajectory("", states, features)?;
+                (states, u, None)
             }
         };
         if let Some(i) = features.iter().position(|x| !x.is_finite()) {
@@ -593,6 +637,7 @@ impl Session {
             shown_ms,
             recorded_ms: now_ms(),
             candidate: None,
+            choice: None,
         };
         self.demos.push(row.clone());
         Ok(row)
@@ -605,6 +650,26 @@ impl Session {
     pub fn rollback(&mut self) -> AppResult<()> {
         self.demos.pop();
         self.rebuild()
+    }
+
+    /// Undoes a [`Session::tell_choice`] whose rows could not be stored (or any tells from
+    /// `step` on): rebuilds the learner without them.
+    ///
+    /// # Errors
+    /// [`AppError::Internal`] if the replay fails.
+    pub fn rollback_to(&mut self, step: usize) -> AppResult<()> {
+        self.demos.truncate(step);
+        self.rebuild()
+    }
+
+    /// The first step the undo of the last judgment removes: the last demonstration's, or, when
+    /// it was shown for a choice of the best, the choice's first (undo removes the whole choice).
+    pub fn undo_from(&self) -> usize {
+        let last = self.demos.len().saturating_sub(1);
+        self.demos
+            .last()
+            .and_then(|d| d.choice)
+            .map_or(last, |m| m.first)
     }
 
     /// Checks that `step` is the last judgment, the only one undo may remove.
@@ -627,20 +692,25 @@ impl Session {
         Ok(())
     }
 
-    /// Removes the last judged demonstration, `step`, and rebuilds the learner exactly as it was
-    /// before it. Returns the removed step. The caller deletes the row from the store first.
+    /// Removes the last judged demonstration, `step` (with the others of its choice, when it was
+    /// shown for a choice of the best: [`Session::undo_from`]), and rebuilds the learner exactly
+    /// as it was before. Returns the first removed step. The caller deletes the rows from the
+    /// store first.
     ///
     /// # Errors
     /// [`AppError::Conflict`] as [`Session::check_undo`].
     pub fn undo(&mut self, step: usize) -> AppResult<usize> {
         self.check_undo(step)?;
-        self.rollback()?;
-        Ok(self.demos.len())
+        let from = self.undo_from();
+        self.rollback_to(from)?;
+        Ok(from)
     }
 
     fn rebuild(&mut self) -> AppResult<()> {
         self.speculation = None;
         self.pool_next = None;
+        self.next_set = None;
+        self.pool_next_set = None;
         match &mut self.engine {
             Engine::Tabular { learner, .. } => {
                 *learner = replay(
@@ -701,6 +771,21 @@ impl Session {
             cells: (0..n).map(|s| (0, s)).collect(),
         })
     }
+}
+
+/// Checks an idempotency key's length.
+///
+/// # Errors
+/// [`AppError::BadRequest`] for an empty key or one longer than [`MAX_KEY_CHARS`].
+fn check_key(key: Option<&str>) -> AppResult<()> {
+    if let Some(k) = key
+        && (k.is_empty() || k.chars().count() > MAX_KEY_CHARS)
+    {
+        return Err(AppError::BadRequest(format!(
+            "`idempotency_key` must have 1 to {MAX_KEY_CHARS} characters (Unicode scalar values)"
+        )));
+    }
+    Ok(())
 }
 
 /// Checks posted `features` (of a tabular or a pool session): `dim` numbers (`expected` says

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use ibps::Settings;
-use ibps::pool::{PoolDemo, PoolLearner};
+use ibps::pool::PoolLearner;
 
 use super::{Engine, EnvironmentSpec, Limits, Posted, Session};
 use crate::error::{AppError, AppResult};
@@ -19,20 +19,53 @@ pub(super) fn pool_replay(
     settings: Settings,
     demos: &[DemoRow],
 ) -> AppResult<PoolLearner> {
-    let history: Vec<PoolDemo> = demos
-        .iter()
-        .map(|d| PoolDemo {
-            candidate: d.candidate,
-            features: d.features.clone(),
-            verdict: d.verdict,
-        })
-        .collect();
-    PoolLearner::replay(pool, settings, row.seed, &history).map_err(|e| {
+    let failed = |e: ibps::Error| {
         AppError::Internal(format!(
             "session {}: replaying its archive failed: {e}",
             row.id
         ))
-    })
+    };
+    let mut learner = PoolLearner::new(pool, settings, row.seed).map_err(failed)?;
+    // As [`PoolLearner::replay`]: a demonstration that names a candidate has its features.
+    let check = |learner: &PoolLearner, d: &DemoRow, c: usize| {
+        if learner.pool().get(c) == Some(d.features.as_slice()) {
+            Ok(())
+        } else {
+            Err(AppError::Internal(format!(
+                "session {}: stored demonstration {} names candidate {c}, whose features in the pool differ from the recorded ones",
+                row.id, d.step
+            )))
+        }
+    };
+    for told in super::choice::told(row, demos)? {
+        match told {
+            super::Told::One(d) => {
+                match d.candidate {
+                    Some(c) => {
+                        check(&learner, d, c)?;
+                        learner.tell(c, d.verdict)
+                    }
+                    None => learner.tell_features(&d.features, d.verdict),
+                }
+                .map_err(failed)?;
+            }
+            super::Told::Choice { choice, shown } => {
+                let mut indices = Vec::with_capacity(shown.len());
+                for d in &shown {
+                    let c = d.candidate.ok_or_else(|| {
+                        AppError::Internal(format!(
+                            "session {}: stored demonstration {} was shown for a choice over the pool but names no candidate",
+                            row.id, d.step
+                        ))
+                    })?;
+                    check(&learner, d, c)?;
+                    indices.push(c);
+                }
+                learner.tell_choice(&indices, choice).map_err(failed)?;
+            }
+        }
+    }
+    Ok(learner)
 }
 
 /// The session's pool as it is now: the created one with the appended batches.
@@ -96,6 +129,8 @@ impl Session {
             demos: Vec::new(),
             next: None,
             pool_next: None,
+            next_set: None,
+            pool_next_set: None,
             update_ms: None,
             last_update: None,
             speculation: None,
@@ -190,6 +225,7 @@ impl Session {
             shown_ms,
             recorded_ms: now_ms(),
             candidate,
+            choice: None,
         };
         self.demos.push(row.clone());
         Ok(row)
@@ -213,6 +249,7 @@ impl Session {
             .map_err(|e| AppError::Invalid(format!("the candidates are invalid: {e}")))?;
         appended.push(batch);
         self.pool_next = None;
+        self.pool_next_set = None;
         Ok(first)
     }
 

@@ -4,6 +4,7 @@
 mod api;
 mod browser;
 mod bugs;
+mod choice;
 mod common;
 mod containment;
 mod http;

@@ -9,7 +9,7 @@ use serde_json::{Value, json};
 use crate::common::*;
 
 /// A pool of `n` candidates in D = 3, with ids, media of both kinds and feature names.
-fn pool_doc(n: usize) -> Value {
+pub fn pool_doc(n: usize) -> Value {
     let features: Vec<Value> = (0..n)
         .map(|c| {
             let x = c as f64 / n as f64;
@@ -44,7 +44,7 @@ fn create_body(pool: Value, seed: u64) -> String {
     .to_string()
 }
 
-async fn create_pool(app: &axum::Router, pool: Value, seed: u64) -> (String, String, Value) {
+pub async fn create_pool(app: &axum::Router, pool: Value, seed: u64) -> (String, String, Value) {
     let (status, v) = send(
         app,
         request(

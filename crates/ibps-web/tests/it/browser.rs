@@ -817,3 +817,124 @@ async fn a_person_teaches_over_an_uploaded_pool_seeing_each_candidate_from_its_m
     .unwrap();
     c.close().await.unwrap();
 }
+
+async fn ready_to_choose(c: &Client) {
+    let pick = c.wait().for_element(Locator::Id("c0-pick")).await.unwrap();
+    wait_until("demonstrations to choose among", async || {
+        pick.is_displayed().await.unwrap_or(false) && pick.is_enabled().await.unwrap_or(false)
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_picks_the_best_of_two_and_a_double_click_or_a_held_key_chooses_once() {
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.goto(&url).await.unwrap();
+    for (id, v) in [("particles", "300"), ("restarts", "5"), ("thin", "5")] {
+        set(&c, id, v).await;
+    }
+    js(&c, "document.getElementById('choose-k').value = '2';").await;
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    ready_to_choose(&c).await;
+    // The best so far and the two new demonstrations side by side, each with its button; the
+    // pairwise buttons are hidden, and what each answer means is on the page.
+    assert_eq!(
+        js(
+            &c,
+            "return [...document.querySelectorAll('#choice-panels .pick')].map((b) => b.id);"
+        )
+        .await,
+        json!(["cbest-pick", "c0-pick", "c1-pick"])
+    );
+    assert!(
+        !c.find(Locator::Id("better"))
+            .await
+            .unwrap()
+            .is_displayed()
+            .await
+            .unwrap()
+    );
+    assert!(
+        text(&c, "#choice-help")
+            .await
+            .contains("The best so far is still best")
+    );
+    assert_eq!(
+        js(&c, "return S.set.demonstrations.length;").await,
+        json!(2)
+    );
+    let chosen_states = js(&c, "return S.set.demonstrations[1].states;").await;
+
+    // A double click on "this one is best": one choice.
+    js(
+        &c,
+        "const b = document.getElementById('c1-pick'); b.click(); b.click();",
+    )
+    .await;
+    wait_until("the choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: new demonstration 2 of #1")
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(3));
+    assert_eq!(text(&c, "#n-judgments").await, "2");
+    assert_eq!(js(&c, "return S.view.best.states;").await, chosen_states);
+    ready_to_choose(&c).await;
+
+    // A held key 0 (the best so far is still best): one press, then repeats. One choice.
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: '0' })); \
+         for (let i = 0; i < 30; i++) document.dispatchEvent(new KeyboardEvent('keydown', { key: '0', repeat: true }));",
+    )
+    .await;
+    wait_until("the second choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: the best so far is still best")
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let step = js(&c, "return S.view.step;").await.as_u64().unwrap();
+    assert!(
+        (4..=5).contains(&step),
+        "one choice of at most two: step {step}"
+    );
+    assert_eq!(js(&c, "return S.view.best.states;").await, chosen_states);
+
+    // Undo removes the whole choice.
+    ready_to_choose(&c).await;
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: 'u' }));",
+    )
+    .await;
+    wait_until("the undo", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("undone: the choice at #3")
+    })
+    .await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(3));
+    ready_to_choose(&c).await;
+    assert_eq!(
+        js(&c, "return document.getElementById('error').style.display;").await,
+        json!("none")
+    );
+    c.screenshot()
+        .await
+        .map(|png| std::fs::write(screenshot_path("teach-choice.png"), png))
+        .unwrap()
+        .unwrap();
+    c.close().await.unwrap();
+}

@@ -124,13 +124,16 @@ pub(super) fn told<'a>(row: &SessionRow, demos: &'a [DemoRow]) -> AppResult<Vec<
         if mark.first != i {
             return Err(bad(i, "its choice starts at another step"));
         }
+        if !(1..=MAX_CHOICE).contains(&mark.k) {
+            return Err(bad(i, &format!("it names {} demonstrations shown", mark.k)));
+        }
+        if i + mark.k > demos.len() {
+            return Err(bad(i, "the choice's demonstrations are missing"));
+        }
         let tells = mark
             .choice
             .tells(mark.k)
             .map_err(|e| bad(i, &e.to_string()))?;
-        if !(1..=MAX_CHOICE).contains(&mark.k) || i + mark.k > demos.len() {
-            return Err(bad(i, "the choice's demonstrations are missing"));
-        }
         let mut shown: Vec<Option<&DemoRow>> = vec![None; mark.k];
         for (t, &(j, verdict)) in tells.iter().enumerate() {
             let d = &demos[i + t];
@@ -530,4 +533,85 @@ struct ShownRow {
     features: Vec<f64>,
     shown_ms: Option<i64>,
     candidate: Option<usize>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row() -> SessionRow {
+        SessionRow {
+            id: "t".into(),
+            secret: "s".into(),
+            name: String::new(),
+            created_ms: 0,
+            seed: 1,
+            environment: String::new(),
+            settings: String::new(),
+        }
+    }
+
+    fn demo(step: usize, verdict: Option<Verdict>, choice: Option<ChoiceMark>) -> DemoRow {
+        DemoRow {
+            step,
+            states: None,
+            poses: None,
+            features: vec![step as f64],
+            verdict,
+            idempotency_key: None,
+            shown_ms: None,
+            recorded_ms: 0,
+            candidate: None,
+            choice,
+        }
+    }
+
+    fn rows_of(choice: Choice) -> Vec<DemoRow> {
+        let mut rows = vec![demo(0, None, None)];
+        for (t, (j, v)) in choice.tells(3).unwrap().into_iter().enumerate() {
+            let mark = ChoiceMark {
+                first: 1,
+                k: 3,
+                shown: j,
+                choice,
+            };
+            rows.push(demo(1 + t, Some(v), Some(mark)));
+        }
+        rows.push(demo(4, Some(Verdict::Worse), None));
+        rows
+    }
+
+    #[test]
+    fn stored_rows_group_back_into_the_choice_in_the_order_shown() {
+        let rows = rows_of(Choice::New(2));
+        let told = told(&row(), &rows).unwrap();
+        assert_eq!(told.len(), 3);
+        let Told::Choice { choice, shown } = &told[1] else {
+            panic!("the second tell is the choice");
+        };
+        assert_eq!(*choice, Choice::New(2));
+        // Told as 2 (better), 0, 1 (worse): shown in the order 0, 1, 2 = steps 2, 3, 1.
+        let steps: Vec<usize> = shown.iter().map(|d| d.step).collect();
+        assert_eq!(steps, vec![2, 3, 1]);
+        assert!(matches!(told[2], Told::One(d) if d.step == 4));
+    }
+
+    #[test]
+    fn a_choice_whose_rows_do_not_fit_it_is_refused_naming_the_row() {
+        let mut rows = rows_of(Choice::Kept);
+        rows[2].verdict = Some(Verdict::Better);
+        let Err(AppError::Internal(m)) = told(&row(), &rows) else {
+            panic!("a wrong verdict is refused");
+        };
+        assert!(
+            m.contains("demonstration 2 does not fit the choice stored at step 1"),
+            "{m}"
+        );
+        let mut rows = rows_of(Choice::CantTell);
+        rows.truncate(3);
+        let Err(AppError::Internal(m)) = told(&row(), &rows) else {
+            panic!("a choice missing a row is refused");
+        };
+        assert!(m.contains("missing"), "{m}");
+    }
 }

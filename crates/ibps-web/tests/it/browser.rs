@@ -931,10 +931,16 @@ async fn a_person_picks_the_best_of_two_and_a_double_click_or_a_held_key_chooses
         js(&c, "return document.getElementById('error').style.display;").await,
         json!("none")
     );
-    c.screenshot()
-        .await
-        .map(|png| std::fs::write(screenshot_path("teach-choice.png"), png))
-        .unwrap()
-        .unwrap();
+    js(
+        &c,
+        "window.scrollTo(0, 0); players.cbest.t = 1e9; players.c0.t = 1e9; players.c1.t = 1e9;",
+    )
+    .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    std::fs::write(
+        screenshot_path("teach-choice.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
     c.close().await.unwrap();
 }

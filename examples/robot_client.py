@@ -9,6 +9,10 @@ best demonstration so far, and finally fetch the learned policy.
 The expert is either you at the terminal (--ask: answer b, w or c) or, by default, a scripted
 expert who prefers demonstrations that end nearer the upper-right corner.
 
+With --choose K the robot shows K new demonstrations at once after the first, and the expert
+names the best of them and the best so far (GET/POST /api/sessions/{id}/choice): the scripted
+expert names the new one of highest score if it beats the best so far, else "kept".
+
 With --pool FILE (an ibps-pool/1 JSON document) the robot teaches over a pool of candidate
 behaviours instead: it asks which candidate to show, shows it (here: prints it), posts the
 verdict naming the candidate, appends two new candidates half-way (a robot that keeps exploring)
@@ -17,6 +21,7 @@ scripted expert then prefers the candidate of larger <w, u> for the weights of -
 
     ibps teach --port 8080 &
     python3 examples/robot_client.py --url http://127.0.0.1:8080 --judgments 10
+    python3 examples/robot_client.py --url http://127.0.0.1:8080 --judgments 10 --choose 3
     python3 examples/robot_client.py --url http://127.0.0.1:8080 --pool pool.json --prefer 1,-1,0.5
 """
 
@@ -128,6 +133,34 @@ def teach_pool(a, base):
     return 0
 
 
+def teach_choosing(a, base, sid, secret, horizon, rng):
+    """The robot's loop when the expert names the best of K new demonstrations and the best so far."""
+    nxt = call(base, "GET", f"/sessions/{sid}/next", secret=secret, token=a.token)
+    best = demonstrate(nxt["behaviour"], horizon, rng)
+    call(base, "POST", f"/sessions/{sid}/demonstrations", {"step": 0, "states": best}, secret=secret, token=a.token)
+    told = 0
+    while told < a.judgments:
+        k = min(a.choose, a.judgments - told)
+        shown = call(base, "GET", f"/sessions/{sid}/choice?k={k}", secret=secret, token=a.token)
+        runs = [demonstrate(d["behaviour"], horizon, rng) for d in shown["demonstrations"]]
+        if a.ask:
+            ends = ", ".join(f"{j + 1}: ends at {s[-1]}" for j, s in enumerate(runs))
+            ans = input(f"new demonstrations ({ends}); the best so far ends at {best[-1]}: the number of the best, 0 for the best so far, c can't tell? ").strip()
+            choice = "cant_tell" if ans[:1].lower() == "c" else int(ans) - 1 if ans.isdigit() and 0 < int(ans) <= len(runs) else "kept"
+        else:
+            top = max(range(len(runs)), key=lambda j: score(runs[j]))
+            choice = top if score(runs[top]) > score(best) else "kept"
+        body = {"step": shown["step"], "choice": choice, "demonstrations": [{"states": s} for s in runs], "idempotency_key": f"{sid}-{shown['step']}"}
+        r = call(base, "POST", f"/sessions/{sid}/choice", body, secret=secret, token=a.token)
+        if isinstance(choice, int):
+            best = runs[choice]
+        told += r["recorded"]["k"]
+        b = r["session"]["belief"]
+        said = f"new {choice + 1} of {len(runs)}" if isinstance(choice, int) else f"{choice} ({len(runs)})"
+        print(f"step {shown['step']:3d}: {said:13s} judgments {b['n_judgments']:3d}  ESS {b['ess']:8.1f}  certainty {b['certainty']:.2f}")
+    return print_policy(a, base, sid, secret)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--url", default="http://127.0.0.1:8080")
@@ -136,6 +169,7 @@ def main():
     p.add_argument("--particles", type=int, default=2000)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--ask", action="store_true", help="ask a person at the terminal for each verdict")
+    p.add_argument("--choose", type=int, default=1, metavar="K", help="show K new demonstrations at once and name the best (default 1: a verdict on each)")
     p.add_argument("--pool", help="teach over the candidates of this ibps-pool/1 JSON file")
     p.add_argument("--prefer", help="with --pool: the scripted expert's weights, one per feature, comma-separated (default: all 1)")
     a = p.parse_args()
@@ -148,6 +182,9 @@ def main():
     sid, secret = created["id"], created["secret"]
     horizon = created["session"]["settings"]["horizon"]
     print(f"session {sid} created; its secret (keep it to resume the session): {secret}")
+
+    if a.choose > 1:
+        return teach_choosing(a, base, sid, secret, horizon, rng)
 
     best = None
     for t in range(a.judgments + 1):
@@ -167,6 +204,11 @@ def main():
         b = r["session"]["belief"]
         print(f"step {t:3d}: {verdict or 'baseline':9s} judgments {b['n_judgments']:3d}  ESS {b['ess']:8.1f}  certainty {b['certainty']:.2f}")
 
+    return print_policy(a, base, sid, secret)
+
+
+def print_policy(a, base, sid, secret):
+    """Fetches and prints the learned policy."""
     pol = call(base, "GET", f"/sessions/{sid}/policy", secret=secret, token=a.token)
     names = "^v<>."
     print("learned policy (^ v < > . per cell):")

@@ -180,6 +180,35 @@ fn the_example_robot_client_plays_a_session() {
 }
 
 #[test]
+fn the_example_robot_client_names_the_best_of_three() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_server, http) = start(&dir.path().join("robot-choice.db"));
+    let client = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/robot_client.py");
+    let out = Command::new("python3")
+        .arg(client)
+        .args([
+            "--url",
+            &format!("http://{}", http.addr),
+            "--judgments",
+            "6",
+            "--choose",
+            "3",
+            "--particles",
+            "300",
+        ])
+        .output()
+        .expect("python3 runs (the example client needs only its standard library)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("step   1: "), "{stdout}");
+    assert!(stdout.contains("learned policy"), "{stdout}");
+}
+
+#[test]
 fn the_example_robot_client_teaches_over_a_pool() {
     let dir = tempfile::tempdir().unwrap();
     let (_server, http) = start(&dir.path().join("pool.db"));

@@ -944,3 +944,93 @@ async fn a_person_picks_the_best_of_two_and_a_double_click_or_a_held_key_chooses
     .unwrap();
     c.close().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_picks_the_best_of_three_candidates_of_a_pool_from_their_media() {
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.goto(&url).await.unwrap();
+    // Twelve candidates: paths of positions, and one without media (its features as bars).
+    let media: Vec<Value> = (0..12)
+        .map(|k| {
+            let r = k as f64 / 12.0;
+            json!(
+                (0..20)
+                    .map(|i| [i as f64 * r, (i as f64 * 0.3).sin() + r])
+                    .collect::<Vec<_>>()
+            )
+        })
+        .collect();
+    let features: Vec<Value> = (0..12)
+        .map(|k| json!([k as f64 / 12.0, 1.0 - k as f64 / 12.0, (k % 3) as f64 / 3.0]))
+        .collect();
+    let pool = json!({ "format": "ibps-pool/1", "features": features, "media": media });
+    for (id, v) in [("particles", "300"), ("restarts", "5"), ("thin", "5")] {
+        set(&c, id, v).await;
+    }
+    c.execute(
+        "const env = document.getElementById('env'); env.value = 'pool'; env.dispatchEvent(new Event('change'));
+         const dt = new DataTransfer();
+         dt.items.add(new File([JSON.stringify(arguments[0])], 'pool.json', { type: 'application/json' }));
+         document.getElementById('pool-file').files = dt.files;
+         document.getElementById('choose-k').value = '3';",
+        vec![pool],
+    )
+    .await
+    .unwrap();
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    ready_to_choose(&c).await;
+    let shown = js(&c, "return S.set.candidates.map((c) => c.index);").await;
+    assert_eq!(shown.as_array().unwrap().len(), 3, "{shown}");
+    // Each new candidate is drawn from its path, as the best so far is.
+    for which in ["cbest", "c0", "c1", "c2"] {
+        assert_eq!(
+            js(&c, &format!("return players['{which}'].pool.kind;")).await,
+            json!("path"),
+            "{which}"
+        );
+    }
+    c.find(Locator::Id("c2-pick"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_until("the choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: new demonstration 3 of #1")
+    })
+    .await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(4));
+    assert_eq!(
+        js(&c, "return S.view.best.candidate.index;").await,
+        shown[2]
+    );
+    // "Can't tell" from the keyboard: every new candidate is recorded as can't tell.
+    ready_to_choose(&c).await;
+    let n = js(&c, "return S.set.candidates.length;")
+        .await
+        .as_u64()
+        .unwrap();
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: 'c' }));",
+    )
+    .await;
+    wait_until("the can't tell", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: can't tell")
+    })
+    .await;
+    assert_eq!(text(&c, "#n-cant").await, n.to_string());
+    c.close().await.unwrap();
+}

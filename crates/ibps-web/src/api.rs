@@ -934,12 +934,13 @@ fn cell(s: &str) -> String {
 }
 
 /// The CSV export: one row per demonstration (a pool session's name their candidates where a
-/// tabular session's list their states).
+/// tabular session's list their states); the last column, for a demonstration shown with others
+/// for a choice of the best, says which choice (`first=1 k=3 shown=0 choice=kept`).
 fn csv(demos: &[DemoRow], pool: bool) -> String {
     let mut out = String::from(if pool {
-        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features\n"
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features,choice\n"
     } else {
-        "step,verdict,shown_ms,recorded_ms,idempotency_key,states,features\n"
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,states,features,choice\n"
     });
     for d in demos {
         let verdict = d.verdict.map_or(String::new(), |v| {
@@ -948,8 +949,16 @@ fn csv(demos: &[DemoRow], pool: bool) -> String {
                 .and_then(|v| v.as_str().map(str::to_string))
                 .unwrap_or_default()
         });
+        let choice = d.choice.map_or(String::new(), |m| {
+            let c = match m.choice {
+                ibps::Choice::New(c) => c.to_string(),
+                ibps::Choice::Kept => "kept".into(),
+                ibps::Choice::CantTell => "cant_tell".into(),
+            };
+            format!("first={} k={} shown={} choice={c}", m.first, m.k, m.shown)
+        });
         out.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             d.step,
             verdict,
             d.shown_ms.map_or(String::new(), |t| t.to_string()),
@@ -961,6 +970,7 @@ fn csv(demos: &[DemoRow], pool: bool) -> String {
                 d.states.as_deref().map_or(String::new(), join)
             },
             cell(&join(&d.features)),
+            choice,
         ));
     }
     out

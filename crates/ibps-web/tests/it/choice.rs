@@ -151,6 +151,20 @@ async fn a_choice_of_three_is_told_undone_whole_and_restored_exactly() {
         json!({ "first": 1, "k": 3, "shown": 0, "choice": 1 })
     );
 
+    let (_, csv) = get(&app, &format!("{base}/export?format=csv"), &secret).await;
+    let lines: Vec<&str> = csv.as_str().unwrap().lines().collect();
+    assert!(lines[0].ends_with(",features,choice"), "{}", lines[0]);
+    assert!(
+        lines[1].ends_with(','),
+        "the baseline was shown alone: {}",
+        lines[1]
+    );
+    assert!(
+        lines[3].ends_with(",first=1 k=3 shown=0 choice=1"),
+        "{}",
+        lines[3]
+    );
+
     // Undo removes the whole last choice; a second click on the same undo is refused.
     let (status, u) = undo(&app, &id, &secret, last).await;
     assert_eq!(status, StatusCode::OK, "{u}");

@@ -241,11 +241,9 @@ async fn a_robot_teaches_over_a_pool_and_a_restarted_server_asks_the_identical_n
     )
     .await;
     assert_eq!(status, StatusCode::OK);
-    assert!(
-        csv.as_str()
-            .unwrap()
-            .starts_with("step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features\n")
-    );
+    assert!(csv.as_str().unwrap().starts_with(
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features,choice\n"
+    ));
 }
 
 #[tokio::test]

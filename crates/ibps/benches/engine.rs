@@ -7,7 +7,8 @@ use std::hint::black_box;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use ibps::Noise;
 use ibps::posterior::Sampler;
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation, engine, mcmc, smc};
+use ibps::posterior::study::{engine, mcmc, smc};
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Rejuvenation};
 use ibps::rng::stream;
 
 #[path = "shared/session.rs"]

@@ -9,7 +9,8 @@
 
 use std::time::Instant;
 
-use ibps::posterior::{Diffs, PosteriorConfig, Sampler, engine, kernel, mcmc};
+use ibps::posterior::study::{engine, kernel, mcmc};
+use ibps::posterior::{Diffs, PosteriorConfig, Sampler};
 use ibps::rng::stream;
 use ibps::{Noise, Verdict};
 use rand::RngExt;

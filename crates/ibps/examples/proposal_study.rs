@@ -23,7 +23,8 @@
 
 use std::io::Write;
 
-use ibps::posterior::{PosteriorConfig, Proposal, engine, mcmc};
+use ibps::posterior::study::{engine, mcmc};
+use ibps::posterior::{PosteriorConfig, Proposal};
 use ibps::rng::stream;
 use ibps::{GridWorld, Noise};
 

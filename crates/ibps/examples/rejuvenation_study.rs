@@ -28,7 +28,8 @@
 use std::io::Write;
 
 use ibps::mdp::policy_iteration;
-use ibps::posterior::{Posterior, PosteriorConfig, Rejuvenation, engine, joint, smc};
+use ibps::posterior::study::{engine, joint, smc};
+use ibps::posterior::{Posterior, PosteriorConfig, Rejuvenation};
 use ibps::rng::{role, stream};
 use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 

@@ -14,7 +14,8 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use ibps::Noise;
-use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler, update};
+use ibps::posterior::study::update;
+use ibps::posterior::{Diffs, Posterior, PosteriorConfig, Sampler};
 use ibps::rng::stream;
 use rand::RngExt;
 

@@ -141,7 +141,7 @@ impl PoolLearner {
         .map(Some)
     }
 
-    /// The behaviours the next selection must not show, with [`Settings::no_dead_ends`] (empty
+    /// The behaviours the next selection must not show, with [`crate::Settings::no_dead_ends`] (empty
     /// without): the best so far and every demonstration judged "can't tell" against it, by
     /// their features.
     pub fn dead_ends(&self) -> Vec<Vec<f64>> {

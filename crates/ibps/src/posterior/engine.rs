@@ -205,7 +205,7 @@ pub fn rejuvenate<F: Fn(usize) -> Rng64 + Sync>(
     rejuvenate_with_threads(start, diffs, noise, cfg, rng_for_chain, threads)
 }
 
-/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+/// `rejuvenate` on at most `threads` threads (the result is the same for every thread count).
 pub fn rejuvenate_with_threads<F: Fn(usize) -> Rng64 + Sync>(
     start: &[f64],
     diffs: &Diffs,

@@ -141,7 +141,7 @@ impl<'a> Chain<'a> {
 
 /// Runs the joint chains from `(start, m)` and returns the `n` kept states: `n * D` coordinates
 /// and `n` noise parameters (all `m` when the parameter is not learnt). The chains' layout, their
-/// generators and their threads are those of [`super::engine::rejuvenate`]: the result depends on
+/// generators and their threads are those of `super::engine::rejuvenate`: the result depends on
 /// the number of chains, never on the number of threads.
 pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     start: &[f64],

@@ -27,8 +27,10 @@ use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::sphere;
 
+pub(crate) use super::adapt::ADAPT_STEPS;
 pub(crate) use super::adapt::adapt_scale;
-pub use super::adapt::{ADAPT_STEPS, SCALE_RANGE, TARGET_ACCEPTANCE};
+#[cfg(test)]
+pub(crate) use super::adapt::{SCALE_RANGE, TARGET_ACCEPTANCE};
 
 /// One Metropolis chain's state and scratch space.
 struct Chain<'a> {
@@ -176,7 +178,7 @@ pub(crate) fn run_chains<T: Send>(
 
 /// A plain Metropolis chain without early rejection, run for `steps` steps; returns its final
 /// state. It draws random numbers exactly as the scalar chain of
-/// [`super::engine::rejuvenate`] does with `proposal = paper`, so the two chains must agree.
+/// `super::engine::rejuvenate` does with `proposal = paper`, so the two chains must agree.
 pub fn reference_chain<R: Rng + ?Sized>(
     start: &[f64],
     diffs: &Diffs,
@@ -224,7 +226,7 @@ pub fn acceptance_rate<R: Rng + ?Sized>(
 }
 
 /// The scale a chain started at `start` uses: 1 with `proposal = paper`, the result of the
-/// adaptation phase with `adaptive` (a diagnostic; [`super::engine::rejuvenate`] computes it per
+/// adaptation phase with `adaptive` (a diagnostic; `super::engine::rejuvenate` computes it per
 /// chain).
 pub fn chain_scale<R: Rng + ?Sized>(
     start: &[f64],

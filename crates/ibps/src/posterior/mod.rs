@@ -4,7 +4,7 @@
 //! `n` particles `w_i` with log-weights. The prior is uniform on the sphere. After a judgment
 //! `winner > loser` every log-weight gains `ln P_A(<w_i, winner - loser>)`. When the effective
 //! sample size `1 / sum omega_i^2` falls below `n / r`, the particles are rejuvenated by a
-//! random-walk Metropolis chain on the full posterior ([`mcmc`]), started at the highest-weight
+//! random-walk Metropolis chain on the full posterior (`mcmc`), started at the highest-weight
 //! particle; the new particles' weights are reset to uniform, and later updates only add the
 //! judgments made after the rejuvenation (the importance weight `p(w; U_k') / p(w; U_k)`).
 //!
@@ -12,22 +12,56 @@
 //! its own noise parameter `M_i` (the ridge's `M`, or `delta`, `sigma`, `tau`), drawn from a
 //! log-uniform prior; the particles are then draws of the joint posterior of `(w, M)`, each
 //! judgment's importance weight uses the particle's own `M_i`, and rejuvenation runs the joint chain
-//! of [`joint`]. "Can't tell" answers enter the likelihood through the three-answer model of
+//! of `joint`. "Can't tell" answers enter the likelihood through the three-answer model of
 //! [`crate::noise`] when the abstention propensity [`PosteriorConfig::cant_tell`] is positive.
 //!
 //! When every weight is zero (each particle contradicts some judgment by more than the model
 //! tolerates) the posterior is recovered from a point of positive density found by
-//! [`mcmc::find_feasible`]; if no such point exists the update reports [`Error::Inconsistent`].
+//! `mcmc::find_feasible`; if no such point exists the update reports [`Error::Inconsistent`].
 
-pub mod adapt;
-pub mod early;
-pub mod engine;
-pub mod joint;
-pub mod kernel;
-pub mod mcmc;
+pub(crate) mod adapt;
+pub(crate) mod early;
+pub(crate) mod engine;
+pub(crate) mod joint;
+pub(crate) mod kernel;
+pub(crate) mod mcmc;
 mod simd;
-pub mod smc;
-pub mod update;
+pub(crate) mod smc;
+pub(crate) mod update;
+
+/// The posterior's parts that the crate's own benchmarks and studies (`benches/`, `examples/`)
+/// time or call one at a time, under their modules' names. Not part of the API: hidden from the
+/// documentation, and free to change with the implementation; everything else of those modules
+/// is private to the crate.
+#[doc(hidden)]
+pub mod study {
+    /// The paper's rejuvenation, split over threads.
+    pub mod engine {
+        pub use crate::posterior::engine::rejuvenate_with_threads;
+    }
+    /// The joint `(w, M)` chain.
+    pub mod joint {
+        pub use crate::posterior::joint::rejuvenate;
+    }
+    /// The vectorised chain's probes.
+    pub mod kernel {
+        pub use crate::posterior::kernel::{acceptance_rate, profile_parts};
+    }
+    /// The scalar chain's probes and the reference chain.
+    pub mod mcmc {
+        pub use crate::posterior::mcmc::{acceptance_rate, chain_scale, reference_chain};
+    }
+    /// Resample-move.
+    pub mod smc {
+        pub use crate::posterior::smc::{Start, Target, rejuvenate_with_threads};
+    }
+    /// The vectorised importance update's passes.
+    pub mod update {
+        pub use crate::posterior::update::{
+            add_ln_p, add_ln_p_and_scale, margins, max, normalize, scale, sum_sq,
+        };
+    }
+}
 
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
@@ -96,11 +130,11 @@ fn is_default_moves(m: &usize) -> bool {
 #[serde(rename_all = "kebab-case")]
 pub enum Rejuvenation {
     /// The paper's: one Metropolis chain of `thin * n` steps from the highest-weight particle
-    /// ([`mcmc`], [`joint`]), every `thin`-th state kept.
+    /// (`mcmc`, `joint`), every `thin`-th state kept.
     #[default]
     Paper,
     /// Resample the weighted particles, then move each by `moves` elliptical slice steps on the
-    /// full posterior ([`smc`]): `moves * n` moves instead of `thin * n` steps.
+    /// full posterior (`smc`): `moves * n` moves instead of `thin * n` steps.
     ResampleMove,
 }
 
@@ -142,7 +176,7 @@ impl std::str::FromStr for Rejuvenation {
     }
 }
 
-/// The radius of the Metropolis proposal of [`mcmc`] and [`joint`]. A results header without the
+/// The radius of the Metropolis proposal of `mcmc` and `joint`. A results header without the
 /// field means `paper`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -151,8 +185,8 @@ pub enum Proposal {
     #[default]
     Paper,
     /// The radius `s d`, `d ~ U[d_min, d_max]`, with a scale `s` in `(0, 1]` adapted per chain
-    /// before sampling: each chain first runs [`mcmc::ADAPT_STEPS`] steps in which `ln s` follows a
-    /// Robbins-Monro recursion towards the acceptance rate [`mcmc::TARGET_ACCEPTANCE`], then
+    /// before sampling: each chain first runs `mcmc::ADAPT_STEPS` steps in which `ln s` follows a
+    /// Robbins-Monro recursion towards the acceptance rate `mcmc::TARGET_ACCEPTANCE`, then
     /// freezes `s` and keeps states of the ordinary Metropolis chain with that proposal.
     Adaptive,
 }
@@ -194,18 +228,18 @@ impl std::str::FromStr for Proposal {
 /// How the posterior is computed. Every choice samples the same posterior; they differ in speed
 /// and in their random streams, so a study's results are reproduced only with the sampler that
 /// made them (a results header without the field means `scalar`). Each is an implementation of
-/// one trait in [`engine`], side by side there.
+/// one trait in `engine`, side by side there.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sampler {
-    /// The paper's chain, one scalar step at a time ([`mcmc`]); the default.
+    /// The paper's chain, one scalar step at a time (`mcmc`); the default.
     #[default]
     Scalar,
-    /// The same chain and proposal vectorised ([`kernel`]): judgments in blocks of eight lanes,
+    /// The same chain and proposal vectorised (`kernel`): judgments in blocks of eight lanes,
     /// batched Gaussian draws, vectorised `P` and `ln P`; also the vectorised importance update
-    /// ([`update`]).
+    /// (`update`).
     /// Used for the binary model with a fixed noise parameter; a learnt parameter or "can't
-    /// tell" answers run the joint chain of [`joint`] as with `scalar`.
+    /// tell" answers run the joint chain of `joint` as with `scalar`.
     Lanes,
 }
 

@@ -513,7 +513,7 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     rejuvenate_with_threads(start, target, rng_for_chain, threads)
 }
 
-/// [`rejuvenate`] on at most `threads` threads (the result is the same for every thread count).
+/// `rejuvenate` on at most `threads` threads (the result is the same for every thread count).
 pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     start: Start<'_>,
     target: Target<'_>,

@@ -172,7 +172,7 @@ pub fn add_ln_p(points: &[f64], dim: usize, d: &[f64], noise: &Noise, ln_w: &mut
 /// When the weights were the normalised `exp(ln_w)` before, the new weights divided by their sum
 /// are the normalised weights after the judgment, with no exponential: that is what
 /// [`super::Posterior::observe`] does with `sampler = "lanes"` (`engine.rs`) while the sum is
-/// at least [`MIN_SUM`] and fewer than [`REFRESH`] judgments have been applied so since
+/// at least `MIN_SUM` and fewer than `REFRESH` judgments have been applied so since
 /// [`normalize`] last ran. A weight that has
 /// fallen to 0 (or become subnormal) stays so, where [`normalize`] would recover it from its
 /// log-weight; with those two bounds such a weight is below `1e-300 / MIN_SUM^REFRESH`

@@ -128,6 +128,7 @@ impl LearnArgs {
             k_max: a.k_max,
             samples: a.samples,
             no_dead_ends: a.no_dead_ends.unwrap_or(base.no_dead_ends),
+            feature_candidates: base.feature_candidates,
             horizon: a.horizon,
             gamma: a.gamma.unwrap_or(base.gamma),
             normalize: !a.no_normalize,

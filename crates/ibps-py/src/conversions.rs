@@ -298,6 +298,7 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
         no_dead_ends: true,
+        feature_candidates: true,
         rejuvenation: ibps::Rejuvenation::ResampleMove,
         moves: ibps::posterior::DEFAULT_MOVES + 1,
         ..Settings::default()
@@ -432,6 +433,7 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
     );
     m.insert("cant_tell".into(), s.cant_tell.into());
     m.insert("no_dead_ends".into(), s.no_dead_ends.into());
+    m.insert("feature_candidates".into(), s.feature_candidates.into());
     m.insert(
         "sampler".into(),
         serde_json::to_value(s.sampler).expect("sampler serialises"),

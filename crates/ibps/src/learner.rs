@@ -26,7 +26,7 @@ use crate::posterior::{
     DEFAULT_MOVES, Diffs, Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler, UpdateReport,
 };
 use crate::rng::{Rng64, role, stream};
-use crate::select::{SelectOptions, Selection, Strategy, select_avoiding};
+use crate::select::{SelectOptions, Selection, Strategy, add_feature_candidates, select_avoiding};
 
 mod choice;
 pub use choice::run_simulated_choosing;
@@ -104,6 +104,14 @@ pub struct Settings {
     /// absent from a file means off.
     #[serde(default, skip_serializing_if = "is_false")]
     pub no_dead_ends: bool,
+    /// Feature candidates (docs/algorithm.md §5): the selection also scores, for each feature
+    /// (up to [`crate::select::MAX_FEATURE_CANDIDATES`], those of the largest posterior spread),
+    /// the policy optimal for the posterior mean with that feature raised to the top, and shows
+    /// it when it scores higher ([`crate::select::add_feature_candidates`]). Off in the paper's
+    /// selection, and absent from a file means off. Pairwise selections only (not
+    /// [`Learner::ask_set`]).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub feature_candidates: bool,
     /// Demonstration horizon `H`.
     pub horizon: usize,
     /// Discount `gamma`.
@@ -155,6 +163,7 @@ impl Settings {
             k_max: s.k_max,
             samples: s.samples,
             no_dead_ends: false,
+            feature_candidates: false,
             horizon: s.horizon,
             gamma: s.gamma,
             normalize: s.normalize,
@@ -487,15 +496,28 @@ impl Learner {
             return Ok(None);
         };
         let mut rng = self.step_stream(role::SELECT, 0);
-        let sel = select_avoiding(
+        let avoid = self.dead_ends();
+        let mut sel = select_avoiding(
             self.settings.strategy,
             &self.mdp,
             self.posterior(),
             u_best,
             &self.settings.select(),
-            &self.dead_ends(),
+            &avoid,
             &mut rng,
         )?;
+        if self.settings.feature_candidates {
+            add_feature_candidates(
+                self.settings.strategy,
+                &self.mdp,
+                self.posterior(),
+                u_best,
+                &self.settings.select(),
+                &avoid,
+                &mut sel,
+                &mut rng,
+            )?;
+        }
         if self.settings.no_dead_ends {
             let n = self.n_demonstrations();
             let _ = self.chosen.set((n, self.u_bar_of(&sel)));

@@ -782,6 +782,7 @@ fn the_documented_settings_are_the_servers_settings() {
         proposal: ibps::Proposal::Adaptive,
         moves: ibps::posterior::DEFAULT_MOVES + 1,
         no_dead_ends: true,
+        feature_candidates: true,
         ..ibps::Settings::default()
     })
     .unwrap();

@@ -272,6 +272,90 @@ pub fn select_avoiding<R: Rng + ?Sized>(
     Ok(sel)
 }
 
+/// The most features [`add_feature_candidates`] tries, those of the largest posterior spread.
+pub const MAX_FEATURE_CANDIDATES: usize = 32;
+
+/// Widens a selection's search (docs/algorithm.md §5, "feature candidates"): for each of the
+/// features with the largest posterior spread (at most [`MAX_FEATURE_CANDIDATES`]), the policy
+/// optimal for the posterior mean with that feature's weight raised just above the largest is
+/// scored like the other candidates (the strategy's criterion, `EUS_NL` for the strategies
+/// without one, averaged over `samples` sampled trajectories), and chosen if it scores higher
+/// than the selection's choice. Query iteration starts from particles drawn by weight, so a
+/// policy heading for a feature that no demonstration has visited is rarely among its
+/// candidates, even when its score would be the highest. Policies already among the
+/// candidates, and those equivalent to one of `avoid`, are skipped. The criterion is unchanged:
+/// only more policies are compared.
+///
+/// # Errors
+/// Errors of Policy Iteration and of the model's features.
+#[allow(clippy::too_many_arguments)]
+pub fn add_feature_candidates<R: Rng + ?Sized>(
+    strategy: Strategy,
+    mdp: &Mdp,
+    post: &Posterior,
+    u_best: &[f64],
+    opts: &SelectOptions,
+    avoid: &[Vec<f64>],
+    sel: &mut Selection,
+    rng: &mut R,
+) -> Result<()> {
+    check(mdp, post, u_best, opts)?;
+    let mean = post.mean();
+    let spread = post.spread();
+    let mut order: Vec<usize> = (0..mean.len()).collect();
+    order.sort_by(|&a, &b| spread[b].total_cmp(&spread[a]).then(a.cmp(&b)));
+    order.truncate(MAX_FEATURE_CANDIDATES);
+    let (lo, hi) = mean
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+    let margin = 0.1 * (hi - lo) + 1e-3;
+    let criterion = strategy.criterion().unwrap_or(Criterion::EusNl);
+    let scorer = Scorer::new(post, u_best);
+    // a choice to be avoided (every policy tried was) yields to any new one that is not
+    let mut top = if avoided(
+        &expected_features(mdp, &sel.policy, opts.gamma, opts.horizon, opts.normalize),
+        avoid,
+    ) {
+        f64::NEG_INFINITY
+    } else {
+        sel.score
+    };
+    for k in order {
+        let mut w = mean.clone();
+        w[k] = hi + margin;
+        let policy = policy_iteration(mdp, &mdp.reward(&w)?, &opts.pi())?;
+        sel.solves += 1;
+        if sel.candidates.iter().any(|c| c.policy == policy) {
+            continue;
+        }
+        let u_bar = expected_features(mdp, &policy, opts.gamma, opts.horizon, opts.normalize);
+        if avoided(&u_bar, avoid) || sel.candidates.iter().any(|c| c.u_bar == u_bar) {
+            continue;
+        }
+        let eus_nl = scorer.eus_nl(&u_bar);
+        let score = if opts.samples > 0 {
+            sampled_score(mdp, &scorer, criterion, &policy, opts, rng)?
+        } else {
+            scorer.score(criterion, &u_bar)
+        };
+        if score > top {
+            top = score;
+            sel.policy = policy.clone();
+            sel.score = score;
+        }
+        sel.candidates.push(Candidate {
+            policy,
+            u_bar,
+            eus_nl,
+            score,
+            restarts: 0,
+        });
+    }
+    Ok(())
+}
+
 /// The mean of `criterion` over `opts.samples` trajectories of `policy` in the model.
 fn sampled_score<R: Rng + ?Sized>(
     mdp: &Mdp,
@@ -519,6 +603,85 @@ mod tests {
             a.policy.check(&mdp).unwrap();
             assert_eq!(a, b, "{s} is not deterministic");
             assert!(a.score.is_finite() && !a.candidates.is_empty(), "{s}");
+        }
+    }
+
+    #[test]
+    fn feature_candidates_head_for_every_feature_and_keep_the_best_score() {
+        let (mdp, learner, _) = trained(Strategy::Eus, 3, 3);
+        let opts = learner.settings().select();
+        let post = learner.posterior();
+        let u_best = learner.u_best().unwrap();
+        let base = select_with(
+            Strategy::Eus,
+            &mdp,
+            post,
+            u_best,
+            &opts,
+            &mut stream(9, &[1]),
+        )
+        .unwrap();
+        let widen = |avoid: &[Vec<f64>]| {
+            let mut sel = base.clone();
+            add_feature_candidates(
+                Strategy::Eus,
+                &mdp,
+                post,
+                u_best,
+                &opts,
+                avoid,
+                &mut sel,
+                &mut stream(9, &[2]),
+            )
+            .unwrap();
+            sel
+        };
+        let sel = widen(&[]);
+        assert_eq!(sel, widen(&[]), "deterministic");
+        // the old candidates stay, in order, and new ones join them
+        assert_eq!(sel.candidates[..base.candidates.len()], base.candidates[..]);
+        assert!(sel.candidates.len() > base.candidates.len());
+        assert_eq!(
+            sel.solves,
+            base.solves + mdp.dim().min(MAX_FEATURE_CANDIDATES)
+        );
+        // every cell of the grid (one-hot features) is the destination of some candidate: the
+        // policy stays in it once there
+        let stays = |k: usize, a: usize| {
+            let (next, _) = mdp.transitions(k, a);
+            next.iter().all(|&n| n == k)
+        };
+        for k in 0..mdp.dim() {
+            assert!(
+                sel.candidates.iter().any(|c| stays(k, c.policy.0[k])),
+                "no candidate stays in cell {k}"
+            );
+        }
+        // the choice is the best-scoring candidate
+        let top = sel
+            .candidates
+            .iter()
+            .map(|c| c.score)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(sel.score, top);
+        assert!(sel.score >= base.score);
+        // a behaviour to avoid is never chosen among the new ones
+        let chosen = sel
+            .candidates
+            .iter()
+            .find(|c| c.policy == sel.policy)
+            .unwrap()
+            .u_bar
+            .clone();
+        let other = widen(std::slice::from_ref(&chosen));
+        if other.policy != base.policy {
+            let u = &other
+                .candidates
+                .iter()
+                .find(|c| c.policy == other.policy)
+                .unwrap()
+                .u_bar;
+            assert!(!avoided(u, std::slice::from_ref(&chosen)));
         }
     }
 

@@ -8,6 +8,11 @@
 //! cargo run --release --example teach_study -- --repeats 2 --max-shown 60 --figure docs/teach-study.png
 //! ```
 //!
+//! With `--stuck-study default` (or `page`), the settings are the learner's default on the grid
+//! (or the page's Quick preset) as it is, with feature candidates, with the noise parameter `M`
+//! learnt and with `M = 3/8` and `1/2` (docs/teach.md, "Why sessions get stuck"), the
+//! differences taken against the first.
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -104,12 +109,75 @@ fn choice_settings() -> Vec<StudySetting> {
     out
 }
 
+/// The stuck study (`--stuck-study BASE`): the learner's default on the grid (`default`: the
+/// main table's "people, gamma = 1 - 2/H, 1,000 particles") or the page's Quick preset (`page`:
+/// "quick, no dead ends, c = 1/2", `gamma = 0.95`) as it is; with feature candidates
+/// (docs/algorithm.md §5); with the agent's noise parameter `M` learnt
+/// (`ridge-integrated:learn`); with `M = 3/8` and with `M = 1/2` instead of 1/4.
+fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
+    let quick = quick();
+    let (label, settings) = match base {
+        "default" => {
+            let mut s = Settings {
+                horizon: quick.horizon,
+                samples: quick.samples,
+                ..Settings::DEFAULT
+            };
+            s.fit_default_gamma();
+            s.feature_candidates = false;
+            ("the default (gamma = 1 - 2/H)", s)
+        }
+        "page" => (
+            "the page's Quick (gamma = 0.95)",
+            Settings {
+                no_dead_ends: true,
+                cant_tell: 0.5,
+                feature_candidates: false,
+                ..quick
+            },
+        ),
+        other => bail!("--stuck-study: `{other}` (default or page)"),
+    };
+    Ok(vec![
+        StudySetting::pairwise(format!("{label}, as it is"), settings),
+        StudySetting::pairwise(
+            format!("{label}, with feature candidates"),
+            Settings {
+                feature_candidates: true,
+                ..settings
+            },
+        ),
+        StudySetting::pairwise(
+            format!("{label}, M learnt"),
+            Settings {
+                competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
+                ..settings
+            },
+        ),
+        StudySetting::pairwise(
+            format!("{label}, M = 3/8"),
+            Settings {
+                agent_noise: ibps::Noise::RidgeIntegrated(0.375),
+                ..settings
+            },
+        ),
+        StudySetting::pairwise(
+            format!("{label}, M = 1/2"),
+            Settings {
+                agent_noise: ibps::Noise::RidgeIntegrated(0.5),
+                ..settings
+            },
+        ),
+    ])
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
     max_shown: usize,
     figure: Option<PathBuf>,
     choice: bool,
+    stuck_study: Option<String>,
 }
 
 fn parse() -> Result<Args> {
@@ -119,6 +187,7 @@ fn parse() -> Result<Args> {
         max_shown: 60,
         figure: None,
         choice: false,
+        stuck_study: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -131,8 +200,9 @@ fn parse() -> Result<Args> {
             }
             "--figure" => a.figure = Some(value()?.into()),
             "--choice" => a.choice = true,
+            "--stuck-study" => a.stuck_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page)"
             ),
         }
     }
@@ -144,15 +214,12 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let settings = if args.choice {
-        choice_settings()
+    let (settings, baseline) = if let Some(base) = &args.stuck_study {
+        (stuck_settings(base)?, "the first row's")
+    } else if args.choice {
+        (choice_settings(), "pairwise's")
     } else {
-        settings()
-    };
-    let baseline = if args.choice {
-        "pairwise's"
-    } else {
-        "the web preset's"
+        (settings(), "the web preset's")
     };
     let clock = std::time::Instant::now();
     let outcomes = run_study(&settings, args.seed, args.repeats, args.max_shown);

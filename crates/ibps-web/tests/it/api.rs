@@ -817,6 +817,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["moves"] = json!(ibps::Settings::default().moves);
     // and `no_dead_ends` at its default
     defaults["no_dead_ends"] = json!(ibps::Settings::default().no_dead_ends);
+    // and `feature_candidates` when off
+    defaults["feature_candidates"] = json!(ibps::Settings::default().feature_candidates);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {

@@ -14,7 +14,7 @@ use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use ibps::posterior::UpdateReport;
-use ibps::{Settings, Verdict};
+use ibps::{PartialSettings, Settings, Verdict};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -22,7 +22,7 @@ use serde_json::json;
 use crate::auth::{SESSION_SECRET_HEADER, random_hex};
 use crate::error::{AppError, AppResult};
 use crate::registry::Cell;
-use crate::session::{EnvironmentSpec, Next, Posted, Recorded, Session, now_ms};
+use crate::session::{EnvironmentSpec, Next, Posted, PostedChoice, Recorded, Session, now_ms};
 use crate::speculate::Speculator;
 use crate::state::AppState;
 use crate::store::{DemoRow, SessionRow};
@@ -163,8 +163,9 @@ pub struct CreateSession {
     /// made for people), or those of the preset named by `"preset"` (`"paper"`: the paper's
     /// settings exactly, or `"default"`). `agent_noise` may also be written as on the command line, `"MODEL:PARAM"` or `"MODEL:learn"` (learn the teacher's
     /// competence).
-    #[serde(default, deserialize_with = "settings_with_noise_string")]
-    pub settings: Settings,
+    /// They are completed when the session is created ([`PartialSettings::complete`]).
+    #[serde(default)]
+    pub settings: PartialSettings,
     /// The learner's seed, a number or a decimal string from 0 to 2^64 - 1 (default: drawn from
     /// the operating system, and returned, as a string: JavaScript's numbers are exact only below
     /// 2^53).
@@ -219,6 +220,37 @@ pub struct LastJudgment {
     pub step: usize,
     /// The verdict.
     pub verdict: Option<Verdict>,
+    /// The choice of the best it was shown for, when it was shown with others (undo removes the
+    /// whole choice).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub choice: Option<LastChoice>,
+}
+
+/// The choice of the best the last judged demonstration was shown for.
+#[derive(Debug, Clone, Serialize)]
+pub struct LastChoice {
+    /// The step of its first demonstration.
+    pub step: usize,
+    /// How many new demonstrations were shown together.
+    pub k: usize,
+    /// The choice.
+    #[serde(with = "crate::choice_json")]
+    pub choice: ibps::Choice,
+}
+
+impl LastJudgment {
+    /// The last judgment of a session whose last row is `d`.
+    pub fn of(d: &DemoRow) -> LastJudgment {
+        LastJudgment {
+            step: d.step,
+            verdict: d.verdict,
+            choice: d.choice.map(|m| LastChoice {
+                step: m.first,
+                k: m.k,
+                choice: m.choice,
+            }),
+        }
+    }
 }
 
 /// The best-so-far demonstration.
@@ -231,71 +263,6 @@ pub struct BestView {
     /// The reaching robot's poses and camera images, when the server rendered it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub frames: Option<Vec<crate::world::Frame>>,
-}
-
-/// [`Settings`] whose `agent_noise` may be a command-line string (`"ridge-integrated:learn"`).
-fn settings_with_noise_string<'de, D: serde::Deserializer<'de>>(
-    d: D,
-) -> Result<Settings, D::Error> {
-    use serde::de::Error as _;
-    let mut v = serde_json::Value::deserialize(d)?;
-    // A new session's missing settings take the learner's defaults ([`Settings::DEFAULT`]); a
-    // stored session is read with the fields' serde defaults (the paper's values) instead.
-    let mut given_cant_tell = false;
-    let mut fit_gamma = false;
-    if let Some(obj) = v.as_object_mut() {
-        given_cant_tell = obj.contains_key("cant_tell");
-        let preset = match obj.remove("preset") {
-            None => Settings::DEFAULT,
-            Some(serde_json::Value::String(name)) => {
-                Settings::preset(&name).map_err(|e| D::Error::custom(format!("preset: {e}")))?
-            }
-            Some(other) => {
-                return Err(D::Error::custom(format!(
-                    "preset: a name (paper or default), not {other}"
-                )));
-            }
-        };
-        fit_gamma = !obj.contains_key("gamma") && preset != Settings::PAPER;
-        if let Ok(serde_json::Value::Object(base)) = serde_json::to_value(preset) {
-            for (k, x) in base {
-                obj.entry(k).or_insert(x);
-            }
-        }
-    }
-    let fit = |mut s: Settings| {
-        if !given_cant_tell {
-            s.fit_default_cant_tell(true);
-        }
-        if fit_gamma {
-            s.fit_default_gamma();
-        }
-        s
-    };
-    let spec = match v.get("agent_noise") {
-        Some(serde_json::Value::String(s)) => Some(
-            s.parse::<ibps::AgentNoise>()
-                .map_err(|e| D::Error::custom(format!("agent_noise = \"{s}\": {e}")))?,
-        ),
-        _ => None,
-    };
-    if let (Some(spec), Some(obj)) = (spec, v.as_object_mut()) {
-        obj.remove("agent_noise");
-        let learn_range = obj.contains_key("competence_prior");
-        let mut settings: Settings =
-            serde_path_to_error::deserialize(v).map_err(D::Error::custom)?;
-        settings.set_agent_noise(spec);
-        if learn_range && !spec.learn {
-            return Err(D::Error::custom(
-                "competence_prior is given but agent_noise does not learn (write MODEL:learn)",
-            ));
-        }
-        return Ok(fit(settings));
-    }
-    // The field's name stays in the message (`gamma: invalid type ...`).
-    serde_path_to_error::deserialize(v)
-        .map(fit)
-        .map_err(D::Error::custom)
 }
 
 /// How reliable the robot believes the teacher is, in words, from the posterior of the
@@ -416,6 +383,17 @@ pub enum AnyNext {
     Pool(Box<crate::pool::PoolNext>),
 }
 
+/// What a session shows together for a choice of the best: demonstrations, or a pool's
+/// candidates.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum AnyNextSet {
+    /// The demonstrations of a tabular world.
+    Tabular(Box<crate::render::NextSet>),
+    /// The candidates of a pool.
+    Pool(Box<crate::pool::PoolNextSet>),
+}
+
 /// Builds the session's view, of a tabular world or of a pool ([`tabular_view`],
 /// [`crate::pool_api::pool_view`]).
 pub fn view(s: &mut Session, speculate: Option<&Speculator>) -> AppResult<AnyView> {
@@ -469,16 +447,13 @@ pub fn tabular_view(s: &mut Session, speculate: Option<&Speculator>) -> AppResul
         mdp_name: mdp.name().to_string(),
         warning: ibps::dimension_warning(mdp.dim(), learner.settings().particles),
         seed: s.row().seed.to_string(),
-        settings: *learner.settings(),
+        settings: learner.settings().into_inner(),
         n_states: mdp.n_states(),
         n_actions: mdp.n_actions(),
         action_names,
         layout: s.layout(),
         step: s.step(),
-        last: s.demos().last().map(|d| LastJudgment {
-            step: d.step,
-            verdict: d.verdict,
-        }),
+        last: s.demos().last().map(LastJudgment::of),
         best: s.best().map(|d| BestView {
             step: d.step,
             states: d.states.clone(),
@@ -518,6 +493,12 @@ pub async fn create(
                 "`name` is longer than {MAX_NAME_CHARS} characters (Unicode scalar values)"
             )));
         }
+        // A person never says "can't tell" only by choice: a missing `cant_tell` keeps the
+        // preset's value (with a threshold model).
+        let settings = req
+            .settings
+            .complete(true)
+            .map_err(|e| AppError::Invalid(format!("settings: {e}")))?;
         let row = SessionRow {
             id: random_hex(8)?,
             secret: random_hex(16)?,
@@ -528,24 +509,20 @@ pub async fn create(
                 _ => u64::from_str_radix(&random_hex(8)?, 16).map_err(AppError::internal)?,
             },
             environment: serde_json::to_string(&req.environment).map_err(AppError::internal)?,
-            settings: serde_json::to_string(&req.settings).map_err(AppError::internal)?,
+            settings: serde_json::to_string(&settings).map_err(AppError::internal)?,
         };
         let speculate = state.config().speculate;
         let registry = state.registry();
         let (id, secret) = (row.id.clone(), row.secret.clone());
         let mut session = if req.environment.is_pool() {
-            Session::create_pool(
-                row,
-                req.environment,
-                req.settings,
-                &state.limits(),
-                |bytes| registry.check_size(bytes),
-            )?
+            Session::create_pool(row, req.environment, settings, &state.limits(), |bytes| {
+                registry.check_size(bytes)
+            })?
         } else {
             Session::create(
                 row,
                 req.environment,
-                req.settings,
+                settings,
                 &state.limits(),
                 |settings, mdp| {
                     registry.check_size(crate::limits::estimate_bytes(settings, mdp, 0, speculate))
@@ -699,6 +676,97 @@ pub async fn post_demo(
     .await
 }
 
+/// `GET /api/sessions/{id}/choice?k=K`: the `K` new demonstrations (or a pool's candidates) to
+/// show together with the best so far for a choice of the best.
+pub async fn next_set(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> AppResult<Json<AnyNextSet>> {
+    let k = query_k(&q)?;
+    blocking(move || {
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        let set = if s.is_pool() {
+            AnyNextSet::Pool(Box::new(s.pool_pending_set(k)?.clone()))
+        } else {
+            AnyNextSet::Tabular(Box::new(s.pending_set(k)?.clone()))
+        };
+        Ok(Json(finite(set)?))
+    })
+    .await
+}
+
+/// The `k` of `?k=K`.
+fn query_k(q: &HashMap<String, String>) -> AppResult<usize> {
+    if let Some(other) = q.keys().find(|name| *name != "k") {
+        return Err(AppError::BadRequest(format!(
+            "unknown query parameter `{}`; this route takes `k`",
+            other.chars().take(40).collect::<String>()
+        )));
+    }
+    let text = q.get("k").ok_or_else(|| {
+        AppError::BadRequest(
+            "give `k`, the number of new demonstrations to show at once: `?k=3`".into(),
+        )
+    })?;
+    let k: usize = text.trim().parse().map_err(|_| {
+        AppError::BadRequest(format!(
+            "`k` = `{}` is not a whole number: give the number of new demonstrations to show at once",
+            text.chars().take(40).collect::<String>()
+        ))
+    })?;
+    crate::session::check_k(k)?;
+    Ok(k)
+}
+
+/// `POST /api/sessions/{id}/choice`: the choice of the best among the new demonstrations shown
+/// together and the best so far.
+pub async fn post_choice(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    headers: HeaderMap,
+    ApiJson(posted): ApiJson<PostedChoice>,
+) -> AppResult<Json<serde_json::Value>> {
+    let clock = std::time::Instant::now();
+    blocking(move || {
+        let cell = authorised(&state, &id, &headers)?;
+        let mut s = state.lock(&id, &cell)?;
+        if let Some(mut recorded) = s.repeated_choice(&posted)? {
+            recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
+            return Ok(Json(
+                json!({ "recorded": recorded, "session": view(&mut s, state.speculator())? }),
+            ));
+        }
+        let (mut recorded, rows) = s.tell_choice(posted)?;
+        // As for a verdict: the learner goes on from the choice before anything is stored.
+        let session = match view(&mut s, None) {
+            Ok(v) => v,
+            Err(e) => {
+                s.rollback_to(recorded.step)?;
+                return Err(e);
+            }
+        };
+        let stored = {
+            let store = state.store()?;
+            store.insert_demos(&id, &rows).map_err(|e| match store.exists(&id) {
+                Ok(false) => AppError::NotFound(format!(
+                    "no session `{id}` on this server (it was deleted while this choice was computed)"
+                )),
+                _ => e,
+            })
+        };
+        if let Err(e) = stored {
+            s.rollback_to(recorded.step)?;
+            return Err(e);
+        }
+        recorded.server_ms = clock.elapsed().as_secs_f64() * 1e3;
+        Ok(Json(json!({ "recorded": recorded, "session": session })))
+    })
+    .await
+}
+
 /// The body of an undo: the judgment the client means to remove.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -730,7 +798,8 @@ pub async fn undo(
         let cell = authorised(&state, &id, &headers)?;
         let mut s = state.lock(&id, &cell)?;
         s.check_undo(req.step)?;
-        state.store()?.delete_demo(&id, req.step)?;
+        // A choice is undone whole: its demonstrations from its first on.
+        state.store()?.delete_demos_from(&id, s.undo_from())?;
         let removed = s.undo(req.step)?;
         Ok(Json(
             json!({ "undone": removed, "session": view(&mut s, state.speculator())? }),
@@ -754,6 +823,14 @@ pub async fn delete(
 }
 
 fn demo_json(d: &DemoRow, pool: bool) -> serde_json::Value {
+    let mut v = demo_json_alone(d, pool);
+    if let Some(mark) = d.choice {
+        v["choice"] = json!(mark);
+    }
+    v
+}
+
+fn demo_json_alone(d: &DemoRow, pool: bool) -> serde_json::Value {
     if pool {
         return json!({
             "step": d.step,
@@ -795,12 +872,13 @@ fn cell(s: &str) -> String {
 }
 
 /// The CSV export: one row per demonstration (a pool session's name their candidates where a
-/// tabular session's list their states).
+/// tabular session's list their states); the last column, for a demonstration shown with others
+/// for a choice of the best, says which choice (`first=1 k=3 shown=0 choice=kept`).
 fn csv(demos: &[DemoRow], pool: bool) -> String {
     let mut out = String::from(if pool {
-        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features\n"
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,candidate,features,choice\n"
     } else {
-        "step,verdict,shown_ms,recorded_ms,idempotency_key,states,features\n"
+        "step,verdict,shown_ms,recorded_ms,idempotency_key,states,features,choice\n"
     });
     for d in demos {
         let verdict = d.verdict.map_or(String::new(), |v| {
@@ -809,8 +887,16 @@ fn csv(demos: &[DemoRow], pool: bool) -> String {
                 .and_then(|v| v.as_str().map(str::to_string))
                 .unwrap_or_default()
         });
+        let choice = d.choice.map_or(String::new(), |m| {
+            let c = match m.choice {
+                ibps::Choice::New(c) => c.to_string(),
+                ibps::Choice::Kept => "kept".into(),
+                ibps::Choice::CantTell => "cant_tell".into(),
+            };
+            format!("first={} k={} shown={} choice={c}", m.first, m.k, m.shown)
+        });
         out.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             d.step,
             verdict,
             d.shown_ms.map_or(String::new(), |t| t.to_string()),
@@ -822,6 +908,7 @@ fn csv(demos: &[DemoRow], pool: bool) -> String {
                 d.states.as_deref().map_or(String::new(), join)
             },
             cell(&join(&d.features)),
+            choice,
         ));
     }
     out

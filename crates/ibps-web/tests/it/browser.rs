@@ -817,3 +817,220 @@ async fn a_person_teaches_over_an_uploaded_pool_seeing_each_candidate_from_its_m
     .unwrap();
     c.close().await.unwrap();
 }
+
+async fn ready_to_choose(c: &Client) {
+    let pick = c.wait().for_element(Locator::Id("c0-pick")).await.unwrap();
+    wait_until("demonstrations to choose among", async || {
+        pick.is_displayed().await.unwrap_or(false) && pick.is_enabled().await.unwrap_or(false)
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_picks_the_best_of_two_and_a_double_click_or_a_held_key_chooses_once() {
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.goto(&url).await.unwrap();
+    for (id, v) in [("particles", "300"), ("restarts", "5"), ("thin", "5")] {
+        set(&c, id, v).await;
+    }
+    js(&c, "document.getElementById('choose-k').value = '2';").await;
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    ready_to_choose(&c).await;
+    // The best so far and the two new demonstrations side by side, each with its button; the
+    // pairwise buttons are hidden, and what each answer means is on the page.
+    assert_eq!(
+        js(
+            &c,
+            "return [...document.querySelectorAll('#choice-panels .pick')].map((b) => b.id);"
+        )
+        .await,
+        json!(["cbest-pick", "c0-pick", "c1-pick"])
+    );
+    assert!(
+        !c.find(Locator::Id("better"))
+            .await
+            .unwrap()
+            .is_displayed()
+            .await
+            .unwrap()
+    );
+    assert!(
+        text(&c, "#choice-help")
+            .await
+            .contains("The best so far is still best")
+    );
+    assert_eq!(
+        js(&c, "return S.set.demonstrations.length;").await,
+        json!(2)
+    );
+    let chosen_states = js(&c, "return S.set.demonstrations[1].states;").await;
+
+    // A double click on "this one is best": one choice.
+    js(
+        &c,
+        "const b = document.getElementById('c1-pick'); b.click(); b.click();",
+    )
+    .await;
+    wait_until("the choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: new demonstration 2 of #1")
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(3));
+    assert_eq!(text(&c, "#n-judgments").await, "2");
+    assert_eq!(js(&c, "return S.view.best.states;").await, chosen_states);
+    ready_to_choose(&c).await;
+
+    // A held key 0 (the best so far is still best): one press, then repeats. One choice.
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: '0' })); \
+         for (let i = 0; i < 30; i++) document.dispatchEvent(new KeyboardEvent('keydown', { key: '0', repeat: true }));",
+    )
+    .await;
+    wait_until("the second choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: the best so far is still best")
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let step = js(&c, "return S.view.step;").await.as_u64().unwrap();
+    assert!(
+        (4..=5).contains(&step),
+        "one choice of at most two: step {step}"
+    );
+    assert_eq!(js(&c, "return S.view.best.states;").await, chosen_states);
+
+    // Undo removes the whole choice.
+    ready_to_choose(&c).await;
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: 'u' }));",
+    )
+    .await;
+    wait_until("the undo", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("undone: the choice at #3")
+    })
+    .await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(3));
+    ready_to_choose(&c).await;
+    assert_eq!(
+        js(&c, "return document.getElementById('error').style.display;").await,
+        json!("none")
+    );
+    js(
+        &c,
+        "window.scrollTo(0, 0); players.cbest.t = 1e9; players.c0.t = 1e9; players.c1.t = 1e9;",
+    )
+    .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    std::fs::write(
+        screenshot_path("teach-choice.png"),
+        c.screenshot().await.unwrap(),
+    )
+    .unwrap();
+    c.close().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_person_picks_the_best_of_three_candidates_of_a_pool_from_their_media() {
+    let url = serve_speculating().await;
+    let (_driver, webdriver) = start_driver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(&webdriver, profile.path()).await;
+    c.goto(&url).await.unwrap();
+    // Twelve candidates: paths of positions, and one without media (its features as bars).
+    let media: Vec<Value> = (0..12)
+        .map(|k| {
+            let r = k as f64 / 12.0;
+            json!(
+                (0..20)
+                    .map(|i| [i as f64 * r, (i as f64 * 0.3).sin() + r])
+                    .collect::<Vec<_>>()
+            )
+        })
+        .collect();
+    let features: Vec<Value> = (0..12)
+        .map(|k| json!([k as f64 / 12.0, 1.0 - k as f64 / 12.0, (k % 3) as f64 / 3.0]))
+        .collect();
+    let pool = json!({ "format": "ibps-pool/1", "features": features, "media": media });
+    for (id, v) in [("particles", "300"), ("restarts", "5"), ("thin", "5")] {
+        set(&c, id, v).await;
+    }
+    c.execute(
+        "const env = document.getElementById('env'); env.value = 'pool'; env.dispatchEvent(new Event('change'));
+         const dt = new DataTransfer();
+         dt.items.add(new File([JSON.stringify(arguments[0])], 'pool.json', { type: 'application/json' }));
+         document.getElementById('pool-file').files = dt.files;
+         document.getElementById('choose-k').value = '3';",
+        vec![pool],
+    )
+    .await
+    .unwrap();
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    ready_to_choose(&c).await;
+    let shown = js(&c, "return S.set.candidates.map((c) => c.index);").await;
+    assert_eq!(shown.as_array().unwrap().len(), 3, "{shown}");
+    // Each new candidate is drawn from its path, as the best so far is.
+    for which in ["cbest", "c0", "c1", "c2"] {
+        assert_eq!(
+            js(&c, &format!("return players['{which}'].pool.kind;")).await,
+            json!("path"),
+            "{which}"
+        );
+    }
+    c.find(Locator::Id("c2-pick"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    wait_until("the choice", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: new demonstration 3 of #1")
+    })
+    .await;
+    assert_eq!(js(&c, "return S.view.step;").await, json!(4));
+    assert_eq!(
+        js(&c, "return S.view.best.candidate.index;").await,
+        shown[2]
+    );
+    // "Can't tell" from the keyboard: every new candidate is recorded as can't tell.
+    ready_to_choose(&c).await;
+    let n = js(&c, "return S.set.candidates.length;")
+        .await
+        .as_u64()
+        .unwrap();
+    js(
+        &c,
+        "document.dispatchEvent(new KeyboardEvent('keydown', { key: 'c' }));",
+    )
+    .await;
+    wait_until("the can't tell", async || {
+        text(&c, "#status")
+            .await
+            .starts_with("recorded: can't tell")
+    })
+    .await;
+    assert_eq!(text(&c, "#n-cant").await, n.to_string());
+    c.close().await.unwrap();
+}

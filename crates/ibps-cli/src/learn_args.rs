@@ -131,6 +131,7 @@ impl LearnArgs {
             k_max: Some(a.k_max),
             samples: Some(a.samples),
             no_dead_ends: a.no_dead_ends,
+            feature_candidates: None,
             horizon: Some(a.horizon),
             gamma: a.gamma,
             normalize: Some(!a.no_normalize),

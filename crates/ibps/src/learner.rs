@@ -21,7 +21,7 @@ use crate::mdp::{
 };
 use crate::posterior::{Diffs, Posterior, UpdateReport};
 use crate::rng::{Rng64, role, stream};
-use crate::select::{Selection, select_avoiding};
+use crate::select::{Selection, add_feature_candidates, select_avoiding};
 
 mod choice;
 mod settings;
@@ -192,15 +192,28 @@ impl Learner {
             return Ok(None);
         };
         let mut rng = self.step_stream(role::SELECT, 0);
-        let sel = select_avoiding(
+        let avoid = self.dead_ends();
+        let mut sel = select_avoiding(
             self.settings.strategy,
             &self.mdp,
             self.posterior(),
             u_best,
             &self.settings.select(),
-            &self.dead_ends(),
+            &avoid,
             &mut rng,
         )?;
+        if self.settings.feature_candidates {
+            add_feature_candidates(
+                self.settings.strategy,
+                &self.mdp,
+                self.posterior(),
+                u_best,
+                &self.settings.select(),
+                &avoid,
+                &mut sel,
+                &mut rng,
+            )?;
+        }
         if self.settings.no_dead_ends {
             let n = self.n_demonstrations();
             let _ = self.chosen.set((n, self.u_bar_of(&sel)));

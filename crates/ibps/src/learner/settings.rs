@@ -92,6 +92,14 @@ pub struct Settings {
     /// absent from a file means off.
     #[serde(default, skip_serializing_if = "is_false")]
     pub no_dead_ends: bool,
+    /// Feature candidates (docs/algorithm.md §5): the selection also scores, for each feature
+    /// (up to [`crate::select::MAX_FEATURE_CANDIDATES`], those of the largest posterior spread),
+    /// the policy optimal for the posterior mean with that feature raised to the top, and shows
+    /// it when it scores higher ([`crate::select::add_feature_candidates`]). Off in both presets,
+    /// and absent from a file means off. Pairwise selections only (not
+    /// [`crate::Learner::ask_set`]).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub feature_candidates: bool,
     /// Demonstration horizon `H`.
     pub horizon: usize,
     /// Discount `gamma`.
@@ -143,6 +151,7 @@ impl Settings {
             k_max: s.k_max,
             samples: s.samples,
             no_dead_ends: false,
+            feature_candidates: false,
             horizon: s.horizon,
             gamma: s.gamma,
             normalize: s.normalize,
@@ -470,6 +479,7 @@ pub struct PartialSettings {
     pub k_max: Option<usize>,
     pub samples: Option<usize>,
     pub no_dead_ends: Option<bool>,
+    pub feature_candidates: Option<bool>,
     pub horizon: Option<usize>,
     pub gamma: Option<f64>,
     pub normalize: Option<bool>,
@@ -514,6 +524,7 @@ impl PartialSettings {
             k_max,
             samples,
             no_dead_ends,
+            feature_candidates,
             horizon,
             gamma,
             normalize

@@ -81,6 +81,11 @@ pub struct LearnArgs {
     /// paper's selection. [default: true; --preset paper: false]
     #[arg(long, num_args = 0..=1, default_missing_value = "true", require_equals = true)]
     pub no_dead_ends: Option<bool>,
+    /// Feature candidates: the selection also scores, for each feature, the policy heading for it
+    /// (docs/algorithm.md §5; docs/teach.md "Why sessions get stuck" measures it). Off in both
+    /// presets.
+    #[arg(long)]
+    pub feature_candidates: bool,
     /// Demonstration horizon H.
     #[arg(long, default_value_t = DEFAULT.horizon)]
     pub horizon: usize,
@@ -131,7 +136,7 @@ impl LearnArgs {
             k_max: Some(a.k_max),
             samples: Some(a.samples),
             no_dead_ends: a.no_dead_ends,
-            feature_candidates: None,
+            feature_candidates: Some(a.feature_candidates),
             horizon: Some(a.horizon),
             gamma: a.gamma,
             normalize: Some(!a.no_normalize),
@@ -168,6 +173,14 @@ mod tests {
     fn the_flags_defaults_are_the_settings_defaults() {
         assert_eq!(parse(&[]), Settings::default());
         assert_eq!(parse(&["--preset=default"]), Settings::default());
+    }
+
+    #[test]
+    fn feature_candidates_is_a_switch_off_by_default_under_either_preset() {
+        assert!(!parse(&[]).feature_candidates);
+        assert!(!parse(&["--preset=paper"]).feature_candidates);
+        assert!(parse(&["--feature-candidates"]).feature_candidates);
+        assert!(parse(&["--preset=paper", "--feature-candidates"]).feature_candidates);
     }
 
     /// The flags with a fixed default set the same value under either preset, so the presets

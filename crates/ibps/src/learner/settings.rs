@@ -396,18 +396,6 @@ impl IntoValidSettings for Settings {
     }
 }
 
-impl IntoValidSettings for &Settings {
-    fn into_valid(self) -> Result<ValidSettings> {
-        self.validated()
-    }
-}
-
-impl IntoValidSettings for &ValidSettings {
-    fn into_valid(self) -> Result<ValidSettings> {
-        Ok(*self)
-    }
-}
-
 /// The agent's noise model as a person writes it: the command line's `"MODEL[:PARAM]"` or
 /// `"MODEL:learn"` ([`AgentNoise`]), or the serde form `{"model": ..., "param": ...}` of a
 /// results header ([`Noise`]).

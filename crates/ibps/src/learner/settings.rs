@@ -540,6 +540,65 @@ impl PartialSettings {
     }
 }
 
+impl From<&Settings> for PartialSettings {
+    /// Every field given, as in `settings`: completing it gives `settings` back (validated),
+    /// whatever the preset. The destructuring names every field of [`Settings`], so a field
+    /// added there and forgotten here does not compile.
+    fn from(settings: &Settings) -> Self {
+        let Settings {
+            agent_noise,
+            strategy,
+            particles,
+            ess_ratio,
+            thin,
+            d_min,
+            d_max,
+            chains,
+            rejuvenate,
+            competence_prior,
+            cant_tell,
+            sampler,
+            proposal,
+            rejuvenation,
+            moves,
+            restarts,
+            k_max,
+            samples,
+            no_dead_ends,
+            feature_candidates,
+            horizon,
+            gamma,
+            normalize,
+        } = *settings;
+        PartialSettings {
+            preset: None,
+            agent_noise: Some(GivenNoise::Model(agent_noise)),
+            strategy: Some(strategy),
+            particles: Some(particles),
+            ess_ratio: Some(ess_ratio),
+            thin: Some(thin),
+            d_min: Some(d_min),
+            d_max: Some(d_max),
+            chains: Some(chains),
+            rejuvenate: Some(rejuvenate),
+            competence_prior,
+            cant_tell: Some(cant_tell),
+            sampler: Some(sampler),
+            proposal: Some(proposal),
+            rejuvenation: Some(rejuvenation),
+            moves: Some(moves),
+            restarts: Some(restarts),
+            k_max: Some(k_max),
+            samples: Some(samples),
+            no_dead_ends: Some(no_dead_ends),
+            feature_candidates: Some(feature_candidates),
+            horizon: Some(horizon),
+            gamma: Some(gamma),
+            normalize: Some(normalize),
+        }
+    }
+}
+
 impl PartialSettings {
     /// A warning for a discount given explicitly that makes the second half of a demonstration
     /// count for little ([`discount_warning`]), unless the preset is the paper's (whose 0.95 is
@@ -609,6 +668,52 @@ mod tests {
             .unwrap();
         assert_eq!(long.gamma, Settings::PAPER.gamma);
         assert_eq!(long.horizon, 600);
+    }
+
+    #[test]
+    fn every_field_given_completes_to_itself_under_either_preset() {
+        // Every field away from both presets (no `..`: a new field must be listed here), so a
+        // field that `complete` forgets to carry over shows as a difference.
+        let all = Settings {
+            agent_noise: Noise::Logistic(0.3),
+            strategy: Strategy::MutualInformation,
+            particles: 1_234,
+            ess_ratio: 3.5,
+            thin: 17,
+            d_min: 0.3,
+            d_max: 2.5,
+            chains: 3,
+            rejuvenate: false,
+            competence_prior: Some([0.2, 1.5]),
+            cant_tell: 0.0,
+            sampler: Sampler::Lanes,
+            proposal: Proposal::Adaptive,
+            rejuvenation: Rejuvenation::ResampleMove,
+            moves: 7,
+            restarts: 9,
+            k_max: 11,
+            samples: 5,
+            no_dead_ends: true,
+            feature_candidates: true,
+            horizon: 77,
+            gamma: 0.9,
+            normalize: !Settings::PAPER.normalize,
+        };
+        assert_ne!(all, Settings::PAPER);
+        assert_ne!(all, Settings::DEFAULT);
+        for preset in [None, Some("paper"), Some("default")] {
+            for abstains in [false, true] {
+                let given = PartialSettings {
+                    preset: preset.map(String::from),
+                    ..PartialSettings::from(&all)
+                };
+                assert_eq!(given.complete(abstains).unwrap(), all, "{preset:?}");
+            }
+        }
+        // And the presets themselves.
+        for s in [Settings::PAPER, Settings::DEFAULT] {
+            assert_eq!(PartialSettings::from(&s).complete(true).unwrap(), s);
+        }
     }
 
     #[test]

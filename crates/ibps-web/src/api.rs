@@ -499,6 +499,12 @@ pub async fn create(
             .settings
             .complete(true)
             .map_err(|e| AppError::Invalid(format!("settings: {e}")))?;
+        // What the page shows beside the first demonstration (a session is created anyway).
+        let warnings: Vec<String> = req
+            .settings
+            .discount_warning(&settings)
+            .into_iter()
+            .collect();
         let row = SessionRow {
             id: random_hex(8)?,
             secret: random_hex(16)?,
@@ -531,7 +537,7 @@ pub async fn create(
         };
         let v = view(&mut session, None)?;
         state.insert(session)?;
-        let body = json!({ "id": id, "secret": secret, "session": v });
+        let body = json!({ "id": id, "secret": secret, "session": v, "warnings": warnings });
         Ok((StatusCode::CREATED, Json(body)).into_response())
     })
     .await

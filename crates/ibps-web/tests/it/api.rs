@@ -82,6 +82,35 @@ async fn a_session_runs_the_loop_and_counts_judgments() {
 }
 
 #[tokio::test]
+async fn a_short_discount_given_explicitly_is_created_with_a_warning() {
+    let app = test_app(Config::default());
+    let create = |settings: Value| {
+        let body = json!({ "settings": settings, "seed": 3 }).to_string();
+        request("POST", "/api/sessions", Some(&body), None, None)
+    };
+    let mut short = small_settings();
+    short["horizon"] = json!(300);
+    short["gamma"] = json!(0.95);
+    let (status, v) = send(&app, create(short.clone())).await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let warnings = v["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{v}");
+    let text = warnings[0].as_str().unwrap();
+    assert!(
+        text.contains("gamma = 0.95") && text.contains("300-step"),
+        "{text}"
+    );
+    // Left out, the discount is fitted to the horizon; the paper's preset keeps 0.95 on purpose.
+    short.as_object_mut().unwrap().remove("gamma");
+    let (_, v) = send(&app, create(short.clone())).await;
+    assert_eq!(v["warnings"], json!([]), "{v}");
+    short["gamma"] = json!(0.95);
+    short["preset"] = json!("paper");
+    let (_, v) = send(&app, create(short)).await;
+    assert_eq!(v["warnings"], json!([]), "{v}");
+}
+
+#[tokio::test]
 async fn cant_tell_is_recorded_and_informs_the_posterior_by_default() {
     let (app, id, secret) = started(2).await;
     let before = session(&app, &id, &secret).await;

@@ -229,6 +229,36 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
         after_five,
         "undo changes the heat map back"
     );
+    // gamma = 0.95 over 50 steps: nothing to warn of.
+    let warnings = c.find(Locator::Id("warnings")).await.unwrap();
+    assert!(!warnings.is_displayed().await.unwrap());
+
+    // The same discount over 300 steps is warned of, beside the demonstrations.
+    c.goto(&url).await.unwrap();
+    for (id, v) in [
+        ("particles", "300"),
+        ("restarts", "5"),
+        ("horizon", "300"),
+        ("seed", "7"),
+    ] {
+        set(&c, id, v).await;
+    }
+    c.find(Locator::Id("start"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    let warnings = c.wait().for_element(Locator::Id("warnings")).await.unwrap();
+    wait_until("the discount warning", async || {
+        warnings.is_displayed().await.unwrap_or(false)
+    })
+    .await;
+    let said = text(&c, "#warnings").await;
+    assert!(
+        said.contains("gamma = 0.95") && said.contains("300-step"),
+        "{said}"
+    );
 
     c.goto(&url).await.unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;

@@ -147,10 +147,11 @@ pub(crate) fn run_chains<T: Send>(
     threads: usize,
     run: impl Fn(usize) -> T + Sync,
 ) -> Vec<T> {
-    if c == 1 {
-        return vec![run(0)];
+    let threads = threads.clamp(1, c.max(1));
+    if threads == 1 {
+        // On the caller's thread: no thread to start, and its CPU clock counts the work.
+        return (0..c).map(run).collect();
     }
-    let threads = threads.clamp(1, c);
     let mut parts: Vec<Option<T>> = (0..c).map(|_| None).collect();
     std::thread::scope(|scope| {
         let run = &run;

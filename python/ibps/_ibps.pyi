@@ -19,6 +19,7 @@ Verdict = Literal["better", "worse", "cant_tell"]
 Sampler = Literal["scalar", "lanes"]
 Proposal = Literal["paper", "adaptive"]
 Rejuvenation = Literal["resample-move", "paper"]
+Ellipses = Literal["mixed", "fitted"]
 FloatVector = Union[Sequence[float], npt.NDArray[np.floating[Any]], npt.NDArray[np.integer[Any]]]
 IntVector = Union[Sequence[int], npt.NDArray[np.integer[Any]]]
 History = Sequence[Union["Demonstration", Tuple[FloatVector, Optional[Verdict]]]]
@@ -200,6 +201,7 @@ class Learner:
         proposal: Proposal = "paper",
         rejuvenation: Rejuvenation = "resample-move",
         moves: int = 5,
+        ellipses: Ellipses = "mixed",
     ) -> None: ...
     @staticmethod
     def replay(
@@ -231,6 +233,7 @@ class Learner:
         proposal: Proposal = "paper",
         rejuvenation: Rejuvenation = "resample-move",
         moves: int = 5,
+        ellipses: Ellipses = "mixed",
     ) -> Learner:
         """The learner a history leads to: bit for bit the one that produced it, given the same
         model, seed and settings."""
@@ -333,6 +336,7 @@ def run(
     proposal: Proposal = "paper",
     rejuvenation: Rejuvenation = "resample-move",
     moves: int = 5,
+    ellipses: Ellipses = "mixed",
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes.
     ``cant_tell=None`` (the default) fits it to the simulated expert, which never says "can't

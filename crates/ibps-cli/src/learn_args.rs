@@ -4,7 +4,8 @@
 use clap::Args;
 use ibps::learner::GivenNoise;
 use ibps::{
-    AgentNoise, PartialSettings, Proposal, Rejuvenation, Sampler, Settings, Strategy, ValidSettings,
+    AgentNoise, Ellipses, PartialSettings, Proposal, Rejuvenation, Sampler, Settings, Strategy,
+    ValidSettings,
 };
 
 /// The defaults of every flag: the learner's one source of defaults.
@@ -64,6 +65,12 @@ pub struct LearnArgs {
     /// Moves per particle of --rejuvenation resample-move.
     #[arg(long, default_value_t = DEFAULT.moves)]
     pub moves: usize,
+    /// Where resample-move's ellipses come from: mixed (each move from the prior or from the
+    /// Gaussian fitted to the particles, half and half) or fitted (every move from the fitted
+    /// Gaussian, as before the choice existed; docs/algorithm.md §3).
+    /// [default: mixed; --preset paper: fitted]
+    #[arg(long)]
+    pub ellipses: Option<Ellipses>,
     /// Never rejuvenate (importance sampling only).
     #[arg(long)]
     pub no_rejuvenate: bool,
@@ -132,6 +139,7 @@ impl LearnArgs {
             proposal: Some(a.proposal),
             rejuvenation: a.rejuvenation,
             moves: Some(a.moves),
+            ellipses: a.ellipses,
             restarts: a.restarts,
             k_max: Some(a.k_max),
             samples: Some(a.samples),
@@ -194,6 +202,7 @@ mod tests {
             restarts: p.restarts,
             cant_tell: p.cant_tell,
             rejuvenation: p.rejuvenation,
+            ellipses: p.ellipses,
             no_dead_ends: p.no_dead_ends,
             gamma: p.gamma,
             ..d
@@ -220,6 +229,7 @@ mod tests {
                 d.no_dead_ends.to_string(),
                 p.no_dead_ends.to_string(),
             ),
+            ("ellipses", d.ellipses.to_string(), p.ellipses.to_string()),
         ] {
             let want = format!("[default: {dv}");
             let at = help

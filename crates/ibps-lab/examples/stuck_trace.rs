@@ -279,6 +279,8 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
     let mut settings = Settings {
         horizon: 60,
         samples: 10,
+        // as the stuck study ran
+        ellipses: ibps::Ellipses::Fitted,
         ..Settings::DEFAULT
     };
     settings.fit_default_gamma();

@@ -21,14 +21,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
-use ibps::Settings;
+use ibps::{Ellipses, Settings};
 use ibps_lab::plot::taught_figure;
 use ibps_lab::stats::bootstrap_mean;
 use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
 
 /// The web page's quick preset on the grid world as it was when the study ran: 1,000
 /// particles, 20 restarts, thin 50, the grid's 60-step horizon, 10 sampled trajectories,
-/// "can't tell" uninformative, the paper's selection and `gamma = 0.95`; the rest the defaults.
+/// "can't tell" uninformative, the paper's selection and `gamma = 0.95`; the rest the defaults,
+/// but resample-move's ellipses `fitted`, as every setting of the study had them when it ran.
 fn quick() -> Settings {
     Settings {
         particles: 1000,
@@ -39,6 +40,7 @@ fn quick() -> Settings {
         cant_tell: 0.0,
         no_dead_ends: false,
         gamma: 0.95,
+        ellipses: Ellipses::Fitted,
         ..Settings::default()
     }
 }
@@ -121,6 +123,7 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
             let mut s = Settings {
                 horizon: quick.horizon,
                 samples: quick.samples,
+                ellipses: quick.ellipses,
                 ..Settings::DEFAULT
             };
             s.fit_default_gamma();

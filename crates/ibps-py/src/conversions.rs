@@ -429,6 +429,10 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
         serde_json::to_value(s.rejuvenation).expect("rejuvenation serialises"),
     );
     m.insert("moves".into(), s.moves.into());
+    m.insert(
+        "ellipses".into(),
+        serde_json::to_value(s.ellipses).expect("ellipses serialise"),
+    );
     json_load(py, &serde_json::Value::Object(m).to_string())
 }
 

@@ -23,13 +23,17 @@
 //!
 //! Prints a markdown table of medians; writes every renewal's row to the CSV.
 //!
-//! `cargo run --release -p ibps --example rejuvenation_study [-- [--joint] [OUT.csv]]`
+//! Options: `--noise=M` (the teacher's and the learner's `M`, default 1/4), `--moves=2,5,10,20`
+//! (the moves compared), `--ellipses=fitted|mixed` (resample-move's ellipses, default `fitted`,
+//! as the committed CSVs were made), `--no-paper` (leave out the paper's chain).
+//!
+//! `cargo run --release -p ibps --example rejuvenation_study [-- [--joint] [OPTIONS] [OUT.csv]]`
 
 use std::io::Write;
 
 use ibps::mdp::policy_iteration;
 use ibps::posterior::study::{engine, joint, smc};
-use ibps::posterior::{Posterior, PosteriorConfig, Rejuvenation};
+use ibps::posterior::{Ellipses, Posterior, PosteriorConfig, Rejuvenation};
 use ibps::rng::{role, stream};
 use ibps::{GridWorld, Learner, Noise, Settings, SimulatedExpert, run_simulated};
 
@@ -58,7 +62,20 @@ fn main() {
         });
     let g = GridWorld::paper();
     let mdp = g.build_tiled(None).expect("grid");
-    let noise = Noise::RidgeIntegrated(0.25);
+    let value_of = |name: &str| args.iter().find_map(|a| a.strip_prefix(name));
+    let noise_m: f64 = value_of("--noise=").map_or(0.25, |v| {
+        ibps::noise::parse_number(v).unwrap_or_else(|| panic!("--noise={v}: not a number"))
+    });
+    let moves_list: Vec<usize> = value_of("--moves=").map_or(MOVES.to_vec(), |v| {
+        v.split(',')
+            .map(|x| x.trim().parse().unwrap_or_else(|_| panic!("--moves={v}")))
+            .collect()
+    });
+    let ellipses: Ellipses = value_of("--ellipses=")
+        .map_or(Ok(Ellipses::Fitted), str::parse)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let no_paper = args.iter().any(|a| a == "--no-paper");
+    let noise = Noise::RidgeIntegrated(noise_m);
     let archive_settings = Settings {
         particles: 2_000,
         rejuvenation: Rejuvenation::ResampleMove,
@@ -85,6 +102,8 @@ fn main() {
     let base = PosteriorConfig {
         particles: PARTICLES,
         competence_prior: joint_mode.then_some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
+        // the sequential clouds too
+        ellipses,
         ..PosteriorConfig::default()
     };
 
@@ -120,12 +139,16 @@ fn main() {
                 ..base
             },
         )];
-        for m in MOVES {
+        if no_paper {
+            methods.clear();
+        }
+        for &m in &moves_list {
             methods.push((
                 format!("resample-move ({m} moves)"),
                 PosteriorConfig {
                     rejuvenation: Rejuvenation::ResampleMove,
                     moves: m,
+                    ellipses,
                     ..base
                 },
             ));

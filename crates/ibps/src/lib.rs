@@ -55,7 +55,7 @@ pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};
 pub use noise::{AgentNoise, Noise, lemma1_constant};
 pub use pool::{Pool, PoolLearner};
-pub use posterior::{Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler};
+pub use posterior::{Ellipses, Posterior, PosteriorConfig, Proposal, Rejuvenation, Sampler};
 pub use select::{
     SelectOptions, Selection, SetSelection, Strategy, select, select_avoiding, select_set,
     select_with,

@@ -526,10 +526,11 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
     println!("the robot's policy reached the goal after {taught} judgments");
     // The aim is under 30. With this person (better when the demonstration ends closer, or as
     // close and stays longer at the goal; never "can't tell"), seed 2 and the quick preset it
-    // took 33 with the paper's chain and takes 36 with the preset's resample-move, no dead ends
-    // and cant_tell = 0.5 (docs/teach.md): one seed, so the bound says the page still teaches,
+    // took 33 with the paper's chain, 36 with the preset's resample-move, no dead ends and
+    // cant_tell = 0.5 (docs/teach.md) when every ellipse was fitted, and takes 18 with the
+    // default mixed ellipses: one seed, so the bound says the page still teaches within the aim,
     // not which settings teach faster (the teach study does).
-    assert!(taught <= 38, "{taught} judgments");
+    assert!(taught <= 30, "{taught} judgments");
     c.close().await.unwrap();
 }
 

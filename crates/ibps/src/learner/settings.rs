@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{DEFAULT_MOVES, PosteriorConfig, Proposal, Rejuvenation, Sampler};
+use crate::posterior::{DEFAULT_MOVES, Ellipses, PosteriorConfig, Proposal, Rejuvenation, Sampler};
 use crate::select::{SelectOptions, Strategy};
 
 /// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
@@ -80,6 +80,15 @@ pub struct Settings {
     /// Moves per particle of `resample-move`.
     #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
     pub moves: usize,
+    /// Where `resample-move`'s ellipses come from: `mixed` (half the moves from the prior, the
+    /// default) or `fitted` (every move from the Gaussian fitted to the cloud; the paper preset,
+    /// whose resample-move runs reproduce the committed ones); docs/algorithm.md §3. A file
+    /// without the field means `fitted`.
+    #[serde(
+        default = "Ellipses::fitted",
+        skip_serializing_if = "Ellipses::is_fitted"
+    )]
+    pub ellipses: Ellipses,
     /// Restarts `R` of query iteration.
     pub restarts: usize,
     /// Policy Iteration solves per restart, at most.
@@ -147,6 +156,7 @@ impl Settings {
             proposal: p.proposal,
             rejuvenation: Rejuvenation::Paper,
             moves: p.moves,
+            ellipses: Ellipses::Fitted,
             restarts: s.restarts,
             k_max: s.k_max,
             samples: s.samples,
@@ -172,6 +182,7 @@ impl Settings {
         restarts: 20,
         cant_tell: 0.5,
         rejuvenation: Rejuvenation::ResampleMove,
+        ellipses: Ellipses::Mixed,
         no_dead_ends: true,
         // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
         gamma: 1.0 - 2.0 / 300.0,
@@ -255,6 +266,7 @@ impl Settings {
             proposal: self.proposal,
             rejuvenation: self.rejuvenation,
             moves: self.moves,
+            ellipses: self.ellipses,
         }
     }
 
@@ -463,6 +475,7 @@ pub struct PartialSettings {
     pub proposal: Option<Proposal>,
     pub rejuvenation: Option<Rejuvenation>,
     pub moves: Option<usize>,
+    pub ellipses: Option<Ellipses>,
     pub restarts: Option<usize>,
     pub k_max: Option<usize>,
     pub samples: Option<usize>,
@@ -508,6 +521,7 @@ impl PartialSettings {
             proposal,
             rejuvenation,
             moves,
+            ellipses,
             restarts,
             k_max,
             samples,
@@ -561,6 +575,7 @@ impl From<&Settings> for PartialSettings {
             proposal,
             rejuvenation,
             moves,
+            ellipses,
             restarts,
             k_max,
             samples,
@@ -587,6 +602,7 @@ impl From<&Settings> for PartialSettings {
             proposal: Some(proposal),
             rejuvenation: Some(rejuvenation),
             moves: Some(moves),
+            ellipses: Some(ellipses),
             restarts: Some(restarts),
             k_max: Some(k_max),
             samples: Some(samples),
@@ -690,6 +706,7 @@ mod tests {
             proposal: Proposal::Adaptive,
             rejuvenation: Rejuvenation::ResampleMove,
             moves: 7,
+            ellipses: Ellipses::Fitted,
             restarts: 9,
             k_max: 11,
             samples: 5,

@@ -112,6 +112,75 @@ pub struct PosteriorConfig {
     /// Moves per particle of `rejuvenation = "resample-move"` (unused by the paper's chain).
     #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
     pub moves: usize,
+    /// Where `resample-move`'s ellipses come from ([`Ellipses`]); a file without the field means
+    /// `fitted`, the only way before the choice existed.
+    #[serde(
+        default = "Ellipses::fitted",
+        skip_serializing_if = "Ellipses::is_fitted"
+    )]
+    pub ellipses: Ellipses,
+}
+
+/// Where the elliptical slice moves of `rejuvenation = "resample-move"` draw their ellipses
+/// from (docs/algorithm.md §3). Either way every move leaves the posterior unchanged; they
+/// differ in how far a move goes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ellipses {
+    /// Every move from the Gaussian fitted to the cloud, its covariance doubled. When the
+    /// posterior is nearly as wide as the prior (a teacher modelled as very noisy), the doubled
+    /// covariance makes the slices shrink hard and the moves short.
+    #[default]
+    Fitted,
+    /// Each move from the fitted Gaussian or from the prior `N(0, I)`, with probability 1/2 each
+    /// (a mixture of two kernels that each leave the posterior invariant): the fitted one moves
+    /// far when the posterior is narrow, the prior's when it is wide.
+    Mixed,
+}
+
+impl Ellipses {
+    /// `fitted` (the meaning of a file without the field).
+    pub fn fitted() -> Self {
+        Ellipses::Fitted
+    }
+    /// Whether this is `fitted`.
+    pub fn is_fitted(&self) -> bool {
+        *self == Ellipses::Fitted
+    }
+    /// The name used on the command line and in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Ellipses::Fitted => "fitted",
+            Ellipses::Mixed => "mixed",
+        }
+    }
+    /// The chance that a move draws its ellipse from the prior.
+    pub(crate) fn prior_share(&self) -> f64 {
+        match self {
+            Ellipses::Fitted => 0.0,
+            Ellipses::Mixed => 0.5,
+        }
+    }
+}
+
+impl std::fmt::Display for Ellipses {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Ellipses {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "fitted" => Ok(Ellipses::Fitted),
+            "mixed" => Ok(Ellipses::Mixed),
+            other => Err(Error::Config {
+                name: "ellipses",
+                message: format!("unknown ellipses `{other}`; expected fitted or mixed"),
+            }),
+        }
+    }
 }
 
 /// The default [`PosteriorConfig::moves`].
@@ -302,6 +371,7 @@ impl PosteriorConfig {
         proposal: Proposal::Paper,
         rejuvenation: Rejuvenation::ResampleMove,
         moves: DEFAULT_MOVES,
+        ellipses: Ellipses::Mixed,
     };
 
     /// Checks every field and that the noise model the answers are read with fits them: a

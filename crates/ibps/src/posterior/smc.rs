@@ -23,6 +23,14 @@
 //! costs `O(J)`, and an accepted point updates `a` in `O(J)`. A point is dismissed as soon as the
 //! running product of the likelihood's factors (each at most 1) falls below the level.
 //!
+//! With `ellipses = "mixed"` (the default; [`super::Ellipses`]) each move first picks its frame:
+//! the prior `N(0, I)` with probability 1/2, the fitted Gaussian otherwise. Each frame's move
+//! leaves the posterior invariant, so their mixture does too. The fitted frame moves far when
+//! the posterior is narrow; when it is nearly as wide as the prior, the doubled covariance makes
+//! `L'` fall along the ellipse (as `exp(-|x|^2 / 4)` for a flat likelihood, `|x|^2` swinging by
+//! about `D`) and its slices shrink hard, while the prior's ellipses are then nearly exact
+//! draws. With `ellipses = "fitted"` every move uses the fitted frame.
+//!
 //! With a learnt noise parameter, each move of `x` is followed by the Metropolis move of `ln M`
 //! of [`super::joint`] (a symmetric scale mixture, rejected outside the log-uniform prior's
 //! range), whose likelihood reuses the margins `a_j / |x|`.
@@ -273,6 +281,10 @@ struct Mover<'a> {
     frame: &'a Frame,
     /// `<mu, d_j>`.
     mu_d: &'a [f64],
+    /// The other frame and its `<mu, d_j>`: the prior, with `ellipses = "mixed"`.
+    other: (&'a Frame, &'a [f64]),
+    /// The chance that a move uses the other frame (0: every move uses `frame`).
+    other_share: f64,
     template: Noise,
     prior: Option<[f64; 2]>,
     order: Vec<usize>,
@@ -332,7 +344,17 @@ impl Mover<'_> {
                     .sum::<f64>()
             },
         };
+        let mut on_other = false;
         for _ in 0..moves {
+            if self.other_share > 0.0 {
+                // A mixture of two kernels, each leaving the posterior invariant: this move's
+                // ellipse comes from the other frame with probability `other_share`.
+                let want = rng.random::<f64>() < self.other_share;
+                if want != on_other {
+                    self.swap_frames(&mut state);
+                    on_other = want;
+                }
+            }
             self.slice_move(&noise, &mut state, rng);
             if let Some(prior) = self.prior {
                 let inv = 1.0 / state.xx.sqrt();
@@ -358,6 +380,19 @@ impl Mover<'_> {
         for (v, &x) in w.iter_mut().zip(&self.x) {
             *v = x * inv;
         }
+        if on_other {
+            self.swap_frames(&mut state);
+        }
+    }
+
+    /// Moves to the other frame: the whitened point and its squared norm follow the frame.
+    fn swap_frames(&mut self, state: &mut State) {
+        let (frame, mu_d) = self.other;
+        self.other = (self.frame, self.mu_d);
+        self.frame = frame;
+        self.mu_d = mu_d;
+        self.frame.whiten(&self.x, &mut self.y);
+        state.yy = self.y.iter().map(|v| v * v).sum();
     }
 
     fn noise_of(&self, m: f64) -> Noise {
@@ -530,7 +565,7 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     } = target;
     let blocks = n.div_ceil(BLOCK);
     let fixed = template.param().unwrap_or(0.0);
-    let (points, params, moves, frame) = match start {
+    let (points, params, moves, frame, other_share) = match start {
         Start::Cloud {
             points,
             weights,
@@ -546,15 +581,25 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
                 Some(p) => picks.iter().map(|&i| p[i]).collect(),
                 None => vec![fixed; n],
             };
-            (out, ms, cfg.moves, Frame::fit(points, weights, dim))
+            (
+                out,
+                ms,
+                cfg.moves,
+                Frame::fit(points, weights, dim),
+                cfg.ellipses.prior_share(),
+            )
         }
+        // The prior is the only frame when there is no cloud.
         Start::Point(w, m) => (
             w.repeat(n),
             vec![m; n],
             cfg.moves + BURN_IN,
             Frame::prior(dim),
+            0.0,
         ),
     };
+    let prior = Frame::prior(dim);
+    let prior_d = vec![0.0; diffs.len()];
     let mu_d: Vec<f64> = (0..diffs.len())
         .map(|j| crate::sphere::dot(&frame.mu, diffs.get(j)))
         .collect();
@@ -574,6 +619,8 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
             lik,
             frame: &frame,
             mu_d: &mu_d,
+            other: (&prior, &prior_d),
+            other_share,
             template: *template,
             prior: cfg.competence_prior,
             order: (0..diffs.len()).collect(),

@@ -1205,7 +1205,19 @@ fn systematic_resampling_keeps_each_particle_within_one_of_its_expected_count() 
 
 #[test]
 fn resample_move_samples_the_posterior_on_the_circle_and_sphere() {
-    let cfg = resample_move(pure_mcmc());
+    resample_move_on_the_circle_and_sphere(Ellipses::Mixed);
+}
+
+#[test]
+fn resample_move_with_fitted_ellipses_samples_the_posterior_on_the_circle_and_sphere() {
+    resample_move_on_the_circle_and_sphere(Ellipses::Fitted);
+}
+
+fn resample_move_on_the_circle_and_sphere(ellipses: Ellipses) {
+    let cfg = PosteriorConfig {
+        ellipses,
+        ..resample_move(pure_mcmc())
+    };
     let post = assert_circle_means(cfg);
     assert!((post.ess() - post.n_particles() as f64).abs() < 1e-6);
     let noise = Noise::Gaussian(0.2);
@@ -1312,6 +1324,15 @@ fn resample_move_with_a_diagonal_frame_matches_importance_sampling_in_r80() {
 
 #[test]
 fn resample_move_over_a_long_session_matches_importance_sampling_in_r4() {
+    long_session_in_r4(Ellipses::Mixed);
+}
+
+#[test]
+fn resample_move_with_fitted_ellipses_over_a_long_session_matches_importance_sampling_in_r4() {
+    long_session_in_r4(Ellipses::Fitted);
+}
+
+fn long_session_in_r4(ellipses: Ellipses) {
     // 30 noisy judgments in R^4, told one at a time, renewed by resample-move whenever ESS falls
     // below n / 5; the truth is plain importance sampling from 400,000 prior draws (these
     // judgments leave it an ESS of about 2,000, so its error is about 0.01).
@@ -1332,7 +1353,10 @@ fn resample_move_over_a_long_session_matches_importance_sampling_in_r4() {
             diffs.push(&b, &a);
         }
     }
-    let cfg = resample_move(config(10_000));
+    let cfg = PosteriorConfig {
+        ellipses,
+        ..resample_move(config(10_000))
+    };
     let mut post = Posterior::prior(4, cfg, noise, &mut stream(22, &[])).unwrap();
     let mut renewed = 0;
     for k in 1..=diffs.len() {
@@ -1436,4 +1460,60 @@ fn a_file_without_rejuvenation_reads_as_the_papers_chain() {
     );
     let bad = PosteriorConfig { moves: 0, ..rm };
     assert!(bad.validate().is_err());
+}
+
+#[test]
+fn mixed_ellipses_spread_a_cloud_of_one_point_under_a_flat_likelihood_where_fitted_ones_cannot() {
+    // Every weight on one particle: the fitted Gaussian is a thin line along it (the lifted
+    // radius' spread, plus a small ridge), so its ellipses barely turn the direction. Under a
+    // nearly flat likelihood (one judgment, a very noisy judge) the posterior is nearly the
+    // uniform prior; the prior's ellipses, half the moves of `mixed`, spread the cloud over it.
+    let dim = 8;
+    let noise = Noise::Logistic(50.0);
+    let mut d = vec![0.0; dim];
+    d[0] = 1.0;
+    d[1] = -1.0;
+    let diffs = diffs_of(dim, &[&d]);
+    let n = 2_000;
+    let mut points = vec![0.0; n * dim];
+    for p in points.chunks_exact_mut(dim) {
+        p[2] = 1.0;
+    }
+    let mut weights = vec![0.0; n];
+    weights[0] = 1.0;
+    let resultant = |ellipses: Ellipses| {
+        let cfg = PosteriorConfig {
+            ellipses,
+            moves: 5,
+            ..resample_move(config(n))
+        };
+        let target = smc::Target {
+            n,
+            dim,
+            diffs: &diffs,
+            noise: &noise,
+            cfg: &cfg,
+            three: false,
+        };
+        let (out, _) = smc::rejuvenate_with_threads(
+            smc::Start::Cloud {
+                points: &points,
+                weights: &weights,
+                params: None,
+            },
+            target,
+            |c| stream(41, &[c as u64]),
+            1,
+        );
+        let mut mean = vec![0.0; dim];
+        for p in out.chunks_exact(dim) {
+            assert!((sphere::norm(p) - 1.0).abs() < 1e-9, "{}", sphere::norm(p));
+            mean.iter_mut().zip(p).for_each(|(m, x)| *m += x / n as f64);
+        }
+        sphere::norm(&mean)
+    };
+    let (fitted, mixed) = (resultant(Ellipses::Fitted), resultant(Ellipses::Mixed));
+    // Uniform directions have a mean resultant length of about 1 / sqrt(n) = 0.02.
+    assert!(fitted > 0.9, "fitted: {fitted}");
+    assert!(mixed < 0.3, "mixed: {mixed}");
 }

@@ -13,6 +13,10 @@
 //! learnt and with `M = 3/8` and `1/2` (docs/teach.md, "Why sessions get stuck"), the
 //! differences taken against the first.
 //!
+//! Every setting pins resample-move's `ellipses = "fitted"`, as when the study ran; `--ellipses
+//! mixed` runs them all with the current default instead, and `--ellipses-study` compares the
+//! learner's default on the grid with `fitted` and with `mixed` ellipses, session by session.
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -181,6 +185,10 @@ struct Args {
     figure: Option<PathBuf>,
     choice: bool,
     stuck_study: Option<String>,
+    /// `--ellipses NAME`: every setting's resample-move ellipses (the study pins `fitted`).
+    ellipses: Option<Ellipses>,
+    /// `--ellipses-study`: the default with `fitted` against `mixed` ellipses.
+    ellipses_study: bool,
 }
 
 fn parse() -> Result<Args> {
@@ -191,6 +199,8 @@ fn parse() -> Result<Args> {
         figure: None,
         choice: false,
         stuck_study: None,
+        ellipses: None,
+        ellipses_study: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -204,8 +214,10 @@ fn parse() -> Result<Args> {
             "--figure" => a.figure = Some(value()?.into()),
             "--choice" => a.choice = true,
             "--stuck-study" => a.stuck_study = Some(value()?),
+            "--ellipses" => a.ellipses = Some(value()?.parse()?),
+            "--ellipses-study" => a.ellipses_study = true,
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page, --ellipses fitted|mixed, --ellipses-study)"
             ),
         }
     }
@@ -217,12 +229,34 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (settings, baseline) = if let Some(base) = &args.stuck_study {
+    let (mut settings, baseline) = if let Some(base) = &args.stuck_study {
         (stuck_settings(base)?, "the first row's")
     } else if args.choice {
         (choice_settings(), "pairwise's")
     } else {
         (settings(), "the web preset's")
+    };
+    if let Some(e) = args.ellipses {
+        settings.iter_mut().for_each(|s| s.settings.ellipses = e);
+    }
+    let baseline = if args.ellipses_study {
+        // The default on the grid (the stuck study's first row) with each kind of ellipses.
+        let default = stuck_settings("default")?.remove(0).settings;
+        settings = [Ellipses::Fitted, Ellipses::Mixed]
+            .into_iter()
+            .map(|ellipses| {
+                StudySetting::pairwise(
+                    format!("the default (gamma = 1 - 2/H), ellipses = {ellipses}"),
+                    Settings {
+                        ellipses,
+                        ..default
+                    },
+                )
+            })
+            .collect();
+        "fitted's"
+    } else {
+        baseline
     };
     let clock = std::time::Instant::now();
     let outcomes = run_study(&settings, args.seed, args.repeats, args.max_shown);

@@ -3,6 +3,7 @@
 //! costs a few AXPYs each.
 
 use crate::posterior::Posterior;
+use crate::posterior::simd::{self, Backend, Job};
 
 /// What scores the candidates of query iteration for the final choice (averaged over the `m`
 /// sampled trajectories, or taken at `u_bar` when `m = 0`).
@@ -67,12 +68,11 @@ impl<'a> Scorer<'a> {
     /// `<w_i, u>` for the live particles.
     pub fn utilities(&self, u: &[f64]) -> Vec<f64> {
         let mut out = vec![0.0; self.n_alive];
-        for (j, &uj) in u.iter().enumerate() {
-            if uj != 0.0 {
-                let col = &self.columns[j * self.n_alive..(j + 1) * self.n_alive];
-                out.iter_mut().zip(col).for_each(|(o, &x)| *o += uj * x);
-            }
-        }
+        simd::dispatch(Axpys {
+            out: &mut out,
+            u,
+            columns: &self.columns,
+        });
         out
     }
 
@@ -140,13 +140,14 @@ impl<'a> Scorer<'a> {
     /// summing only the rows that count.
     pub(crate) fn next_of(&self, b: &[f64]) -> Vec<f64> {
         let mut next = vec![0.0; self.post.dim()];
-        for (((&b, &a), &w), &i) in b.iter().zip(&self.best).zip(&self.weights).zip(&self.alive) {
-            if b > a {
-                next.iter_mut()
-                    .zip(self.post.point(i))
-                    .for_each(|(n, &x)| *n += w * x);
-            }
-        }
+        simd::dispatch(Winners {
+            next: &mut next,
+            b,
+            best: &self.best,
+            weights: &self.weights,
+            alive: &self.alive,
+            points: self.post.points(),
+        });
         next
     }
 
@@ -190,5 +191,63 @@ impl<'a> Scorer<'a> {
     pub fn eus_nl_and_next(&self, u: &[f64]) -> (f64, Vec<f64>) {
         let b = self.utilities(u);
         (self.eus_nl_of(&b), self.next_of(&b))
+    }
+}
+
+/// `out += u_j column_j` for every `u_j != 0`, compiled for the widest instruction set there is
+/// ([`simd::dispatch`]); each element's sum in the same order, so the same bits everywhere.
+struct Axpys<'a> {
+    out: &'a mut [f64],
+    u: &'a [f64],
+    columns: &'a [f64],
+}
+
+impl Job for Axpys<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<B: Backend>(self, _be: B) {
+        let n = self.out.len();
+        for (j, &uj) in self.u.iter().enumerate() {
+            if uj != 0.0 {
+                let col = &self.columns[j * n..(j + 1) * n];
+                self.out
+                    .iter_mut()
+                    .zip(col)
+                    .for_each(|(o, &x)| *o += uj * x);
+            }
+        }
+    }
+}
+
+/// `next += omega_i w_i` over the live particles with `b_i > <w_i, u_best>`, in particle order
+/// (so the same bits everywhere), compiled as [`Axpys`] is.
+struct Winners<'a> {
+    next: &'a mut [f64],
+    b: &'a [f64],
+    best: &'a [f64],
+    weights: &'a [f64],
+    alive: &'a [usize],
+    points: &'a [f64],
+}
+
+impl Job for Winners<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<B: Backend>(self, _be: B) {
+        let dim = self.next.len();
+        for (((&b, &a), &w), &i) in self
+            .b
+            .iter()
+            .zip(self.best)
+            .zip(self.weights)
+            .zip(self.alive)
+        {
+            if b > a {
+                self.next
+                    .iter_mut()
+                    .zip(&self.points[i * dim..(i + 1) * dim])
+                    .for_each(|(n, &x)| *n += w * x);
+            }
+        }
     }
 }

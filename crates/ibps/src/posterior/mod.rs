@@ -25,7 +25,7 @@ pub(crate) mod engine;
 pub(crate) mod joint;
 pub(crate) mod kernel;
 pub(crate) mod mcmc;
-mod simd;
+pub(crate) mod simd;
 pub(crate) mod smc;
 pub(crate) mod update;
 

@@ -12,7 +12,7 @@
 //!   and its selects stay scalar), so the sampler's speed rests on the explicit one.
 //! - [`Job`] and [`dispatch`]: work written once for every backend, run with the fastest one this
 //!   processor has, compiled for its instruction set so that the loops the compiler can vectorise
-//!   are vectorised.
+//!   are vectorised (also the scorer's loops over the particles, `criteria::scorer`).
 //! - [`scalar`]: the functions that replace library calls that do not vectorise (`ln`, `exp`,
 //!   `sin`/`cos` of turns), each for one value and without branches; the constants of their
 //!   series.

@@ -207,5 +207,14 @@ def test_the_paper_preset_is_the_papers_chain_and_keywords_override_it(small):
     assert paper["particles"] == small["particles"]
     over = ibps.Learner(mdp, preset="paper", rejuvenation="resample-move", **small).settings
     assert over["rejuvenation"] == "resample-move"
+    # resample-move's ellipses: mixed by default, fitted under the paper preset, as given otherwise
+    assert ibps.Learner(mdp, **small).settings["ellipses"] == "mixed"
+    assert over["ellipses"] == "fitted"
+    fitted = ibps.Learner(mdp, ellipses="fitted", **small)
+    assert fitted.settings["ellipses"] == "fitted"
+    # the settings the learner reports build the same learner again
+    assert ibps.Learner(mdp, **fitted.settings).settings == fitted.settings
+    with pytest.raises(ValueError, match="fitted"):
+        ibps.Learner(mdp, ellipses="wide", **small)
     with pytest.raises(ValueError, match="unknown preset"):
         ibps.Learner(mdp, preset="fast")

@@ -114,6 +114,21 @@ def test_settings_are_keywords(small):
     assert (p["particles"], p["thin"], p["restarts"], p["cant_tell"]) == (10000, 500, 50, 0.0)
 
 
+def test_a_lapse_is_a_keyword_and_one_out_of_range_is_refused(small):
+    mdp = ibps.Mdp.gridworld()
+    assert ibps.Learner(mdp, **small).settings["lapse"] == 0.0
+    learner = ibps.Learner(mdp, seed=2, lapse=0.05, **small)
+    assert learner.settings["lapse"] == 0.05
+    # the settings rebuild the same learner
+    assert ibps.Learner(mdp, seed=2, **learner.settings).settings == learner.settings
+    learner.tell(learner.features(mdp.sample(learner.ask(), 300, 1)), None)
+    report = learner.tell(learner.features(mdp.sample(learner.ask(), 300, 2)), "worse")
+    assert report is not None and not report["degenerate"]
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match="lapse"):
+            ibps.Learner(mdp, lapse=bad, **small)
+
+
 def test_the_adapted_proposal_is_a_keyword_for_both_samplers(small):
     mdp = ibps.Mdp.gridworld()
     learner = ibps.Learner(mdp, seed=1, proposal="adaptive", **small)

@@ -21,6 +21,9 @@ pub struct LearnArgs {
     /// Abstention propensity c in [0, 1) of the three-answer model: the chance that a teacher who cannot tell says so rather than guesses (0: "can't tell" carries no information). [default: 0.5 for a teacher who may say "can't tell"; 0 for `ibps run`'s simulated expert, which never does, and for a noise model without a threshold; --preset paper: 0]
     #[arg(long)]
     pub cant_tell: Option<f64>,
+    /// Lapse rate in [0, 1) of the learner's answer model: the chance that the teacher answers "better" or "worse" at random, whatever the demonstrations, so that one mistaken answer at a clear margin does not rule out every utility under which it is a mistake (docs/algorithm.md §2; 0: no lapse).
+    #[arg(long, default_value_t = DEFAULT.lapse)]
+    pub lapse: f64,
     /// How the next policy is chosen.
     #[arg(long, default_value_t = DEFAULT.strategy)]
     pub strategy: Strategy,
@@ -128,6 +131,7 @@ impl LearnArgs {
             rejuvenate: Some(!a.no_rejuvenate),
             competence_prior: None,
             cant_tell: a.cant_tell,
+            lapse: Some(a.lapse),
             sampler: Some(a.sampler),
             proposal: Some(a.proposal),
             rejuvenation: a.rejuvenation,
@@ -288,6 +292,7 @@ mod tests {
             "--horizon=11",
             "--gamma=0.9",
             "--no-normalize",
+            "--lapse=0.05",
         ]);
         let mut expected = Settings {
             strategy: Strategy::EusN,
@@ -305,6 +310,7 @@ mod tests {
             horizon: 11,
             gamma: 0.9,
             normalize: false,
+            lapse: 0.05,
             // `gaussian` has no threshold: the default "can't tell" is dropped.
             cant_tell: 0.0,
             ..Settings::default()
@@ -313,6 +319,17 @@ mod tests {
         assert_eq!(s, expected);
         let c = parse(&["--cant-tell=0.25"]);
         assert_eq!(c.cant_tell, 0.25);
+    }
+
+    #[test]
+    fn a_lapse_out_of_range_is_refused_by_name() {
+        assert_eq!(parse(&["--lapse=0.1"]).lapse, 0.1);
+        assert_eq!(parse(&["--preset=paper"]).lapse, 0.0);
+        for bad in ["--lapse=1", "--lapse=-0.1", "--lapse=NaN"] {
+            let cli = Cli::try_parse_from(["ibps", bad]).expect("flags parse");
+            let e = ValidSettings::try_from(&cli.learn).expect_err(bad);
+            assert!(e.to_string().contains("lapse"), "{bad}: {e}");
+        }
     }
 
     #[test]

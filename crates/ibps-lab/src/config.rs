@@ -569,6 +569,13 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
             p.settings[0].learner.cant_tell, 0.25,
             "a given value is kept"
         );
+        assert_eq!(p.settings[0].learner.lapse, 0.0, "no lapse unless given");
+        let lapse = FILE.replace("thin = 5", "thin = 5\nlapse = 0.05");
+        let p = parse(&lapse, &[]).expect("valid");
+        assert_eq!(p.settings[0].learner.lapse, 0.05);
+        let bad = FILE.replace("thin = 5", "thin = 5\nlapse = 1.0");
+        let e = format!("{:#}", parse(&bad, &[]).unwrap_err());
+        assert!(e.contains("x.toml") && e.contains("lapse"), "{e}");
     }
 
     #[test]

@@ -297,6 +297,7 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
     let full = Settings {
         competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
         cant_tell: 0.5,
+        lapse: 0.1,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
         no_dead_ends: true,
@@ -414,6 +415,7 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
         serde_json::to_value(s.competence_prior).expect("a pair serialises"),
     );
     m.insert("cant_tell".into(), s.cant_tell.into());
+    m.insert("lapse".into(), s.lapse.into());
     m.insert("no_dead_ends".into(), s.no_dead_ends.into());
     m.insert("feature_candidates".into(), s.feature_candidates.into());
     m.insert(

@@ -359,6 +359,78 @@ impl Noise {
     }
 }
 
+/// The learner's model of the answers (docs/algorithm.md §2): the three-answer model of a noise
+/// model with abstention propensity `cant_tell` (`c`), and a lapse rate `lapse` (`epsilon`, in
+/// `[0, 1)`): with probability `epsilon` the judge answers "better" or "worse" at random, 1/2 each,
+/// ignoring the demonstrations; otherwise as the noise model says. So
+///
+/// - `P_eps(better | z) = eps/2 + (1 - eps) P(better | z)`, `P_eps(worse | z) = P_eps(better | -z)`;
+/// - `P_eps(can't tell | z) = (1 - eps) P(can't tell | z)`;
+///
+/// which sum to 1 as the three-answer model's do. With `eps > 0` neither "better" nor "worse" has
+/// probability 0 at any margin: a confident mistake no longer rules out every utility under which
+/// it is a mistake. A "can't tell" at a margin beyond the threshold still has probability 0 (a
+/// lapse never abstains). `eps = 0` is the three-answer model exactly, computed by the same code
+/// as without the lapse. This is the learner's model, not the simulated expert's noise.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AnswerModel {
+    /// The abstention propensity `c` of the three-answer model, in `[0, 1)`.
+    pub cant_tell: f64,
+    /// The lapse rate `epsilon`, in `[0, 1)`.
+    pub lapse: f64,
+}
+
+impl AnswerModel {
+    /// The model with abstention propensity `cant_tell` and lapse rate `lapse`.
+    pub fn new(cant_tell: f64, lapse: f64) -> Self {
+        AnswerModel { cant_tell, lapse }
+    }
+
+    /// `eps/2 + (1 - eps) p`: a probability of "better" (or "worse") with the lapse mixed in;
+    /// `p` itself when `eps = 0`.
+    pub fn lapsed(&self, p: f64) -> f64 {
+        if self.lapse == 0.0 {
+            p
+        } else {
+            0.5 * self.lapse + (1.0 - self.lapse) * p
+        }
+    }
+
+    /// `P_eps(better | z)` under `noise` (`noise.p_better(z, c)` when `eps = 0`).
+    pub fn p_better(&self, noise: &Noise, z: f64) -> f64 {
+        self.lapsed(noise.p_better(z, self.cant_tell))
+    }
+
+    /// `ln P_eps(better | z)`; at least `ln(eps/2)` when `eps > 0`, never NaN for a non-NaN `z`.
+    pub fn ln_p_better(&self, noise: &Noise, z: f64) -> f64 {
+        if self.lapse == 0.0 {
+            noise.ln_p_better(z, self.cant_tell)
+        } else {
+            // eps/2 > 0 bounds the sum away from 0, so the logarithm of the sum is accurate.
+            self.p_better(noise, z).ln()
+        }
+    }
+
+    /// `P_eps(can't tell | z)` under `noise`.
+    pub fn p_cant_tell(&self, noise: &Noise, z: f64) -> f64 {
+        let p = noise.p_cant_tell(z, self.cant_tell);
+        if self.lapse == 0.0 {
+            p
+        } else {
+            (1.0 - self.lapse) * p
+        }
+    }
+
+    /// `ln P_eps(can't tell | z)`; `-inf` where it is 0.
+    pub fn ln_p_cant_tell(&self, noise: &Noise, z: f64) -> f64 {
+        if self.lapse == 0.0 {
+            noise.ln_p_cant_tell(z, self.cant_tell)
+        } else {
+            self.p_cant_tell(noise, z).ln()
+        }
+    }
+}
+
 /// The agent's noise model as written on the command line and in files: `MODEL[:PARAM]`, or
 /// `MODEL:learn` for a parameter the learner infers from the judgments.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -676,5 +748,63 @@ mod tests {
                 prop_assert!(b == 0.0 || lb < -600.0);
             }
         }
+    }
+
+    proptest! {
+        #[test]
+        fn lapsed_answers_sum_to_one_and_none_is_impossible(
+            z in -3.0f64..3.0, c in 0.0f64..0.999, eps in 0.0f64..0.999, i in 0usize..6,
+        ) {
+            let n = models()[i];
+            // the three-answer model needs a threshold; the others have c = 0
+            let c = if n.has_threshold() { c } else { 0.0 };
+            let a = AnswerModel::new(c, eps);
+            let (b, w, t) = (a.p_better(&n, z), a.p_better(&n, -z), a.p_cant_tell(&n, z));
+            for p in [b, w, t] {
+                prop_assert!((0.0..=1.0).contains(&p));
+            }
+            prop_assert!((b + w + t - 1.0).abs() < 1e-12, "{} + {} + {}", b, w, t);
+            prop_assert!(b >= eps / 2.0 && w >= eps / 2.0);
+            prop_assert!((b - (eps / 2.0 + (1.0 - eps) * n.p_better(z, c))).abs() < 1e-15);
+            prop_assert!((t - (1.0 - eps) * n.p_cant_tell(z, c)).abs() < 1e-15);
+            let (lb, lt) = (a.ln_p_better(&n, z), a.ln_p_cant_tell(&n, z));
+            prop_assert!(!lb.is_nan() && !lt.is_nan());
+            if eps > 0.0 {
+                prop_assert!(lb >= (eps / 2.0).ln() - 1e-12);
+                prop_assert!((lb - b.ln()).abs() < 1e-12);
+            }
+            if t > 0.0 {
+                prop_assert!((lt - t.ln()).abs() < 1e-12);
+            } else {
+                prop_assert_eq!(lt, f64::NEG_INFINITY);
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn no_lapse_is_the_three_answer_model_bit_for_bit(
+            z in -3.0f64..3.0, c in 0.0f64..0.999, i in 0usize..6,
+        ) {
+            let n = models()[i];
+            let a = AnswerModel::new(c, 0.0);
+            prop_assert_eq!(a.p_better(&n, z).to_bits(), n.p_better(z, c).to_bits());
+            prop_assert_eq!(a.ln_p_better(&n, z).to_bits(), n.ln_p_better(z, c).to_bits());
+            prop_assert_eq!(a.p_cant_tell(&n, z).to_bits(), n.p_cant_tell(z, c).to_bits());
+            prop_assert_eq!(a.ln_p_cant_tell(&n, z).to_bits(), n.ln_p_cant_tell(z, c).to_bits());
+            prop_assert_eq!(a.lapsed(n.p(z)).to_bits(), n.p(z).to_bits());
+        }
+    }
+
+    #[test]
+    fn a_lapse_leaves_room_for_a_clear_mistake() {
+        let n = Noise::RidgeIntegrated(0.25);
+        let a = AnswerModel::new(0.5, 0.1);
+        // a "worse" at a margin above M: impossible without the lapse, eps/2 with it
+        assert_eq!(n.p_better(-0.6, 0.5), 0.0);
+        assert_eq!(a.p_better(&n, -0.6), 0.05);
+        assert!((a.p_better(&n, 0.6) - 0.95).abs() < 1e-15);
+        assert_eq!(a.p_cant_tell(&n, 0.6), 0.0);
+        assert!((a.ln_p_better(&n, -0.6) - 0.05f64.ln()).abs() < 1e-15);
     }
 }

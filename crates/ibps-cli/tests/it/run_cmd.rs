@@ -281,6 +281,52 @@ fn the_binarys_default_settings_are_the_engines() {
 }
 
 #[test]
+fn a_lapse_given_on_the_command_line_reaches_the_header_and_a_bad_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = ibps(
+        dir.path(),
+        &[
+            &[
+                "run",
+                "--interactions",
+                "3",
+                "--lapse",
+                "0.1",
+                "--out",
+                "lapse.jsonl",
+            ][..],
+            SMALL,
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("lapse.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(line["header"]["settings"][0]["learner"]["lapse"], 0.1);
+    assert_eq!(text.lines().count(), 4, "a header and three rows");
+    // without the flag the header has no lapse, as before it existed
+    let o = ibps(
+        dir.path(),
+        &[
+            &["run", "--interactions", "1", "--out", "none.jsonl"][..],
+            SMALL,
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("none.jsonl")).unwrap();
+    assert!(!text.lines().next().unwrap().contains("lapse"));
+    let o = ibps(
+        dir.path(),
+        &["run", "--interactions", "1", "--lapse", "1.5"],
+    );
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("lapse") && err.contains("[0, 1)"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
 fn a_short_discount_given_on_the_command_line_is_warned_of_and_the_papers_is_not() {
     let dir = tempfile::tempdir().unwrap();
     let runs = std::cell::Cell::new(0);

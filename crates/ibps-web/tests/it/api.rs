@@ -778,6 +778,7 @@ fn the_documented_settings_are_the_servers_settings() {
     let mut all = serde_json::to_value(ibps::Settings {
         competence_prior: Some([0.1, 1.0]),
         cant_tell: 0.5,
+        lapse: 0.1,
         sampler: ibps::Sampler::Lanes,
         proposal: ibps::Proposal::Adaptive,
         moves: ibps::posterior::DEFAULT_MOVES + 1,
@@ -819,6 +820,8 @@ fn the_documented_defaults_are_the_engines_defaults() {
     defaults["no_dead_ends"] = json!(ibps::Settings::default().no_dead_ends);
     // and `feature_candidates` when off
     defaults["feature_candidates"] = json!(ibps::Settings::default().feature_candidates);
+    // and `lapse` at 0
+    defaults["lapse"] = json!(ibps::Settings::default().lapse);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {
@@ -909,6 +912,30 @@ async fn omitted_settings_take_the_defaults_or_the_named_preset() {
         &v,
         StatusCode::UNPROCESSABLE_ENTITY,
         "unknown preset",
+    );
+}
+
+#[tokio::test]
+async fn a_lapse_in_the_settings_is_kept_and_one_out_of_range_is_refused() {
+    let app = test_app(Config::default());
+    let post = |body: Value| request("POST", "/api/sessions", Some(&body.to_string()), None, None);
+    let (status, v) = send(
+        &app,
+        post(json!({ "settings": { "particles": 300, "lapse": 0.05 }, "seed": 1 })),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert_eq!(v["session"]["settings"]["lapse"], 0.05, "{v}");
+    let (status, v) = send(&app, post(json!({ "settings": { "particles": 300 } }))).await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    assert!(v["session"]["settings"].get("lapse").is_none(), "{v}");
+    for bad in [json!(1.0), json!(-0.5)] {
+        let (status, v) = send(&app, post(json!({ "settings": { "lapse": bad } }))).await;
+        assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, "lapse");
+    }
+    assert_eq!(
+        schema_at("/components/schemas/Settings/properties/lapse/exclusiveMaximum"),
+        1
     );
 }
 

@@ -18,7 +18,8 @@
 //! With a learnt competence each particle `i` judges with its own noise parameter `M_i`, so
 //! every `P(z_i)` below is `P_{M_i}(z_i)` (the `noise` argument then names only the model); with
 //! the three-answer model (`cant_tell > 0`) `P(z_i)` is `P(better | z_i)`, and "can't tell" keeps
-//! `u_best` as the best.
+//! `u_best` as the best; with a lapse rate `eps > 0` every answer probability is the lapsed one of
+//! [`crate::noise::AnswerModel`] (`eps/2 + (1 - eps) P`).
 //!
 //! Lemma 1: `EUS_NL - L_N <= EUS_N <= EUS_NL` for the `ridge-integrated` model. Theorem 1:
 //! `max EUS_N >= max EPU_N - L_N`.
@@ -76,7 +77,9 @@ pub fn eus_n(post: &Posterior, noise: &Noise, u: &[f64], u_best: &[f64]) -> f64 
                 return 0.0;
             }
             let (a, b) = (dot(p, u), dot(p, u_best));
-            let pz = particle_noise(post, noise, i).p_better(a - b, post.cant_tell());
+            let pz = post
+                .answers()
+                .p_better(&particle_noise(post, noise, i), a - b);
             w * (a * pz + b * (1.0 - pz))
         })
         .sum()
@@ -121,7 +124,13 @@ fn answer_probabilities<'a>(
         .zip(post.weights())
         .enumerate()
         .filter(|(_, (_, w))| **w > 0.0)
-        .map(move |(i, (p, &w))| (w, particle_noise(post, noise, i).p(dot(p, u) - dot(p, u2))))
+        .map(move |(i, (p, &w))| {
+            let z = dot(p, u) - dot(p, u2);
+            (
+                w,
+                post.answers().lapsed(particle_noise(post, noise, i).p(z)),
+            )
+        })
 }
 
 /// APReL's mutual information for the query "`u` better than `u2`?" under `noise`, in bits.
@@ -134,13 +143,16 @@ pub fn volume_removal(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) ->
     volume_removal_of(answer_probabilities(post, noise, u, u2))
 }
 
-/// `P_N(u > u' | U_t) = sum omega_i P(<w_i, u - u'>)`.
+/// `P_N(u > u' | U_t) = sum omega_i P(<w_i, u - u'>)` (the lapsed `P` with a lapse).
 pub fn prob_prefer(post: &Posterior, noise: &Noise, u: &[f64], u2: &[f64]) -> f64 {
     post.points()
         .chunks_exact(post.dim())
         .zip(post.weights())
         .enumerate()
-        .map(|(i, (p, &w))| w * particle_noise(post, noise, i).p(dot(p, u) - dot(p, u2)))
+        .map(|(i, (p, &w))| {
+            let z = dot(p, u) - dot(p, u2);
+            w * post.answers().lapsed(particle_noise(post, noise, i).p(z))
+        })
         .sum()
 }
 
@@ -156,6 +168,7 @@ pub fn epu_n(
 ) -> f64 {
     let dim = post.dim();
     let c = post.cant_tell();
+    let answers = post.answers();
     let mut total = 0.0;
     // answers: u1 better, u2 better, can't tell (only in the three-answer model)
     for answer in 0..3 {
@@ -175,9 +188,9 @@ pub fn epu_n(
             let n = particle_noise(post, noise, i);
             let z = dot(p, a) - dot(p, b);
             let q = w * if tie {
-                n.p_cant_tell(z, c)
+                answers.p_cant_tell(&n, z)
             } else {
-                n.p_better(z, c)
+                answers.p_better(&n, z)
             };
             mass += q;
             mean.iter_mut().zip(p).for_each(|(m, x)| *m += q * x);

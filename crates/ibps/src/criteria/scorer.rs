@@ -87,27 +87,29 @@ impl<'a> Scorer<'a> {
     }
 
     /// `(omega_i, P_A(<w_i, u - u_best>))` for the live particles, under the posterior's noise
-    /// model (each particle's own parameter when it is learnt).
+    /// model (each particle's own parameter when it is learnt) with the answer model's lapse.
     fn answer_probabilities(&self, u: &[f64]) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let answers = self.post.answers();
         self.utilities(u)
             .into_iter()
             .zip(&self.best)
             .zip(&self.weights)
             .zip(&self.noises)
-            .map(move |(((a, &b), &w), noise)| (w, noise.p(a - b)))
+            .map(move |(((a, &b), &w), noise)| (w, answers.lapsed(noise.p(a - b))))
     }
 
     /// `EUS_N(u; u_best)` under the posterior's (the agent's) noise model, each particle with its
-    /// own parameter when it is learnt, `P(better)` of the three-answer model when `cant_tell > 0`.
+    /// own parameter when it is learnt, `P(better)` of the answer model (the three-answer model
+    /// when `cant_tell > 0`, with the lapse when `lapse > 0`).
     pub fn eus_n(&self, u: &[f64]) -> f64 {
-        let c = self.post.cant_tell();
+        let answers = self.post.answers();
         self.utilities(u)
             .iter()
             .zip(&self.best)
             .zip(&self.weights)
             .zip(&self.noises)
             .map(|(((&a, &b), &w), noise)| {
-                let p = noise.p_better(a - b, c);
+                let p = answers.p_better(noise, a - b);
                 w * (a * p + b * (1.0 - p))
             })
             .sum()

@@ -24,7 +24,7 @@ use crate::select::{SelectOptions, Strategy};
 /// grid-world study with `M_A = 1/4`, the preset `paper`.
 ///
 /// Read from a document (a results header, a stored web session, a pickled learner), a missing
-/// field that is not always written (`cant_tell`, `no_dead_ends`, `rejuvenation`, `moves`) means
+/// field that is not always written (`cant_tell`, `lapse`, `no_dead_ends`, `rejuvenation`, `moves`) means
 /// the paper's value, what files written before those fields existed used. Front ends that read
 /// partial settings from a person (sweep files, the robot API, Python keywords) first fill the
 /// missing fields from the preset ([`Settings::preset`]).
@@ -60,6 +60,12 @@ pub struct Settings {
     /// is 1/2 ([`Settings::DEFAULT`]). Absent from a file means 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
+    /// Lapse rate `epsilon` of the learner's answer model, in `[0, 1)`
+    /// ([`crate::noise::AnswerModel`]): the chance that the teacher answers "better" or "worse"
+    /// at random, whatever the demonstrations, so that no answer rules a utility out however
+    /// clear its margin. 0 (no lapse) in both presets; absent from a file means 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lapse: f64,
     /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
     /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
     #[serde(skip_serializing_if = "Sampler::is_scalar")]
@@ -143,6 +149,7 @@ impl Settings {
             rejuvenate: p.rejuvenate,
             competence_prior: p.competence_prior,
             cant_tell: 0.0,
+            lapse: p.lapse,
             sampler: p.sampler,
             proposal: p.proposal,
             rejuvenation: Rejuvenation::Paper,
@@ -251,6 +258,7 @@ impl Settings {
             rejuvenate: self.rejuvenate,
             competence_prior: self.competence_prior,
             cant_tell: self.cant_tell,
+            lapse: self.lapse,
             sampler: self.sampler,
             proposal: self.proposal,
             rejuvenation: self.rejuvenation,
@@ -459,6 +467,7 @@ pub struct PartialSettings {
     pub rejuvenate: Option<bool>,
     pub competence_prior: Option<[f64; 2]>,
     pub cant_tell: Option<f64>,
+    pub lapse: Option<f64>,
     pub sampler: Option<Sampler>,
     pub proposal: Option<Proposal>,
     pub rejuvenation: Option<Rejuvenation>,
@@ -504,6 +513,7 @@ impl PartialSettings {
             chains,
             rejuvenate,
             cant_tell,
+            lapse,
             sampler,
             proposal,
             rejuvenation,
@@ -629,6 +639,31 @@ mod tests {
     }
 
     #[test]
+    fn a_lapse_is_given_or_zero_and_a_file_without_it_reads_as_none() {
+        assert_eq!((Settings::DEFAULT.lapse, Settings::PAPER.lapse), (0.0, 0.0));
+        let s = given(r#"{"lapse": 0.05}"#).complete(true).unwrap();
+        assert_eq!(s.lapse, 0.05);
+        assert_eq!(s.posterior().lapse, 0.05);
+        assert_eq!(
+            given(r#"{"lapse": null}"#).complete(true).unwrap().lapse,
+            0.0
+        );
+        // written only when positive, so files from before the field read and write unchanged
+        let text = serde_json::to_string(&Settings::DEFAULT).unwrap();
+        assert!(!text.contains("lapse"), "{text}");
+        let back: Settings = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, Settings::DEFAULT);
+        let with = serde_json::to_string(&*s).unwrap();
+        assert!(with.contains(r#""lapse":0.05"#), "{with}");
+        assert_eq!(serde_json::from_str::<Settings>(&with).unwrap(), *s);
+        // a lapse needs no threshold
+        let logistic = given(r#"{"agent_noise": "logistic:0.1", "lapse": 0.1}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!((logistic.lapse, logistic.cant_tell), (0.1, 0.0));
+    }
+
+    #[test]
     fn agent_noise_takes_both_forms_and_learn_brings_a_prior() {
         let learn = given(r#"{"agent_noise": "ridge-integrated:learn"}"#)
             .complete(true)
@@ -681,6 +716,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("cant_tell"), "{err}");
+        for bad in ["1", "1.5", "-0.01"] {
+            let err = given(&format!(r#"{{"lapse": {bad}}}"#))
+                .complete(true)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("lapse") && err.contains("[0, 1)"),
+                "{bad}: {err}"
+            );
+        }
+        let nan = Settings {
+            lapse: f64::NAN,
+            ..Settings::DEFAULT
+        };
+        assert!(nan.validate().unwrap_err().to_string().contains("lapse"));
         let unknown = serde_json::from_str::<PartialSettings>(r#"{"particle": 3}"#);
         assert!(unknown.unwrap_err().to_string().contains("particle"));
         let noise = serde_json::from_str::<PartialSettings>(r#"{"agent_noise": "ridge-ish"}"#);

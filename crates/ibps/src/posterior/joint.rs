@@ -24,7 +24,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::{Diffs, Posterior, PosteriorConfig, Proposal, early, mcmc};
 use crate::error::Result;
-use crate::noise::Noise;
+use crate::noise::{AnswerModel, Noise};
 use crate::sphere;
 
 /// Smallest and largest scale of the `ln M` proposal.
@@ -40,7 +40,7 @@ pub fn sample_prior<R: Rng + ?Sized>(prior: [f64; 2], rng: &mut R) -> f64 {
 struct Chain<'a> {
     diffs: &'a Diffs,
     template: Noise,
-    c: f64,
+    answers: AnswerModel,
     cfg: &'a PosteriorConfig,
     w: Vec<f64>,
     m: f64,
@@ -61,11 +61,11 @@ impl<'a> Chain<'a> {
         Chain {
             diffs,
             template,
-            c: cfg.cant_tell,
+            answers: cfg.answers(),
             cfg,
             w: start.to_vec(),
             m,
-            ln_p: diffs.ln_likelihood3(&noise, cfg.cant_tell, start, 0),
+            ln_p: diffs.ln_likelihood3(&noise, cfg.answers(), start, 0),
             proposal: vec![0.0; start.len()],
             order: (0..diffs.len()).collect(),
         }
@@ -74,7 +74,7 @@ impl<'a> Chain<'a> {
     /// The likelihood of `(w, m)` if it is at least `exp(threshold)`, with early rejection.
     fn ln_likelihood_above(&mut self, w_is_proposal: bool, m: f64, threshold: f64) -> Option<f64> {
         let noise = self.template.with_param(m);
-        let c = self.c;
+        let answers = self.answers;
         let w = if w_is_proposal {
             &self.proposal
         } else {
@@ -84,15 +84,8 @@ impl<'a> Chain<'a> {
         early::above(
             &mut self.order,
             threshold,
-            |j| {
-                let z = sphere::dot(w, diffs.get(j));
-                if diffs.is_cant_tell(j) {
-                    noise.p_cant_tell(z, c)
-                } else {
-                    noise.p_better(z, c)
-                }
-            },
-            |j| diffs.ln_p_entry(&noise, c, w, j),
+            |j| diffs.p_entry(&noise, answers, sphere::dot(w, diffs.get(j)), j),
+            |j| diffs.ln_p_entry(&noise, answers, w, j),
         )
     }
 
@@ -189,7 +182,9 @@ pub fn rejuvenate<R: Rng + Send, F: Fn(usize) -> R + Sync>(
 /// A point `(w, M)` of positive joint density when every particle has weight zero. Every answer
 /// constrains `w` by the largest admissible `M` (the prior's upper end, or the fixed parameter):
 /// a preference asks `<w, d> > -M`, a "can't tell" asks `|<w, d>| < M`, that is `<w, d> > -M` and
-/// `<w, -d> > -M`; the perceptron walk of [`mcmc::find_feasible`] solves these.
+/// `<w, -d> > -M`; the perceptron walk of [`mcmc::find_feasible`] solves these. With a lapse
+/// (`lapse > 0`) a preference has positive probability at every margin, so only the "can't tell"
+/// answers constrain `w`.
 ///
 /// # Errors
 /// [`crate::Error::Inconsistent`] when no such point is found.
@@ -199,11 +194,15 @@ pub fn find_feasible(post: &Posterior, diffs: &Diffs) -> Result<(Vec<f64>, f64)>
         (None, Some(m)) => m,
         (None, None) => 0.0,
     };
+    let lapse = post.config.lapse > 0.0;
     let mut expanded = Diffs::new(diffs.dim);
     for i in 0..diffs.len() {
         let d = diffs.get(i);
-        expanded.data.extend_from_slice(d);
-        if diffs.is_cant_tell(i) {
+        let cant_tell = diffs.is_cant_tell(i);
+        if cant_tell || !lapse {
+            expanded.data.extend_from_slice(d);
+        }
+        if cant_tell {
             expanded.data.extend(d.iter().map(|x| -x));
         }
     }

@@ -67,7 +67,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::noise::Noise;
+use crate::noise::{AnswerModel, Noise};
 use crate::rng::Rng64;
 use crate::sphere;
 
@@ -96,6 +96,11 @@ pub struct PosteriorConfig {
     /// Abstention propensity `c` of the three-answer model, in `[0, 1)`; 0: "can't tell" answers
     /// carry no information (the binary model).
     pub cant_tell: f64,
+    /// Lapse rate `epsilon` of the answer model ([`AnswerModel`]), in `[0, 1)`: the chance that
+    /// an answer is "better" or "worse" at random; 0 (the default, and what a file without the
+    /// field means): no lapse.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lapse: f64,
     /// How the chain and the importance update are computed ([`Sampler`]).
     #[serde(skip_serializing_if = "Sampler::is_scalar")]
     pub sampler: Sampler,
@@ -123,6 +128,10 @@ fn default_moves() -> usize {
 
 fn is_default_moves(m: &usize) -> bool {
     *m == DEFAULT_MOVES
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// How the particles are renewed when the effective sample size falls below `n / r`.
@@ -298,11 +307,25 @@ impl PosteriorConfig {
         rejuvenate: true,
         competence_prior: None,
         cant_tell: 0.0,
+        lapse: 0.0,
         sampler: Sampler::Scalar,
         proposal: Proposal::Paper,
         rejuvenation: Rejuvenation::ResampleMove,
         moves: DEFAULT_MOVES,
     };
+
+    /// The answer model: the three-answer model's `cant_tell` and the `lapse`.
+    pub fn answers(&self) -> AnswerModel {
+        AnswerModel::new(self.cant_tell, self.lapse)
+    }
+
+    /// Whether the answers are read with the three-answer model's scalar code (the joint chain,
+    /// `add_judgments_joint`) rather than a sampler's binary fast path: a learnt parameter, a
+    /// positive `cant_tell` or a positive `lapse` (the vectorised paths of `sampler = "lanes"`
+    /// know only the binary model without a lapse, so a lapse falls back to the scalar code).
+    fn needs_answer_model(&self) -> bool {
+        self.competence_prior.is_some() || self.cant_tell > 0.0 || self.lapse > 0.0
+    }
 
     /// Checks every field and that the noise model the answers are read with fits them: a
     /// parameter to learn when `competence_prior` is set, a threshold when `cant_tell > 0`.
@@ -378,6 +401,15 @@ impl PosteriorConfig {
                 ),
             );
         }
+        if !(0.0..1.0).contains(&self.lapse) {
+            return bad(
+                "lapse",
+                format!(
+                    "the lapse rate must be a number in [0, 1), got {}",
+                    self.lapse
+                ),
+            );
+        }
         if self.rejuvenation == Rejuvenation::ResampleMove && self.moves == 0 {
             return bad(
                 "moves",
@@ -446,19 +478,38 @@ impl Diffs {
     pub fn has_cant_tell(&self) -> bool {
         !self.cant_tell.is_empty()
     }
-    /// `ln P(answer_i | <w, d_i>)` of entry `i` under the three-answer model with propensity `c`.
-    pub fn ln_p_entry(&self, noise: &Noise, c: f64, w: &[f64], i: usize) -> f64 {
-        let z = sphere::dot(w, self.get(i));
+    /// `P(answer_i | z)` of entry `i` at the margin `z = <w, d_i>` under the answer model
+    /// `answers` (the three-answer model with its lapse): the one place an entry's likelihood is
+    /// written, which every scalar sampler reads.
+    pub fn p_entry(&self, noise: &Noise, answers: AnswerModel, z: f64, i: usize) -> f64 {
         if self.is_cant_tell(i) {
-            noise.ln_p_cant_tell(z, c)
+            answers.p_cant_tell(noise, z)
         } else {
-            noise.ln_p_better(z, c)
+            answers.p_better(noise, z)
         }
     }
-    /// The three-answer log-likelihood of the entries from `from` on.
-    pub fn ln_likelihood3(&self, noise: &Noise, c: f64, w: &[f64], from: usize) -> f64 {
+    /// `ln P(answer_i | z)` of entry `i` at the margin `z` (see [`Diffs::p_entry`]).
+    pub fn ln_p_entry_at(&self, noise: &Noise, answers: AnswerModel, z: f64, i: usize) -> f64 {
+        if self.is_cant_tell(i) {
+            answers.ln_p_cant_tell(noise, z)
+        } else {
+            answers.ln_p_better(noise, z)
+        }
+    }
+    /// `ln P(answer_i | <w, d_i>)` of entry `i` under the answer model `answers`.
+    pub fn ln_p_entry(&self, noise: &Noise, answers: AnswerModel, w: &[f64], i: usize) -> f64 {
+        self.ln_p_entry_at(noise, answers, sphere::dot(w, self.get(i)), i)
+    }
+    /// The log-likelihood of the entries from `from` on under the answer model `answers`.
+    pub fn ln_likelihood3(
+        &self,
+        noise: &Noise,
+        answers: AnswerModel,
+        w: &[f64],
+        from: usize,
+    ) -> f64 {
         (from..self.len())
-            .map(|i| self.ln_p_entry(noise, c, w, i))
+            .map(|i| self.ln_p_entry(noise, answers, w, i))
             .sum()
     }
     /// `sum_i ln P(<w, d_i>)` over the judgments from `from` on, every entry read as a preference
@@ -656,9 +707,17 @@ impl Posterior {
     pub fn cant_tell(&self) -> f64 {
         self.config.cant_tell
     }
-    /// `P(better | z)` for particle `i` (its own noise model, the three-answer model's `c`).
+    /// The lapse rate of the answer model.
+    pub fn lapse(&self) -> f64 {
+        self.config.lapse
+    }
+    /// The answer model (the three-answer model's `c` and the lapse).
+    pub fn answers(&self) -> AnswerModel {
+        self.config.answers()
+    }
+    /// `P(better | z)` for particle `i` (its own noise model, the answer model's `c` and lapse).
     pub fn p_better_at(&self, i: usize, z: f64) -> f64 {
-        self.noise_at(i).p_better(z, self.config.cant_tell)
+        self.config.answers().p_better(&self.noise_at(i), z)
     }
     /// The posterior of the noise parameter: its mean and 90% interval (the weighted 5% and 95%
     /// quantiles of the particles' parameters); the fixed parameter three times when it is not
@@ -820,12 +879,12 @@ impl Posterior {
     /// particle with its own noise parameter when it is learnt (the same code for every sampler);
     /// returns false when every weight is zero.
     fn add_judgments_joint(&mut self, diffs: &Diffs) -> bool {
-        let c = self.config.cant_tell;
+        let answers = self.config.answers();
         for j in self.n_seen..diffs.len() {
             for i in 0..self.ln_weights.len() {
                 if self.ln_weights[i] != f64::NEG_INFINITY {
                     let noise = self.noise_at(i);
-                    self.ln_weights[i] += diffs.ln_p_entry(&noise, c, self.point(i), j);
+                    self.ln_weights[i] += diffs.ln_p_entry(&noise, answers, self.point(i), j);
                 }
             }
         }
@@ -851,7 +910,8 @@ impl Posterior {
                 expected: self.dim,
             });
         }
-        let joint = self.params.is_some() || self.config.cant_tell > 0.0 || diffs.has_cant_tell();
+        let joint =
+            self.params.is_some() || self.config.needs_answer_model() || diffs.has_cant_tell();
         let alive = if joint {
             self.add_judgments_joint(diffs)
         } else {

@@ -39,7 +39,7 @@ use rand::{Rng, RngExt};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::{Diffs, PosteriorConfig, early, mcmc};
-use crate::noise::Noise;
+use crate::noise::{AnswerModel, Noise};
 
 /// Particles per generator (and per unit of work on a thread).
 pub const BLOCK: usize = 256;
@@ -221,30 +221,27 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 #[derive(Clone, Copy)]
 struct Likelihood<'a> {
     diffs: &'a Diffs,
-    /// Whether the three-answer model applies (a learnt parameter, a positive `c`, or a "can't
-    /// tell" among the answers); otherwise every entry is a preference under `Noise::p`.
+    /// Whether the answer model applies (a learnt parameter, a positive `c` or lapse, or a
+    /// "can't tell" among the answers); otherwise every entry is a preference under `Noise::p`.
     three: bool,
-    c: f64,
+    /// The three-answer model's `c` and the lapse.
+    answers: AnswerModel,
 }
 
 impl Likelihood<'_> {
     fn p(&self, noise: &Noise, j: usize, z: f64) -> f64 {
-        if !self.three {
-            noise.p(z)
-        } else if self.diffs.is_cant_tell(j) {
-            noise.p_cant_tell(z, self.c)
+        if self.three {
+            self.diffs.p_entry(noise, self.answers, z, j)
         } else {
-            noise.p_better(z, self.c)
+            noise.p(z)
         }
     }
 
     fn ln_p(&self, noise: &Noise, j: usize, z: f64) -> f64 {
-        if !self.three {
-            noise.ln_p(z)
-        } else if self.diffs.is_cant_tell(j) {
-            noise.ln_p_cant_tell(z, self.c)
+        if self.three {
+            self.diffs.ln_p_entry_at(noise, self.answers, z, j)
         } else {
-            noise.ln_p_better(z, self.c)
+            noise.ln_p(z)
         }
     }
 
@@ -561,7 +558,7 @@ pub fn rejuvenate_with_threads<R: Rng + Send, F: Fn(usize) -> R + Sync>(
     let lik = Likelihood {
         diffs,
         three,
-        c: cfg.cant_tell,
+        answers: cfg.answers(),
     };
     // Block `b` moves particles `b * BLOCK ..` with generator `b`; `run_chains` returns the
     // blocks in order, whatever the number of threads.

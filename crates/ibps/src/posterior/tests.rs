@@ -1,4 +1,5 @@
 use super::*;
+use crate::noise::AnswerModel;
 use crate::rng::stream;
 
 fn diffs_of(dim: usize, rows: &[&[f64]]) -> Diffs {
@@ -282,7 +283,7 @@ mod props {
 fn joint_expectation(
     diffs: &Diffs,
     noise: &Noise,
-    c: f64,
+    answers: AnswerModel,
     prior: [f64; 2],
     f: impl Fn(&[f64], f64) -> f64,
 ) -> f64 {
@@ -295,7 +296,7 @@ fn joint_expectation(
         for i in 0..kt {
             let t = 2.0 * std::f64::consts::PI * (i as f64 + 0.5) / kt as f64;
             let w = [t.cos(), t.sin()];
-            let p = diffs.ln_likelihood3(&model, c, &w, 0).exp();
+            let p = diffs.ln_likelihood3(&model, answers, &w, 0).exp();
             num += p * f(&w, m);
             den += p;
         }
@@ -321,7 +322,7 @@ fn joint_case() -> (Diffs, PosteriorConfig) {
 
 fn assert_matches_joint_quadrature(post: &Posterior, diffs: &Diffs, tol_w: f64, tol_m: f64) {
     let noise = *post.noise();
-    let c = post.cant_tell();
+    let c = post.answers();
     let prior = post.config().competence_prior.unwrap();
     let mean = post.mean();
     for (j, &m) in mean.iter().enumerate() {
@@ -409,7 +410,9 @@ fn cant_tell_with_a_fixed_m_uses_the_joint_chain_and_matches_quadrature() {
         for i in 0..k {
             let t = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
             let w = [t.cos(), t.sin()];
-            let p = diffs.ln_likelihood3(&noise, c, &w, 0).exp();
+            let p = diffs
+                .ln_likelihood3(&noise, AnswerModel::new(c, 0.0), &w, 0)
+                .exp();
             num += p * w[j];
             den += p;
         }
@@ -1436,4 +1439,227 @@ fn a_file_without_rejuvenation_reads_as_the_papers_chain() {
     );
     let bad = PosteriorConfig { moves: 0, ..rm };
     assert!(bad.validate().is_err());
+}
+
+/// Posterior expectation of `f(w)` on the circle under the answer model `answers`, by the
+/// trapezoid rule in the angle.
+fn circle_expectation3(
+    diffs: &Diffs,
+    noise: &Noise,
+    answers: AnswerModel,
+    f: impl Fn(&[f64]) -> f64,
+) -> f64 {
+    let k = 200_000;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..k {
+        let t = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
+        let w = [t.cos(), t.sin()];
+        let p = diffs.ln_likelihood3(noise, answers, &w, 0).exp();
+        num += p * f(&w);
+        den += p;
+    }
+    num / den
+}
+
+/// Judgments on the circle pointing at `w = (1, 0)`, one "can't tell", and one clear mistake:
+/// a "better" for the side that loses by 0.8 under `(1, 0)`, far above `M = 1/4`.
+fn lapse_case() -> Diffs {
+    let mut diffs = diffs_of(2, &[&[0.6, -0.2], &[0.5, 0.3], &[0.4, 0.1]]);
+    diffs.push_cant_tell(&[0.1, 0.15], &[0.0, 0.0]);
+    diffs.data.extend_from_slice(&[-0.8, 0.05]);
+    diffs
+}
+
+#[test]
+fn a_lapse_matches_quadrature_on_the_circle_for_every_sampler() {
+    let noise = Noise::RidgeIntegrated(0.25);
+    let diffs = lapse_case();
+    let answers = AnswerModel::new(0.5, 0.1);
+    let exact: Vec<f64> = (0..2)
+        .map(|j| circle_expectation3(&diffs, &noise, answers, |w| w[j]))
+        .collect();
+    let base = PosteriorConfig {
+        cant_tell: 0.5,
+        lapse: 0.1,
+        ..config(20_000)
+    };
+    let importance = PosteriorConfig {
+        rejuvenate: false,
+        ..config(40_000)
+    };
+    let cases = [
+        (
+            "importance",
+            PosteriorConfig {
+                cant_tell: 0.5,
+                lapse: 0.1,
+                ..importance
+            },
+        ),
+        (
+            "paper",
+            PosteriorConfig {
+                ess_ratio: 1.0 + 1e-12,
+                thin: 10,
+                chains: 2,
+                ..base
+            },
+        ),
+        (
+            "resample-move",
+            resample_move(PosteriorConfig {
+                ess_ratio: 1.0 + 1e-12,
+                ..base
+            }),
+        ),
+        (
+            "lanes",
+            PosteriorConfig {
+                ess_ratio: 1.0 + 1e-12,
+                thin: 10,
+                sampler: Sampler::Lanes,
+                ..base
+            },
+        ),
+    ];
+    for (name, cfg) in cases {
+        let mut post = Posterior::prior(2, cfg, noise, &mut stream(21, &[])).unwrap();
+        let report = post.observe(&diffs, |c| stream(22, &[c as u64])).unwrap();
+        assert!(!report.degenerate, "{name}: the lapse explains the mistake");
+        assert_eq!(report.rejuvenated, cfg.rejuvenate, "{name}");
+        for j in 0..2 {
+            let m = post.mean()[j];
+            assert!(
+                (m - exact[j]).abs() < 0.02,
+                "{name} w[{j}]: particles {m} vs quadrature {}",
+                exact[j]
+            );
+        }
+    }
+    // the mistake barely moves the posterior: the lapse explains it at any w
+    let without: Vec<f64> = {
+        let mut d = diffs.clone();
+        d.data.truncate(4 * 2);
+        (0..2)
+            .map(|j| circle_expectation3(&d, &noise, answers, |w| w[j]))
+            .collect()
+    };
+    assert!(
+        exact[0] > 0.7 && (exact[0] - without[0]).abs() < 0.1,
+        "{exact:?} vs {without:?}"
+    );
+}
+
+#[test]
+fn a_clear_mistake_empties_the_posterior_without_a_lapse_and_not_with_one() {
+    let noise = Noise::RidgeIntegrated(0.25);
+    let diffs = lapse_case();
+    for lapse in [0.0, 0.05] {
+        let cfg = PosteriorConfig {
+            cant_tell: 0.5,
+            lapse,
+            ..resample_move(config(2000))
+        };
+        let mut post = Posterior::prior(2, cfg, noise, &mut stream(23, &[])).unwrap();
+        // the judgments one by one, as a session makes them
+        let mut seen = Diffs::new(2);
+        let mut degenerate = false;
+        for i in 0..diffs.len() {
+            if diffs.is_cant_tell(i) {
+                seen.cant_tell.push(i);
+            }
+            seen.data.extend_from_slice(diffs.get(i));
+            degenerate |= post
+                .observe(&seen, |c| stream(24, &[c as u64]))
+                .unwrap()
+                .degenerate;
+        }
+        // Without a lapse the mistake leaves weight only where `<w, (-0.8, 0.05)> > -1/4`, far
+        // from (1, 0); with one, most of the mass stays near (1, 0) and no update empties it.
+        let near: f64 = (0..post.n_particles())
+            .filter(|&i| post.point(i)[0] > 0.9)
+            .map(|i| post.weights()[i])
+            .sum();
+        if lapse == 0.0 {
+            assert_eq!(near, 0.0);
+        } else {
+            assert!(!degenerate);
+            assert!(near > 0.25, "{near}");
+        }
+    }
+}
+
+#[test]
+fn no_lapse_reads_and_writes_as_before_and_a_bad_lapse_is_refused() {
+    let cfg: PosteriorConfig = serde_json::from_str("{}").unwrap();
+    assert_eq!(cfg.lapse, 0.0);
+    let text = serde_json::to_string(&PosteriorConfig::DEFAULT).unwrap();
+    assert!(!text.contains("lapse"), "{text}");
+    let with = PosteriorConfig {
+        lapse: 0.1,
+        ..PosteriorConfig::DEFAULT
+    };
+    let text = serde_json::to_string(&with).unwrap();
+    assert!(text.contains("\"lapse\":0.1"), "{text}");
+    assert_eq!(
+        serde_json::from_str::<PosteriorConfig>(&text).unwrap(),
+        with
+    );
+    for bad in [-0.1, 1.0, 1.5, f64::NAN, f64::INFINITY] {
+        let e = PosteriorConfig {
+            lapse: bad,
+            ..PosteriorConfig::DEFAULT
+        }
+        .validate()
+        .unwrap_err();
+        assert!(
+            matches!(e, Error::Config { name: "lapse", .. }) && e.to_string().contains("[0, 1)"),
+            "{bad}: {e}"
+        );
+    }
+    // a lapse works with a model without a threshold too (no "can't tell" needed)
+    assert!(with.validate_with(Noise::Logistic(0.1)).is_ok());
+}
+
+#[test]
+fn no_lapse_is_the_three_answer_update_bit_for_bit() {
+    // with a lapse of 0 the importance update adds exactly the three-answer model's logarithms
+    let noise = Noise::RidgeIntegrated(0.25);
+    let diffs = lapse_case();
+    let cfg = PosteriorConfig {
+        cant_tell: 0.5,
+        rejuvenate: false,
+        ..config(500)
+    };
+    assert_eq!(cfg.answers(), AnswerModel::new(0.5, 0.0));
+    let mut post = Posterior::prior(2, cfg, noise, &mut stream(25, &[])).unwrap();
+    let mut seen = Diffs::new(2);
+    for i in 0..4 {
+        if diffs.is_cant_tell(i) {
+            seen.cant_tell.push(i);
+        }
+        seen.data.extend_from_slice(diffs.get(i));
+        post.observe(&seen, |c| stream(26, &[c as u64])).unwrap();
+    }
+    for i in 0..post.n_particles() {
+        let mut want = 0.0;
+        for j in 0..seen.len() {
+            let z = sphere::dot(post.point(i), seen.get(j));
+            want += if seen.is_cant_tell(j) {
+                noise.ln_p_cant_tell(z, 0.5)
+            } else {
+                noise.ln_p_better(z, 0.5)
+            };
+        }
+        assert_eq!(
+            post.ln_weights()[i].to_bits(),
+            want.to_bits(),
+            "particle {i}"
+        );
+        let z = sphere::dot(post.point(i), diffs.get(4));
+        assert_eq!(
+            post.p_better_at(i, z).to_bits(),
+            noise.p_better(z, 0.5).to_bits()
+        );
+    }
 }

@@ -13,7 +13,8 @@
 //! best so far; the same chance for the policy optimal for the true utility (the one a person
 //! wants taught); the posterior's ESS, its mean utility's top cell and the goal's rank in it;
 //! and whether the answer (`best_policy`) leads to the goal. `--quick` takes the page's Quick
-//! preset (`gamma = 0.95`) instead of the default, `--feature-candidates` turns them on, and
+//! preset (`gamma = 0.95`) instead of the default, `--feature-candidates` turns them on, `--lapse
+//! EPS` gives the learner's answer model a lapse rate (docs/algorithm.md §2), and
 //! `--dump N` prints the posterior after the N-th demonstration.
 //!
 //! With `--stuck FILE` (the teach study's stuck lines, `stuck: ... / PERSON / goal (row R, col
@@ -165,6 +166,7 @@ struct Args {
     quick: bool,
     dump: Option<usize>,
     feature_candidates: bool,
+    lapse: f64,
     stuck: Option<String>,
 }
 
@@ -178,6 +180,7 @@ fn parse() -> Result<Args> {
         quick: false,
         dump: None,
         feature_candidates: false,
+        lapse: 0.0,
         stuck: None,
     };
     let mut it = std::env::args().skip(1);
@@ -212,10 +215,11 @@ fn parse() -> Result<Args> {
             }
             "--quick" => a.quick = true,
             "--feature-candidates" => a.feature_candidates = true,
+            "--lapse" => a.lapse = value()?.parse().context("--lapse: not a number")?,
             "--stuck" => a.stuck = Some(value()?),
             "--dump" => a.dump = Some(value()?.parse().context("--dump: not an integer")?),
             other => bail!(
-                "unknown flag `{other}` (flags: --person P, --goal ROW,COL, --repeat K, --seed S, --max-shown M, --quick, --dump N, --feature-candidates, --stuck FILE)"
+                "unknown flag `{other}` (flags: --person P, --goal ROW,COL, --repeat K, --seed S, --max-shown M, --quick, --dump N, --feature-candidates, --lapse EPS, --stuck FILE)"
             ),
         }
     }
@@ -286,6 +290,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
         settings.gamma = 0.95;
     }
     settings.feature_candidates = args.feature_candidates;
+    settings.lapse = args.lapse;
     let seed = session_seed(args.seed, args.goal, args.repeat);
     let world = GridWorld {
         goal: args.goal,

@@ -11,7 +11,8 @@
 //! With `--stuck-study default` (or `page`), the settings are the learner's default on the grid
 //! (or the page's Quick preset) as it is, with feature candidates, with the noise parameter `M`
 //! learnt and with `M = 3/8` and `1/2` (docs/teach.md, "Why sessions get stuck"), the
-//! differences taken against the first.
+//! differences taken against the first. With `--stuck-study default-lapse` (or `page-lapse`),
+//! the base as it is and with a lapse rate of 0.02, 0.05 and 0.1 in the learner's answer model.
 //!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
@@ -113,9 +114,15 @@ fn choice_settings() -> Vec<StudySetting> {
 /// main table's "people, gamma = 1 - 2/H, 1,000 particles") or the page's Quick preset (`page`:
 /// "quick, no dead ends, c = 1/2", `gamma = 0.95`) as it is; with feature candidates
 /// (docs/algorithm.md §5); with the agent's noise parameter `M` learnt
-/// (`ridge-integrated:learn`); with `M = 3/8` and with `M = 1/2` instead of 1/4.
+/// (`ridge-integrated:learn`); with `M = 3/8` and with `M = 1/2` instead of 1/4. With the suffix
+/// `-lapse` (`default-lapse`, `page-lapse`) the base as it is and with a lapse rate of 0.02, 0.05
+/// and 0.1 in the learner's answer model (docs/algorithm.md §2).
 fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
     let quick = quick();
+    let (base, lapse) = match base.strip_suffix("-lapse") {
+        Some(b) => (b, true),
+        None => (base, false),
+    };
     let (label, settings) = match base {
         "default" => {
             let mut s = Settings {
@@ -136,8 +143,24 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
                 ..quick
             },
         ),
-        other => bail!("--stuck-study: `{other}` (default or page)"),
+        other => bail!("--stuck-study: `{other}` (default, page, default-lapse or page-lapse)"),
     };
+    if lapse {
+        let mut out = vec![StudySetting::pairwise(
+            format!("{label}, as it is"),
+            settings,
+        )];
+        for eps in [0.02, 0.05, 0.1] {
+            out.push(StudySetting::pairwise(
+                format!("{label}, lapse = {eps}"),
+                Settings {
+                    lapse: eps,
+                    ..settings
+                },
+            ));
+        }
+        return Ok(out);
+    }
     Ok(vec![
         StudySetting::pairwise(format!("{label}, as it is"), settings),
         StudySetting::pairwise(
@@ -202,7 +225,7 @@ fn parse() -> Result<Args> {
             "--choice" => a.choice = true,
             "--stuck-study" => a.stuck_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse)"
             ),
         }
     }

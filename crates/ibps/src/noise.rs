@@ -364,7 +364,8 @@ impl Noise {
 /// `[0, 1)`): with probability `epsilon` the judge answers "better" or "worse" at random, 1/2 each,
 /// ignoring the demonstrations; otherwise as the noise model says. So
 ///
-/// - `P_eps(better | z) = eps/2 + (1 - eps) P(better | z)`, `P_eps(worse | z) = P_eps(better | -z)`;
+/// - `P_eps(better | z) = eps/2 + (1 - eps) P(better | z)`,
+///   `P_eps(worse | z) = P_eps(better | -z)`;
 /// - `P_eps(can't tell | z) = (1 - eps) P(can't tell | z)`;
 ///
 /// which sum to 1 as the three-answer model's do. With `eps > 0` neither "better" nor "worse" has

@@ -24,10 +24,10 @@ use crate::select::{SelectOptions, Strategy};
 /// grid-world study with `M_A = 1/4`, the preset `paper`.
 ///
 /// Read from a document (a results header, a stored web session, a pickled learner), a missing
-/// field that is not always written (`cant_tell`, `lapse`, `no_dead_ends`, `rejuvenation`, `moves`) means
-/// the paper's value, what files written before those fields existed used. Front ends that read
-/// partial settings from a person (sweep files, the robot API, Python keywords) first fill the
-/// missing fields from the preset ([`Settings::preset`]).
+/// field that is not always written (`cant_tell`, `lapse`, `no_dead_ends`, `rejuvenation`,
+/// `moves`) means the paper's value, what files written before those fields existed used. Front
+/// ends that read partial settings from a person (sweep files, the robot API, Python keywords)
+/// first fill the missing fields from the preset ([`Settings::preset`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Settings {

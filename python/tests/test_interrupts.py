@@ -48,10 +48,12 @@ def test_ctrl_c_interrupts_run_within_a_second(how, small):
     # Thousands of interactions: minutes of work without the interrupt.
     late = time_to_interrupt(lambda: ibps.run(runs=2, interactions=100_000, **small), how=how)
     assert late < 1.0
-    # The runs stopped too (after their current interaction): no CPU is spent afterwards.
+    # The runs stopped too: each finishes its current interaction (a renewal of the particles
+    # late in a session can take a tenth of a second), then no CPU is spent.
+    time.sleep(0.5)
     cpu = time.process_time()
     time.sleep(0.5)
-    assert time.process_time() - cpu < 0.2
+    assert time.process_time() - cpu < 0.05
     # The package still works afterwards.
     assert len(ibps.run(interactions=2, **small)) == 2
 

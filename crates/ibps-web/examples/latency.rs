@@ -1,10 +1,11 @@
 //! Measures how long the next demonstration takes to appear after a judgment, at paper scale.
 //!
 //! ```text
-//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts] [think_ms] [rejuvenation]
+//! cargo run --release -p ibps-web --example latency -- [judgments] [particles] [restarts] [think_ms] [rejuvenation] [ellipses]
 //! ```
 //!
-//! `rejuvenation` is `resample-move` (the default) or `paper` (the paper's chain, thin 500).
+//! `rejuvenation` is `resample-move` (the default) or `paper` (the paper's chain, thin 500);
+//! `ellipses` is resample-move's, `fitted` (the paper preset's, the default here) or `mixed`.
 //!
 //! With `think_ms > 0` the server speculates (as `ibps teach` does): the expert takes `think_ms`
 //! to watch each demonstration before answering, while the server precomputes the learner after
@@ -75,6 +76,7 @@ async fn main() {
         .get(4)
         .cloned()
         .unwrap_or_else(|| "resample-move".into());
+    let ellipses = words.get(5).cloned().unwrap_or_else(|| "fitted".into());
     let args: Vec<usize> = words
         .iter()
         .take(4)
@@ -97,7 +99,7 @@ async fn main() {
     .expect("state"));
 
     let seed = 1u64;
-    let settings = json!({ "preset": "paper", "particles": particles, "restarts": restarts, "rejuvenation": rejuvenation });
+    let settings = json!({ "preset": "paper", "particles": particles, "restarts": restarts, "rejuvenation": rejuvenation, "ellipses": ellipses });
     let created = call(
         &router,
         "POST",
@@ -132,7 +134,7 @@ async fn main() {
     ));
     println!(
         "particles {particles}, restarts {restarts}, horizon 300, rejuvenation {rejuvenation} \
-         (thin 500 for the paper's); {judgments} judgments; think {think_ms} ms{}",
+         (thin 500 for the paper's), ellipses {ellipses}; {judgments} judgments; think {think_ms} ms{}",
         if think_ms > 0 { ", speculating" } else { "" }
     );
     println!(

@@ -8,7 +8,10 @@ Welch's t.
 
     python3 scripts/compare-auc.py results/gridworld-sensitivity.jsonl \
         results/gridworld-sensitivity-lanes.jsonl
+
+A file whose name ends in .gz is read through gzip.
 """
+import gzip
 import json
 import math
 import random
@@ -18,7 +21,8 @@ from collections import defaultdict
 
 def auc(path):
     curves = defaultdict(lambda: defaultdict(list))
-    with open(path) as f:
+    opener = gzip.open if path.endswith(".gz") else open
+    with opener(path, "rt") as f:
         for line in f:
             row = json.loads(line)
             if "header" in row:

@@ -120,6 +120,24 @@ async fn heatmap(c: &Client) -> Vec<f64> {
     serde_json::from_str(&s).unwrap()
 }
 
+/// Fills the setup form's `fields` (id, value) and presses Start.
+async fn start_with(c: &Client, fields: &[(&str, &str)]) {
+    for &(id, v) in fields {
+        set(c, id, v).await;
+    }
+    click(c, "start").await;
+}
+
+/// Clicks the element with the id `id`.
+async fn click(c: &Client, id: &str) {
+    c.find(Locator::Id(id))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+}
+
 async fn set(c: &Client, id: &str, value: &str) {
     // The settings live in the "advanced" section: open it first.
     c.execute("document.getElementById('advanced').open = true;", vec![])
@@ -163,21 +181,17 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
     let c = browser(&webdriver, profile.path()).await;
 
     c.goto(&url).await.unwrap();
-    for (id, v) in [
-        ("particles", "300"),
-        ("restarts", "5"),
-        ("thin", "5"),
-        ("horizon", "50"),
-        ("seed", "7"),
-    ] {
-        set(&c, id, v).await;
-    }
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    start_with(
+        &c,
+        &[
+            ("particles", "300"),
+            ("restarts", "5"),
+            ("thin", "5"),
+            ("horizon", "50"),
+            ("seed", "7"),
+        ],
+    )
+    .await;
     let better = c.wait().for_element(Locator::Id("better")).await.unwrap();
     wait_until("the first comparison", async || {
         better.is_displayed().await.unwrap_or(false) && better.is_enabled().await.unwrap_or(false)
@@ -198,12 +212,7 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
             .as_bool()
             .unwrap();
         let id = if better { "better" } else { "worse" };
-        c.find(Locator::Id(id))
-            .await
-            .unwrap()
-            .click()
-            .await
-            .unwrap();
+        click(&c, id).await;
         let want = format!("recorded: demonstration #{}", k + 1);
         wait_until(&want, async || text(&c, "#status").await.starts_with(&want)).await;
     }
@@ -213,12 +222,7 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
     tokio::time::sleep(Duration::from_millis(1200)).await; // let the animation run for the picture
     std::fs::write(screenshot_path("teach.png"), c.screenshot().await.unwrap()).unwrap();
 
-    c.find(Locator::Id("undo"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "undo").await;
     wait_until("the undo", async || {
         text(&c, "#status").await.starts_with("undone")
     })
@@ -235,20 +239,16 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
 
     // The same discount over 300 steps is warned of, beside the demonstrations.
     c.goto(&url).await.unwrap();
-    for (id, v) in [
-        ("particles", "300"),
-        ("restarts", "5"),
-        ("horizon", "300"),
-        ("seed", "7"),
-    ] {
-        set(&c, id, v).await;
-    }
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    start_with(
+        &c,
+        &[
+            ("particles", "300"),
+            ("restarts", "5"),
+            ("horizon", "300"),
+            ("seed", "7"),
+        ],
+    )
+    .await;
     let warnings = c.wait().for_element(Locator::Id("warnings")).await.unwrap();
     wait_until("the discount warning", async || {
         warnings.is_displayed().await.unwrap_or(false)
@@ -271,21 +271,17 @@ async fn a_person_judges_five_demonstrations_in_chromium_and_undoes_one() {
     // the reaching robot: top-down animation with the camera image
     let env = c.find(Locator::Id("env")).await.unwrap();
     env.select_by_value("reaching").await.unwrap();
-    for (id, v) in [
-        ("particles", "300"),
-        ("restarts", "5"),
-        ("thin", "5"),
-        ("horizon", "40"),
-        ("seed", "3"),
-    ] {
-        set(&c, id, v).await;
-    }
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    start_with(
+        &c,
+        &[
+            ("particles", "300"),
+            ("restarts", "5"),
+            ("thin", "5"),
+            ("horizon", "40"),
+            ("seed", "3"),
+        ],
+    )
+    .await;
     let better = c.wait().for_element(Locator::Id("better")).await.unwrap();
     wait_until("the reaching session", async || {
         better.is_displayed().await.unwrap_or(false) && better.is_enabled().await.unwrap_or(false)
@@ -346,20 +342,16 @@ async fn held_keys_exact_seeds_and_stale_turns_in_chromium() {
     let c = browser(&webdriver, profile.path()).await;
     c.goto(&url).await.unwrap();
     let seed = "14216159246494085689";
-    for (id, v) in [
-        ("particles", "300"),
-        ("restarts", "5"),
-        ("thin", "5"),
-        ("seed", seed),
-    ] {
-        set(&c, id, v).await;
-    }
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    start_with(
+        &c,
+        &[
+            ("particles", "300"),
+            ("restarts", "5"),
+            ("thin", "5"),
+            ("seed", seed),
+        ],
+    )
+    .await;
     ready_to_judge(&c).await;
     let label = text(&c, "#session-label").await;
     assert!(label.ends_with(&format!("seed {seed}")), "{label}");
@@ -408,12 +400,7 @@ async fn held_keys_exact_seeds_and_stale_turns_in_chromium() {
     )
     .await;
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    c.find(Locator::Id("worse"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "worse").await;
     wait_until("the refresh", async || {
         text(&c, "#status").await.contains("moved on")
     })
@@ -457,19 +444,9 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
         c.screenshot().await.unwrap(),
     )
     .unwrap();
-    c.find(Locator::Id("preset-quick"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "preset-quick").await;
     set(&c, "seed", "2").await;
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "start").await;
     ready_to_judge(&c).await;
     tokio::time::sleep(Duration::from_millis(1500)).await;
     std::fs::write(
@@ -736,12 +713,7 @@ async fn a_person_teaches_over_an_uploaded_pool_seeing_each_candidate_from_its_m
         c.find(Locator::Css("label[for=pool-file]")).await.is_ok(),
         "the pool file's input is labelled"
     );
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "start").await;
     ready_to_judge(&c).await;
     // Each panel shows its candidate as its media says.
     for which in ["new", "best"] {
@@ -868,12 +840,7 @@ async fn a_person_picks_the_best_of_two_and_a_double_click_or_a_held_key_chooses
         set(&c, id, v).await;
     }
     js(&c, "document.getElementById('choose-k').value = '2';").await;
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "start").await;
     ready_to_choose(&c).await;
     // The best so far and the two new demonstrations side by side, each with its button; the
     // pairwise buttons are hidden, and what each answer means is on the page.
@@ -1011,12 +978,7 @@ async fn a_person_picks_the_best_of_three_candidates_of_a_pool_from_their_media(
     )
     .await
     .unwrap();
-    c.find(Locator::Id("start"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "start").await;
     ready_to_choose(&c).await;
     let shown = js(&c, "return S.set.candidates.map((c) => c.index);").await;
     assert_eq!(shown.as_array().unwrap().len(), 3, "{shown}");
@@ -1028,12 +990,7 @@ async fn a_person_picks_the_best_of_three_candidates_of_a_pool_from_their_media(
             "{which}"
         );
     }
-    c.find(Locator::Id("c2-pick"))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    click(&c, "c2-pick").await;
     wait_until("the choice", async || {
         text(&c, "#status")
             .await

@@ -328,7 +328,7 @@ fn run() -> Result<()> {
         "| setting | person | mean watched | minus {baseline}: mean [95% percentile bootstrap] |"
     );
     println!("|---|---|---|---|");
-    for (s, setting) in settings.iter().enumerate().skip(1) {
+    for (s, setting) in settings.iter().enumerate() {
         for person in Person::ALL {
             let of = |k: usize| -> Vec<f64> {
                 outcomes
@@ -338,6 +338,11 @@ fn run() -> Result<()> {
                     .collect()
             };
             let (a, b) = (of(s), of(0));
+            let mean = a.iter().sum::<f64>() / a.len() as f64;
+            if s == 0 {
+                println!("| {} | {} | {mean:.1} | |", setting.label, person.name());
+                continue;
+            }
             let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
             let i = bootstrap_mean(&d);
             let reading = if i.lo > 0.0 {
@@ -351,7 +356,7 @@ fn run() -> Result<()> {
                 "| {} | {} | {:.1} | {:+.1} [{:+.1}, {:+.1}]: {reading} |",
                 setting.label,
                 person.name(),
-                a.iter().sum::<f64>() / a.len() as f64,
+                mean,
                 i.mean,
                 i.lo,
                 i.hi

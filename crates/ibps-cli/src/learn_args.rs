@@ -23,7 +23,7 @@ pub struct LearnArgs {
     #[arg(long)]
     pub cant_tell: Option<f64>,
     /// Lapse rate in [0, 1) of the learner's answer model: the chance that the teacher answers "better" or "worse" at random, whatever the demonstrations, so that one mistaken answer at a clear margin does not rule out every utility under which it is a mistake (docs/algorithm.md §2; 0: no lapse).
-    #[arg(long, default_value_t = DEFAULT.lapse)]
+    #[arg(long, default_value_t = DEFAULT.posterior.lapse)]
     pub lapse: f64,
     /// How the next policy is chosen.
     #[arg(long, default_value_t = DEFAULT.strategy)]
@@ -32,27 +32,27 @@ pub struct LearnArgs {
     #[arg(long)]
     pub particles: Option<usize>,
     /// Rejuvenate when ESS < n / r.
-    #[arg(long, default_value_t = DEFAULT.ess_ratio)]
+    #[arg(long, default_value_t = DEFAULT.posterior.ess_ratio)]
     pub ess_ratio: f64,
     /// MCMC thinning: the paper's chain runs thin * n steps. [default: 50; --preset paper: 500]
     #[arg(long)]
     pub thin: Option<usize>,
     /// Smallest MCMC proposal radius.
-    #[arg(long, default_value_t = DEFAULT.d_min)]
+    #[arg(long, default_value_t = DEFAULT.posterior.d_min)]
     pub d_min: f64,
     /// Largest MCMC proposal radius.
-    #[arg(long, default_value_t = DEFAULT.d_max)]
+    #[arg(long, default_value_t = DEFAULT.posterior.d_max)]
     pub d_max: f64,
     /// Independent MCMC chains (results depend on this, never on the thread count).
-    #[arg(long, default_value_t = DEFAULT.chains)]
+    #[arg(long, default_value_t = DEFAULT.posterior.chains)]
     pub chains: usize,
     /// How the posterior is computed: scalar (the paper's chain) or lanes (the same chain
     /// vectorised, with its own random streams; see BENCHMARKS.md for what it gains).
-    #[arg(long, default_value_t = DEFAULT.sampler)]
+    #[arg(long, default_value_t = DEFAULT.posterior.sampler)]
     pub sampler: Sampler,
     /// The Metropolis proposal: paper (the radius d ~ U[d_min, d_max]) or adaptive (the radius
     /// scaled per chain towards an acceptance rate of 0.234 before sampling; either sampler).
-    #[arg(long, default_value_t = DEFAULT.proposal)]
+    #[arg(long, default_value_t = DEFAULT.posterior.proposal)]
     pub proposal: Proposal,
     /// How the particles are renewed: paper (one Metropolis chain of thin * n steps from the
     /// best particle) or resample-move (resampling, then --moves elliptical slice moves per
@@ -66,7 +66,7 @@ pub struct LearnArgs {
     #[arg(long, value_parser = ["paper", "default"])]
     pub preset: Option<String>,
     /// Moves per particle of --rejuvenation resample-move.
-    #[arg(long, default_value_t = DEFAULT.moves)]
+    #[arg(long, default_value_t = DEFAULT.posterior.moves)]
     pub moves: usize,
     /// Where resample-move's ellipses come from: mixed (each move from the prior or from the
     /// Gaussian fitted to the particles, half and half) or fitted (every move from the fitted
@@ -81,10 +81,10 @@ pub struct LearnArgs {
     #[arg(long)]
     pub restarts: Option<usize>,
     /// Policy Iteration solves per restart, at most.
-    #[arg(long, default_value_t = DEFAULT.k_max)]
+    #[arg(long, default_value_t = DEFAULT.select.k_max)]
     pub k_max: usize,
     /// Trajectories m sampled to score a candidate (0: score u_bar).
-    #[arg(long, default_value_t = DEFAULT.samples)]
+    #[arg(long, default_value_t = DEFAULT.select.samples)]
     pub samples: usize,
     /// No dead ends: never show again a behaviour equivalent to the best so far or to one
     /// judged "can't tell" against it (docs/algorithm.md §5); --no-dead-ends=false is the
@@ -97,7 +97,7 @@ pub struct LearnArgs {
     #[arg(long)]
     pub feature_candidates: bool,
     /// Demonstration horizon H.
-    #[arg(long, default_value_t = DEFAULT.horizon)]
+    #[arg(long, default_value_t = DEFAULT.select.horizon)]
     pub horizon: usize,
     /// Discount gamma in (0, 1]. [default: max(0.95, 1 - 2/H) for the horizon H; --preset paper: 0.95]
     #[arg(long)]
@@ -166,6 +166,7 @@ mod tests {
     use clap::Parser;
 
     use super::*;
+    use ibps::{PosteriorConfig, SelectOptions};
 
     #[derive(Parser)]
     struct Cli {
@@ -189,10 +190,14 @@ mod tests {
 
     #[test]
     fn feature_candidates_is_a_switch_off_by_default_under_either_preset() {
-        assert!(!parse(&[]).feature_candidates);
-        assert!(!parse(&["--preset=paper"]).feature_candidates);
-        assert!(parse(&["--feature-candidates"]).feature_candidates);
-        assert!(parse(&["--preset=paper", "--feature-candidates"]).feature_candidates);
+        assert!(!parse(&[]).select.feature_candidates);
+        assert!(!parse(&["--preset=paper"]).select.feature_candidates);
+        assert!(parse(&["--feature-candidates"]).select.feature_candidates);
+        assert!(
+            parse(&["--preset=paper", "--feature-candidates"])
+                .select
+                .feature_candidates
+        );
     }
 
     /// The flags with a fixed default set the same value under either preset, so the presets
@@ -200,17 +205,15 @@ mod tests {
     #[test]
     fn the_presets_differ_only_where_the_flags_are_optional_and_the_help_says_both() {
         let (d, p) = (Settings::DEFAULT, Settings::PAPER);
-        let same = Settings {
-            particles: p.particles,
-            thin: p.thin,
-            restarts: p.restarts,
-            cant_tell: p.cant_tell,
-            rejuvenation: p.rejuvenation,
-            ellipses: p.ellipses,
-            no_dead_ends: p.no_dead_ends,
-            gamma: p.gamma,
-            ..d
-        };
+        let mut same = d;
+        same.posterior.particles = p.posterior.particles;
+        same.posterior.thin = p.posterior.thin;
+        same.posterior.cant_tell = p.posterior.cant_tell;
+        same.posterior.rejuvenation = p.posterior.rejuvenation;
+        same.posterior.ellipses = p.posterior.ellipses;
+        same.select.restarts = p.select.restarts;
+        same.select.no_dead_ends = p.select.no_dead_ends;
+        same.select.gamma = p.select.gamma;
         assert_eq!(same, p, "the presets differ in a flag with a fixed default");
         let help = <Cli as clap::CommandFactory>::command()
             .render_long_help()
@@ -218,22 +221,34 @@ mod tests {
         for (flag, dv, pv) in [
             (
                 "particles",
-                d.particles.to_string(),
-                p.particles.to_string(),
+                d.posterior.particles.to_string(),
+                p.posterior.particles.to_string(),
             ),
-            ("thin", d.thin.to_string(), p.thin.to_string()),
-            ("restarts", d.restarts.to_string(), p.restarts.to_string()),
+            (
+                "thin",
+                d.posterior.thin.to_string(),
+                p.posterior.thin.to_string(),
+            ),
+            (
+                "restarts",
+                d.select.restarts.to_string(),
+                p.select.restarts.to_string(),
+            ),
             (
                 "cant-tell",
-                d.cant_tell.to_string(),
-                p.cant_tell.to_string(),
+                d.posterior.cant_tell.to_string(),
+                p.posterior.cant_tell.to_string(),
             ),
             (
                 "no-dead-ends",
-                d.no_dead_ends.to_string(),
-                p.no_dead_ends.to_string(),
+                d.select.no_dead_ends.to_string(),
+                p.select.no_dead_ends.to_string(),
             ),
-            ("ellipses", d.ellipses.to_string(), p.ellipses.to_string()),
+            (
+                "ellipses",
+                d.posterior.ellipses.to_string(),
+                p.posterior.ellipses.to_string(),
+            ),
         ] {
             let want = format!("[default: {dv}");
             let at = help
@@ -255,30 +270,43 @@ mod tests {
 
     #[test]
     fn a_noise_model_without_a_threshold_drops_the_default_cant_tell_but_not_a_given_one() {
-        assert_eq!(parse(&["--agent-noise=logistic:0.05"]).cant_tell, 0.0);
+        assert_eq!(
+            parse(&["--agent-noise=logistic:0.05"]).posterior.cant_tell,
+            0.0
+        );
         let cli = Cli::try_parse_from(["ibps", "--agent-noise=logistic:0.05", "--cant-tell=0.5"])
             .expect("flags parse");
         assert!(ValidSettings::try_from(&cli.learn).is_err());
-        assert!(!parse(&["--no-dead-ends=false"]).no_dead_ends);
-        assert!(parse(&["--preset=paper", "--no-dead-ends"]).no_dead_ends);
+        assert!(!parse(&["--no-dead-ends=false"]).select.no_dead_ends);
+        assert!(
+            parse(&["--preset=paper", "--no-dead-ends"])
+                .select
+                .no_dead_ends
+        );
         // the discount follows the horizon unless given, or under the paper's preset
-        assert_eq!(parse(&["--horizon=100"]).gamma, 0.98);
-        assert_eq!(parse(&["--horizon=20"]).gamma, 0.95);
-        assert_eq!(parse(&["--horizon=100", "--gamma=0.9"]).gamma, 0.9);
-        assert_eq!(parse(&["--horizon=100", "--preset=paper"]).gamma, 0.95);
+        assert_eq!(parse(&["--horizon=100"]).select.gamma, 0.98);
+        assert_eq!(parse(&["--horizon=20"]).select.gamma, 0.95);
+        assert_eq!(parse(&["--horizon=100", "--gamma=0.9"]).select.gamma, 0.9);
+        assert_eq!(
+            parse(&["--horizon=100", "--preset=paper"]).select.gamma,
+            0.95
+        );
     }
 
     #[test]
     fn the_paper_preset_is_the_papers_settings_and_flags_override_it() {
         assert_eq!(parse(&["--preset=paper"]), Settings::paper());
-        assert_eq!(Settings::paper().rejuvenation, ibps::Rejuvenation::Paper);
+        assert_eq!(
+            Settings::paper().posterior.rejuvenation,
+            ibps::Rejuvenation::Paper
+        );
         let s = parse(&[
             "--preset=paper",
             "--rejuvenation=resample-move",
             "--particles=7",
         ]);
-        assert_eq!(s.rejuvenation, ibps::Rejuvenation::ResampleMove);
-        assert_eq!(s.particles, 7);
+        assert_eq!(s.posterior.rejuvenation, ibps::Rejuvenation::ResampleMove);
+        assert_eq!(s.posterior.particles, 7);
         let cli = Cli::try_parse_from(["ibps", "--preset=fast"]);
         assert!(cli.is_err(), "an unknown preset is refused");
     }
@@ -304,37 +332,44 @@ mod tests {
             "--no-normalize",
             "--lapse=0.05",
         ]);
+        let d = Settings::default();
         let mut expected = Settings {
             strategy: Strategy::EusN,
-            particles: 7,
-            ess_ratio: 3.0,
-            thin: 9,
-            d_min: 0.5,
-            d_max: 2.0,
-            chains: 2,
-            proposal: Proposal::Adaptive,
-            rejuvenate: false,
-            restarts: 4,
-            k_max: 6,
-            samples: 0,
-            horizon: 11,
-            gamma: 0.9,
-            normalize: false,
-            lapse: 0.05,
-            // `gaussian` has no threshold: the default "can't tell" is dropped.
-            cant_tell: 0.0,
-            ..Settings::default()
+            posterior: PosteriorConfig {
+                particles: 7,
+                ess_ratio: 3.0,
+                thin: 9,
+                d_min: 0.5,
+                d_max: 2.0,
+                chains: 2,
+                proposal: Proposal::Adaptive,
+                rejuvenate: false,
+                lapse: 0.05,
+                // `gaussian` has no threshold: the default "can't tell" is dropped.
+                cant_tell: 0.0,
+                ..d.posterior
+            },
+            select: SelectOptions {
+                restarts: 4,
+                k_max: 6,
+                samples: 0,
+                horizon: 11,
+                gamma: 0.9,
+                normalize: false,
+                ..d.select
+            },
+            ..d
         };
         expected.set_agent_noise("gaussian:learn".parse().expect("noise parses"));
         assert_eq!(s, expected);
         let c = parse(&["--cant-tell=0.25"]);
-        assert_eq!(c.cant_tell, 0.25);
+        assert_eq!(c.posterior.cant_tell, 0.25);
     }
 
     #[test]
     fn a_lapse_out_of_range_is_refused_by_name() {
-        assert_eq!(parse(&["--lapse=0.1"]).lapse, 0.1);
-        assert_eq!(parse(&["--preset=paper"]).lapse, 0.0);
+        assert_eq!(parse(&["--lapse=0.1"]).posterior.lapse, 0.1);
+        assert_eq!(parse(&["--preset=paper"]).posterior.lapse, 0.0);
         for bad in ["--lapse=1", "--lapse=-0.1", "--lapse=NaN"] {
             let cli = Cli::try_parse_from(["ibps", bad]).expect("flags parse");
             let e = ValidSettings::try_from(&cli.learn).expect_err(bad);
@@ -347,8 +382,8 @@ mod tests {
         let cli = Cli::try_parse_from(["ibps", "--sampler=lanes", "--proposal=adaptive"])
             .expect("flags parse");
         let s = ValidSettings::try_from(&cli.learn).expect("adaptive with lanes");
-        assert_eq!(s.proposal, Proposal::Adaptive);
-        assert_eq!(s.sampler, Sampler::Lanes);
+        assert_eq!(s.posterior.proposal, Proposal::Adaptive);
+        assert_eq!(s.posterior.sampler, Sampler::Lanes);
         assert!(Cli::try_parse_from(["ibps", "--proposal=wide"]).is_err());
     }
 }

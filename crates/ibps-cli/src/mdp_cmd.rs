@@ -16,7 +16,7 @@ pub enum MdpCommand {
         /// The file.
         file: PathBuf,
         /// Particles the learner would use (for the dimension warning).
-        #[arg(long, default_value_t = ibps::Settings::default().particles)]
+        #[arg(long, default_value_t = ibps::Settings::default().posterior.particles)]
         particles: usize,
     },
     /// Write the built-in grid world (N x N, the paper's dynamics, start in the centre, goal in

@@ -280,30 +280,28 @@ impl Summary {
 fn session(args: &Args, print: bool) -> Result<Summary> {
     // the learner's default on the grid (its 60 steps, the discount fitted to them); with
     // --quick the study's "quick, no dead ends, c = 1/2" (gamma = 0.95, the page's)
-    let mut settings = Settings {
-        horizon: 60,
-        samples: 10,
-        // as the stuck study ran
-        ellipses: ibps::Ellipses::Fitted,
-        ..Settings::DEFAULT
-    };
+    let mut settings = Settings::DEFAULT;
+    settings.select.horizon = 60;
+    settings.select.samples = 10;
+    // as the stuck study ran
+    settings.posterior.ellipses = ibps::Ellipses::Fitted;
     settings.fit_default_gamma();
     if args.quick {
-        settings.gamma = 0.95;
+        settings.select.gamma = 0.95;
     }
-    settings.feature_candidates = args.feature_candidates;
-    settings.lapse = args.lapse;
+    settings.select.feature_candidates = args.feature_candidates;
+    settings.posterior.lapse = args.lapse;
     let seed = session_seed(args.seed, args.goal, args.repeat);
     let world = GridWorld {
         goal: args.goal,
         ..GridWorld::paper()
     };
     let mdp = world.build()?;
-    let horizon = settings.horizon;
+    let horizon = settings.select.horizon;
     let optimal = policy_iteration(
         &mdp,
         &mdp.reward(&world.true_utility())?,
-        &settings.select().pi(),
+        &settings.select.pi(),
     )?;
     let mut judge = ScriptedPerson::new(args.person, world.clone(), stream(seed, &[role::EXPERT]));
     let careful = ScriptedPerson::new(Person::Careful, world.clone(), stream(seed, &[]));
@@ -336,7 +334,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
             args.goal,
             args.repeat,
             args.person.name(),
-            settings.gamma,
+            settings.select.gamma,
             cell(&world, destination(&world, &optimal))
         );
         println!(

@@ -36,60 +36,54 @@ use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
 /// "can't tell" uninformative, the paper's selection and `gamma = 0.95`; the rest the defaults,
 /// but resample-move's ellipses `fitted`, as every setting of the study had them when it ran.
 fn quick() -> Settings {
-    Settings {
-        particles: 1000,
-        restarts: 20,
-        thin: 50,
-        horizon: 60,
-        samples: 10,
-        cant_tell: 0.0,
-        no_dead_ends: false,
-        gamma: 0.95,
-        ellipses: Ellipses::Fitted,
-        ..Settings::default()
-    }
+    let mut s = Settings::default();
+    s.posterior.particles = 1000;
+    s.select.restarts = 20;
+    s.posterior.thin = 50;
+    s.select.horizon = 60;
+    s.select.samples = 10;
+    s.posterior.cant_tell = 0.0;
+    s.select.no_dead_ends = false;
+    s.select.gamma = 0.95;
+    s.posterior.ellipses = Ellipses::Fitted;
+    s
 }
 
 /// The settings compared.
 fn settings() -> Vec<StudySetting> {
     let quick = quick();
-    let h = quick.horizon as f64;
-    let people = |gamma: f64| Settings {
-        particles: 500,
-        cant_tell: 0.5,
-        no_dead_ends: true,
-        gamma,
-        ..quick
+    let h = quick.select.horizon as f64;
+    let people = |gamma: f64| {
+        let mut s = quick;
+        s.posterior.particles = 500;
+        s.posterior.cant_tell = 0.5;
+        s.select.no_dead_ends = true;
+        s.select.gamma = gamma;
+        s
     };
     vec![
         StudySetting::pairwise("quick (the web preset)", quick),
-        StudySetting::pairwise(
-            "quick, no dead ends",
-            Settings {
-                no_dead_ends: true,
-                ..quick
-            },
-        ),
-        StudySetting::pairwise(
-            "quick, no dead ends, c = 1/2",
-            Settings {
-                no_dead_ends: true,
-                cant_tell: 0.5,
-                ..quick
-            },
-        ),
+        StudySetting::pairwise("quick, no dead ends", {
+            let mut s = quick;
+            s.select.no_dead_ends = true;
+            s
+        }),
+        StudySetting::pairwise("quick, no dead ends, c = 1/2", {
+            let mut s = quick;
+            s.select.no_dead_ends = true;
+            s.posterior.cant_tell = 0.5;
+            s
+        }),
         StudySetting::pairwise(
             "people: 500 particles, no dead ends, c = 1/2, gamma = 1 - 2/H",
             people(1.0 - 2.0 / h),
         ),
         StudySetting::pairwise("people, gamma = 1 - 1/H", people(1.0 - 1.0 / h)),
-        StudySetting::pairwise(
-            "people, gamma = 1 - 2/H, 1,000 particles",
-            Settings {
-                particles: 1000,
-                ..people(1.0 - 2.0 / h)
-            },
-        ),
+        StudySetting::pairwise("people, gamma = 1 - 2/H, 1,000 particles", {
+            let mut s = people(1.0 - 2.0 / h);
+            s.posterior.particles = 1000;
+            s
+        }),
     ]
 }
 
@@ -97,11 +91,9 @@ fn settings() -> Vec<StudySetting> {
 /// same with the person choosing the best of 2 and of 3 new demonstrations and the best so far
 /// (docs/algorithm.md §11).
 fn choice_settings() -> Vec<StudySetting> {
-    let base = Settings {
-        no_dead_ends: true,
-        cant_tell: 0.5,
-        ..quick()
-    };
+    let mut base = quick();
+    base.select.no_dead_ends = true;
+    base.posterior.cant_tell = 0.5;
     let mut out = vec![StudySetting::pairwise(
         "quick, no dead ends, c = 1/2: pairwise",
         base,
@@ -131,25 +123,24 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
     };
     let (label, settings) = match base {
         "default" => {
-            let mut s = Settings {
-                horizon: quick.horizon,
-                samples: quick.samples,
-                ellipses: quick.ellipses,
-                ..Settings::DEFAULT
+            let mut s = {
+                let mut s = Settings::DEFAULT;
+                s.select.horizon = quick.select.horizon;
+                s.select.samples = quick.select.samples;
+                s.posterior.ellipses = quick.posterior.ellipses;
+                s
             };
             s.fit_default_gamma();
-            s.feature_candidates = false;
+            s.select.feature_candidates = false;
             ("the default (gamma = 1 - 2/H)", s)
         }
-        "page" => (
-            "the page's Quick (gamma = 0.95)",
-            Settings {
-                no_dead_ends: true,
-                cant_tell: 0.5,
-                feature_candidates: false,
-                ..quick
-            },
-        ),
+        "page" => ("the page's Quick (gamma = 0.95)", {
+            let mut s = quick;
+            s.select.no_dead_ends = true;
+            s.posterior.cant_tell = 0.5;
+            s.select.feature_candidates = false;
+            s
+        }),
         other => bail!("--stuck-study: `{other}` (default, page, default-lapse or page-lapse)"),
     };
     if lapse {
@@ -158,32 +149,26 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
             settings,
         )];
         for eps in [0.02, 0.05, 0.1] {
-            out.push(StudySetting::pairwise(
-                format!("{label}, lapse = {eps}"),
-                Settings {
-                    lapse: eps,
-                    ..settings
-                },
-            ));
+            out.push(StudySetting::pairwise(format!("{label}, lapse = {eps}"), {
+                let mut s = settings;
+                s.posterior.lapse = eps;
+                s
+            }));
         }
         return Ok(out);
     }
     Ok(vec![
         StudySetting::pairwise(format!("{label}, as it is"), settings),
-        StudySetting::pairwise(
-            format!("{label}, with feature candidates"),
-            Settings {
-                feature_candidates: true,
-                ..settings
-            },
-        ),
-        StudySetting::pairwise(
-            format!("{label}, M learnt"),
-            Settings {
-                competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
-                ..settings
-            },
-        ),
+        StudySetting::pairwise(format!("{label}, with feature candidates"), {
+            let mut s = settings;
+            s.select.feature_candidates = true;
+            s
+        }),
+        StudySetting::pairwise(format!("{label}, M learnt"), {
+            let mut s = settings;
+            s.posterior.competence_prior = Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR);
+            s
+        }),
         StudySetting::pairwise(
             format!("{label}, M = 3/8"),
             Settings {
@@ -260,7 +245,9 @@ fn run() -> Result<()> {
         (settings(), "the web preset's")
     };
     if let Some(e) = args.ellipses {
-        settings.iter_mut().for_each(|s| s.settings.ellipses = e);
+        settings
+            .iter_mut()
+            .for_each(|s| s.settings.posterior.ellipses = e);
     }
     let baseline = if args.ellipses_study {
         // The default on the grid (the stuck study's first row) with each kind of ellipses.
@@ -270,9 +257,10 @@ fn run() -> Result<()> {
             .map(|ellipses| {
                 StudySetting::pairwise(
                     format!("the default (gamma = 1 - 2/H), ellipses = {ellipses}"),
-                    Settings {
-                        ellipses,
-                        ..default
+                    {
+                        let mut s = default;
+                        s.posterior.ellipses = ellipses;
+                        s
                     },
                 )
             })

@@ -515,14 +515,17 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
     fn a_sweep_file_gets_the_default_rejuvenation_or_its_presets() {
         let p = parse(FILE, &[]).expect("valid");
         assert_eq!(
-            p.settings[0].learner.rejuvenation,
-            Settings::DEFAULT.rejuvenation
+            p.settings[0].learner.posterior.rejuvenation,
+            Settings::DEFAULT.posterior.rejuvenation
         );
         let paper = FILE.replace("thin = 5", "thin = 5\npreset = \"paper\"");
         let p = parse(&paper, &[]).expect("valid");
-        assert_eq!(p.settings[0].learner.rejuvenation, Rejuvenation::Paper);
         assert_eq!(
-            p.settings[0].learner.thin, 5,
+            p.settings[0].learner.posterior.rejuvenation,
+            Rejuvenation::Paper
+        );
+        assert_eq!(
+            p.settings[0].learner.posterior.thin, 5,
             "the file's keys override the preset"
         );
         let pinned = paper.replace(
@@ -531,7 +534,7 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         );
         let p = parse(&pinned, &[]).expect("valid");
         assert_eq!(
-            p.settings[0].learner.rejuvenation,
+            p.settings[0].learner.posterior.rejuvenation,
             Rejuvenation::ResampleMove
         );
         let bad = FILE.replace("thin = 5", "thin = 5\npreset = \"fast\"");
@@ -546,33 +549,40 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
     fn a_preset_fills_every_missing_key_and_cant_tell_is_fitted_to_the_teacher() {
         let paper = FILE.replace("thin = 5", "thin = 5\npreset = \"paper\"");
         let p = parse(&paper, &[]).expect("valid");
-        let expected = Settings {
-            particles: 200,
-            thin: 5,
-            ..Settings::PAPER
-        };
+        let mut expected = Settings::PAPER;
+        expected.posterior.particles = 200;
+        expected.posterior.thin = 5;
         assert_eq!(
             p.settings[0].learner, expected,
             "the paper's settings, keys over them"
         );
         let people = parse(FILE, &[]).expect("valid");
         let l = &people.settings[0].learner;
-        assert_eq!(l.restarts, Settings::DEFAULT.restarts);
-        assert!(l.no_dead_ends);
-        assert_eq!(l.cant_tell, 0.0, "a noisy teacher never says can't tell");
+        assert_eq!(l.select.restarts, Settings::DEFAULT.select.restarts);
+        assert!(l.select.no_dead_ends);
+        assert_eq!(
+            l.posterior.cant_tell, 0.0,
+            "a noisy teacher never says can't tell"
+        );
         let abstains = FILE.replace("kind = \"noisy\"", "kind = \"abstain\"\nequal = 0.05");
         let p = parse(&abstains, &[]).expect("valid");
-        assert_eq!(p.settings[0].learner.cant_tell, Settings::DEFAULT.cant_tell);
+        assert_eq!(
+            p.settings[0].learner.posterior.cant_tell,
+            Settings::DEFAULT.posterior.cant_tell
+        );
         let given = FILE.replace("thin = 5", "thin = 5\ncant_tell = 0.25");
         let p = parse(&given, &[]).expect("valid");
         assert_eq!(
-            p.settings[0].learner.cant_tell, 0.25,
+            p.settings[0].learner.posterior.cant_tell, 0.25,
             "a given value is kept"
         );
-        assert_eq!(p.settings[0].learner.lapse, 0.0, "no lapse unless given");
+        assert_eq!(
+            p.settings[0].learner.posterior.lapse, 0.0,
+            "no lapse unless given"
+        );
         let lapse = FILE.replace("thin = 5", "thin = 5\nlapse = 0.05");
         let p = parse(&lapse, &[]).expect("valid");
-        assert_eq!(p.settings[0].learner.lapse, 0.05);
+        assert_eq!(p.settings[0].learner.posterior.lapse, 0.05);
         let bad = FILE.replace("thin = 5", "thin = 5\nlapse = 1.0");
         let e = format!("{:#}", parse(&bad, &[]).unwrap_err());
         assert!(e.contains("x.toml") && e.contains("lapse"), "{e}");
@@ -583,10 +593,13 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
         let p = parse(FILE, &[]).expect("valid");
         assert_eq!((p.runs, p.interactions), (3, 4));
         let (a, b) = (&p.settings[0], &p.settings[1]);
-        assert_eq!(a.learner.particles, 200);
-        assert_eq!(b.learner.particles, 200);
-        assert_eq!(b.learner.restarts, 7);
-        assert_eq!(a.learner.restarts, Settings::default().restarts);
+        assert_eq!(a.learner.posterior.particles, 200);
+        assert_eq!(b.learner.posterior.particles, 200);
+        assert_eq!(b.learner.select.restarts, 7);
+        assert_eq!(
+            a.learner.select.restarts,
+            Settings::default().select.restarts
+        );
         assert_eq!(b.learner.agent_noise, Noise::RidgeIntegrated(1.0));
         assert_eq!(
             b.teacher,
@@ -607,7 +620,7 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
     fn overrides_apply_to_every_setting_and_the_top_level() {
         let p = parse(FILE, &["runs=2", "learner.restarts=3", "seed=9"]).expect("valid");
         assert_eq!((p.runs, p.seed), (2, 9));
-        assert!(p.settings.iter().all(|s| s.learner.restarts == 3));
+        assert!(p.settings.iter().all(|s| s.learner.select.restarts == 3));
     }
 
     #[test]

@@ -98,12 +98,17 @@ pub fn header(plan: &Plan, opts: &SweepOptions, worlds: &[World]) -> Header {
                 random_true_utility: w.random_utility.or_else(|| {
                     let model = w.env.model().filter(|_| plan.record.random_baseline)?;
                     let l = &s.learner;
-                    let u = uniform_random_features(model, l.horizon, l.gamma, l.normalize);
+                    let u = uniform_random_features(
+                        model,
+                        l.select.horizon,
+                        l.select.gamma,
+                        l.select.normalize,
+                    );
                     Some(ibps::sphere::dot(&w.w_star, &u))
                 }),
                 layout: w.layout.clone(),
                 state_names: w.state_names.clone(),
-                warning: ibps::dimension_warning(w.env.dim(), s.learner.particles),
+                warning: ibps::dimension_warning(w.env.dim(), s.learner.posterior.particles),
             })
             .collect(),
     }

@@ -261,7 +261,7 @@ pub fn teach_choosing(
     let mut judge = ScriptedPerson::new(person, world.clone(), stream(seed, &[role::EXPERT]));
     let mut learner = Learner::new(mdp.clone(), settings, seed)?;
     let mut rng = stream(seed, &[role::WORLD]);
-    let horizon = settings.horizon;
+    let horizon = settings.select.horizon;
     let mut best = sample_trajectory(&mdp, &Behaviour::UniformRandom, horizon, &mut rng);
     learner.tell(&learner.features(&best)?, None)?;
     let mut shown = 1;
@@ -454,14 +454,13 @@ mod tests {
     use super::*;
 
     fn settings() -> Settings {
-        Settings {
-            particles: 300,
-            thin: 10,
-            restarts: 5,
-            samples: 2,
-            horizon: 40,
-            ..Settings::default()
-        }
+        let mut s = Settings::default();
+        s.posterior.particles = 300;
+        s.posterior.thin = 10;
+        s.select.restarts = 5;
+        s.select.samples = 2;
+        s.select.horizon = 40;
+        s
     }
 
     #[test]

@@ -380,7 +380,12 @@ impl EnvSpec {
                     let mut rng =
                         stream(l.seed(), &[role::GOAL_VISITS, l.n_demonstrations() as u64]);
                     let behaviour = Behaviour::Policy(l.best_policy());
-                    robot.goal_visits(&behaviour, l.settings().horizon, goal_rollouts, &mut rng)
+                    robot.goal_visits(
+                        &behaviour,
+                        l.settings().select.horizon,
+                        goal_rollouts,
+                        &mut rng,
+                    )
                 };
                 let name = env.name().to_string();
                 let mut world = World::new(env, ReachingRobot::true_utility(), name, false);

@@ -294,17 +294,24 @@ pub(crate) fn json_setting(
 /// Every setting's serde form, optional ones included (they are left out of a default
 /// serialisation): the names the keywords may take, and the JSON type each expects.
 pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
+    let d = Settings::default();
     let full = Settings {
-        competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
-        cant_tell: 0.5,
-        lapse: 0.1,
-        sampler: ibps::Sampler::Lanes,
-        proposal: ibps::Proposal::Adaptive,
-        no_dead_ends: true,
-        feature_candidates: true,
-        rejuvenation: ibps::Rejuvenation::ResampleMove,
-        moves: ibps::posterior::DEFAULT_MOVES + 1,
-        ..Settings::default()
+        posterior: ibps::PosteriorConfig {
+            competence_prior: Some(ibps::noise::DEFAULT_COMPETENCE_PRIOR),
+            cant_tell: 0.5,
+            lapse: 0.1,
+            sampler: ibps::Sampler::Lanes,
+            proposal: ibps::Proposal::Adaptive,
+            rejuvenation: ibps::Rejuvenation::ResampleMove,
+            moves: ibps::posterior::DEFAULT_MOVES + 1,
+            ..d.posterior
+        },
+        select: ibps::SelectOptions {
+            no_dead_ends: true,
+            feature_candidates: true,
+            ..d.select
+        },
+        ..d
     };
     match serde_json::to_value(full).expect("settings serialise") {
         serde_json::Value::Object(m) => m,
@@ -397,7 +404,7 @@ pub(crate) fn settings_from(
         let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
         PyErr::warn(py, category.as_any(), &message, 1)?;
     }
-    check_horizon("horizon", settings.horizon)?;
+    check_horizon("horizon", settings.select.horizon)?;
     Ok(settings)
 }
 
@@ -412,28 +419,31 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
     m.insert("agent_noise".into(), s.agent_noise.to_string().into());
     m.insert(
         "competence_prior".into(),
-        serde_json::to_value(s.competence_prior).expect("a pair serialises"),
+        serde_json::to_value(s.posterior.competence_prior).expect("a pair serialises"),
     );
-    m.insert("cant_tell".into(), s.cant_tell.into());
-    m.insert("lapse".into(), s.lapse.into());
-    m.insert("no_dead_ends".into(), s.no_dead_ends.into());
-    m.insert("feature_candidates".into(), s.feature_candidates.into());
+    m.insert("cant_tell".into(), s.posterior.cant_tell.into());
+    m.insert("lapse".into(), s.posterior.lapse.into());
+    m.insert("no_dead_ends".into(), s.select.no_dead_ends.into());
+    m.insert(
+        "feature_candidates".into(),
+        s.select.feature_candidates.into(),
+    );
     m.insert(
         "sampler".into(),
-        serde_json::to_value(s.sampler).expect("sampler serialises"),
+        serde_json::to_value(s.posterior.sampler).expect("sampler serialises"),
     );
     m.insert(
         "proposal".into(),
-        serde_json::to_value(s.proposal).expect("proposal serialises"),
+        serde_json::to_value(s.posterior.proposal).expect("proposal serialises"),
     );
     m.insert(
         "rejuvenation".into(),
-        serde_json::to_value(s.rejuvenation).expect("rejuvenation serialises"),
+        serde_json::to_value(s.posterior.rejuvenation).expect("rejuvenation serialises"),
     );
-    m.insert("moves".into(), s.moves.into());
+    m.insert("moves".into(), s.posterior.moves.into());
     m.insert(
         "ellipses".into(),
-        serde_json::to_value(s.ellipses).expect("ellipses serialise"),
+        serde_json::to_value(s.posterior.ellipses).expect("ellipses serialise"),
     );
     json_load(py, &serde_json::Value::Object(m).to_string())
 }

@@ -733,7 +733,7 @@ impl Learner {
 /// A `UserWarning` when the particles are few for the dimension ([`ibps::dimension_warning`]),
 /// as the command line and the web app warn.
 fn warn_dimension(py: Python<'_>, dim: usize, settings: &Settings) -> PyResult<()> {
-    let Some(text) = ibps::dimension_warning(dim, settings.particles) else {
+    let Some(text) = ibps::dimension_warning(dim, settings.posterior.particles) else {
         return Ok(());
     };
     let message = std::ffi::CString::new(text).map_err(|e| value_error(e.to_string()))?;

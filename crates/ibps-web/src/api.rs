@@ -445,7 +445,7 @@ pub fn tabular_view(s: &mut Session, speculate: Option<&Speculator>) -> AppResul
         name: s.row().name.clone(),
         environment: s.spec().kind(),
         mdp_name: mdp.name().to_string(),
-        warning: ibps::dimension_warning(mdp.dim(), learner.settings().particles),
+        warning: ibps::dimension_warning(mdp.dim(), learner.settings().posterior.particles),
         seed: s.row().seed.to_string(),
         settings: learner.settings().into_inner(),
         n_states: mdp.n_states(),

@@ -59,11 +59,11 @@ impl Limits {
                 "setting `{name}` is {got}, above this server's limit of {max}"
             )))
         };
-        if settings.horizon > self.max_horizon {
-            return over("horizon", settings.horizon, self.max_horizon);
+        if settings.select.horizon > self.max_horizon {
+            return over("horizon", settings.select.horizon, self.max_horizon);
         }
-        if settings.samples > self.max_samples {
-            return over("samples", settings.samples, self.max_samples);
+        if settings.select.samples > self.max_samples {
+            return over("samples", settings.select.samples, self.max_samples);
         }
         if mdp.n_states() > self.max_states {
             return over("num_states", mdp.n_states(), self.max_states);
@@ -79,9 +79,10 @@ impl Limits {
     /// argmaxes would take more than [`Limits::max_pool_work`].
     pub fn check_pool(&self, settings: &ValidSettings, n: usize, dim: usize) -> AppResult<()> {
         self.check_learner(settings)?;
-        let work = settings
+        let select = &settings.select;
+        let work = select
             .restarts
-            .saturating_mul(settings.k_max)
+            .saturating_mul(select.k_max)
             .saturating_mul(n)
             .saturating_mul(dim);
         if work > self.max_pool_work {
@@ -100,24 +101,25 @@ impl Limits {
                 "setting `{name}` is {got}, above this server's limit of {max}"
             )))
         };
-        if settings.particles > self.max_particles {
-            return over("particles", settings.particles, self.max_particles);
+        let (post, select) = (&settings.posterior, &settings.select);
+        if post.particles > self.max_particles {
+            return over("particles", post.particles, self.max_particles);
         }
-        let steps = settings.thin.saturating_mul(settings.particles);
+        let steps = post.thin.saturating_mul(post.particles);
         if steps > self.max_chain_steps {
             return over("thin * particles", steps, self.max_chain_steps);
         }
-        let moves = settings.moves.saturating_mul(settings.particles);
+        let moves = post.moves.saturating_mul(post.particles);
         if moves > self.max_moves {
             return over("moves * particles", moves, self.max_moves);
         }
-        if settings.restarts > self.max_restarts {
-            return over("restarts", settings.restarts, self.max_restarts);
+        if select.restarts > self.max_restarts {
+            return over("restarts", select.restarts, self.max_restarts);
         }
-        let work = settings
+        let work = post
             .particles
-            .saturating_mul(settings.restarts)
-            .saturating_mul(settings.k_max);
+            .saturating_mul(select.restarts)
+            .saturating_mul(select.k_max);
         if work > self.max_selection_work {
             return over(
                 "particles * restarts * k_max",
@@ -163,8 +165,7 @@ pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: b
     let f = std::mem::size_of::<f64>();
     let dim = mdp.dim();
     let copies = if speculate { 5 } else { 2 };
-    let particles = settings
-        .particles
+    let particles = (settings.posterior.particles)
         .saturating_mul(dim + 1)
         .saturating_mul(f)
         .saturating_mul(copies);
@@ -198,10 +199,10 @@ pub fn estimate_bytes(settings: &Settings, mdp: &Mdp, demos: usize, speculate: b
 pub fn selection_bytes(settings: &Settings, mdp: &Mdp) -> usize {
     let f = std::mem::size_of::<f64>();
     let (dim, n) = (mdp.dim(), mdp.n_states());
-    let scorer = settings.particles.saturating_mul(dim + 2).saturating_mul(f);
-    let policies = settings.restarts.saturating_mul(settings.k_max).max(1);
-    let per_policy = settings
-        .particles
+    let (particles, select) = (settings.posterior.particles, &settings.select);
+    let scorer = particles.saturating_mul(dim + 2).saturating_mul(f);
+    let policies = select.restarts.saturating_mul(select.k_max).max(1);
+    let per_policy = particles
         .saturating_add(3 * dim)
         .saturating_add(3 * n)
         .saturating_mul(f)

@@ -288,13 +288,23 @@ pub fn text_bytes(ids: Option<&[String]>, media: Option<&[Media]>) -> usize {
 pub fn pool_bytes(settings: &Settings, n: usize, dim: usize, text: usize, demos: usize) -> usize {
     let f = std::mem::size_of::<f64>();
     let particles = settings
+        .posterior
         .particles
         .saturating_mul(dim + 1)
         .saturating_mul(f)
         .saturating_mul(2);
-    let scorer = settings.particles.saturating_mul(dim + 2).saturating_mul(f);
-    let visited = settings.restarts.saturating_mul(settings.k_max).max(1);
+    let scorer = settings
+        .posterior
+        .particles
+        .saturating_mul(dim + 2)
+        .saturating_mul(f);
+    let visited = settings
+        .select
+        .restarts
+        .saturating_mul(settings.select.k_max)
+        .max(1);
     let per_visit = settings
+        .posterior
         .particles
         .saturating_add(2 * dim)
         .saturating_mul(f)
@@ -374,16 +384,12 @@ mod tests {
 
     #[test]
     fn the_estimate_grows_with_the_pool_and_the_particles() {
-        let s = Settings {
-            particles: 1000,
-            ..Settings::default()
-        };
+        let mut s = Settings::default();
+        s.posterior.particles = 1000;
         let small = pool_bytes(&s, 100, 4, 0, 0);
         assert!(pool_bytes(&s, 10_000, 4, 0, 0) > small);
-        let more = Settings {
-            particles: 10_000,
-            ..s
-        };
+        let mut more = s;
+        more.posterior.particles = 10_000;
         assert!(pool_bytes(&more, 100, 4, 0, 0) > small);
         // The pool itself: at least its three copies of N x D numbers.
         assert!(pool_bytes(&s, 1_000_000, 10, 0, 0) >= 3 * 8 * 10_000_000);

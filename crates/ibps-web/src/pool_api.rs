@@ -108,7 +108,7 @@ pub fn pool_view(s: &mut Session) -> AppResult<PoolView> {
         id: s.row().id.clone(),
         name: s.row().name.clone(),
         environment: s.spec().kind(),
-        warning: ibps::dimension_warning(pool.dim(), learner.settings().particles),
+        warning: ibps::dimension_warning(pool.dim(), learner.settings().posterior.particles),
         seed: s.row().seed.to_string(),
         settings: learner.settings().into_inner(),
         n_candidates: pool.len(),

@@ -40,7 +40,7 @@ pub fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Nex
     let behaviour = learner.ask().map_err(AppError::internal)?;
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
     let mut rng = stream(seed, &[role::WORLD, step as u64]);
-    let horizon = learner.settings().horizon;
+    let horizon = learner.settings().select.horizon;
     let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
     let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
     let features = learner.features(&states).map_err(AppError::internal)?;
@@ -99,7 +99,7 @@ pub fn render_set(learner: &Learner, seed: u64, world: &World, k: usize) -> AppR
     let clock = Instant::now();
     let behaviours = learner.ask_set(k).map_err(AppError::internal)?;
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
-    let horizon = learner.settings().horizon;
+    let horizon = learner.settings().select.horizon;
     let demonstrations = behaviours
         .into_iter()
         .enumerate()

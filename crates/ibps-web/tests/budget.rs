@@ -31,14 +31,12 @@ fn peak_growth(f: impl FnOnce()) -> usize {
 fn the_budget_bounds_the_measured_peak() {
     // Particles and restarts large enough that the posterior and the policy search, not the
     // program, dominate what is measured.
-    let settings = Settings {
-        particles: 40_000,
-        thin: 2,
-        restarts: 100,
-        samples: 2,
-        horizon: 60,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 40_000;
+    settings.posterior.thin = 2;
+    settings.select.restarts = 100;
+    settings.select.samples = 2;
+    settings.select.horizon = 60;
     let row = SessionRow {
         id: "m".into(),
         secret: "s".into(),

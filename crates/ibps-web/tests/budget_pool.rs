@@ -33,12 +33,10 @@ fn peak_growth(f: impl FnOnce()) -> usize {
 
 #[test]
 fn the_pool_budget_bounds_the_measured_peak() {
-    let settings = Settings {
-        particles: 40_000,
-        thin: 2,
-        restarts: 100,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 40_000;
+    settings.posterior.thin = 2;
+    settings.select.restarts = 100;
     // 50,000 candidates of D = 20: 8 MB of features.
     let (n, dim) = (50_000, 20);
     let data: Vec<f64> = (0..n * dim)

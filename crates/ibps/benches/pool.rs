@@ -28,12 +28,10 @@ fn pool(n: usize, dim: usize) -> Pool {
 /// A learner after 20 judgments of an expert with `M_E = 1/4` (rejuvenated with a short chain:
 /// the selection's cost depends on the particles, not on how they were drawn).
 fn learner(n: usize, dim: usize) -> PoolLearner {
-    let settings = Settings {
-        particles: 10_000,
-        thin: 5,
-        rejuvenation: ibps::Rejuvenation::ResampleMove,
-        ..Settings::PAPER
-    };
+    let mut settings = Settings::PAPER;
+    settings.posterior.particles = 10_000;
+    settings.posterior.thin = 5;
+    settings.posterior.rejuvenation = ibps::Rejuvenation::ResampleMove;
     let mut learner = PoolLearner::new(pool(n, dim), settings, 3).expect("learner");
     let w_star: Vec<f64> = (0..dim).map(|j| ((j * 7 % 5) as f64) - 2.0).collect();
     let mut expert = SimulatedExpert::new(

@@ -25,7 +25,7 @@ fn main() -> ibps::Result<()> {
     let interactions = args.get(1).copied().unwrap_or(15);
     let mut settings = Settings::reaching();
     if let Some(&n) = args.get(2) {
-        settings.particles = n;
+        settings.posterior.particles = n;
     }
     let m_e = std::env::var("M_E")
         .ok()
@@ -41,7 +41,7 @@ fn main() -> ibps::Result<()> {
     let goal_only = std::env::var("UTILITY").is_ok_and(|u| u == "goal-only");
     println!(
         "seed {seed}, M_E = {m_e}, {} particles, strategy {}, utility {}",
-        settings.particles,
+        settings.posterior.particles,
         settings.strategy,
         if goal_only { "goal-only" } else { "shaped" }
     );

@@ -76,11 +76,9 @@ fn main() {
         .unwrap_or_else(|e| panic!("{e}"));
     let no_paper = args.iter().any(|a| a == "--no-paper");
     let noise = Noise::RidgeIntegrated(noise_m);
-    let archive_settings = Settings {
-        particles: 2_000,
-        rejuvenation: Rejuvenation::ResampleMove,
-        ..Settings::PAPER
-    };
+    let mut archive_settings = Settings::PAPER;
+    archive_settings.posterior.particles = 2_000;
+    archive_settings.posterior.rejuvenation = Rejuvenation::ResampleMove;
     let mut learner = Learner::new(mdp.clone(), archive_settings, 1).expect("settings");
     let mut expert =
         SimulatedExpert::new(&g.true_utility(), noise, stream(1, &[role::EXPERT])).expect("expert");
@@ -90,13 +88,19 @@ fn main() {
     run_simulated(&mdp, &mut learner, &mut expert, last, &mut world, &mut ()).expect("session");
     let all = learner.diffs().clone();
     let dim = all.dim;
-    let pi = Settings::PAPER.select().pi();
+    let pi = Settings::PAPER.select.pi();
     let answer = |mean: &[f64]| {
         policy_iteration(&mdp, &mdp.reward(mean).expect("dim"), &pi).expect("policy")
     };
     let s = Settings::PAPER;
     let value = |policy: &ibps::Policy, w: &[f64]| {
-        let u = ibps::mdp::expected_features(&mdp, policy, s.gamma, s.horizon, s.normalize);
+        let u = ibps::mdp::expected_features(
+            &mdp,
+            policy,
+            s.select.gamma,
+            s.select.horizon,
+            s.select.normalize,
+        );
         ibps::sphere::dot(&u, w)
     };
     let base = PosteriorConfig {

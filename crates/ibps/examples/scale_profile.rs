@@ -37,12 +37,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tiles = (k > 0).then_some(k);
     let g = GridWorld::square(n);
     let mdp = g.build_tiled(tiles)?;
-    let settings = Settings {
-        particles,
-        // the paper's settings renewed by resample-move, as when docs/scale.md was measured
-        rejuvenation: ibps::Rejuvenation::ResampleMove,
-        ..Settings::PAPER
-    };
+    // the paper's settings renewed by resample-move, as when docs/scale.md was measured
+    let mut settings = Settings::PAPER;
+    settings.posterior.particles = particles;
+    settings.posterior.rejuvenation = ibps::Rejuvenation::ResampleMove;
     let mut learner = Learner::new(mdp.clone(), settings, 1)?;
     let mut expert = SimulatedExpert::new(
         &g.true_utility_tiled(tiles)?,

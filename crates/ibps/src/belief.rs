@@ -57,17 +57,17 @@ impl Belief {
     /// [`Error::Config`] for invalid settings or a particle cloud too large for memory.
     pub fn new(dim: usize, settings: impl IntoValidSettings, seed: u64) -> Result<Belief> {
         let settings = settings.into_valid()?;
-        check_memory(dim, settings.particles)?;
+        check_memory(dim, settings.posterior.particles)?;
         let posterior = Posterior::prior_valid(
             dim,
-            settings.posterior(),
+            settings.posterior,
             settings.agent_noise,
             &mut stream(seed, &[role::PRIOR]),
         )?;
         Ok(Belief {
             seed,
             max_feature: MAX_FEATURE,
-            cant_tell: settings.cant_tell,
+            cant_tell: settings.posterior.cant_tell,
             posterior,
             archive: Archive::default(),
             diffs: Diffs::new(dim),

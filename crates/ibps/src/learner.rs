@@ -90,7 +90,7 @@ pub struct Learner {
     mdp: Mdp,
     settings: ValidSettings,
     belief: Belief,
-    /// With [`Settings::no_dead_ends`]: for each demonstration, the `u_bar` of the policy the
+    /// With [`crate::SelectOptions::no_dead_ends`]: for each demonstration, the `u_bar` of the policy the
     /// learner asked for (`None` for the first, a random walk).
     asked: Vec<Option<Vec<f64>>>,
     /// The `u_bar` of the policy [`Learner::ask`] chose at this many demonstrations, so that
@@ -108,12 +108,13 @@ impl Learner {
     /// [`Error::Config`] for invalid settings.
     pub fn new(mdp: Mdp, settings: impl IntoValidSettings, seed: u64) -> Result<Self> {
         let settings = settings.into_valid()?;
-        let belief =
-            Belief::new(mdp.dim(), settings, seed)?.with_max_feature(if settings.normalize {
+        let belief = Belief::new(mdp.dim(), settings, seed)?.with_max_feature(
+            if settings.select.normalize {
                 MAX_FEATURE
             } else {
-                MAX_FEATURE * (settings.horizon as f64 + 1.0)
-            });
+                MAX_FEATURE * (settings.select.horizon as f64 + 1.0)
+            },
+        );
         Ok(Learner {
             mdp,
             settings,
@@ -198,23 +199,23 @@ impl Learner {
             &self.mdp,
             self.posterior(),
             u_best,
-            &self.settings.select(),
+            &self.settings.select,
             &avoid,
             &mut rng,
         )?;
-        if self.settings.feature_candidates {
+        if self.settings.select.feature_candidates {
             add_feature_candidates(
                 self.settings.strategy,
                 &self.mdp,
                 self.posterior(),
                 u_best,
-                &self.settings.select(),
+                &self.settings.select,
                 &avoid,
                 &mut sel,
                 &mut rng,
             )?;
         }
-        if self.settings.no_dead_ends {
+        if self.settings.select.no_dead_ends {
             let n = self.n_demonstrations();
             let _ = self.chosen.set((n, self.u_bar_of(&sel)));
         }
@@ -230,12 +231,12 @@ impl Learner {
             .unwrap_or_else(|| self.expected_features(&sel.policy))
     }
 
-    /// The behaviours the next selection must not show, with [`Settings::no_dead_ends`] (empty
+    /// The behaviours the next selection must not show, with [`crate::SelectOptions::no_dead_ends`] (empty
     /// without): the `u_bar` of the policy behind the best so far, and of every policy judged
     /// "can't tell" against it. Each demonstration is taken to be of the policy the learner
     /// asked for.
     pub fn dead_ends(&self) -> Vec<Vec<f64>> {
-        if !self.settings.no_dead_ends {
+        if !self.settings.select.no_dead_ends {
             return Vec::new();
         }
         let a = self.archive();
@@ -259,8 +260,11 @@ impl Learner {
     /// # Errors
     /// [`Error::Invalid`] for an empty trajectory or a state out of range.
     pub fn features(&self, states: &[usize]) -> Result<Vec<f64>> {
-        self.mdp
-            .trajectory_features(states, self.settings.gamma, self.settings.normalize)
+        self.mdp.trajectory_features(
+            states,
+            self.settings.select.gamma,
+            self.settings.select.normalize,
+        )
     }
 
     /// The largest magnitude [`Learner::tell`] accepts in a trajectory's features: [`MAX_FEATURE`]
@@ -278,11 +282,11 @@ impl Learner {
     /// [`Error::Dimension`] / [`Error::Invalid`] for a bad `u` (of the wrong length, or not finite,
     /// or above [`Learner::max_feature`]); [`Error::Inconsistent`] when the
     /// judgments admit no utility (the learner is then left as it was before the call); with
-    /// [`Settings::no_dead_ends`], the errors of [`Learner::selection`] (the policy the learner
+    /// [`crate::SelectOptions::no_dead_ends`], the errors of [`Learner::selection`] (the policy the learner
     /// asked for is recorded with the demonstration, and chosen again when `ask` was not called).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
         let n = self.n_demonstrations();
-        let asked = if self.settings.no_dead_ends && n > 0 && verdict.is_some() {
+        let asked = if self.settings.select.no_dead_ends && n > 0 && verdict.is_some() {
             match self.chosen.get() {
                 Some((k, u_bar)) if *k == n => Some(u_bar.clone()),
                 _ => self.selection()?.map(|sel| self.u_bar_of(&sel)),
@@ -294,7 +298,7 @@ impl Learner {
     }
 
     /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
-    /// with [`Settings::no_dead_ends`]).
+    /// with [`crate::SelectOptions::no_dead_ends`]).
     fn tell_asked(
         &mut self,
         u: &[f64],
@@ -302,7 +306,7 @@ impl Learner {
         asked: Option<Vec<f64>>,
     ) -> Result<Option<UpdateReport>> {
         let report = self.belief.tell(u, verdict)?;
-        if self.settings.no_dead_ends {
+        if self.settings.select.no_dead_ends {
             self.asked.push(asked);
         }
         self.chosen = std::sync::OnceLock::new();
@@ -344,14 +348,20 @@ impl Learner {
             .mdp
             .reward(&self.posterior().mean())
             .expect("posterior has the MDP's dimension");
-        policy_iteration(&self.mdp, &reward, &self.settings.select().pi())
+        policy_iteration(&self.mdp, &reward, &self.settings.select.pi())
             .expect("validated settings")
     }
 
     /// `u_bar` of a policy under the session's horizon, discount and normalisation.
     pub fn expected_features(&self, policy: &Policy) -> Vec<f64> {
         let s = &self.settings;
-        expected_features(&self.mdp, policy, s.gamma, s.horizon, s.normalize)
+        expected_features(
+            &self.mdp,
+            policy,
+            s.select.gamma,
+            s.select.horizon,
+            s.select.normalize,
+        )
     }
 }
 
@@ -409,7 +419,7 @@ pub fn run_simulated(
     world_rng: &mut Rng64,
     observer: &mut dyn Observer,
 ) -> Result<()> {
-    let horizon = learner.settings().horizon;
+    let horizon = learner.settings().select.horizon;
     let mut best_states = if learner.n_demonstrations() == 0 {
         let states = env.demonstrate(&Behaviour::UniformRandom, horizon, world_rng);
         let u0 = learner.features(&states)?;

@@ -16,7 +16,12 @@
 //!
 //! let world = GridWorld::paper();
 //! let mdp = world.build()?;
-//! let settings = Settings { particles: 500, thin: 5, restarts: 5, samples: 2, ..Settings::default() };
+//! // The defaults, smaller: the posterior's part and the selection's.
+//! let mut settings = Settings::default();
+//! settings.posterior.particles = 500;
+//! settings.posterior.thin = 5;
+//! settings.select.restarts = 5;
+//! settings.select.samples = 2;
 //! let mut learner = Learner::new(mdp.clone(), settings, 42)?;
 //! let mut expert = SimulatedExpert::new(&world.true_utility(), Noise::RidgeIntegrated(0.25), rng::stream(42, &[rng::role::EXPERT]))?;
 //! let mut world_rng = rng::stream(42, &[rng::role::WORLD]);

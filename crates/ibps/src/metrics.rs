@@ -128,7 +128,7 @@ impl Recorder {
             });
         }
         let reward = learner.mdp().reward(w_star)?;
-        let pi = policy_iteration(learner.mdp(), &reward, &learner.settings().select().pi())?;
+        let pi = policy_iteration(learner.mdp(), &reward, &learner.settings().select.pi())?;
         Ok(Recorder {
             w_star: w_star.to_vec(),
             optimal: dot(w_star, &learner.expected_features(&pi)),

@@ -438,7 +438,7 @@ impl AnswerModel {
 pub struct AgentNoise {
     /// The model; with `learn`, its parameter is only a placeholder.
     pub noise: Noise,
-    /// Whether the parameter is learnt (see [`crate::learner::Settings::competence_prior`]).
+    /// Whether the parameter is learnt (see [`crate::learner::Settings`]'s `posterior.competence_prior`).
     pub learn: bool,
 }
 

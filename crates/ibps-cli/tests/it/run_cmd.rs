@@ -267,10 +267,8 @@ fn the_binarys_default_settings_are_the_engines() {
     let header = &line["header"];
     let setting = &header["settings"][0];
     // The simulated expert never says "can't tell": the default is fitted to it.
-    let fitted = ibps::Settings {
-        cant_tell: 0.0,
-        ..ibps::Settings::default()
-    };
+    let mut fitted = ibps::Settings::default();
+    fitted.posterior.cant_tell = 0.0;
     assert_eq!(setting["learner"], serde_json::to_value(fitted).unwrap());
     assert_eq!(
         setting["teacher"]["noise"],

@@ -533,7 +533,7 @@ impl Session {
         let learner = self.learner()?;
         let (n_states, horizon, dim) = (
             learner.mdp().n_states(),
-            learner.settings().horizon,
+            learner.settings().select.horizon,
             learner.mdp().dim(),
         );
         match (states, features) {
@@ -833,14 +833,12 @@ mod tests {
             environment: "{\"kind\":\"gridworld\"}".into(),
             settings: "{}".into(),
         };
-        let settings = Settings {
-            particles: 200,
-            thin: 2,
-            restarts: 3,
-            samples: 2,
-            horizon: 30,
-            ..Settings::default()
-        };
+        let mut settings = Settings::default();
+        settings.posterior.particles = 200;
+        settings.posterior.thin = 2;
+        settings.select.restarts = 3;
+        settings.select.samples = 2;
+        settings.select.horizon = 30;
         Session::create(
             row,
             EnvironmentSpec::Gridworld {

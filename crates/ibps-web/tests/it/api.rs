@@ -804,18 +804,16 @@ fn the_documented_settings_are_the_servers_settings() {
     // `preset` names the settings the others override; it is read, not kept.
     keys.retain(|k| k.as_str() != "preset");
     // Every field the server reads (the optional ones too), and nothing else.
-    let mut all = serde_json::to_value(ibps::Settings {
-        competence_prior: Some([0.1, 1.0]),
-        cant_tell: 0.5,
-        lapse: 0.1,
-        sampler: ibps::Sampler::Lanes,
-        proposal: ibps::Proposal::Adaptive,
-        moves: ibps::posterior::DEFAULT_MOVES + 1,
-        no_dead_ends: true,
-        feature_candidates: true,
-        ..ibps::Settings::default()
-    })
-    .unwrap();
+    let mut full = ibps::Settings::default();
+    full.posterior.competence_prior = Some([0.1, 1.0]);
+    full.posterior.cant_tell = 0.5;
+    full.posterior.lapse = 0.1;
+    full.posterior.sampler = ibps::Sampler::Lanes;
+    full.posterior.proposal = ibps::Proposal::Adaptive;
+    full.posterior.moves = ibps::posterior::DEFAULT_MOVES + 1;
+    full.select.no_dead_ends = true;
+    full.select.feature_candidates = true;
+    let mut all = serde_json::to_value(full).unwrap();
     let mut served: Vec<&String> = all.as_object().unwrap().keys().collect();
     served.sort();
     assert_eq!(
@@ -838,19 +836,19 @@ fn the_documented_defaults_are_the_engines_defaults() {
     let documented = schema_at("/components/schemas/Settings/properties");
     let mut defaults = serde_json::to_value(ibps::Settings::default()).unwrap();
     // Serialisation leaves out `cant_tell` at its default.
-    defaults["cant_tell"] = json!(ibps::Settings::default().cant_tell);
+    defaults["cant_tell"] = json!(ibps::Settings::default().posterior.cant_tell);
     // and `sampler` at its default
-    defaults["sampler"] = json!(ibps::Settings::default().sampler);
+    defaults["sampler"] = json!(ibps::Settings::default().posterior.sampler);
     // and `proposal` at its default
-    defaults["proposal"] = json!(ibps::Settings::default().proposal);
+    defaults["proposal"] = json!(ibps::Settings::default().posterior.proposal);
     // and `moves` at its default
-    defaults["moves"] = json!(ibps::Settings::default().moves);
+    defaults["moves"] = json!(ibps::Settings::default().posterior.moves);
     // and `no_dead_ends` at its default
-    defaults["no_dead_ends"] = json!(ibps::Settings::default().no_dead_ends);
+    defaults["no_dead_ends"] = json!(ibps::Settings::default().select.no_dead_ends);
     // and `feature_candidates` when off
-    defaults["feature_candidates"] = json!(ibps::Settings::default().feature_candidates);
+    defaults["feature_candidates"] = json!(ibps::Settings::default().select.feature_candidates);
     // and `lapse` at 0
-    defaults["lapse"] = json!(ibps::Settings::default().lapse);
+    defaults["lapse"] = json!(ibps::Settings::default().posterior.lapse);
     let mut checked = 0;
     for (key, schema) in documented.as_object().unwrap() {
         let Some(default) = schema.get("default") else {
@@ -899,10 +897,8 @@ async fn omitted_settings_take_the_defaults_or_the_named_preset() {
     )
     .await;
     assert_eq!(status, StatusCode::CREATED, "{v}");
-    let people = ibps::Settings {
-        particles: 300,
-        ..ibps::Settings::DEFAULT
-    };
+    let mut people = ibps::Settings::DEFAULT;
+    people.posterior.particles = 300;
     assert_eq!(
         v["session"]["settings"],
         serde_json::to_value(people).unwrap()
@@ -913,10 +909,8 @@ async fn omitted_settings_take_the_defaults_or_the_named_preset() {
     )
     .await;
     assert_eq!(status, StatusCode::CREATED, "{v}");
-    let paper = ibps::Settings {
-        particles: 300,
-        ..ibps::Settings::PAPER
-    };
+    let mut paper = ibps::Settings::PAPER;
+    paper.posterior.particles = 300;
     assert_eq!(
         v["session"]["settings"],
         serde_json::to_value(paper).unwrap()

@@ -15,11 +15,9 @@ pub const PAPER: (usize, Option<usize>) = (5, None);
 pub fn learner_after((side, tiles): (usize, Option<usize>), t: usize, particles: usize) -> Learner {
     let g = GridWorld::square(side);
     let mdp = g.build_tiled(tiles).expect("grid");
-    let settings = Settings {
-        particles,
-        rejuvenation: Rejuvenation::Paper,
-        ..Settings::PAPER
-    };
+    let mut settings = Settings::PAPER;
+    settings.posterior.particles = particles;
+    settings.posterior.rejuvenation = Rejuvenation::Paper;
     let mut learner = Learner::new(mdp.clone(), settings, 1).expect("settings");
     let mut expert = SimulatedExpert::new(
         &g.true_utility_tiled(tiles).expect("tiles"),

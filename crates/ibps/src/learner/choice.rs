@@ -79,12 +79,12 @@ impl Learner {
             &self.mdp,
             self.posterior(),
             u_best,
-            &self.settings.select(),
+            &self.settings.select,
             &self.dead_ends(),
             k,
             &mut rng,
         )?;
-        if self.settings.no_dead_ends {
+        if self.settings.select.no_dead_ends {
             let n = self.n_demonstrations();
             let _ = self.chosen_set.set((n, k, sel.u_bars.clone()));
         }
@@ -99,7 +99,7 @@ impl Learner {
     /// # Errors
     /// [`Error::OutOfTurn`] before the first demonstration; [`Error::Config`] for too many
     /// demonstrations ([`check_choice`]); the errors of [`Choice::tells`] and of
-    /// [`Learner::tell`] (with [`crate::Settings::no_dead_ends`], the set selection is made
+    /// [`Learner::tell`] (with [`crate::SelectOptions::no_dead_ends`], the set selection is made
     /// again when `ask_set` was not called for this many).
     pub fn tell_choice(
         &mut self,
@@ -117,7 +117,7 @@ impl Learner {
         for u in shown {
             self.belief.check(u)?;
         }
-        let asked: Vec<Option<Vec<f64>>> = if self.settings.no_dead_ends {
+        let asked: Vec<Option<Vec<f64>>> = if self.settings.select.no_dead_ends {
             let u_bars = match self.chosen_set.get() {
                 Some((at, k, u_bars)) if *at == n && *k == shown.len() => u_bars.clone(),
                 _ => self
@@ -162,7 +162,7 @@ pub fn run_simulated_choosing(
     observer: &mut dyn Observer,
 ) -> Result<()> {
     check_choice(k)?;
-    let horizon = learner.settings().horizon;
+    let horizon = learner.settings().select.horizon;
     let mut best_states = if learner.n_demonstrations() == 0 {
         let states = env.demonstrate(&Behaviour::UniformRandom, horizon, world_rng);
         let u0 = learner.features(&states)?;
@@ -206,7 +206,11 @@ pub fn run_simulated_choosing(
         for (j, verdict) in choice.tells(us.len())? {
             let u_best = learner.u_best().expect("u_0 was told").to_vec();
             let clock = Instant::now();
-            let asked_j = learner.settings.no_dead_ends.then(|| asked[j].clone());
+            let asked_j = learner
+                .settings
+                .select
+                .no_dead_ends
+                .then(|| asked[j].clone());
             let report = learner.tell_asked(&us[j], Some(verdict), asked_j)?;
             let update_ms = clock.elapsed().as_secs_f64() * 1e3;
             interaction += 1;

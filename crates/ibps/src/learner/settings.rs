@@ -16,119 +16,39 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::noise::{AgentNoise, DEFAULT_COMPETENCE_PRIOR, Noise};
-use crate::posterior::{DEFAULT_MOVES, Ellipses, PosteriorConfig, Proposal, Rejuvenation, Sampler};
+use crate::posterior::{Ellipses, PosteriorConfig, Proposal, Rejuvenation, Sampler};
 use crate::select::{SelectOptions, Strategy};
 
-/// Every setting of a learning session. `Default` ([`Settings::DEFAULT`]) is made for a person
-/// teaching (the teach study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's
-/// grid-world study with `M_A = 1/4`, the preset `paper`.
+/// Every setting of a learning session: the agent's noise model and the strategy, the
+/// posterior's part ([`PosteriorConfig`]) and the selection's ([`SelectOptions`]). Each part owns
+/// its parameters, their defaults and their checks; `Settings` composes them and adds the checks
+/// that span parts. `Default` ([`Settings::DEFAULT`]) is made for a person teaching (the teach
+/// study of docs/teach.md chose it); [`Settings::PAPER`] is the paper's grid-world study with
+/// `M_A = 1/4`, the preset `paper`.
 ///
-/// Read from a document (a results header, a stored web session, a pickled learner), a missing
-/// field that is not always written (`cant_tell`, `lapse`, `no_dead_ends`, `rejuvenation`,
-/// `moves`) means the paper's value, what files written before those fields existed used. Front
-/// ends that read partial settings from a person (sweep files, the robot API, Python keywords)
-/// first fill the missing fields from the preset ([`Settings::preset`]).
+/// Written to a document (a results header, a stored web session, a pickled learner), the parts'
+/// fields stand beside `agent_noise` and `strategy` in one flat object, in the order of the
+/// fields here, and a field that is not always written (`competence_prior`, `cant_tell`, `lapse`,
+/// `sampler`, `proposal`, `rejuvenation`, `moves`, `ellipses`, `no_dead_ends`,
+/// `feature_candidates`) is left out when it has the value a file without it means. Read back,
+/// a missing field means the paper's value, what files written before those fields existed
+/// used; an unknown field is refused. Front ends that read partial settings from a person (sweep
+/// files, the robot API, Python keywords) first fill the missing fields from the preset
+/// ([`PartialSettings`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(default = "Settings::paper", deny_unknown_fields)]
 pub struct Settings {
     /// The agent's model of the expert's noise (`M_A` for `ridge-integrated`).
     pub agent_noise: Noise,
     /// How the next policy is chosen (the paper's EUS by default).
     pub strategy: Strategy,
-    /// Particles `n`.
-    pub particles: usize,
-    /// Rejuvenate when ESS < n / ess_ratio.
-    pub ess_ratio: f64,
-    /// MCMC thinning.
-    pub thin: usize,
-    /// Smallest MCMC proposal radius.
-    pub d_min: f64,
-    /// Largest MCMC proposal radius.
-    pub d_max: f64,
-    /// Parallel MCMC chains.
-    pub chains: usize,
-    /// Whether to rejuvenate at all.
-    pub rejuvenate: bool,
-    /// `Some([lo, hi])`: the agent's noise parameter (`M_A`) is unknown, log-uniform on
-    /// `[lo, hi]`, and learnt with `w` (`MODEL:learn` on the command line sets
-    /// [`DEFAULT_COMPETENCE_PRIOR`]); `None`: it is `agent_noise`'s.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub competence_prior: Option<[f64; 2]>,
-    /// Abstention propensity `c` of the three-answer model (`noise` module docs): the chance
-    /// that a teacher who cannot tell two demonstrations apart says so rather than guesses.
-    /// 0 (the paper's): "can't tell" answers are recorded but carry no information; the default
-    /// is 1/2 ([`Settings::DEFAULT`]). Absent from a file means 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub cant_tell: f64,
-    /// Lapse rate `epsilon` of the learner's answer model, in `[0, 1)`
-    /// ([`crate::noise::AnswerModel`]): the chance that the teacher answers "better" or "worse"
-    /// at random, whatever the demonstrations, so that no answer rules a utility out however
-    /// clear its margin. 0 (no lapse) in both presets; absent from a file means 0.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub lapse: f64,
-    /// How the posterior is computed: `scalar` (the paper's chain, the default) or `lanes` (the
-    /// same chain vectorised, with its own random streams; BENCHMARKS.md says what it gains).
-    #[serde(skip_serializing_if = "Sampler::is_scalar")]
-    pub sampler: Sampler,
-    /// The Metropolis proposal: `paper` (the radius `d ~ U[d_min, d_max]`, the default) or
-    /// `adaptive` (the radius scaled by a factor tuned per chain towards an acceptance rate of
-    /// 0.234 before sampling; docs/algorithm.md §3).
-    #[serde(skip_serializing_if = "Proposal::is_paper")]
-    pub proposal: Proposal,
-    /// How the particles are renewed: `paper` (one Metropolis chain of `thin * n` steps) or
-    /// `resample-move` (resampling, then `moves` elliptical slice moves per particle;
-    /// docs/algorithm.md §3). A file without the field means `paper`.
-    #[serde(
-        default = "Rejuvenation::paper",
-        skip_serializing_if = "Rejuvenation::is_paper"
-    )]
-    pub rejuvenation: Rejuvenation,
-    /// Moves per particle of `resample-move`.
-    #[serde(default = "default_moves", skip_serializing_if = "is_default_moves")]
-    pub moves: usize,
-    /// Where `resample-move`'s ellipses come from: `mixed` (half the moves from the prior, the
-    /// default) or `fitted` (every move from the Gaussian fitted to the cloud; the paper preset,
-    /// whose resample-move runs reproduce the committed ones); docs/algorithm.md §3. A file
-    /// without the field means `fitted`.
-    #[serde(
-        default = "Ellipses::fitted",
-        skip_serializing_if = "Ellipses::is_fitted"
-    )]
-    pub ellipses: Ellipses,
-    /// Restarts `R` of query iteration.
-    pub restarts: usize,
-    /// Policy Iteration solves per restart, at most.
-    pub k_max: usize,
-    /// Trajectories `m` that score a candidate.
-    pub samples: usize,
-    /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
-    /// so far, nor one already judged "can't tell" against it; the best-scoring different one
-    /// is shown instead. On by default ([`Settings::DEFAULT`]); off in the paper's selection, and
-    /// absent from a file means off.
-    #[serde(default, skip_serializing_if = "is_false")]
-    pub no_dead_ends: bool,
-    /// Feature candidates (docs/algorithm.md §5): the selection also scores, for each feature
-    /// (up to [`crate::select::MAX_FEATURE_CANDIDATES`], those of the largest posterior spread),
-    /// the policy optimal for the posterior mean with that feature raised to the top, and shows
-    /// it when it scores higher ([`crate::select::add_feature_candidates`]). Off in both presets,
-    /// and absent from a file means off. Pairwise selections only (not
-    /// [`crate::Learner::ask_set`]).
-    #[serde(default, skip_serializing_if = "is_false")]
-    pub feature_candidates: bool,
-    /// Demonstration horizon `H`.
-    pub horizon: usize,
-    /// Discount `gamma`.
-    pub gamma: f64,
-    /// L1-normalise trajectory features.
-    pub normalize: bool,
-}
-
-fn default_moves() -> usize {
-    DEFAULT_MOVES
-}
-
-fn is_default_moves(m: &usize) -> bool {
-    *m == DEFAULT_MOVES
+    /// The posterior: particles, rejuvenation, the answer model, a learnt competence.
+    #[serde(flatten)]
+    pub posterior: PosteriorConfig,
+    /// The selection: restarts, Policy Iteration, scoring, the demonstrations' horizon and
+    /// discount, no dead ends, feature candidates.
+    #[serde(flatten)]
+    pub select: SelectOptions,
 }
 
 impl Default for Settings {
@@ -138,41 +58,15 @@ impl Default for Settings {
 }
 
 impl Settings {
-    /// The paper's grid-world settings exactly (the preset `paper`), composed of the parts' own
-    /// defaults: [`PosteriorConfig::DEFAULT`] and [`SelectOptions::DEFAULT`] (each part owns its
-    /// parameters and their defaults; `Settings` points down at them), with the paper's
+    /// The paper's grid-world settings exactly (the preset `paper`), composed of the parts'
+    /// own: [`PosteriorConfig::PAPER`] and [`SelectOptions::DEFAULT`], with the paper's
     /// Metropolis chain: 10,000 particles, thin 500, `R = 50` restarts, "can't tell"
     /// uninformative, the paper's selection.
-    pub const PAPER: Settings = {
-        let p = PosteriorConfig::DEFAULT;
-        let s = SelectOptions::DEFAULT;
-        Settings {
-            agent_noise: Noise::DEFAULT,
-            strategy: Strategy::Eus,
-            particles: p.particles,
-            ess_ratio: p.ess_ratio,
-            thin: p.thin,
-            d_min: p.d_min,
-            d_max: p.d_max,
-            chains: p.chains,
-            rejuvenate: p.rejuvenate,
-            competence_prior: p.competence_prior,
-            cant_tell: 0.0,
-            lapse: p.lapse,
-            sampler: p.sampler,
-            proposal: p.proposal,
-            rejuvenation: Rejuvenation::Paper,
-            moves: p.moves,
-            ellipses: Ellipses::Fitted,
-            restarts: s.restarts,
-            k_max: s.k_max,
-            samples: s.samples,
-            no_dead_ends: false,
-            feature_candidates: false,
-            horizon: s.horizon,
-            gamma: s.gamma,
-            normalize: s.normalize,
-        }
+    pub const PAPER: Settings = Settings {
+        agent_noise: Noise::DEFAULT,
+        strategy: Strategy::Eus,
+        posterior: PosteriorConfig::PAPER,
+        select: SelectOptions::DEFAULT,
     };
 
     /// The defaults, made for a person teaching (the preset `default`; the teach study of
@@ -184,15 +78,21 @@ impl Settings {
     /// seconds. The command line's flags, sweep files, the web API's settings and Python's
     /// keywords are views of it.
     pub const DEFAULT: Settings = Settings {
-        particles: 1000,
-        thin: 50,
-        restarts: 20,
-        cant_tell: 0.5,
-        rejuvenation: Rejuvenation::ResampleMove,
-        ellipses: Ellipses::Mixed,
-        no_dead_ends: true,
-        // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
-        gamma: 1.0 - 2.0 / 300.0,
+        posterior: PosteriorConfig {
+            particles: 1000,
+            thin: 50,
+            cant_tell: 0.5,
+            rejuvenation: Rejuvenation::ResampleMove,
+            ellipses: Ellipses::Mixed,
+            ..PosteriorConfig::PAPER
+        },
+        select: SelectOptions {
+            restarts: 20,
+            no_dead_ends: true,
+            // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
+            gamma: 1.0 - 2.0 / 300.0,
+            ..SelectOptions::DEFAULT
+        },
         ..Settings::PAPER
     };
 
@@ -225,7 +125,7 @@ impl Settings {
     /// simulated teacher that abstains, keeps the preset's value.
     pub fn fit_default_cant_tell(&mut self, teacher_abstains: bool) {
         if !self.agent_noise.has_threshold() || !teacher_abstains {
-            self.cant_tell = 0.0;
+            self.posterior.cant_tell = 0.0;
         }
     }
 
@@ -236,8 +136,8 @@ impl Settings {
     /// weighs 0.6% of one reached at once, and a teacher who only rewards reaching it teaches
     /// little (docs/python.md, the gymnasium table).
     pub fn fit_default_gamma(&mut self) {
-        let from_horizon = 1.0 - 2.0 / self.horizon.max(1) as f64;
-        self.gamma = Settings::PAPER.gamma.max(from_horizon);
+        let from_horizon = 1.0 - 2.0 / self.select.horizon.max(1) as f64;
+        self.select.gamma = Settings::PAPER.select.gamma.max(from_horizon);
     }
 
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
@@ -246,35 +146,21 @@ impl Settings {
     /// expert is read with `M = 1/2`; a simulated study gives its expert `M_E = 1/2` too and makes
     /// 5 runs.
     pub fn reaching() -> Settings {
+        let paper = Settings::PAPER;
         Settings {
             agent_noise: Noise::RidgeIntegrated(0.5),
-            particles: 50_000,
-            rejuvenate: false,
-            restarts: 50,
-            gamma: 0.95,
-            horizon: 80,
-            ..Settings::PAPER
-        }
-    }
-
-    /// The posterior's part.
-    pub fn posterior(&self) -> PosteriorConfig {
-        PosteriorConfig {
-            particles: self.particles,
-            ess_ratio: self.ess_ratio,
-            thin: self.thin,
-            d_min: self.d_min,
-            d_max: self.d_max,
-            chains: self.chains,
-            rejuvenate: self.rejuvenate,
-            competence_prior: self.competence_prior,
-            cant_tell: self.cant_tell,
-            lapse: self.lapse,
-            sampler: self.sampler,
-            proposal: self.proposal,
-            rejuvenation: self.rejuvenation,
-            moves: self.moves,
-            ellipses: self.ellipses,
+            posterior: PosteriorConfig {
+                particles: 50_000,
+                rejuvenate: false,
+                ..paper.posterior
+            },
+            select: SelectOptions {
+                restarts: 50,
+                gamma: 0.95,
+                horizon: 80,
+                ..paper.select
+            },
+            ..paper
         }
     }
 
@@ -282,7 +168,7 @@ impl Settings {
     pub fn agent_noise_spec(&self) -> AgentNoise {
         AgentNoise {
             noise: self.agent_noise,
-            learn: self.competence_prior.is_some(),
+            learn: self.posterior.competence_prior.is_some(),
         }
     }
 
@@ -290,41 +176,26 @@ impl Settings {
     /// parameter under [`DEFAULT_COMPETENCE_PRIOR`] (an existing prior range is kept).
     pub fn set_agent_noise(&mut self, spec: AgentNoise) {
         self.agent_noise = spec.noise;
-        self.competence_prior = if spec.learn {
-            Some(self.competence_prior.unwrap_or(DEFAULT_COMPETENCE_PRIOR))
+        self.posterior.competence_prior = if spec.learn {
+            Some(
+                self.posterior
+                    .competence_prior
+                    .unwrap_or(DEFAULT_COMPETENCE_PRIOR),
+            )
         } else {
             None
         };
     }
 
-    /// The selection's part.
-    pub fn select(&self) -> SelectOptions {
-        SelectOptions {
-            restarts: self.restarts,
-            k_max: self.k_max,
-            samples: self.samples,
-            horizon: self.horizon,
-            gamma: self.gamma,
-            normalize: self.normalize,
-        }
-    }
-
-    /// Checks every setting.
+    /// Checks every setting: each part's own checks, and the posterior's against the noise
+    /// model the answers are read with.
     ///
     /// # Errors
     /// [`Error::Config`] naming the first bad one.
     pub fn validate(&self) -> Result<()> {
-        self.posterior().validate_with(self.agent_noise)?;
-        self.select().validate()
+        self.posterior.validate_with(self.agent_noise)?;
+        self.select.validate()
     }
-}
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
-fn is_false(x: &bool) -> bool {
-    !*x
 }
 
 /// [`Settings`] that passed [`Settings::validate`]. Constructors take it (or plain [`Settings`],
@@ -514,11 +385,15 @@ impl PartialSettings {
         };
         let mut s = preset;
         macro_rules! over {
-            ($($field:ident),*) => { $( if let Some(v) = self.$field { s.$field = v; } )* };
+            ($part:ident: $($field:ident),*) => {
+                $( if let Some(v) = self.$field { s.$part.$field = v; } )*
+            };
+        }
+        if let Some(strategy) = self.strategy {
+            s.strategy = strategy;
         }
         over!(
-            strategy,
-            particles,
+            posterior: particles,
             ess_ratio,
             thin,
             d_min,
@@ -531,8 +406,10 @@ impl PartialSettings {
             proposal,
             rejuvenation,
             moves,
-            ellipses,
-            restarts,
+            ellipses
+        );
+        over!(
+            select: restarts,
             k_max,
             samples,
             no_dead_ends,
@@ -542,13 +419,13 @@ impl PartialSettings {
             normalize
         );
         if let Some(range) = self.competence_prior {
-            s.competence_prior = Some(range);
+            s.posterior.competence_prior = Some(range);
         }
         match self.agent_noise {
             Some(GivenNoise::Spec(spec)) => {
                 s.agent_noise = spec.noise;
-                if spec.learn && s.competence_prior.is_none() {
-                    s.competence_prior = Some(DEFAULT_COMPETENCE_PRIOR);
+                if spec.learn && s.posterior.competence_prior.is_none() {
+                    s.posterior.competence_prior = Some(DEFAULT_COMPETENCE_PRIOR);
                 }
             }
             Some(GivenNoise::Model(noise)) => s.agent_noise = noise,
@@ -566,35 +443,41 @@ impl PartialSettings {
 
 impl From<&Settings> for PartialSettings {
     /// Every field given, as in `settings`: completing it gives `settings` back (validated),
-    /// whatever the preset. The destructuring names every field of [`Settings`], so a field
-    /// added there and forgotten here does not compile.
+    /// whatever the preset. The destructuring names every field of [`Settings`] and its parts,
+    /// so a field added there and forgotten here does not compile.
     fn from(settings: &Settings) -> Self {
         let Settings {
             agent_noise,
             strategy,
-            particles,
-            ess_ratio,
-            thin,
-            d_min,
-            d_max,
-            chains,
-            rejuvenate,
-            competence_prior,
-            cant_tell,
-            lapse,
-            sampler,
-            proposal,
-            rejuvenation,
-            moves,
-            ellipses,
-            restarts,
-            k_max,
-            samples,
-            no_dead_ends,
-            feature_candidates,
-            horizon,
-            gamma,
-            normalize,
+            posterior:
+                PosteriorConfig {
+                    particles,
+                    ess_ratio,
+                    thin,
+                    d_min,
+                    d_max,
+                    chains,
+                    rejuvenate,
+                    competence_prior,
+                    cant_tell,
+                    lapse,
+                    sampler,
+                    proposal,
+                    rejuvenation,
+                    moves,
+                    ellipses,
+                },
+            select:
+                SelectOptions {
+                    restarts,
+                    k_max,
+                    samples,
+                    no_dead_ends,
+                    feature_candidates,
+                    horizon,
+                    gamma,
+                    normalize,
+                },
         } = *settings;
         PartialSettings {
             preset: None,
@@ -636,7 +519,7 @@ impl PartialSettings {
         if self.gamma.is_none() || paper {
             return None;
         }
-        discount_warning(settings.gamma, settings.horizon)
+        discount_warning(settings.select.gamma, settings.select.horizon)
     }
 }
 
@@ -649,9 +532,9 @@ pub fn discount_warning(gamma: f64, horizon: usize) -> Option<String> {
     let mid = horizon / 2;
     let weight = gamma.powi(i32::try_from(mid).unwrap_or(i32::MAX));
     let mut fitted = Settings::DEFAULT;
-    fitted.horizon = horizon;
+    fitted.select.horizon = horizon;
     fitted.fit_default_gamma();
-    if mid == 0 || weight >= 0.01 || gamma >= fitted.gamma {
+    if mid == 0 || weight >= 0.01 || gamma >= fitted.select.gamma {
         return None;
     }
     let percent = if weight * 100.0 < 0.01 {
@@ -664,7 +547,7 @@ pub fn discount_warning(gamma: f64, horizon: usize) -> Option<String> {
          first step, so what a demonstration reaches late (a goal, a sparse reward) barely counts \
          and a teacher who judges by it teaches little; leave gamma out to fit it to the horizon \
          ({:.4} here), or raise it",
-        fitted.gamma
+        fitted.select.gamma
     ))
 }
 
@@ -682,8 +565,11 @@ mod tests {
         assert_eq!(person, Settings::DEFAULT);
         // A teacher who never abstains: "can't tell" is uninformative.
         let expert = given("{}").complete(false).unwrap();
-        assert_eq!(expert.cant_tell, 0.0);
-        assert_eq!(expert.particles, Settings::DEFAULT.particles);
+        assert_eq!(expert.posterior.cant_tell, 0.0);
+        assert_eq!(
+            expert.posterior.particles,
+            Settings::DEFAULT.posterior.particles
+        );
     }
 
     #[test]
@@ -694,8 +580,8 @@ mod tests {
         let long = given(r#"{"preset": "paper", "horizon": 600}"#)
             .complete(true)
             .unwrap();
-        assert_eq!(long.gamma, Settings::PAPER.gamma);
-        assert_eq!(long.horizon, 600);
+        assert_eq!(long.select.gamma, Settings::PAPER.select.gamma);
+        assert_eq!(long.select.horizon, 600);
     }
 
     #[test]
@@ -705,29 +591,33 @@ mod tests {
         let all = Settings {
             agent_noise: Noise::Logistic(0.3),
             strategy: Strategy::MutualInformation,
-            particles: 1_234,
-            ess_ratio: 3.5,
-            thin: 17,
-            d_min: 0.3,
-            d_max: 2.5,
-            chains: 3,
-            rejuvenate: false,
-            competence_prior: Some([0.2, 1.5]),
-            cant_tell: 0.0,
-            lapse: 0.07,
-            sampler: Sampler::Lanes,
-            proposal: Proposal::Adaptive,
-            rejuvenation: Rejuvenation::ResampleMove,
-            moves: 7,
-            ellipses: Ellipses::Fitted,
-            restarts: 9,
-            k_max: 11,
-            samples: 5,
-            no_dead_ends: true,
-            feature_candidates: true,
-            horizon: 77,
-            gamma: 0.9,
-            normalize: !Settings::PAPER.normalize,
+            posterior: PosteriorConfig {
+                particles: 1_234,
+                ess_ratio: 3.5,
+                thin: 17,
+                d_min: 0.3,
+                d_max: 2.5,
+                chains: 3,
+                rejuvenate: false,
+                competence_prior: Some([0.2, 1.5]),
+                cant_tell: 0.0,
+                lapse: 0.07,
+                sampler: Sampler::Lanes,
+                proposal: Proposal::Adaptive,
+                rejuvenation: Rejuvenation::ResampleMove,
+                moves: 7,
+                ellipses: Ellipses::Fitted,
+            },
+            select: SelectOptions {
+                restarts: 9,
+                k_max: 11,
+                samples: 5,
+                no_dead_ends: true,
+                feature_candidates: true,
+                horizon: 77,
+                gamma: 0.9,
+                normalize: !Settings::PAPER.select.normalize,
+            },
         };
         assert_ne!(all, Settings::PAPER);
         assert_ne!(all, Settings::DEFAULT);
@@ -751,26 +641,39 @@ mod tests {
         let s = given(r#"{"particles": 77, "gamma": 0.9, "cant_tell": 0.25, "horizon": 40}"#)
             .complete(false)
             .unwrap();
-        assert_eq!((s.particles, s.gamma, s.cant_tell), (77, 0.9, 0.25));
+        assert_eq!(
+            (s.posterior.particles, s.select.gamma, s.posterior.cant_tell),
+            (77, 0.9, 0.25)
+        );
         // Without `gamma`, the default's discount follows the given horizon.
         let fitted = given(r#"{"horizon": 200}"#).complete(true).unwrap();
-        assert!((fitted.gamma - 0.99).abs() < 1e-12);
+        assert!((fitted.select.gamma - 0.99).abs() < 1e-12);
         // `null` is not given.
         let null = given(r#"{"gamma": null, "cant_tell": null}"#)
             .complete(false)
             .unwrap();
-        assert_eq!(null.cant_tell, 0.0);
-        assert_eq!(null.gamma, Settings::DEFAULT.gamma);
+        assert_eq!(null.posterior.cant_tell, 0.0);
+        assert_eq!(null.select.gamma, Settings::DEFAULT.select.gamma);
     }
 
     #[test]
     fn a_lapse_is_given_or_zero_and_a_file_without_it_reads_as_none() {
-        assert_eq!((Settings::DEFAULT.lapse, Settings::PAPER.lapse), (0.0, 0.0));
-        let s = given(r#"{"lapse": 0.05}"#).complete(true).unwrap();
-        assert_eq!(s.lapse, 0.05);
-        assert_eq!(s.posterior().lapse, 0.05);
         assert_eq!(
-            given(r#"{"lapse": null}"#).complete(true).unwrap().lapse,
+            (
+                Settings::DEFAULT.posterior.lapse,
+                Settings::PAPER.posterior.lapse
+            ),
+            (0.0, 0.0)
+        );
+        let s = given(r#"{"lapse": 0.05}"#).complete(true).unwrap();
+        assert_eq!(s.posterior.lapse, 0.05);
+        assert_eq!(s.posterior.lapse, 0.05);
+        assert_eq!(
+            given(r#"{"lapse": null}"#)
+                .complete(true)
+                .unwrap()
+                .posterior
+                .lapse,
             0.0
         );
         // written only when positive, so files from before the field read and write unchanged
@@ -785,7 +688,10 @@ mod tests {
         let logistic = given(r#"{"agent_noise": "logistic:0.1", "lapse": 0.1}"#)
             .complete(true)
             .unwrap();
-        assert_eq!((logistic.lapse, logistic.cant_tell), (0.1, 0.0));
+        assert_eq!(
+            (logistic.posterior.lapse, logistic.posterior.cant_tell),
+            (0.1, 0.0)
+        );
     }
 
     #[test]
@@ -793,29 +699,32 @@ mod tests {
         let learn = given(r#"{"agent_noise": "ridge-integrated:learn"}"#)
             .complete(true)
             .unwrap();
-        assert_eq!(learn.competence_prior, Some(DEFAULT_COMPETENCE_PRIOR));
+        assert_eq!(
+            learn.posterior.competence_prior,
+            Some(DEFAULT_COMPETENCE_PRIOR)
+        );
         let ranged =
             given(r#"{"agent_noise": "ridge-integrated:learn", "competence_prior": [0.1, 1.0]}"#)
                 .complete(true)
                 .unwrap();
-        assert_eq!(ranged.competence_prior, Some([0.1, 1.0]));
+        assert_eq!(ranged.posterior.competence_prior, Some([0.1, 1.0]));
         // A range alone learns too (how a stored learner writes its learnt model).
         let stored =
             given(r#"{"agent_noise": "ridge-integrated:0.25", "competence_prior": [0.1, 1.0]}"#)
                 .complete(true)
                 .unwrap();
-        assert_eq!(stored.competence_prior, Some([0.1, 1.0]));
+        assert_eq!(stored.posterior.competence_prior, Some([0.1, 1.0]));
         assert_eq!(stored.agent_noise, Noise::RidgeIntegrated(0.25));
         let fixed = given(r#"{"agent_noise": "ridge:0.1"}"#)
             .complete(true)
             .unwrap();
-        assert_eq!(fixed.competence_prior, None);
+        assert_eq!(fixed.posterior.competence_prior, None);
         let model = given(r#"{"agent_noise": {"model": "logistic", "param": 0.5}}"#)
             .complete(true)
             .unwrap();
         assert_eq!(model.agent_noise, Noise::Logistic(0.5));
         // A model without a threshold: the default's "can't tell" is fitted away.
-        assert_eq!(model.cant_tell, 0.0);
+        assert_eq!(model.posterior.cant_tell, 0.0);
     }
 
     #[test]
@@ -851,10 +760,8 @@ mod tests {
                 "{bad}: {err}"
             );
         }
-        let nan = Settings {
-            lapse: f64::NAN,
-            ..Settings::DEFAULT
-        };
+        let mut nan = Settings::DEFAULT;
+        nan.posterior.lapse = f64::NAN;
         assert!(nan.validate().unwrap_err().to_string().contains("lapse"));
         let unknown = serde_json::from_str::<PartialSettings>(r#"{"particle": 3}"#);
         assert!(unknown.unwrap_err().to_string().contains("particle"));
@@ -894,11 +801,43 @@ mod tests {
     }
 
     #[test]
+    fn the_parts_write_as_one_flat_object_and_read_back_strictly() {
+        // Flat, in the fields' order: `agent_noise`, `strategy`, the posterior's, the
+        // selection's; the fields a file without them means are left out.
+        let text = serde_json::to_string(&Settings::PAPER).unwrap();
+        assert_eq!(
+            text,
+            r#"{"agent_noise":{"model":"ridge-integrated","param":0.25},"strategy":"eus","particles":10000,"ess_ratio":5.0,"thin":500,"d_min":0.4,"d_max":3.0,"chains":1,"rejuvenate":true,"restarts":50,"k_max":20,"samples":10,"horizon":300,"gamma":0.95,"normalize":true}"#
+        );
+        for s in [Settings::PAPER, Settings::DEFAULT, Settings::reaching()] {
+            let text = serde_json::to_string(&s).unwrap();
+            assert_eq!(
+                serde_json::from_str::<Settings>(&text).unwrap(),
+                s,
+                "{text}"
+            );
+        }
+        // A missing field means the paper's value, in either part and at the top.
+        let sparse: Settings = serde_json::from_str(r#"{"particles": 7, "restarts": 3}"#).unwrap();
+        let mut want = Settings::PAPER;
+        want.posterior.particles = 7;
+        want.select.restarts = 3;
+        assert_eq!(sparse, want);
+        // An unknown field is refused by name, wherever it would have gone.
+        for bad in [r#"{"particle": 3}"#, r#"{"restarts": 3, "k_maxx": 1}"#] {
+            let e = serde_json::from_str::<Settings>(bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("unknown field"), "{bad}: {e}");
+        }
+        let e = serde_json::from_str::<ValidSettings>(r#"{"posterior": {}}"#).unwrap_err();
+        assert!(e.to_string().contains("posterior"), "{e}");
+    }
+
+    #[test]
     fn valid_settings_are_checked_when_made_and_when_read() {
-        let bad = Settings {
-            thin: 0,
-            ..Settings::DEFAULT
-        };
+        let mut bad = Settings::DEFAULT;
+        bad.posterior.thin = 0;
         assert!(bad.validated().is_err());
         let good = Settings::DEFAULT.validated().unwrap();
         let text = serde_json::to_string(&good).unwrap();

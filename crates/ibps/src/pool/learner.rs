@@ -134,18 +134,18 @@ impl PoolLearner {
             &self.pool,
             self.posterior(),
             u_best,
-            &self.settings.select(),
+            &self.settings.select,
             &self.dead_ends(),
             &mut self.step_stream(),
         )
         .map(Some)
     }
 
-    /// The behaviours the next selection must not show, with [`crate::Settings::no_dead_ends`] (empty
+    /// The behaviours the next selection must not show, with [`crate::SelectOptions::no_dead_ends`] (empty
     /// without): the best so far and every demonstration judged "can't tell" against it, by
     /// their features.
     pub fn dead_ends(&self) -> Vec<Vec<f64>> {
-        if !self.settings.no_dead_ends {
+        if !self.settings.select.no_dead_ends {
             return Vec::new();
         }
         let a = self.belief.archive();

@@ -32,13 +32,12 @@ fn random_pool(seed: u64, n: usize, dim: usize) -> Pool {
 }
 
 fn small_settings(strategy: Strategy) -> Settings {
-    Settings {
-        particles: 500,
-        thin: 5,
-        restarts: 10,
-        strategy,
-        ..Settings::default()
-    }
+    let mut s = Settings::default();
+    s.posterior.particles = 500;
+    s.posterior.thin = 5;
+    s.select.restarts = 10;
+    s.strategy = strategy;
+    s
 }
 
 proptest! {
@@ -136,7 +135,7 @@ fn query_iteration_scores_its_candidates_exactly_and_never_beats_the_pools_best(
     }
     assert_eq!(
         sel.candidates.iter().map(|c| c.restarts).sum::<usize>(),
-        learner.settings().restarts
+        learner.settings().select.restarts
     );
     // The chosen one is the best-scored candidate, and asking is deterministic.
     let top = sel
@@ -167,10 +166,8 @@ fn every_strategy_picks_a_candidate_of_the_pool_deterministically() {
 #[test]
 fn the_first_demonstration_is_drawn_uniformly_from_the_pool() {
     let pool = random_pool(1, 10, 2);
-    let settings = Settings {
-        particles: 20,
-        ..small_settings(Strategy::Eus)
-    };
+    let mut settings = small_settings(Strategy::Eus);
+    settings.posterior.particles = 20;
     let mut counts = [0usize; 10];
     for seed in 0..2_000 {
         counts[PoolLearner::new(pool.clone(), settings, seed)
@@ -191,12 +188,10 @@ fn the_first_demonstration_is_drawn_uniformly_from_the_pool() {
 #[test]
 fn a_learner_rebuilt_from_its_history_is_the_same_learner() {
     let pool = random_pool(13, 500, 5);
-    let settings = Settings {
-        particles: 300,
-        thin: 3,
-        restarts: 8,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 300;
+    settings.posterior.thin = 3;
+    settings.select.restarts = 8;
     let mut learner = PoolLearner::new(pool.clone(), settings, 21).unwrap();
     let w_star = [1.0, -0.5, 0.2, 0.0, 0.3];
     let mut expert = SimulatedExpert::new(
@@ -551,11 +546,9 @@ fn a_pool_learner_with_no_dead_ends_never_shows_the_best_again_after_cant_tell()
     let pool = random_pool(3, 60, 3);
     // Uninformative "can't tell": thirteen of them about arbitrary candidates would otherwise
     // rule out every utility (each says the two are within M of each other).
-    let settings = Settings {
-        no_dead_ends: true,
-        cant_tell: 0.0,
-        ..small_settings(Strategy::Eus)
-    };
+    let mut settings = small_settings(Strategy::Eus);
+    settings.select.no_dead_ends = true;
+    settings.posterior.cant_tell = 0.0;
     let mut learner = PoolLearner::new(pool, settings, 4).unwrap();
     let first = learner.ask().unwrap();
     learner.tell(first, None).unwrap();

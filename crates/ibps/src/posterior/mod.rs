@@ -71,8 +71,9 @@ use crate::noise::{AnswerModel, Noise};
 use crate::rng::Rng64;
 use crate::sphere;
 
-/// Settings of the particle posterior: a view of [`crate::Settings`]; `DEFAULT` holds the paper's
-/// values but the rejuvenation (resample-move).
+/// Settings of the particle posterior, the posterior's part of [`crate::Settings`]; `DEFAULT`
+/// holds the paper's values but the rejuvenation (resample-move), [`PosteriorConfig::PAPER`] the
+/// paper's exactly. A file without a field means the paper's value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PosteriorConfig {
@@ -91,10 +92,15 @@ pub struct PosteriorConfig {
     /// Whether to rejuvenate at all (the paper's reaching robot ran without MCMC).
     pub rejuvenate: bool,
     /// `Some([lo, hi])`: the noise parameter is unknown, log-uniform on `[lo, hi]`, and inferred
-    /// jointly with `w`; `None`: it is the noise model's own parameter.
+    /// jointly with `w` (`MODEL:learn` on the command line sets
+    /// [`crate::noise::DEFAULT_COMPETENCE_PRIOR`]); `None`: it is the noise model's own parameter.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub competence_prior: Option<[f64; 2]>,
-    /// Abstention propensity `c` of the three-answer model, in `[0, 1)`; 0: "can't tell" answers
-    /// carry no information (the binary model).
+    /// Abstention propensity `c` of the three-answer model (`noise` module docs), in `[0, 1)`:
+    /// the chance that a teacher who cannot tell two demonstrations apart says so rather than
+    /// guesses. 0 (the paper's, and what a file without the field means): "can't tell" answers
+    /// are recorded but carry no information (the binary model).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
     /// Lapse rate `epsilon` of the answer model ([`AnswerModel`]), in `[0, 1)`: the chance that
     /// an answer is "better" or "worse" at random; 0 (the default, and what a file without the
@@ -382,6 +388,14 @@ impl PosteriorConfig {
         rejuvenation: Rejuvenation::ResampleMove,
         moves: DEFAULT_MOVES,
         ellipses: Ellipses::Mixed,
+    };
+
+    /// The paper's posterior exactly: [`PosteriorConfig::DEFAULT`] with the paper's Metropolis
+    /// chain (the preset `paper`'s part).
+    pub const PAPER: PosteriorConfig = PosteriorConfig {
+        rejuvenation: Rejuvenation::Paper,
+        ellipses: Ellipses::Fitted,
+        ..PosteriorConfig::DEFAULT
     };
 
     /// The answer model: the three-answer model's `cant_tell` and the `lapse`.

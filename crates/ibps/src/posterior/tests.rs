@@ -1103,15 +1103,13 @@ fn the_adaptation_follows_the_acceptance_it_is_given() {
 #[test]
 fn the_paper_proposal_is_the_default_and_a_header_without_the_field_reads_as_it() {
     assert_eq!(PosteriorConfig::default().proposal, Proposal::Paper);
-    assert_eq!(crate::Settings::DEFAULT.proposal, Proposal::Paper);
+    assert_eq!(crate::Settings::DEFAULT.posterior.proposal, Proposal::Paper);
     let json = serde_json::to_string(&crate::Settings::default()).unwrap();
     assert!(!json.contains("proposal"), "{json}");
     let read: crate::Settings = serde_json::from_str("{}").unwrap();
-    assert_eq!(read.proposal, Proposal::Paper);
-    let a = crate::Settings {
-        proposal: Proposal::Adaptive,
-        ..crate::Settings::default()
-    };
+    assert_eq!(read.posterior.proposal, Proposal::Paper);
+    let mut a = crate::Settings::default();
+    a.posterior.proposal = Proposal::Adaptive;
     let json = serde_json::to_string(&a).unwrap();
     assert!(json.contains(r#""proposal":"adaptive""#), "{json}");
     assert_eq!(serde_json::from_str::<crate::Settings>(&json).unwrap(), a);
@@ -1457,7 +1455,7 @@ fn a_file_without_rejuvenation_reads_as_the_papers_chain() {
             .contains("rejuvenation")
     );
     assert_eq!(
-        crate::Settings::DEFAULT.rejuvenation,
+        crate::Settings::DEFAULT.posterior.rejuvenation,
         Rejuvenation::ResampleMove,
         "the learner's default"
     );

@@ -32,7 +32,8 @@ pub use query::QueryCache;
 pub use set::{MAX_CHOICE, SetSelection, check_choice, select_set};
 pub use strategy::Strategy;
 
-/// Settings of the selection step; `Default` is the paper's.
+/// Settings of the selection step, the selection's part of [`crate::Settings`]; `Default` is the
+/// paper's, and a file without a field means the paper's value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SelectOptions {
@@ -42,6 +43,19 @@ pub struct SelectOptions {
     pub k_max: usize,
     /// Trajectories `m` sampled to score each candidate (0: score `u_bar`).
     pub samples: usize,
+    /// No dead ends (docs/algorithm.md §5): never show again a behaviour equivalent to the best
+    /// so far, nor one already judged "can't tell" against it; the best-scoring different one
+    /// is shown instead. On in [`crate::Settings::DEFAULT`]; off in the paper's selection, and
+    /// absent from a file means off.
+    #[serde(skip_serializing_if = "is_false")]
+    pub no_dead_ends: bool,
+    /// Feature candidates (docs/algorithm.md §5): the selection also scores, for each feature
+    /// (up to [`MAX_FEATURE_CANDIDATES`], those of the largest posterior spread), the policy
+    /// optimal for the posterior mean with that feature raised to the top, and shows it when it
+    /// scores higher ([`add_feature_candidates`]). Off in both presets, and absent from a file
+    /// means off. Pairwise selections only (not [`crate::Learner::ask_set`]).
+    #[serde(skip_serializing_if = "is_false")]
+    pub feature_candidates: bool,
     /// Demonstration horizon `H`.
     pub horizon: usize,
     /// Discount `gamma` in `(0, 1]`.
@@ -63,6 +77,8 @@ impl SelectOptions {
         restarts: 50,
         k_max: 20,
         samples: 10,
+        no_dead_ends: false,
+        feature_candidates: false,
         horizon: 300,
         gamma: 0.95,
         normalize: true,
@@ -97,6 +113,10 @@ impl SelectOptions {
         }
         Ok(())
     }
+}
+
+fn is_false(x: &bool) -> bool {
+    !*x
 }
 
 /// Chooses the next policy with `strategy`.
@@ -529,16 +549,15 @@ mod tests {
     use crate::rng::{role, stream};
 
     fn small() -> Settings {
-        Settings {
-            particles: 400,
-            thin: 5,
-            restarts: 5,
-            samples: 2,
-            horizon: 60,
-            // The simulated expert never says "can't tell" (`Settings::fit_default_cant_tell`).
-            cant_tell: 0.0,
-            ..Settings::default()
-        }
+        // The simulated expert never says "can't tell" (`Settings::fit_default_cant_tell`).
+        let mut s = Settings::default();
+        s.posterior.particles = 400;
+        s.posterior.thin = 5;
+        s.select.restarts = 5;
+        s.select.samples = 2;
+        s.select.horizon = 60;
+        s.posterior.cant_tell = 0.0;
+        s
     }
 
     /// A learner on the paper's grid world after `n` simulated interactions.
@@ -579,7 +598,7 @@ mod tests {
     #[test]
     fn every_strategy_returns_a_valid_policy_deterministically() {
         let (mdp, learner, _) = trained(Strategy::Eus, 3, 3);
-        let opts = learner.settings().select();
+        let opts = learner.settings().select;
         let u_best = learner.u_best().unwrap();
         for s in Strategy::ALL {
             let a = select_with(
@@ -609,7 +628,7 @@ mod tests {
     #[test]
     fn feature_candidates_head_for_every_feature_and_keep_the_best_score() {
         let (mdp, learner, _) = trained(Strategy::Eus, 3, 3);
-        let opts = learner.settings().select();
+        let opts = learner.settings().select;
         let post = learner.posterior();
         let u_best = learner.u_best().unwrap();
         let base = select_with(
@@ -688,7 +707,7 @@ mod tests {
     #[test]
     fn eu_optimal_strategy_is_the_learners_best_policy() {
         let (mdp, learner, _) = trained(Strategy::EuOptimal, 5, 4);
-        let opts = learner.settings().select();
+        let opts = learner.settings().select;
         let sel = select_with(
             Strategy::EuOptimal,
             &mdp,
@@ -719,7 +738,7 @@ mod tests {
                 &mdp,
                 post,
                 u_best,
-                &learner.settings().select(),
+                &learner.settings().select,
                 &mut rng,
             )
             .unwrap()

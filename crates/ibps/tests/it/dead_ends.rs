@@ -8,16 +8,15 @@ use ibps::{GridWorld, Learner, Settings, Verdict};
 
 /// The web page's quick preset on the grid world.
 fn quick(no_dead_ends: bool) -> Settings {
-    Settings {
-        particles: 1000,
-        restarts: 20,
-        thin: 50,
-        horizon: 60,
-        no_dead_ends,
-        // "can't tell" uninformative: the paper's selection then repeats itself
-        cant_tell: 0.0,
-        ..Settings::default()
-    }
+    // "can't tell" uninformative: the paper's selection then repeats itself
+    let mut s = Settings::default();
+    s.posterior.particles = 1000;
+    s.select.restarts = 20;
+    s.posterior.thin = 50;
+    s.select.horizon = 60;
+    s.select.no_dead_ends = no_dead_ends;
+    s.posterior.cant_tell = 0.0;
+    s
 }
 
 /// A naive person: "better" when the new demonstration ends closer to the goal cell E1 than

@@ -7,20 +7,24 @@ use ibps::select::{avoided, select_avoiding};
 use ibps::{GridWorld, Learner, Settings, Verdict};
 
 fn settings(feature_candidates: bool) -> Settings {
-    Settings {
-        particles: 300,
-        thin: 10,
-        restarts: 5,
-        samples: 2,
-        horizon: 40,
-        feature_candidates,
-        ..Settings::default()
-    }
+    let mut s = Settings::default();
+    s.posterior.particles = 300;
+    s.posterior.thin = 10;
+    s.select.restarts = 5;
+    s.select.samples = 2;
+    s.select.horizon = 40;
+    s.select.feature_candidates = feature_candidates;
+    s
 }
 
 #[test]
 fn feature_candidates_are_off_in_the_presets_and_absent_from_their_files() {
-    const { assert!(!Settings::PAPER.feature_candidates && !Settings::DEFAULT.feature_candidates) };
+    const {
+        assert!(
+            !Settings::PAPER.select.feature_candidates
+                && !Settings::DEFAULT.select.feature_candidates
+        )
+    };
     for preset in [Settings::PAPER, Settings::DEFAULT] {
         let json = serde_json::to_value(preset).unwrap();
         assert!(json.get("feature_candidates").is_none(), "{json}");
@@ -30,7 +34,7 @@ fn feature_candidates_are_off_in_the_presets_and_absent_from_their_files() {
     let mut json = serde_json::to_value(Settings::DEFAULT).unwrap();
     json["feature_candidates"] = true.into();
     let on: Settings = serde_json::from_value(json).unwrap();
-    assert!(on.feature_candidates);
+    assert!(on.select.feature_candidates);
     assert_eq!(
         serde_json::to_value(on).unwrap()["feature_candidates"],
         serde_json::Value::Bool(true)
@@ -56,7 +60,7 @@ fn feature_candidates_widen_the_search_avoid_dead_ends_and_replay_exactly() {
             &mdp,
             on.posterior(),
             on.u_best().unwrap(),
-            &s.select(),
+            &s.select,
             &on.dead_ends(),
             &mut stream(seed, &[role::SELECT, on.n_demonstrations() as u64, 0]),
         )

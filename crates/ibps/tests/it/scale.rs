@@ -24,10 +24,8 @@ fn a_particle_cloud_too_large_for_memory_is_refused_before_it_is_drawn() {
     assert!(e.contains("particles") && e.contains("features"), "{e}");
     // a 200 x 200 grid with one-hot features and 10,000 particles: 4 * 10^8 numbers
     let mdp = GridWorld::square(200).build().unwrap();
-    let paper_scale = Settings {
-        particles: 10_000,
-        ..Settings::default()
-    };
+    let mut paper_scale = Settings::default();
+    paper_scale.posterior.particles = 10_000;
     let e = Learner::new(mdp, paper_scale, 0).unwrap_err().to_string();
     assert!(e.contains("particles"), "{e}");
 }
@@ -42,13 +40,11 @@ fn learning_on_a_tiled_20_by_20_grid() {
     let tiles = Some(4);
     let mdp = g.build_tiled(tiles).unwrap();
     let w_star = g.true_utility_tiled(tiles).unwrap();
-    let settings = Settings {
-        particles: 1_000,
-        thin: 20,
-        restarts: 10,
-        samples: 4,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 1_000;
+    settings.posterior.thin = 20;
+    settings.select.restarts = 10;
+    settings.select.samples = 4;
     let mut finals = Vec::new();
     for seed in 0..4u64 {
         let mut learner = Learner::new(mdp.clone(), settings, seed).unwrap();
@@ -85,14 +81,12 @@ fn learning_on_a_tiled_20_by_20_grid() {
 fn learning_taxi_with_general_features_never_beats_the_optimum() {
     let mdp = ibps::env::taxi::taxi().unwrap();
     let w_star = ibps::env::taxi::true_utility();
-    let settings = Settings {
-        particles: 1_000,
-        thin: 20,
-        restarts: 10,
-        samples: 4,
-        agent_noise: Noise::RidgeIntegrated(0.05),
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 1_000;
+    settings.posterior.thin = 20;
+    settings.select.restarts = 10;
+    settings.select.samples = 4;
+    settings.agent_noise = Noise::RidgeIntegrated(0.05);
     let mut finals = Vec::new();
     for seed in 0..2u64 {
         let mut learner = Learner::new(mdp.clone(), settings, seed).unwrap();

@@ -4,13 +4,12 @@ use ibps::rng::{role, stream};
 use ibps::{GridWorld, InteractionRecord, Learner, Noise, Settings, SimulatedExpert, run_recorded};
 
 fn small() -> Settings {
-    Settings {
-        particles: 1000,
-        thin: 20,
-        restarts: 10,
-        samples: 3,
-        ..Settings::default()
-    }
+    let mut s = Settings::default();
+    s.posterior.particles = 1000;
+    s.posterior.thin = 20;
+    s.select.restarts = 10;
+    s.select.samples = 3;
+    s
 }
 
 fn session(seed: u64, settings: Settings, t: usize) -> (Learner, Vec<InteractionRecord>) {
@@ -55,10 +54,8 @@ fn the_same_seed_gives_byte_identical_results() {
 #[test]
 fn results_do_not_depend_on_the_number_of_chain_threads() {
     // Two chains run on two threads here, or one thread on a one-core machine: same particles.
-    let s = Settings {
-        chains: 2,
-        ..small()
-    };
+    let mut s = small();
+    s.posterior.chains = 2;
     let (a, ra) = session(3, s, 10);
     let (b, rb) = session(3, s, 10);
     assert_eq!(without_timing(&ra), without_timing(&rb));
@@ -99,11 +96,9 @@ fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
     // to keep the test fast. Threshold: the paper's Fig. 1.e shows this setting near the optimum
     // after 60 interactions; we ask for 90% of the optimal true utility on average over 4 seeds.
     // A uniformly random policy scores about 30% (checked below), so the bar can fail.
-    let s = Settings {
-        particles: 2000,
-        thin: 50,
-        ..Settings::default()
-    };
+    let mut s = Settings::default();
+    s.posterior.particles = 2000;
+    s.posterior.thin = 50;
     let mut ratio = 0.0;
     let mut first = 0.0;
     let seeds = [11u64, 12, 13, 14];
@@ -124,10 +119,10 @@ fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
     let mut rng = stream(1, &[]);
     let w = g.true_utility();
     let opt = {
-        let pi = ibps::mdp::policy_iteration(&mdp, &w, &s.select().pi()).unwrap();
+        let pi = ibps::mdp::policy_iteration(&mdp, &w, &s.select.pi()).unwrap();
         ibps::sphere::dot(
             &w,
-            &ibps::mdp::expected_features(&mdp, &pi, s.gamma, s.horizon, true),
+            &ibps::mdp::expected_features(&mdp, &pi, s.select.gamma, s.select.horizon, true),
         )
     };
     let random: f64 = (0..20)
@@ -139,7 +134,7 @@ fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
             );
             ibps::sphere::dot(
                 &w,
-                &ibps::mdp::expected_features(&mdp, &p, s.gamma, s.horizon, true),
+                &ibps::mdp::expected_features(&mdp, &p, s.select.gamma, s.select.horizon, true),
             ) / opt
         })
         .sum::<f64>()
@@ -151,16 +146,14 @@ fn learns_a_near_optimal_grid_world_policy_in_60_interactions() {
 fn contradictory_verdicts_under_a_noiseless_agent_are_reported_and_lose_nothing() {
     let g = GridWorld::paper();
     let mdp = g.build().unwrap();
-    let s = Settings {
-        agent_noise: Noise::Noiseless,
-        // `noiseless` has no three-answer form
-        cant_tell: 0.0,
-        particles: 300,
-        thin: 5,
-        restarts: 3,
-        samples: 1,
-        ..Settings::default()
-    };
+    // `noiseless` has no three-answer form
+    let mut s = Settings::DEFAULT;
+    s.agent_noise = Noise::Noiseless;
+    s.posterior.cant_tell = 0.0;
+    s.posterior.particles = 300;
+    s.posterior.thin = 5;
+    s.select.restarts = 3;
+    s.select.samples = 1;
     let mut l = Learner::new(mdp, s, 1).unwrap();
     let mut a = vec![0.0; 25];
     a[12] = 1.0;
@@ -213,14 +206,12 @@ const HOSTILE: [f64; 14] = [
 #[test]
 fn no_posted_feature_vector_makes_the_learner_panic_or_stick() {
     let mdp = GridWorld::paper().build().unwrap();
-    let settings = Settings {
-        particles: 50,
-        thin: 2,
-        restarts: 2,
-        samples: 2,
-        horizon: 10,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 50;
+    settings.posterior.thin = 2;
+    settings.select.restarts = 2;
+    settings.select.samples = 2;
+    settings.select.horizon = 10;
     let fresh = Learner::new(mdp, settings, 1).unwrap();
     let bound = ibps::mdp::MAX_FEATURE;
     for a in HOSTILE {
@@ -247,14 +238,12 @@ fn no_posted_feature_vector_makes_the_learner_panic_or_stick() {
 
 #[test]
 fn rows_count_the_demonstrations_shown_and_files_leave_out_what_is_derived() {
-    let settings = Settings {
-        particles: 200,
-        thin: 5,
-        restarts: 3,
-        samples: 1,
-        horizon: 40,
-        ..Settings::default()
-    };
+    let mut settings = Settings::default();
+    settings.posterior.particles = 200;
+    settings.posterior.thin = 5;
+    settings.select.restarts = 3;
+    settings.select.samples = 1;
+    settings.select.horizon = 40;
     let (mut learner, recs) = session(4, settings, 3);
     // the first demonstration, then one per judgment
     assert_eq!(

@@ -375,12 +375,10 @@ mod tests {
         use crate::teacher::TeacherSpec;
         let r = ReachingRobot::paper();
         let world = r.world(5_000, &mut stream(3, &[role::WORLD])).unwrap();
-        let settings = Settings {
-            particles: 500,
-            restarts: 5,
-            samples: 2,
-            ..Settings::reaching()
-        };
+        let mut settings = Settings::reaching();
+        settings.posterior.particles = 500;
+        settings.select.restarts = 5;
+        settings.select.samples = 2;
         let mut learner = Learner::new(world.model().clone(), settings, 3).unwrap();
         let teacher = TeacherSpec::Noisy {
             noise: Noise::RidgeIntegrated(0.5),

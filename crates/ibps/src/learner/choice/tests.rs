@@ -26,13 +26,11 @@ fn circle_mean(f: impl Fn(&[f64]) -> f64) -> [f64; 2] {
 /// A belief on the circle weighting 40,000 prior particles, never rejuvenated, under the
 /// binary answer model (`cant_tell = 0`), whose "better" has probability `P_A(z)`.
 fn circle_belief(seed: u64) -> Belief {
-    let settings = Settings {
-        agent_noise: Noise::RidgeIntegrated(0.5),
-        particles: 40_000,
-        rejuvenate: false,
-        cant_tell: 0.0,
-        ..Settings::default()
-    };
+    let mut settings = Settings::DEFAULT;
+    settings.agent_noise = Noise::RidgeIntegrated(0.5);
+    settings.posterior.particles = 40_000;
+    settings.posterior.rejuvenate = false;
+    settings.posterior.cant_tell = 0.0;
     Belief::new(2, settings, seed).unwrap()
 }
 
@@ -143,15 +141,14 @@ fn the_tournament_names_the_best_of_a_noiseless_experts() {
 }
 
 fn small() -> Settings {
-    Settings {
-        particles: 400,
-        thin: 5,
-        restarts: 8,
-        samples: 2,
-        horizon: 60,
-        no_dead_ends: true,
-        ..Settings::default()
-    }
+    let mut s = Settings::default();
+    s.posterior.particles = 400;
+    s.posterior.thin = 5;
+    s.select.restarts = 8;
+    s.select.samples = 2;
+    s.select.horizon = 60;
+    s.select.no_dead_ends = true;
+    s
 }
 
 /// A learner on the grid world after a few pairwise interactions.

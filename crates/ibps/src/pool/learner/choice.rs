@@ -143,7 +143,7 @@ impl PoolLearner {
             &self.pool,
             self.posterior(),
             u_best,
-            &self.settings.select(),
+            &self.settings.select,
             &self.dead_ends(),
             k,
             &mut self.step_stream(),
@@ -204,12 +204,11 @@ mod tests {
     }
 
     fn settings() -> Settings {
-        Settings {
-            particles: 500,
-            restarts: 10,
-            no_dead_ends: true,
-            ..Settings::default()
-        }
+        let mut s = Settings::default();
+        s.posterior.particles = 500;
+        s.select.restarts = 10;
+        s.select.no_dead_ends = true;
+        s
     }
 
     #[test]

@@ -218,37 +218,14 @@ mod tests {
         let help = <Cli as clap::CommandFactory>::command()
             .render_long_help()
             .to_string();
-        for (flag, dv, pv) in [
-            (
-                "particles",
-                d.posterior.particles.to_string(),
-                p.posterior.particles.to_string(),
-            ),
-            (
-                "thin",
-                d.posterior.thin.to_string(),
-                p.posterior.thin.to_string(),
-            ),
-            (
-                "restarts",
-                d.select.restarts.to_string(),
-                p.select.restarts.to_string(),
-            ),
-            (
-                "cant-tell",
-                d.posterior.cant_tell.to_string(),
-                p.posterior.cant_tell.to_string(),
-            ),
-            (
-                "no-dead-ends",
-                d.select.no_dead_ends.to_string(),
-                p.select.no_dead_ends.to_string(),
-            ),
-            (
-                "ellipses",
-                d.posterior.ellipses.to_string(),
-                p.posterior.ellipses.to_string(),
-            ),
+        let both = |f: fn(&Settings) -> String| (f(&d), f(&p));
+        for (flag, (dv, pv)) in [
+            ("particles", both(|s| s.posterior.particles.to_string())),
+            ("thin", both(|s| s.posterior.thin.to_string())),
+            ("restarts", both(|s| s.select.restarts.to_string())),
+            ("cant-tell", both(|s| s.posterior.cant_tell.to_string())),
+            ("no-dead-ends", both(|s| s.select.no_dead_ends.to_string())),
+            ("ellipses", both(|s| s.posterior.ellipses.to_string())),
         ] {
             let want = format!("[default: {dv}");
             let at = help

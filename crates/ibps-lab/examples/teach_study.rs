@@ -18,6 +18,11 @@
 //! mixed` runs them all with the current default instead, and `--ellipses-study` compares the
 //! learner's default on the grid with `fitted` and with `mixed` ellipses, session by session.
 //!
+//! With `--page-study`, the sessions are the web page's own (each the page's session with that
+//! seed, its demonstrations drawn as the page draws them) under the page's defaults, which learn
+//! the noise parameter `M`; with 10 `fitted` moves instead of 5 `mixed` ones; and with `M` fixed
+//! at 1/4 (docs/teach.md, "The page's sessions").
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -29,7 +34,7 @@ use anyhow::{Context, Result, bail};
 use ibps::{Ellipses, Settings};
 use ibps_lab::plot::taught_figure;
 use ibps_lab::stats::bootstrap_mean;
-use ibps_lab::teach_study::{Person, StudySetting, run_study, summarize};
+use ibps_lab::teach_study::{Draws, Person, StudySetting, run_study, summarize};
 
 /// The web page's quick preset on the grid world as it was when the study ran: 1,000
 /// particles, 20 restarts, thin 50, the grid's 60-step horizon, 10 sampled trajectories,
@@ -47,6 +52,36 @@ fn quick() -> Settings {
     s.select.gamma = 0.95;
     s.posterior.ellipses = Ellipses::Fitted;
     s
+}
+
+/// What the web page's setup sends when nothing on it is changed (its `settings()`, the Quick
+/// preset's values, a discount of 0.95 and "let the robot learn how reliable I am" ticked),
+/// completed by the server as it completes them.
+fn page_defaults() -> Result<Settings> {
+    let sent = r#"{"agent_noise": "ridge-integrated:learn", "particles": 1000, "restarts": 20,
+        "thin": 50, "horizon": 60, "samples": 10, "gamma": 0.95,
+        "rejuvenation": "resample-move", "no_dead_ends": true, "cant_tell": 0.5}"#;
+    let given: ibps::PartialSettings = serde_json::from_str(sent)?;
+    Ok(*given.complete(true)?)
+}
+
+/// The page study (`--page-study`): the page's own sessions ([`Draws::Page`]: each session is
+/// the page's with that seed) under its defaults, which learn the noise parameter `M` with
+/// resample-move's default 5 moves and `mixed` ellipses; with the 10 `fitted` moves the
+/// rejuvenation study measured as accurate on the joint posterior (docs/reproduction.md); and
+/// with `M` fixed at 1/4 (the box unticked).
+fn page_settings() -> Result<Vec<StudySetting>> {
+    let page = page_defaults()?;
+    let mut fitted = page;
+    fitted.posterior.ellipses = Ellipses::Fitted;
+    fitted.posterior.moves = 10;
+    let mut fixed = page;
+    fixed.posterior.competence_prior = None;
+    Ok(vec![
+        StudySetting::page("the page's defaults (M learnt, 5 mixed moves)", page),
+        StudySetting::page("the page, 10 fitted moves", fitted),
+        StudySetting::page("the page, M = 1/4 fixed", fixed),
+    ])
 }
 
 /// The settings compared.
@@ -103,6 +138,7 @@ fn choice_settings() -> Vec<StudySetting> {
             label: format!("the same, choice of the best of {k} new"),
             settings: base,
             choose: k,
+            draws: Draws::Session,
         });
     }
     out
@@ -197,6 +233,8 @@ struct Args {
     ellipses: Option<Ellipses>,
     /// `--ellipses-study`: the default with `fitted` against `mixed` ellipses.
     ellipses_study: bool,
+    /// `--page-study`: the page's own sessions under its defaults and two variants.
+    page_study: bool,
 }
 
 fn parse() -> Result<Args> {
@@ -209,6 +247,7 @@ fn parse() -> Result<Args> {
         stuck_study: None,
         ellipses: None,
         ellipses_study: false,
+        page_study: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -224,8 +263,9 @@ fn parse() -> Result<Args> {
             "--stuck-study" => a.stuck_study = Some(value()?),
             "--ellipses" => a.ellipses = Some(value()?.parse()?),
             "--ellipses-study" => a.ellipses_study = true,
+            "--page-study" => a.page_study = true,
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study)"
             ),
         }
     }
@@ -237,7 +277,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if let Some(base) = &args.stuck_study {
+    let (mut settings, baseline) = if args.page_study {
+        (page_settings()?, "the page's")
+    } else if let Some(base) = &args.stuck_study {
         (stuck_settings(base)?, "the first row's")
     } else if args.choice {
         (choice_settings(), "pairwise's")

@@ -25,7 +25,7 @@
 
 use anyhow::{Context, Result};
 use ibps::env::GridWorld;
-use ibps::mdp::{Behaviour, Policy, sample_trajectory};
+use ibps::mdp::{Behaviour, Mdp, Policy, sample_trajectory};
 use ibps::rng::{Rng64, derive, role, stream};
 use ibps::{Choice, Expert, Learner, Settings, Shown, Verdict};
 use rand::RngExt;
@@ -234,7 +234,57 @@ pub fn teach(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_choosing(person, goal, settings, 1, seed, max_shown)
+    teach_drawn(person, goal, settings, 1, seed, max_shown, Draws::Session)
+}
+
+/// Where a session's demonstrations take their randomness (the slips of the grid's dynamics and
+/// the uniformly random first behaviour's actions).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Draws {
+    /// One stream for the whole session, `(seed, WORLD)`, drawn in order: the study's.
+    #[default]
+    Session,
+    /// A stream per demonstration, `(seed, WORLD, step)`, `step` the number of demonstrations
+    /// told before it (`(seed, WORLD, step, j)` for the `j`-th of a choice): the web page's
+    /// (`ibps-web`'s `render_next`), so that a session is the page's session with that seed,
+    /// settings and grid.
+    Page,
+}
+
+impl Draws {
+    fn trajectory(
+        &self,
+        session: &mut Rng64,
+        seed: u64,
+        mdp: &Mdp,
+        (behaviour, horizon): (&Behaviour, usize),
+        (step, j): (usize, Option<usize>),
+    ) -> Vec<usize> {
+        match self {
+            Draws::Session => sample_trajectory(mdp, behaviour, horizon, session),
+            Draws::Page => {
+                let mut path = vec![role::WORLD, step as u64];
+                path.extend(j.map(|j| j as u64));
+                sample_trajectory(mdp, behaviour, horizon, &mut stream(seed, &path))
+            }
+        }
+    }
+}
+
+/// [`teach`] as the web page runs it ([`Draws::Page`]): the page's session with this seed, its
+/// settings and the grid world, judged by `person`. The browser test plays the careful person
+/// on the page and asserts this count.
+///
+/// # Errors
+/// As [`teach`].
+pub fn teach_as_the_page(
+    person: Person,
+    goal: (usize, usize),
+    settings: Settings,
+    seed: u64,
+    max_shown: usize,
+) -> Result<Option<usize>> {
+    teach_drawn(person, goal, settings, 1, seed, max_shown, Draws::Page)
 }
 
 /// [`teach`] with the person shown `choose` new demonstrations at once and naming the best of
@@ -253,6 +303,27 @@ pub fn teach_choosing(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
+    teach_drawn(
+        person,
+        goal,
+        settings,
+        choose,
+        seed,
+        max_shown,
+        Draws::Session,
+    )
+}
+
+/// [`teach_choosing`] with the demonstrations drawn as `draws` says.
+fn teach_drawn(
+    person: Person,
+    goal: (usize, usize),
+    settings: Settings,
+    choose: usize,
+    seed: u64,
+    max_shown: usize,
+    draws: Draws,
+) -> Result<Option<usize>> {
     let world = GridWorld {
         goal,
         ..GridWorld::paper()
@@ -262,7 +333,11 @@ pub fn teach_choosing(
     let mut learner = Learner::new(mdp.clone(), settings, seed)?;
     let mut rng = stream(seed, &[role::WORLD]);
     let horizon = settings.select.horizon;
-    let mut best = sample_trajectory(&mdp, &Behaviour::UniformRandom, horizon, &mut rng);
+    let draw = |rng: &mut Rng64, learner: &Learner, behaviour: &Behaviour, j: Option<usize>| {
+        let step = learner.n_demonstrations();
+        draws.trajectory(rng, seed, &mdp, (behaviour, horizon), (step, j))
+    };
+    let mut best = draw(&mut rng, &learner, &Behaviour::UniformRandom, None);
     learner.tell(&learner.features(&best)?, None)?;
     let mut shown = 1;
     loop {
@@ -277,7 +352,8 @@ pub fn teach_choosing(
             let behaviours = learner.ask_set(k)?;
             let states: Vec<Vec<usize>> = behaviours
                 .iter()
-                .map(|b| sample_trajectory(&mdp, b, horizon, &mut rng))
+                .enumerate()
+                .map(|(j, b)| draw(&mut rng, &learner, b, Some(j)))
                 .collect();
             let shown_now: Vec<Shown<'_>> =
                 states.iter().map(|s| Shown { states: s, u: &[] }).collect();
@@ -300,7 +376,7 @@ pub fn teach_choosing(
             continue;
         }
         let behaviour = learner.ask()?;
-        let states = sample_trajectory(&mdp, &behaviour, horizon, &mut rng);
+        let states = draw(&mut rng, &learner, &behaviour, None);
         let verdict = judge.judge(
             Shown {
                 states: &states,
@@ -328,6 +404,8 @@ pub struct StudySetting {
     pub settings: Settings,
     /// New demonstrations shown at once for a choice (1: the pairwise verdict).
     pub choose: usize,
+    /// Where the demonstrations take their randomness.
+    pub draws: Draws,
 }
 
 impl StudySetting {
@@ -337,6 +415,15 @@ impl StudySetting {
             label: label.into(),
             settings,
             choose: 1,
+            draws: Draws::Session,
+        }
+    }
+
+    /// A setting with pairwise verdicts, each session the web page's ([`Draws::Page`]).
+    pub fn page(label: impl Into<String>, settings: Settings) -> StudySetting {
+        StudySetting {
+            draws: Draws::Page,
+            ..StudySetting::pairwise(label, settings)
         }
     }
 }
@@ -389,13 +476,14 @@ pub fn run_study(
         .map(|(s, person, goal, repeat)| {
             let seed = session_seed(master, goal, repeat);
             let setting = &settings[s];
-            let result = teach_choosing(
+            let result = teach_drawn(
                 person,
                 goal,
                 setting.settings,
                 setting.choose,
                 seed,
                 max_shown,
+                setting.draws,
             )
             .with_context(|| format!("goal {goal:?}, seed {seed}"));
             let (shown, error) = match result {

@@ -415,13 +415,22 @@ async fn held_keys_exact_seeds_and_stale_turns_in_chromium() {
 }
 
 /// Follows the robot's best policy from the grid world's start (cell C3) for ten moves.
-const REACHES_GOAL: &str = "const v = S.view, moves = { up: [-1, 0], down: [1, 0], left: [0, -1], right: [0, 1], stay: [0, 0] }; \
+/// Whether the page's answer leads to the goal E1 as the teach study reads it
+/// (`ibps_lab::teach_study::leads_to_goal`): following its arrows' intended moves from the start
+/// C3 reaches E1, and the arrow there keeps the robot in E1.
+const LEADS_TO_GOAL: &str = "const v = S.view, moves = { up: [-1, 0], down: [1, 0], left: [0, -1], right: [0, 1], stay: [0, 0] }; \
+    const go = (s) => { const [dr, dc] = moves[v.action_names[v.belief.best_policy[s]]]; \
+      return Math.min(4, Math.max(0, Math.floor(s / 5) + dr)) * 5 + Math.min(4, Math.max(0, s % 5 + dc)); }; \
     let s = 12; \
-    for (let t = 0; t < 10 && s !== 4; t++) { \
-      const [dr, dc] = moves[v.action_names[v.belief.best_policy[s]]]; \
-      const r = Math.min(4, Math.max(0, Math.floor(s / 5) + dr)), c = Math.min(4, Math.max(0, s % 5 + dc)); \
-      s = r * 5 + c; } \
-    return s === 4;";
+    for (let t = 0; t < 25 && s !== 4; t++) s = go(s); \
+    return s === 4 && go(4) === 4;";
+
+/// The teach study's careful person (`ibps_lab::teach_study`, `Person::Careful`) on the page, goal
+/// E1: the key for the verdict on the demonstration on screen, by the mean over its steps of
+/// `2^-d`, `d` the Manhattan distance to E1; "can't tell" when the two are equal.
+const CAREFUL_KEY: &str = "const u = (xs) => xs.reduce((t, s) => t + Math.pow(0.5, Math.floor(s / 5) + Math.abs(4 - s % 5)), 0) / Math.max(1, xs.length); \
+    const a = u(S.view.next.states), b = u(S.view.best.states); \
+    return Math.abs(a - b) <= 1e-12 ? 'c' : a > b ? 'b' : 'w';";
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
@@ -467,16 +476,17 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
         strength(c.clone()).await < 0.2,
         "a pale heat map before any judgment"
     );
-    // The person prefers the demonstration that does better at reaching the goal
-    // (how close it ends, then how long it stays at the goal).
-    let closeness = "const at = (xs) => xs.filter((s) => s === 4).length; \
-                     const end = (xs) => { const s = xs[xs.length - 1]; return -(Math.floor(s / 5) + Math.abs(4 - s % 5)); }; \
-                     const a = S.view.next.states, b = S.view.best.states; \
-                     return end(a) !== end(b) ? end(a) > end(b) : at(a) > at(b);";
-    let mut taught = None;
-    for k in 1..=40 {
-        let better = js(&c, closeness).await.as_bool().unwrap();
-        let key = if better { "b" } else { "w" };
+    // The study's careful person, from the first screen with the page's defaults: the count
+    // of demonstrations watched (the first included) when the answer first leads to the goal,
+    // 60 at most, as the teach study counts them.
+    const MAX_SHOWN: usize = 60;
+    let mut taught = (js(&c, LEADS_TO_GOAL).await == json!(true)).then_some(1);
+    for k in 1..MAX_SHOWN {
+        if taught.is_some_and(|shown| shown <= k && k > 15) {
+            break;
+        }
+        let key = js(&c, CAREFUL_KEY).await;
+        let key = key.as_str().unwrap();
         js(
             &c,
             &format!("document.dispatchEvent(new KeyboardEvent('keydown', {{ key: '{key}' }}));"),
@@ -492,22 +502,37 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
             )
             .unwrap();
         }
-        if taught.is_none() && js(&c, REACHES_GOAL).await == json!(true) {
-            taught = Some(k);
-            if k >= 15 {
-                break;
-            }
+        if taught.is_none() && js(&c, LEADS_TO_GOAL).await == json!(true) {
+            taught = Some(k + 1);
         }
     }
-    let taught = taught.expect("the robot reaches the goal within 40 judgments");
-    println!("the robot's policy reached the goal after {taught} judgments");
-    // The aim is under 30. With this person (better when the demonstration ends closer, or as
-    // close and stays longer at the goal; never "can't tell"), seed 2 and the quick preset it
-    // took 33 with the paper's chain, 36 with the preset's resample-move, no dead ends and
-    // cant_tell = 0.5 (docs/teach.md) when every ellipse was fitted, and takes 18 with the
-    // default mixed ellipses: one seed, so the bound says the page still teaches within the aim,
-    // not which settings teach faster (the teach study does).
-    assert!(taught <= 30, "{taught} judgments");
+    // The same session headless: the page's settings as the server stored them, its seed, the
+    // study's person and its demonstrations drawn as the page draws them. The page must teach
+    // exactly as the study's code does.
+    let stored = js(&c, "return S.view.settings;").await;
+    let settings: ibps::Settings = serde_json::from_value(stored.clone()).expect("the settings");
+    let study = ibps_lab::teach_study::teach_as_the_page(
+        ibps_lab::teach_study::Person::Careful,
+        (0, 4),
+        settings,
+        2,
+        MAX_SHOWN,
+    )
+    .expect("the study's session runs");
+    println!(
+        "the page taught after {taught:?} demonstrations watched, the study's session after {study:?}"
+    );
+    assert_eq!(
+        taught, study,
+        "the page and the study's session differ ({stored})"
+    );
+    // The issue's aim for the careful person is a median of at most 10 over the study's
+    // sessions (docs/teach.md, "The page's sessions"); this one session must at least be
+    // taught.
+    assert!(
+        taught.is_some(),
+        "the careful person never taught the page in {MAX_SHOWN}"
+    );
     c.close().await.unwrap();
 }
 

@@ -6,12 +6,13 @@ Reads an `ibps sweep` results file (complete runs only; rows of unfinished runs 
 per run: the posterior mean of M after the given interactions, the 90% interval at the last one,
 the number of the expert's mistakes, and whether that interval contains the teacher's M (the setting's `teacher.noise.param`). Then
 the count of runs whose final interval contains it, with its Wilson 95% score interval, and the
-median ratio of the final interval's ends. Python standard library only.
+median ratio of the final interval's ends. Reads `.jsonl.gz` too. Python standard library only.
 
     python3 scripts/competence_runs.py results/competence.jsonl --at 10 --at 30
 """
 
 import argparse
+import gzip
 import json
 import statistics
 import sys
@@ -25,7 +26,8 @@ def main():
     a = p.parse_args()
 
     header, rows, errors = None, defaultdict(dict), defaultdict(int)
-    with open(a.results) as f:
+    opener = gzip.open if a.results.endswith(".gz") else open
+    with opener(a.results, "rt") as f:
         for line in f:
             try:
                 d = json.loads(line)

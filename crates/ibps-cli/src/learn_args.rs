@@ -338,7 +338,15 @@ mod tests {
             ..d
         };
         expected.set_agent_noise("gaussian:learn".parse().expect("noise parses"));
+        // A learnt parameter: the default's ellipses are fitted (`Settings::fit_default_ellipses`).
+        expected.posterior.ellipses = Ellipses::Fitted;
         assert_eq!(s, expected);
+        let given = parse(&["--agent-noise=gaussian:learn", "--ellipses=mixed"]);
+        assert_eq!(
+            given.posterior.ellipses,
+            Ellipses::Mixed,
+            "a given one is kept"
+        );
         let c = parse(&["--cant-tell=0.25"]);
         assert_eq!(c.posterior.cant_tell, 0.25);
     }

@@ -20,7 +20,7 @@
 //!
 //! With `--page-study`, the sessions are the web page's own (each the page's session with that
 //! seed, its demonstrations drawn as the page draws them) under the page's defaults, which learn
-//! the noise parameter `M`; with 10 `fitted` moves instead of 5 `mixed` ones; and with `M` fixed
+//! the noise parameter `M`; with `mixed` ellipses; with 10 moves instead of 5; and with `M` fixed
 //! at 1/4 (docs/teach.md, "The page's sessions").
 //!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
@@ -55,32 +55,41 @@ fn quick() -> Settings {
 }
 
 /// What the web page's setup sends when nothing on it is changed (its `settings()`, the Quick
-/// preset's values, a discount of 0.95 and "let the robot learn how reliable I am" ticked),
-/// completed by the server as it completes them.
-fn page_defaults() -> Result<Settings> {
-    let sent = r#"{"agent_noise": "ridge-integrated:learn", "particles": 1000, "restarts": 20,
-        "thin": 50, "horizon": 60, "samples": 10, "gamma": 0.95,
-        "rejuvenation": "resample-move", "no_dead_ends": true, "cant_tell": 0.5}"#;
-    let given: ibps::PartialSettings = serde_json::from_str(sent)?;
+/// preset's values, a discount of 0.95 and "let the robot learn how reliable I am" ticked), or
+/// with that box unticked (`M = 1/4`, the noise field's value), completed by the server as it
+/// completes them.
+fn page_defaults(learn: bool) -> Result<Settings> {
+    let noise = if learn {
+        r#""ridge-integrated:learn""#
+    } else {
+        r#"{"model": "ridge-integrated", "param": 0.25}"#
+    };
+    let sent = format!(
+        r#"{{"agent_noise": {noise}, "particles": 1000, "restarts": 20, "thin": 50,
+        "horizon": 60, "samples": 10, "gamma": 0.95, "rejuvenation": "resample-move",
+        "no_dead_ends": true, "cant_tell": 0.5}}"#
+    );
+    let given: ibps::PartialSettings = serde_json::from_str(&sent)?;
     Ok(*given.complete(true)?)
 }
 
 /// The page study (`--page-study`): the page's own sessions ([`Draws::Page`]: each session is
-/// the page's with that seed) under its defaults, which learn the noise parameter `M` with
-/// resample-move's default 5 moves and `mixed` ellipses; with the 10 `fitted` moves the
-/// rejuvenation study measured as accurate on the joint posterior (docs/reproduction.md); and
-/// with `M` fixed at 1/4 (the box unticked).
+/// the page's with that seed) under its defaults, which learn the noise parameter `M` (with
+/// resample-move's 5 moves, their ellipses `fitted` as the default is when `M` is learnt); with
+/// 5 `mixed` moves; with 10 `fitted` moves, which the rejuvenation study measured as accurate as
+/// the joint chain on the joint posterior (docs/reproduction.md); and with `M` fixed at 1/4 (the
+/// box unticked, the ellipses then the default `mixed`).
 fn page_settings() -> Result<Vec<StudySetting>> {
-    let page = page_defaults()?;
-    let mut fitted = page;
-    fitted.posterior.ellipses = Ellipses::Fitted;
-    fitted.posterior.moves = 10;
-    let mut fixed = page;
-    fixed.posterior.competence_prior = None;
+    let page = page_defaults(true)?;
+    let mut mixed = page;
+    mixed.posterior.ellipses = Ellipses::Mixed;
+    let mut ten = page;
+    ten.posterior.moves = 10;
     Ok(vec![
-        StudySetting::page("the page's defaults (M learnt, 5 mixed moves)", page),
-        StudySetting::page("the page, 10 fitted moves", fitted),
-        StudySetting::page("the page, M = 1/4 fixed", fixed),
+        StudySetting::page("the page's defaults (M learnt, 5 fitted moves)", page),
+        StudySetting::page("the page, 5 mixed moves", mixed),
+        StudySetting::page("the page, 10 fitted moves", ten),
+        StudySetting::page("the page, M = 1/4 fixed", page_defaults(false)?),
     ])
 }
 

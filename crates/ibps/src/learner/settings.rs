@@ -140,6 +140,21 @@ impl Settings {
         self.select.gamma = Settings::PAPER.select.gamma.max(from_horizon);
     }
 
+    /// Fits the default ellipses of resample-move to the posterior, for front ends to call when
+    /// `ellipses` was not given and the settings start from the default preset: `fitted` when
+    /// the noise parameter is learnt (the joint posterior of `(w, M)`), the preset's `mixed`
+    /// otherwise. On the joint posterior `mixed` was measured less accurate than `fitted` (60
+    /// judgments: squared angle to the truth +2.75 deg² against the joint chain, `fitted` +1.05)
+    /// and its 90% intervals of `M` held the teacher's in fewer runs (105 of 126 against 113);
+    /// the page's sessions, which learn `M`, were not shown to teach slower or faster with either
+    /// (docs/teach.md, "The page's sessions"). With `M` fixed `mixed` is the measured better one
+    /// (docs/reproduction.md).
+    pub fn fit_default_ellipses(&mut self) {
+        if self.posterior.competence_prior.is_some() {
+            self.posterior.ellipses = Ellipses::Fitted;
+        }
+    }
+
     /// The paper's learner settings for the reaching robot (section 3.1): `M_A = 1/2`
     /// (`ridge-integrated`), 50,000 particles, no MCMC, `R = 50` restarts, `gamma = .95`, 80-step
     /// demonstrations; the rest at the defaults (`K_max = 20`, `m = 10`). The paper's human
@@ -370,8 +385,8 @@ impl PartialSettings {
     /// The whole settings: the preset's, with every given field over them, then fitted and
     /// validated. The fitting is the defaults' ([`Settings::fit_default_cant_tell`] when
     /// `cant_tell` is not given, with `teacher_abstains` saying whether the teacher ever says
-    /// "can't tell"; [`Settings::fit_default_gamma`] when `gamma` is not given and the preset is
-    /// not the paper's). The noise parameter is learnt when `competence_prior` is given (a range,
+    /// "can't tell"; [`Settings::fit_default_gamma`] and [`Settings::fit_default_ellipses`] when
+    /// `gamma` or `ellipses` is not given and the preset is not the paper's). The noise parameter is learnt when `competence_prior` is given (a range,
     /// whatever form `agent_noise` takes: a pickled or stored learner writes its learnt model
     /// that way) or when `agent_noise` is `MODEL:learn` (under [`DEFAULT_COMPETENCE_PRIOR`] when
     /// no range is given).
@@ -436,6 +451,9 @@ impl PartialSettings {
         }
         if self.gamma.is_none() && preset != Settings::PAPER {
             s.fit_default_gamma();
+        }
+        if self.ellipses.is_none() && preset != Settings::PAPER {
+            s.fit_default_ellipses();
         }
         s.validated()
     }
@@ -798,6 +816,32 @@ mod tests {
                 .unwrap()
                 .contains("less than 0.01%")
         );
+    }
+
+    #[test]
+    fn a_learnt_competence_fits_the_default_ellipses_to_fitted_unless_given() {
+        let learnt = given(r#"{"agent_noise": "ridge-integrated:learn"}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(learnt.posterior.ellipses, Ellipses::Fitted);
+        let ranged = given(r#"{"competence_prior": [0.1, 1.0]}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(ranged.posterior.ellipses, Ellipses::Fitted);
+        // Fixed: the preset's mixed.
+        assert_eq!(
+            given("{}").complete(true).unwrap().posterior.ellipses,
+            Ellipses::Mixed
+        );
+        // Given, or under the paper's preset: kept.
+        let kept = given(r#"{"agent_noise": "ridge-integrated:learn", "ellipses": "mixed"}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(kept.posterior.ellipses, Ellipses::Mixed);
+        let paper = given(r#"{"preset": "paper", "agent_noise": "ridge-integrated:learn"}"#)
+            .complete(true)
+            .unwrap();
+        assert_eq!(paper.posterior.ellipses, Settings::PAPER.posterior.ellipses);
     }
 
     #[test]

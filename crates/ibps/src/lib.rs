@@ -40,6 +40,7 @@ pub mod expert;
 pub mod learner;
 pub mod mdp;
 pub mod metrics;
+mod named;
 pub mod noise;
 pub mod pool;
 pub mod posterior;

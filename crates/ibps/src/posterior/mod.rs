@@ -67,6 +67,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::named::named;
 use crate::noise::{AnswerModel, Noise};
 use crate::rng::Rng64;
 use crate::sphere;
@@ -149,6 +150,8 @@ pub enum Ellipses {
     Mixed,
 }
 
+named!(Ellipses, "ellipses", [Fitted => "fitted", Mixed => "mixed"]);
+
 impl Ellipses {
     /// `fitted` (the meaning of a file without the field).
     pub fn fitted() -> Self {
@@ -158,38 +161,11 @@ impl Ellipses {
     pub fn is_fitted(&self) -> bool {
         *self == Ellipses::Fitted
     }
-    /// The name used on the command line and in files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Ellipses::Fitted => "fitted",
-            Ellipses::Mixed => "mixed",
-        }
-    }
     /// The chance that a move draws its ellipse from the prior.
     pub(crate) fn prior_share(&self) -> f64 {
         match self {
             Ellipses::Fitted => 0.0,
             Ellipses::Mixed => 0.5,
-        }
-    }
-}
-
-impl std::fmt::Display for Ellipses {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Ellipses {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "fitted" => Ok(Ellipses::Fitted),
-            "mixed" => Ok(Ellipses::Mixed),
-            other => Err(Error::Config {
-                name: "ellipses",
-                message: format!("unknown ellipses `{other}`; expected fitted or mixed"),
-            }),
         }
     }
 }
@@ -231,34 +207,9 @@ impl Rejuvenation {
     pub fn is_paper(&self) -> bool {
         *self == Rejuvenation::Paper
     }
-    /// The name used on the command line and in files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Rejuvenation::Paper => "paper",
-            Rejuvenation::ResampleMove => "resample-move",
-        }
-    }
 }
 
-impl std::fmt::Display for Rejuvenation {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Rejuvenation {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "paper" => Ok(Rejuvenation::Paper),
-            "resample-move" => Ok(Rejuvenation::ResampleMove),
-            other => Err(Error::Config {
-                name: "rejuvenation",
-                message: format!("unknown rejuvenation `{other}`; expected paper or resample-move"),
-            }),
-        }
-    }
-}
+named!(Rejuvenation, "rejuvenation", [Paper => "paper", ResampleMove => "resample-move"]);
 
 /// The radius of the Metropolis proposal of `mcmc` and `joint`. A results header without the
 /// field means `paper`.
@@ -280,34 +231,9 @@ impl Proposal {
     pub fn is_paper(&self) -> bool {
         *self == Proposal::Paper
     }
-    /// The name used on the command line and in files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Proposal::Paper => "paper",
-            Proposal::Adaptive => "adaptive",
-        }
-    }
 }
 
-impl std::fmt::Display for Proposal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Proposal {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "paper" => Ok(Proposal::Paper),
-            "adaptive" => Ok(Proposal::Adaptive),
-            other => Err(Error::Config {
-                name: "proposal",
-                message: format!("unknown proposal `{other}`; expected paper or adaptive"),
-            }),
-        }
-    }
-}
+named!(Proposal, "proposal", [Paper => "paper", Adaptive => "adaptive"]);
 
 /// How the posterior is computed. Every choice samples the same posterior; they differ in speed
 /// and in their random streams, so a study's results are reproduced only with the sampler that
@@ -332,34 +258,9 @@ impl Sampler {
     pub fn is_scalar(&self) -> bool {
         *self == Sampler::Scalar
     }
-    /// The name used on the command line and in files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Sampler::Scalar => "scalar",
-            Sampler::Lanes => "lanes",
-        }
-    }
 }
 
-impl std::fmt::Display for Sampler {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Sampler {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "scalar" => Ok(Sampler::Scalar),
-            "lanes" => Ok(Sampler::Lanes),
-            other => Err(Error::Config {
-                name: "sampler",
-                message: format!("unknown sampler `{other}`; expected scalar or lanes"),
-            }),
-        }
-    }
-}
+named!(Sampler, "sampler", [Scalar => "scalar", Lanes => "lanes"]);
 
 impl Default for PosteriorConfig {
     fn default() -> Self {

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::criteria::Criterion;
-use crate::error::{Error, Result};
+use crate::named::named;
 
 /// How the learner chooses the next policy to demonstrate.
 ///
@@ -32,31 +32,17 @@ pub enum Strategy {
     Random,
 }
 
+named!(Strategy, "strategy", [
+    Eus => "eus",
+    EusN => "eus-n",
+    MutualInformation => "mutual-information",
+    VolumeRemoval => "volume-removal",
+    Thompson => "thompson",
+    EuOptimal => "eu-optimal",
+    Random => "random",
+]);
+
 impl Strategy {
-    /// Every strategy, the paper's first.
-    pub const ALL: [Strategy; 7] = [
-        Strategy::Eus,
-        Strategy::EusN,
-        Strategy::MutualInformation,
-        Strategy::VolumeRemoval,
-        Strategy::Thompson,
-        Strategy::EuOptimal,
-        Strategy::Random,
-    ];
-
-    /// The kebab-case name used in files and on the command line.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Strategy::Eus => "eus",
-            Strategy::EusN => "eus-n",
-            Strategy::MutualInformation => "mutual-information",
-            Strategy::VolumeRemoval => "volume-removal",
-            Strategy::Thompson => "thompson",
-            Strategy::EuOptimal => "eu-optimal",
-            Strategy::Random => "random",
-        }
-    }
-
     /// The criterion that scores query iteration's candidates, for the strategies that use them.
     pub fn criterion(&self) -> Option<Criterion> {
         match self {
@@ -66,27 +52,5 @@ impl Strategy {
             Strategy::VolumeRemoval => Some(Criterion::VolumeRemoval),
             Strategy::Thompson | Strategy::EuOptimal | Strategy::Random => None,
         }
-    }
-}
-
-impl std::fmt::Display for Strategy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Strategy {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Strategy::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| Error::Config {
-                name: "strategy",
-                message: format!(
-                    "unknown strategy `{s}`; expected one of {}",
-                    Strategy::ALL.map(|k| k.name()).join(", ")
-                ),
-            })
     }
 }

@@ -71,7 +71,7 @@ pub struct LearnArgs {
     /// Where resample-move's ellipses come from: mixed (each move from the prior or from the
     /// Gaussian fitted to the particles, half and half) or fitted (every move from the fitted
     /// Gaussian, as before the choice existed; docs/algorithm.md §3).
-    /// [default: mixed; --preset paper: fitted]
+    /// [default: mixed; with MODEL:learn or --preset paper: fitted]
     #[arg(long)]
     pub ellipses: Option<Ellipses>,
     /// Never rejuvenate (importance sampling only).

@@ -8,7 +8,7 @@
 /// another name is an [`Error::Config`](crate::Error::Config) that names the setting and lists
 /// the choices):
 ///
-/// ```ignore
+/// ```text
 /// named!(Ellipses, "ellipses", [Fitted => "fitted", Mixed => "mixed"]);
 /// ```
 ///

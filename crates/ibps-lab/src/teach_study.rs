@@ -26,7 +26,7 @@
 use anyhow::{Context, Result};
 use ibps::env::GridWorld;
 use ibps::mdp::{Behaviour, Mdp, Policy, sample_trajectory};
-use ibps::rng::{Rng64, derive, role, stream};
+use ibps::rng::{Rng64, demonstration, derive, role, stream};
 use ibps::{Choice, Expert, Learner, Settings, Shown, Verdict};
 use rand::RngExt;
 use rayon::prelude::*;
@@ -244,10 +244,8 @@ pub enum Draws {
     /// One stream for the whole session, `(seed, WORLD)`, drawn in order: the study's.
     #[default]
     Session,
-    /// A stream per demonstration, `(seed, WORLD, step)`, `step` the number of demonstrations
-    /// told before it (`(seed, WORLD, step, j)` for the `j`-th of a choice): the web page's
-    /// (`ibps-web`'s `render_next`), so that a session is the page's session with that seed,
-    /// settings and grid.
+    /// A stream per demonstration, [`ibps::rng::demonstration`], as the web page renders them,
+    /// so that a session is the page's session with that seed, settings and grid.
     Page,
 }
 
@@ -263,9 +261,7 @@ impl Draws {
         match self {
             Draws::Session => sample_trajectory(mdp, behaviour, horizon, session),
             Draws::Page => {
-                let mut path = vec![role::WORLD, step as u64];
-                path.extend(j.map(|j| j as u64));
-                sample_trajectory(mdp, behaviour, horizon, &mut stream(seed, &path))
+                sample_trajectory(mdp, behaviour, horizon, &mut demonstration(seed, step, j))
             }
         }
     }

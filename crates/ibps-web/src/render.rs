@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use ibps::rng::{role, stream};
+use ibps::rng::demonstration;
 use ibps::{Behaviour, Learner, World};
 use serde::Serialize;
 
@@ -39,7 +39,7 @@ pub fn render_next(learner: &Learner, seed: u64, world: &World) -> AppResult<Nex
     let clock = Instant::now();
     let behaviour = learner.ask().map_err(AppError::internal)?;
     let select_ms = clock.elapsed().as_secs_f64() * 1e3;
-    let mut rng = stream(seed, &[role::WORLD, step as u64]);
+    let mut rng = demonstration(seed, step, None);
     let horizon = learner.settings().select.horizon;
     let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
     let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
@@ -104,7 +104,7 @@ pub fn render_set(learner: &Learner, seed: u64, world: &World, k: usize) -> AppR
         .into_iter()
         .enumerate()
         .map(|(j, behaviour)| {
-            let mut rng = stream(seed, &[role::WORLD, step as u64, j as u64]);
+            let mut rng = demonstration(seed, step, Some(j));
             let (states, poses) = world.demonstrate_with_poses(&behaviour, horizon, &mut rng);
             let frames = world.robot().zip(poses).map(|(r, p)| frames(r, &p));
             let features = learner.features(&states).map_err(AppError::internal)?;

@@ -29,6 +29,17 @@ pub fn stream(seed: u64, path: &[u64]) -> Rng64 {
     Rng64::seed_from_u64(derive(seed, path))
 }
 
+/// The stream demonstration `step` (the number of demonstrations told before it) draws its
+/// randomness from, `(seed, WORLD, step)`, or `(seed, WORLD, step, j)` for the `j`-th of a set
+/// shown together: how the web app renders a session's demonstrations, and how the teach study
+/// replays the page's sessions, so that the two draw the same.
+pub fn demonstration(seed: u64, step: usize, j: Option<usize>) -> Rng64 {
+    match j {
+        None => stream(seed, &[role::WORLD, step as u64]),
+        Some(j) => stream(seed, &[role::WORLD, step as u64, j as u64]),
+    }
+}
+
 /// Labels of the random streams a session uses.
 pub mod role {
     /// The learner's choice of the next policy (one stream per interaction).

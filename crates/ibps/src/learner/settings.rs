@@ -145,7 +145,8 @@ impl Settings {
     /// the noise parameter is learnt (the joint posterior of `(w, M)`), the preset's `mixed`
     /// otherwise. On the joint posterior `mixed` was measured less accurate than `fitted` (60
     /// judgments: squared angle to the truth +2.75 deg² against the joint chain, `fitted` +1.05)
-    /// and its 90% intervals of `M` held the teacher's in fewer runs (105 of 126 against 113);
+    /// and its 90% intervals of `M` held the teacher's in fewer runs over two seeds (213 of 252
+    /// against 224, not shown to differ);
     /// the page's sessions, which learn `M`, were not shown to teach slower or faster with either
     /// (docs/teach.md, "The page's sessions"). With `M` fixed `mixed` is the measured better one
     /// (docs/reproduction.md).

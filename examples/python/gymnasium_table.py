@@ -1,7 +1,8 @@
 """How many answers a sparse-reward teacher needs on gymnasium's tabular tasks, with the defaults.
 
 For each task (FrozenLake 4x4 and 8x8, slippery; CliffWalking; Taxi) and seed, a learner plans in
-the task's own model (``ibps.Mdp.from_gymnasium``); each demonstration is played in gymnasium
+the task's own model (``ibps.Mdp.from_gymnasium``, one-hot features; ``taxi-features`` is Taxi with
+five features that describe the task, ``taxi_features`` below); each demonstration is played in gymnasium
 itself for the task's time limit, and the teacher judges it by gymnasium's own reward: "better"
 when its return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
 (two failed FrozenLake episodes, say). After each answer the learner's answer (``best_policy``) is
@@ -33,7 +34,33 @@ TASKS = {
     "frozenlake8": (["FrozenLake-v1"], {"map_name": "8x8", "is_slippery": True}),
     "cliffwalking": (["CliffWalking-v1", "CliffWalking-v0"], {}),
     "taxi": (["Taxi-v4", "Taxi-v3"], {}),
+    "taxi-features": (["Taxi-v4", "Taxi-v3"], {}),
+    "frozenlake8-features": (["FrozenLake-v1"], {"map_name": "8x8", "is_slippery": True}),
 }
+def taxi_features(env):
+    """Five features that describe the Taxi task (the same as ``ibps mdp taxi``'s), from the
+    state's (row, col, passenger, destination), passenger 4 riding in the taxi: delivered,
+    in the taxi, waiting where the taxi is, in the taxi at the destination, waiting."""
+    landmarks = [tuple(loc) for loc in env.unwrapped.locs]  # R, G, Y, B as (row, col)
+    rows = []
+    for s in range(env.unwrapped.observation_space.n):
+        r, c, p, d = env.unwrapped.decode(s)
+        delivered, in_taxi = p == d, p == 4
+        waiting = p < 4 and not delivered
+        rows.append([delivered, in_taxi, waiting and landmarks[p] == (r, c),
+                     in_taxi and landmarks[d] == (r, c), waiting])
+    return np.array(rows, dtype=float)
+
+
+def map_features(env):
+    """One feature per letter of FrozenLake's map (S start, F frozen, H hole, G goal): which
+    kind of cell the state is."""
+    letters = [c.decode() for row in env.unwrapped.desc for c in row]
+    return np.array([[float(x == k) for k in "SFHG"] for x in letters])
+
+
+# Tasks whose learner plans with features that describe the task (the rest are one-hot).
+FEATURES = {"taxi-features": taxi_features, "frozenlake8-features": map_features}
 # CliffWalking has no time limit of its own.
 DEFAULT_HORIZON = 100
 
@@ -95,7 +122,8 @@ def success_rate(env, behaviour, horizon, episodes):
 def teach(task, seed, answers, settings, episodes):
     env = make(task)
     horizon = horizon_of(env)
-    mdp = ibps.Mdp.from_gymnasium(env)
+    features = FEATURES.get(task)
+    mdp = ibps.Mdp.from_gymnasium(env, features=None if features is None else features(env))
     s_opt = success_rate(env, optimal_policy(env, horizon), horizon, episodes)
     learner = ibps.Learner(mdp, seed=seed, **{"horizon": horizon, **settings})
     rng = np.random.default_rng(seed)

@@ -9,7 +9,8 @@ toy-text environments FrozenLake, CliffWalking and Taxi have) and ``initial_stat
   leads back to it with probability 1), whatever ``P`` says about leaving it.
 - Repeated successors of one ``(state, action)`` are merged (their probabilities add up, in the
   order they appear).
-- Features are one-hot (one per state); rewards are not used (the utility is the teacher's).
+- Features are one-hot (one per state); ``Mdp.from_gymnasium(env, features=...)`` replaces them
+  after the conversion. Rewards are not used (the utility is the teacher's).
 - Grid environments (FrozenLake, CliffWalking) get a layout and state names ``"(row, col) X"``
   with X the map's letter; the toy-text environments get their action names.
 """

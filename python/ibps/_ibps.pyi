@@ -69,9 +69,10 @@ class Mdp:
     ) -> Mdp:
         """A grid world (the paper's 5 x 5 by default): up, down, left, right, stay."""
     @staticmethod
-    def from_gymnasium(env: Any) -> Mdp:
+    def from_gymnasium(env: Any, features: Optional[npt.ArrayLike] = None) -> Mdp:
         """Converts a gymnasium environment exposing ``env.unwrapped.P`` (FrozenLake,
-        CliffWalking, Taxi): terminal states absorbing, repeated successors merged."""
+        CliffWalking, Taxi): terminal states absorbing, repeated successors merged;
+        ``features`` (shape (S, D); None: one-hot) as in ``from_arrays``."""
     def to_json(self) -> str:
         """The model as an ``ibps-mdp/1`` JSON document."""
     def to_dict(self) -> dict[str, Any]:

@@ -107,3 +107,28 @@ def test_a_frozenlake_model_saves_and_loads(tmp_path):
     mdp.save(path)
     assert ibps.Mdp.load(path) == mdp
     assert ibps.Mdp.load(str(path)) == mdp
+
+
+def test_features_given_replace_the_one_hot_ones():
+    env = gym.make("FrozenLake-v1", map_name="4x4", is_slippery=True)
+    one_hot = ibps.Mdp.from_gymnasium(env)
+    # two features: the row and the column of the cell, scaled to [0, 1]
+    phi = np.array([[r / 3.0, c / 3.0] for r in range(4) for c in range(4)])
+    mdp = ibps.Mdp.from_gymnasium(env, features=phi)
+    assert (mdp.dim, one_hot.dim) == (2, 16)
+    np.testing.assert_array_equal(mdp.features, phi)
+    for s in range(mdp.num_states):
+        for act in range(mdp.num_actions):
+            np.testing.assert_array_equal(mdp.transitions(s, act)[0], one_hot.transitions(s, act)[0])
+            np.testing.assert_array_equal(mdp.transitions(s, act)[1], one_hot.transitions(s, act)[1])
+    assert mdp.start == one_hot.start and mdp.state_names == one_hot.state_names
+
+
+def test_features_of_the_wrong_shape_or_not_finite_are_value_errors():
+    env = gym.make("FrozenLake-v1", map_name="4x4")
+    with pytest.raises(ValueError, match="features has 15 rows, but env.unwrapped.P has 16 states"):
+        ibps.Mdp.from_gymnasium(env, features=np.ones((15, 2)))
+    bad = np.ones((16, 2))
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="features"):
+        ibps.Mdp.from_gymnasium(env, features=bad)

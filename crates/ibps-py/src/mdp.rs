@@ -41,6 +41,30 @@ impl Mdp {
     }
 }
 
+/// `mdp` with the feature table `features` (shape (S, D)), checked against the model's S states
+/// (`states_from` names where they came from in the error).
+fn with_feature_array(
+    mdp: ibps::Mdp,
+    features: &Bound<'_, PyAny>,
+    states_from: &str,
+) -> PyResult<ibps::Mdp> {
+    let s = mdp.n_states();
+    let (phi, fshape) = float_array("features", features, 2)?;
+    if fshape[0] != s {
+        return Err(value_error(format!(
+            "features has {} rows, but {states_from} has {s} states",
+            fshape[0]
+        )));
+    }
+    let d = fshape[1];
+    let table: Vec<Vec<f64>> = if d == 0 {
+        vec![Vec::new(); s]
+    } else {
+        phi.chunks(d).map(<[f64]>::to_vec).collect()
+    };
+    mdp.with_features(&table).map_err(core_error)
+}
+
 /// Checks a utility's size against the horizon: the values Policy Iteration computes reach
 /// `max |r(s)|` times the horizon (or `1 / (1 - gamma)`), which must stay a finite number.
 fn check_reward_scale(reward: &[f64], gamma: f64, horizon: usize) -> PyResult<()> {
@@ -167,17 +191,7 @@ impl Mdp {
         };
         let mut mdp = ibps::Mdp::new(s, a, &rows, &start).map_err(core_error)?;
         if let Some(f) = features {
-            let (phi, fshape) = float_array("features", f, 2)?;
-            if fshape[0] != s {
-                return Err(value_error(format!(
-                    "features has {} rows, but transitions has {s} states",
-                    fshape[0]
-                )));
-            }
-            let d = fshape[1];
-            let table: Vec<Vec<f64>> = phi.chunks(d.max(1)).map(<[f64]>::to_vec).collect();
-            let table = if d == 0 { vec![Vec::new(); s] } else { table };
-            mdp = mdp.with_features(&table).map_err(core_error)?;
+            mdp = with_feature_array(mdp, f, "transitions")?;
         }
         if state_names.is_some() || action_names.is_some() {
             mdp = mdp
@@ -215,14 +229,29 @@ impl Mdp {
     /// toy-text ones do: FrozenLake, CliffWalking, Taxi). States reached by a terminating
     /// transition become absorbing, repeated successors are merged, the start distribution is the
     /// environment's `initial_state_distrib`; features are one-hot.
+    ///
+    /// `features` (shape (S, D), as in `from_arrays`) replaces the one-hot features: features
+    /// that describe the task let a learner generalise across states (Taxi's 500 states, say).
     #[staticmethod]
-    fn from_gymnasium(py: Python<'_>, env: &Bound<'_, PyAny>) -> PyResult<Mdp> {
+    #[pyo3(signature = (env, features = None))]
+    fn from_gymnasium(
+        py: Python<'_>,
+        env: &Bound<'_, PyAny>,
+        features: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Mdp> {
         let text: String = py
             .import("ibps._gymnasium")?
             .getattr("mdp_document")?
             .call1((env,))?
             .extract()?;
-        Self::from_json(&text)
+        let mdp = Self::from_json(&text)?;
+        match features {
+            None => Ok(mdp),
+            Some(f) => {
+                let inner = Arc::unwrap_or_clone(mdp.inner);
+                Ok(Mdp::new(with_feature_array(inner, f, "env.unwrapped.P")?))
+            }
+        }
     }
 
     /// The model as an `ibps-mdp/1` JSON document.

@@ -23,34 +23,32 @@ pub fn above(
     p: impl Fn(usize) -> f64,
     ln_p: impl Fn(usize) -> f64,
 ) -> Option<f64> {
-    let mut fail = None;
+    let dismissed = |order: &mut [usize], k: usize| {
+        if k > 0 {
+            order.swap(k, k - 1);
+        }
+        None
+    };
     let total = if level > LN_FLOOR {
         let bound = level.exp();
         let mut prod = 1.0;
         for (k, &j) in order.iter().enumerate() {
             prod *= p(j);
             if prod < bound {
-                fail = Some(k);
-                break;
+                return dismissed(order, k);
             }
         }
+        // the one logarithm, for a proposal that is kept (or all but kept)
         prod.ln()
     } else {
         let mut total = 0.0;
         for (k, &j) in order.iter().enumerate() {
             total += ln_p(j);
             if total < level {
-                fail = Some(k);
-                break;
+                return dismissed(order, k);
             }
         }
         total
     };
-    if let Some(k) = fail {
-        if k > 0 {
-            order.swap(k, k - 1);
-        }
-        return None;
-    }
     (total >= level).then_some(total)
 }

@@ -2,13 +2,15 @@
 
 For each task (FrozenLake 4x4 and 8x8, slippery; CliffWalking; Taxi) and seed, a learner plans in
 the task's own model (``ibps.Mdp.from_gymnasium``, one-hot features; ``taxi-features`` is Taxi with
-five features that describe the task, ``taxi_features`` below); each demonstration is played in gymnasium
-itself for the task's time limit, and the teacher judges it by gymnasium's own reward: "better"
-when its return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
+five features that describe the task, ``taxi_features`` below, and ``frozenlake8-features``
+FrozenLake 8x8 with one feature per map letter); each demonstration is played in gymnasium itself
+for the task's time limit, and the teacher judges it by gymnasium's own reward: "better" when its
+return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
 (two failed FrozenLake episodes, say). After each answer the learner's answer (``best_policy``) is
 played in gymnasium episodes; the task is **solved** at the first answer whose success rate (the
 episode ends at the goal: FrozenLake's G, CliffWalking's corner, Taxi's drop-off) is at least 0.9
-of the optimal policy's (value iteration on the task's own rewards, ``env.unwrapped.P``), both
+of the best policy's (the one most likely to succeed within the episode's steps, by backward
+induction on the task's own model ``env.unwrapped.P``: ``most_likely_to_succeed`` below), both
 estimated on the same episode seeds. Run from the repository's root after
 ``pip install ./python gymnasium matplotlib``:
 
@@ -86,6 +88,8 @@ def play(env, behaviour, horizon, seed):
     while len(states) < horizon:
         if isinstance(behaviour, str):
             action = int(rng.integers(env.action_space.n))
+        elif np.ndim(behaviour) == 2:  # one policy per step
+            action = int(behaviour[len(states) - 1][state])
         else:
             action = int(behaviour[state])
         state, reward, terminated, truncated, _ = env.step(action)
@@ -99,20 +103,28 @@ def play(env, behaviour, horizon, seed):
     return np.array(states), ret, success
 
 
-def optimal_policy(env, horizon):
-    """Value iteration on the task's own rewards (``env.unwrapped.P``), discount 1 - 1/(4H)."""
+def most_likely_to_succeed(env, steps):
+    """The policy most likely to succeed within ``steps`` actions (backward induction on the
+    task's own model, ``env.unwrapped.P``): one action per state for each step, row t for the
+    t-th action, since the best action can change with the steps left. No policy, and so none
+    the learner can give, succeeds more often within the episode's steps."""
     P = env.unwrapped.P
     n_s, n_a = len(P), len(P[0])
-    gamma = 1.0 - 1.0 / (4 * horizon)
-    v = np.zeros(n_s)
-    for _ in range(20 * horizon):
-        q = np.array([[sum(p * (r + (0.0 if done else gamma * v[t])) for p, t, r, done in P[s][a])
-                       for a in range(n_a)] for s in range(n_s)])
-        new = q.max(axis=1)
-        if np.max(np.abs(new - v)) < 1e-10:
-            break
-        v = new
-    return q.argmax(axis=1)
+    cliff = env.spec.id.startswith("CliffWalking")
+    win, move = np.zeros((n_s, n_a)), np.zeros((n_s, n_a, n_s))
+    for s in range(n_s):
+        for a in range(n_a):
+            for p, t, r, done in P[s][a]:
+                if done:
+                    win[s, a] += p if (r > 0 or cliff) else 0.0
+                else:
+                    move[s, a, t] += p
+    v, rows = np.zeros(n_s), []
+    for _ in range(steps):
+        q = win + move @ v
+        rows.append(q.argmax(axis=1))
+        v = q.max(axis=1)
+    return np.array(rows[::-1])
 
 
 def success_rate(env, behaviour, horizon, episodes):
@@ -124,7 +136,7 @@ def teach(task, seed, answers, settings, episodes):
     horizon = horizon_of(env)
     features = FEATURES.get(task)
     mdp = ibps.Mdp.from_gymnasium(env, features=None if features is None else features(env))
-    s_opt = success_rate(env, optimal_policy(env, horizon), horizon, episodes)
+    s_opt = success_rate(env, most_likely_to_succeed(env, horizon - 1), horizon, episodes)
     learner = ibps.Learner(mdp, seed=seed, **{"horizon": horizon, **settings})
     rng = np.random.default_rng(seed)
     states, best_return, _ = play(env, learner.ask(), horizon, rng.integers(2**31))
@@ -167,7 +179,7 @@ def main():
     print(f"settings over the defaults: {settings or 'none'}; {args.answers} answers, "
           f"{args.seeds} seeds, answers scored over {args.episodes} episodes")
     print("| task | D | solved within the answers | answers to solve: median (min to max) | "
-          "final success / optimal's: median | optimal success | ask: median s |")
+          "final success / best's: median | best success | ask: median s |")
     print("|---|---|---|---|---|---|---|")
     curves = {}
     for task in args.tasks.split(","):

@@ -67,9 +67,10 @@ impl<'a> Scorer<'a> {
 
     /// `<w_i, u>` for the live particles.
     pub fn utilities(&self, u: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; self.n_alive];
+        let mut out = Vec::with_capacity(self.n_alive);
         simd::dispatch(Axpys {
             out: &mut out,
+            n: self.n_alive,
             u,
             columns: &self.columns,
         });
@@ -196,26 +197,40 @@ impl<'a> Scorer<'a> {
     }
 }
 
-/// `out += u_j column_j` for every `u_j != 0`, compiled for the widest instruction set there is
-/// ([`simd::dispatch`]); each element's sum in the same order, so the same bits everywhere.
+/// `out = 0 + sum_j u_j column_j` over the `u_j != 0`, compiled for the widest instruction set
+/// there is ([`simd::dispatch`]); each element's sum in the same order (`0.0 + u_j x` first, then
+/// `+= u_j x` in `j` order), so the same bits everywhere. The particles go in blocks of
+/// [`AXPY_BLOCK`], each block's sums kept in the first-level cache while every column passes
+/// over it, and `out` is written as it grows, never zeroed first.
 struct Axpys<'a> {
-    out: &'a mut [f64],
+    out: &'a mut Vec<f64>,
+    n: usize,
     u: &'a [f64],
     columns: &'a [f64],
 }
+
+/// Particles per block of [`Axpys`]: 4 KiB of sums.
+const AXPY_BLOCK: usize = 512;
 
 impl Job for Axpys<'_> {
     type Output = ();
     #[inline(always)]
     fn run<B: Backend>(self, _be: B) {
-        let n = self.out.len();
-        for (j, &uj) in self.u.iter().enumerate() {
-            if uj != 0.0 {
-                let col = &self.columns[j * n..(j + 1) * n];
-                self.out
-                    .iter_mut()
-                    .zip(col)
-                    .for_each(|(o, &x)| *o += uj * x);
+        let n = self.n;
+        for start in (0..n).step_by(AXPY_BLOCK) {
+            let end = (start + AXPY_BLOCK).min(n);
+            let mut nonzero = self.u.iter().enumerate().filter(|&(_, &uj)| uj != 0.0);
+            match nonzero.next() {
+                None => self.out.resize(end, 0.0),
+                Some((j, &uj)) => {
+                    let col = &self.columns[j * n + start..j * n + end];
+                    self.out.extend(col.iter().map(|&x| 0.0 + uj * x));
+                }
+            }
+            let block = &mut self.out[start..end];
+            for (j, &uj) in nonzero {
+                let col = &self.columns[j * n + start..j * n + end];
+                block.iter_mut().zip(col).for_each(|(o, &x)| *o += uj * x);
             }
         }
     }

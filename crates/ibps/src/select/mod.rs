@@ -14,6 +14,8 @@
 //! Everything `w_{k+1}` and `pi_{k+1}` depend on is a function of `pi_k`, so the work for a policy
 //! is cached across restarts: restarts that meet a policy already seen cost nothing more.
 
+use std::collections::HashMap;
+
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -259,8 +261,9 @@ pub fn select_avoiding<R: Rng + ?Sized>(
         });
     }
     if opts.samples > 0 {
+        let mut memo = Scored::new();
         for c in &mut sel.candidates[from..] {
-            c.score = sampled_score(mdp, &scorer, criterion, &c.policy, opts, rng)?;
+            c.score = sampled_score(mdp, &scorer, criterion, &c.policy, opts, &mut memo, rng)?;
         }
     }
     if pick(&mut sel, from) {
@@ -333,6 +336,7 @@ pub fn add_feature_candidates<R: Rng + ?Sized>(
     let margin = 0.1 * (hi - lo) + 1e-3;
     let criterion = strategy.criterion().unwrap_or(Criterion::EusNl);
     let scorer = Scorer::new(post, u_best);
+    let mut memo = Scored::new();
     // a choice to be avoided (every policy tried was) yields to any new one that is not
     let mut top = if avoided(
         &expected_features(mdp, &sel.policy, opts.gamma, opts.horizon, opts.normalize),
@@ -356,7 +360,7 @@ pub fn add_feature_candidates<R: Rng + ?Sized>(
         }
         let eus_nl = scorer.eus_nl(&u_bar);
         let score = if opts.samples > 0 {
-            sampled_score(mdp, &scorer, criterion, &policy, opts, rng)?
+            sampled_score(mdp, &scorer, criterion, &policy, opts, &mut memo, rng)?
         } else {
             scorer.score(criterion, &u_bar)
         };
@@ -376,13 +380,22 @@ pub fn add_feature_candidates<R: Rng + ?Sized>(
     Ok(())
 }
 
-/// The mean of `criterion` over `opts.samples` trajectories of `policy` in the model.
+/// Scores of sampled trajectories within one selection step (one scorer, one criterion), by the
+/// bits of their feature vectors: a policy's sampled runs, and different policies' runs, often
+/// have the same features (about a fifth of them at paper scale on the grid world), and the
+/// score of a feature vector is a function of it alone.
+type Scored = HashMap<Vec<u64>, f64>;
+
+/// The mean of `criterion` over `opts.samples` trajectories of `policy` in the model; the
+/// trajectories are drawn whether or not their scores are in `memo`, so the random stream is
+/// the same either way.
 fn sampled_score<R: Rng + ?Sized>(
     mdp: &Mdp,
     scorer: &Scorer<'_>,
     criterion: Criterion,
     policy: &Policy,
     opts: &SelectOptions,
+    memo: &mut Scored,
     rng: &mut R,
 ) -> Result<f64> {
     let behaviour = Behaviour::Policy(policy.clone());
@@ -390,7 +403,10 @@ fn sampled_score<R: Rng + ?Sized>(
     for _ in 0..opts.samples {
         let states = sample_trajectory(mdp, &behaviour, opts.horizon, rng);
         let u = mdp.trajectory_features(&states, opts.gamma, opts.normalize)?;
-        total += scorer.score(criterion, &u);
+        let key = u.iter().map(|x| x.to_bits()).collect();
+        total += *memo
+            .entry(key)
+            .or_insert_with(|| scorer.score(criterion, &u));
     }
     Ok(total / opts.samples as f64)
 }
@@ -520,8 +536,17 @@ pub fn select_scored<R: Rng + ?Sized>(
     }
     // Final choice: the best empirical average criterion over m sampled trajectories.
     if opts.samples > 0 {
+        let mut memo = Scored::new();
         for c in &mut candidates {
-            c.score = sampled_score(mdp, &cache.scorer, criterion, &c.policy, opts, rng)?;
+            c.score = sampled_score(
+                mdp,
+                &cache.scorer,
+                criterion,
+                &c.policy,
+                opts,
+                &mut memo,
+                rng,
+            )?;
         }
     }
     let best = candidates

@@ -268,3 +268,44 @@ impl Job for Winners<'_> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::noise::Noise;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// The blocked `utilities` against the plain sum in the same order, over more particles than
+    /// one block and a count that does not divide into blocks, with a zero and an all-zero `u`.
+    #[test]
+    fn utilities_in_blocks_equal_the_plain_sums_bit_for_bit() {
+        let (n, dim) = (2 * AXPY_BLOCK + 276, 4);
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut points = Vec::with_capacity(n * dim);
+        for _ in 0..n {
+            let g: Vec<f64> = (0..dim).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let r = crate::sphere::norm(&g);
+            points.extend(g.iter().map(|x| x / r));
+        }
+        let post = Posterior::from_points(
+            dim,
+            points.clone(),
+            vec![0.0; n],
+            Noise::RidgeIntegrated(0.25),
+        )
+        .unwrap();
+        let scorer = Scorer::new(&post, &[0.1, 0.2, 0.3, 0.4]);
+        for u in [[0.3, 0.0, -0.7, 0.05], [0.0, 0.0, 0.0, 0.0]] {
+            let got = scorer.utilities(&u);
+            assert_eq!(got.len(), n);
+            for (i, &g) in got.iter().enumerate() {
+                let mut want = 0.0;
+                for (j, &uj) in u.iter().enumerate().filter(|&(_, &uj)| uj != 0.0) {
+                    want += uj * points[i * dim + j];
+                }
+                assert_eq!(g.to_bits(), want.to_bits(), "particle {i}, u = {u:?}");
+            }
+        }
+    }
+}

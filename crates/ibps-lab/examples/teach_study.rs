@@ -23,6 +23,11 @@
 //! the noise parameter `M`; with `mixed` ellipses; with 10 moves instead of 5; and with `M` fixed
 //! at 1/4 (docs/teach.md, "The page's sessions").
 //!
+//! With `--graded-study`, the persons grade their verdicts ("much" or "slightly": the careful
+//! and the mistaken person by the gap between the careful scores, the naive person not at all)
+//! and the learner's default on the grid reads the grades with the ratio `much` of
+//! docs/algorithm.md §2 or ignores them (docs/teach.md, "Graded answers").
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -148,6 +153,7 @@ fn choice_settings() -> Vec<StudySetting> {
             settings: base,
             choose: k,
             draws: Draws::Session,
+            grading: None,
         });
     }
     out
@@ -231,6 +237,38 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
     ])
 }
 
+/// The graded study (`--graded-study`): the default on the grid (the stuck study's first row,
+/// with the default's `mixed` ellipses: the "mixed" row of `--ellipses-study`), the persons
+/// grading every "better" and "worse" ("much" when the careful scores differ by at least the
+/// gap), read by the learner with the ratio `much` of docs/algorithm.md §2 or not read at all.
+fn graded_settings() -> Result<Vec<StudySetting>> {
+    let mut base = stuck_settings("default")?.remove(0).settings;
+    base.posterior.ellipses = Ellipses::Mixed;
+    let graded = |label: String, much: f64, gap: f64| {
+        let mut s = base;
+        s.posterior.much = much;
+        StudySetting {
+            grading: Some(gap),
+            ..StudySetting::pairwise(label, s)
+        }
+    };
+    let mut out = vec![graded(
+        "the default (gamma = 1 - 2/H), grades not read".into(),
+        0.0,
+        0.1,
+    )];
+    for gap in [0.1, 0.2] {
+        for much in [1.0, 2.0] {
+            out.push(graded(
+                format!("graded at a gap of {gap}, much = {much}"),
+                much,
+                gap,
+            ));
+        }
+    }
+    Ok(out)
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -244,6 +282,8 @@ struct Args {
     ellipses_study: bool,
     /// `--page-study`: the page's own sessions under its defaults and two variants.
     page_study: bool,
+    /// `--graded-study`: graded verdicts read and not read.
+    graded_study: bool,
 }
 
 fn parse() -> Result<Args> {
@@ -257,6 +297,7 @@ fn parse() -> Result<Args> {
         ellipses: None,
         ellipses_study: false,
         page_study: false,
+        graded_study: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -273,8 +314,9 @@ fn parse() -> Result<Args> {
             "--ellipses" => a.ellipses = Some(value()?.parse()?),
             "--ellipses-study" => a.ellipses_study = true,
             "--page-study" => a.page_study = true,
+            "--graded-study" => a.graded_study = true,
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study)"
             ),
         }
     }
@@ -286,7 +328,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if args.page_study {
+    let (mut settings, baseline) = if args.graded_study {
+        (graded_settings()?, "grades not read")
+    } else if args.page_study {
         (page_settings()?, "the page's")
     } else if let Some(base) = &args.stuck_study {
         (stuck_settings(base)?, "the first row's")

@@ -27,7 +27,7 @@ use anyhow::{Context, Result};
 use ibps::env::GridWorld;
 use ibps::mdp::{Behaviour, Mdp, Policy, sample_trajectory};
 use ibps::rng::{Rng64, demonstration, derive, role, stream};
-use ibps::{Choice, Expert, Learner, Settings, Shown, Verdict};
+use ibps::{Choice, Expert, Grade, Learner, Settings, Shown, Verdict};
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -100,6 +100,30 @@ impl ScriptedPerson {
 }
 
 impl ScriptedPerson {
+    /// The verdict of [`Expert::judge`] with a grade: "much" when the careful person's scores
+    /// of the two demonstrations differ by at least `much`, "slightly" otherwise. The careful
+    /// and the mistaken person grade (the mistaken one's swap turns the direction, not the
+    /// grade); the naive person, who judges where a demonstration ends, does not.
+    pub fn judge_graded(
+        &mut self,
+        new: Shown<'_>,
+        best: Shown<'_>,
+        much: f64,
+    ) -> (Verdict, Option<Grade>) {
+        let verdict = self.judge(new, best);
+        let graded =
+            self.person != Person::Naive && matches!(verdict, Verdict::Better | Verdict::Worse);
+        let grade = graded.then(|| {
+            let gap = (self.utility(new.states) - self.utility(best.states)).abs();
+            if gap >= much {
+                Grade::Much
+            } else {
+                Grade::Slightly
+            }
+        });
+        (verdict, grade)
+    }
+
     /// Careful's choice: the highest score, the best so far when it ties for the highest,
     /// "can't tell" when every score is equal.
     fn careful_choice(&self, new: &[Shown<'_>], best: Shown<'_>) -> Choice {
@@ -234,7 +258,16 @@ pub fn teach(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_drawn(person, goal, settings, 1, seed, max_shown, Draws::Session)
+    teach_drawn(
+        person,
+        goal,
+        settings,
+        1,
+        seed,
+        max_shown,
+        Draws::Session,
+        None,
+    )
 }
 
 /// Where a session's demonstrations take their randomness (the slips of the grid's dynamics and
@@ -280,7 +313,16 @@ pub fn teach_as_the_page(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_drawn(person, goal, settings, 1, seed, max_shown, Draws::Page)
+    teach_drawn(
+        person,
+        goal,
+        settings,
+        1,
+        seed,
+        max_shown,
+        Draws::Page,
+        None,
+    )
 }
 
 /// [`teach`] with the person shown `choose` new demonstrations at once and naming the best of
@@ -307,10 +349,13 @@ pub fn teach_choosing(
         seed,
         max_shown,
         Draws::Session,
+        None,
     )
 }
 
-/// [`teach_choosing`] with the demonstrations drawn as `draws` says.
+/// [`teach_choosing`] with the demonstrations drawn as `draws` says, and with pairwise verdicts
+/// graded by [`ScriptedPerson::judge_graded`] at `grading` when it is given.
+#[allow(clippy::too_many_arguments)]
 fn teach_drawn(
     person: Person,
     goal: (usize, usize),
@@ -319,6 +364,7 @@ fn teach_drawn(
     seed: u64,
     max_shown: usize,
     draws: Draws,
+    grading: Option<f64>,
 ) -> Result<Option<usize>> {
     let world = GridWorld {
         goal,
@@ -373,7 +419,7 @@ fn teach_drawn(
         }
         let behaviour = learner.ask()?;
         let states = draw(&mut rng, &learner, &behaviour, None);
-        let verdict = judge.judge(
+        let (new, old) = (
             Shown {
                 states: &states,
                 u: &[],
@@ -383,7 +429,11 @@ fn teach_drawn(
                 u: &[],
             },
         );
-        learner.tell(&learner.features(&states)?, Some(verdict))?;
+        let (verdict, grade) = match grading {
+            None => (judge.judge(new, old), None),
+            Some(much) => judge.judge_graded(new, old, much),
+        };
+        learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?;
         shown += 1;
         if verdict == Verdict::Better {
             best = states;
@@ -402,6 +452,10 @@ pub struct StudySetting {
     pub choose: usize,
     /// Where the demonstrations take their randomness.
     pub draws: Draws,
+    /// With `Some(much)`, the persons grade their pairwise verdicts
+    /// ([`ScriptedPerson::judge_graded`]); the learner reads the grades when its settings'
+    /// `posterior.much` is positive.
+    pub grading: Option<f64>,
 }
 
 impl StudySetting {
@@ -412,6 +466,7 @@ impl StudySetting {
             settings,
             choose: 1,
             draws: Draws::Session,
+            grading: None,
         }
     }
 
@@ -480,6 +535,7 @@ pub fn run_study(
                 seed,
                 max_shown,
                 setting.draws,
+                setting.grading,
             )
             .with_context(|| format!("goal {goal:?}, seed {seed}"));
             let (shown, error) = match result {
@@ -591,6 +647,39 @@ mod tests {
             .filter(|_| mistaken.judge(shown(near), shown(far)) == Verdict::Worse)
             .count();
         assert!((140..260).contains(&wrong), "{wrong} of 2000");
+    }
+
+    #[test]
+    fn the_persons_grade_by_the_gap_between_the_careful_scores() {
+        let world = GridWorld::paper(); // goal E1 (4)
+        let shown = |states: &'static [usize]| Shown { states, u: &[] };
+        // scores (1/16 + 1/8 + 1/4 + 1/2) / 4 = 0.234 and (3/16 + 1/8) / 4 = 0.078: a gap of 0.156
+        let near: &[usize] = &[12, 7, 2, 3];
+        let far: &[usize] = &[12, 12, 12, 13];
+        let mut careful = ScriptedPerson::new(Person::Careful, world.clone(), stream(1, &[]));
+        let graded = |p: &mut ScriptedPerson, a, b, gap| p.judge_graded(shown(a), shown(b), gap);
+        assert_eq!(
+            graded(&mut careful, near, far, 0.1),
+            (Verdict::Better, Some(Grade::Much))
+        );
+        assert_eq!(
+            graded(&mut careful, far, near, 0.2),
+            (Verdict::Worse, Some(Grade::Slightly))
+        );
+        assert_eq!(
+            graded(&mut careful, far, far, 0.1),
+            (Verdict::CantTell, None)
+        );
+        let mut naive = ScriptedPerson::new(Person::Naive, world.clone(), stream(1, &[]));
+        assert_eq!(graded(&mut naive, near, far, 0.1), (Verdict::Better, None));
+        // the mistaken person's swap keeps the grade, and grading draws what judging draws
+        let mut a = ScriptedPerson::new(Person::Mistaken, world.clone(), stream(1, &[]));
+        let mut b = ScriptedPerson::new(Person::Mistaken, world, stream(1, &[]));
+        for _ in 0..200 {
+            let (v, g) = graded(&mut a, near, far, 0.1);
+            assert_eq!(v, b.judge(shown(near), shown(far)));
+            assert_eq!(g, Some(Grade::Much));
+        }
     }
 
     #[test]

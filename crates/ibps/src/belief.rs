@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::expert::Verdict;
+use crate::expert::{Grade, Verdict};
 use crate::learner::{IntoValidSettings, check_memory};
 use crate::mdp::MAX_FEATURE;
 use crate::posterior::{Diffs, Posterior, UpdateReport};
@@ -35,6 +35,9 @@ pub struct Archive {
     pub judgments: Vec<Judgment>,
     /// Index of the best-so-far trajectory.
     pub best: usize,
+    /// The graded verdicts: `(k, grade)` for `verdicts[k]`, increasing in `k`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grades: Vec<(usize, Grade)>,
 }
 
 /// The archive, the judgments and the posterior of one learning session.
@@ -43,6 +46,7 @@ pub struct Belief {
     seed: u64,
     max_feature: f64,
     cant_tell: f64,
+    much: f64,
     posterior: Posterior,
     archive: Archive,
     diffs: Diffs,
@@ -68,6 +72,7 @@ impl Belief {
             seed,
             max_feature: MAX_FEATURE,
             cant_tell: settings.posterior.cant_tell,
+            much: settings.posterior.much,
             posterior,
             archive: Archive::default(),
             diffs: Diffs::new(dim),
@@ -157,6 +162,27 @@ impl Belief {
     /// the errors of [`Belief::check`]; [`Error::Inconsistent`] when the judgments admit no
     /// utility (the belief is then left as it was before the call).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
+        self.tell_graded(u, verdict, None)
+    }
+
+    /// [`Belief::tell`] with a grade on a "better" or "worse" verdict ("much" or "slightly"),
+    /// read by the answer model when [`crate::PosteriorConfig::much`] is positive and recorded
+    /// in the archive either way.
+    ///
+    /// # Errors
+    /// As [`Belief::tell`]; [`Error::OutOfTurn`] for a grade on a "can't tell" or on the first
+    /// demonstration.
+    pub fn tell_graded(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        grade: Option<Grade>,
+    ) -> Result<Option<UpdateReport>> {
+        if grade.is_some() && !matches!(verdict, Some(Verdict::Better | Verdict::Worse)) {
+            return Err(Error::OutOfTurn(
+                "a grade (much or slightly) goes with a \"better\" or \"worse\" verdict".into(),
+            ));
+        }
         self.check(u)?;
         let first = self.archive.trajectories.is_empty();
         let verdict = match (first, verdict) {
@@ -201,7 +227,10 @@ impl Belief {
                     &self.archive.trajectories[k]
                 }
             };
-            diffs.push(side(j.winner), side(j.loser));
+            match grade {
+                Some(g) if self.much > 0.0 => diffs.push_graded(side(j.winner), side(j.loser), g),
+                _ => diffs.push(side(j.winner), side(j.loser)),
+            }
         }
         let report = if diffs.len() > self.diffs.len() {
             let mut posterior = self.posterior.clone();
@@ -218,6 +247,9 @@ impl Belief {
             None
         };
         self.archive.trajectories.push(u.to_vec());
+        if let Some(g) = grade {
+            self.archive.grades.push((self.archive.verdicts.len(), g));
+        }
         self.archive.verdicts.push(verdict);
         if verdict == Verdict::Better {
             self.archive.best = new;

@@ -34,6 +34,18 @@ impl std::str::FromStr for Verdict {
     }
 }
 
+/// How much better (or worse) a "better" (or "worse") verdict says the new demonstration is: a
+/// graded answer (docs/algorithm.md §2, "Graded answers"). The learner reads it only when
+/// [`crate::PosteriorConfig::much`] is positive; otherwise a graded verdict is the plain one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Grade {
+    /// "Much better" / "much worse".
+    Much,
+    /// "Slightly better" / "slightly worse".
+    Slightly,
+}
+
 /// The answer to a choice among several demonstrations: which of the best so far and the new
 /// ones shown with it is best (docs/algorithm.md §11).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 pub use crate::belief::{Archive, Belief, Judgment};
 use crate::error::{Error, Result};
-use crate::expert::{Expert, Shown, Verdict};
+use crate::expert::{Expert, Grade, Shown, Verdict};
 use crate::mdp::{
     Behaviour, Environment, MAX_FEATURE, Mdp, Policy, expected_features, policy_iteration,
 };
@@ -285,6 +285,22 @@ impl Learner {
     /// [`crate::SelectOptions::no_dead_ends`], the errors of [`Learner::selection`] (the policy the learner
     /// asked for is recorded with the demonstration, and chosen again when `ask` was not called).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
+        self.tell_graded(u, verdict, None)
+    }
+
+    /// [`Learner::tell`] with a grade ("much" or "slightly") on a "better" or "worse" verdict,
+    /// read by the answer model when [`crate::PosteriorConfig::much`] is positive
+    /// (docs/algorithm.md §2, "Graded answers") and kept in the archive's `grades` either way.
+    /// [`Learner::history`] and [`Learner::replay`] carry no grades.
+    ///
+    /// # Errors
+    /// As [`Learner::tell`]; [`Error::OutOfTurn`] for a grade on "can't tell".
+    pub fn tell_graded(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        grade: Option<Grade>,
+    ) -> Result<Option<UpdateReport>> {
         let n = self.n_demonstrations();
         let asked = if self.settings.select.no_dead_ends && n > 0 && verdict.is_some() {
             match self.chosen.get() {
@@ -294,7 +310,7 @@ impl Learner {
         } else {
             None
         };
-        self.tell_asked(u, verdict, asked)
+        self.tell_asked(u, verdict, grade, asked)
     }
 
     /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
@@ -303,9 +319,10 @@ impl Learner {
         &mut self,
         u: &[f64],
         verdict: Option<Verdict>,
+        grade: Option<Grade>,
         asked: Option<Vec<f64>>,
     ) -> Result<Option<UpdateReport>> {
-        let report = self.belief.tell(u, verdict)?;
+        let report = self.belief.tell_graded(u, verdict, grade)?;
         if self.settings.select.no_dead_ends {
             self.asked.push(asked);
         }

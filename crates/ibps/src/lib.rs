@@ -51,7 +51,7 @@ pub mod teacher;
 
 pub use env::{GridWorld, ReachingRobot, ReachingWorld, World, WorldSpec};
 pub use error::{Error, Result};
-pub use expert::{Choice, Expert, Shown, SimulatedExpert, Verdict};
+pub use expert::{Choice, Expert, Grade, Shown, SimulatedExpert, Verdict};
 pub use learner::{
     Archive, IntoValidSettings, Judgment, Learner, Observer, PartialSettings, Settings, Step,
     ValidSettings, check_memory, dimension_warning, discount_warning, run_simulated,

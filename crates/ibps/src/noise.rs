@@ -357,6 +357,17 @@ impl Noise {
     pub fn ln_p_cant_tell(&self, z: f64, c: f64) -> f64 {
         self.p_cant_tell(z, c).ln()
     }
+
+    /// `P(much better | z) = S(z / k)`: the judge is sure and the margin is at least `k >= 1`
+    /// times its threshold (a guess is never "much"); 0 for `z <= 0` and for a model without a
+    /// threshold.
+    pub fn p_much(&self, z: f64, k: f64) -> f64 {
+        if z <= 0.0 || !self.has_threshold() {
+            0.0
+        } else {
+            self.sure(z / k)
+        }
+    }
 }
 
 /// The learner's model of the answers (docs/algorithm.md §2): the three-answer model of a noise
@@ -379,12 +390,24 @@ pub struct AnswerModel {
     pub cant_tell: f64,
     /// The lapse rate `epsilon`, in `[0, 1)`.
     pub lapse: f64,
+    /// The ratio `k >= 1` of graded answers: "much better" says the margin is at least `k` times
+    /// the judge's threshold; 0: grades are not read (a graded answer is a plain one).
+    pub much: f64,
 }
 
 impl AnswerModel {
     /// The model with abstention propensity `cant_tell` and lapse rate `lapse`.
     pub fn new(cant_tell: f64, lapse: f64) -> Self {
-        AnswerModel { cant_tell, lapse }
+        AnswerModel {
+            cant_tell,
+            lapse,
+            much: 0.0,
+        }
+    }
+
+    /// The same model reading graded answers with ratio `k` (0: not read).
+    pub fn with_much(self, k: f64) -> Self {
+        AnswerModel { much: k, ..self }
     }
 
     /// `eps/2 + (1 - eps) p`: a probability of "better" (or "worse") with the lapse mixed in;
@@ -419,6 +442,43 @@ impl AnswerModel {
             p
         } else {
             (1.0 - self.lapse) * p
+        }
+    }
+
+    /// `P_eps(much better | z) = eps/4 + (1 - eps) S(z / k)`: a lapse is graded "much" or
+    /// "slightly" at random. Meaningful when [`AnswerModel::much`] is positive.
+    pub fn p_much_better(&self, noise: &Noise, z: f64) -> f64 {
+        let p = noise.p_much(z, self.much);
+        if self.lapse == 0.0 {
+            p
+        } else {
+            0.25 * self.lapse + (1.0 - self.lapse) * p
+        }
+    }
+
+    /// `P_eps(slightly better | z) = eps/4 + (1 - eps) (P(better | z) - S(z / k))`: what is left
+    /// of "better" when it is not "much". The two graded answers sum to `P_eps(better | z)`.
+    pub fn p_slightly_better(&self, noise: &Noise, z: f64) -> f64 {
+        let p = (noise.p_better(z, self.cant_tell) - noise.p_much(z, self.much)).max(0.0);
+        if self.lapse == 0.0 {
+            p
+        } else {
+            0.25 * self.lapse + (1.0 - self.lapse) * p
+        }
+    }
+
+    /// `ln P_eps(much better | z)`; `-inf` where it is 0.
+    pub fn ln_p_much_better(&self, noise: &Noise, z: f64) -> f64 {
+        self.p_much_better(noise, z).ln()
+    }
+
+    /// `ln P_eps(slightly better | z)`, accurate in the lower tail, where it is the three-answer
+    /// model's `P(better | z)` (`S = 0` for `z <= 0`).
+    pub fn ln_p_slightly_better(&self, noise: &Noise, z: f64) -> f64 {
+        if self.lapse == 0.0 && z <= 0.0 {
+            noise.ln_p_better(z, self.cant_tell)
+        } else {
+            self.p_slightly_better(noise, z).ln()
         }
     }
 
@@ -780,6 +840,60 @@ mod tests {
                 prop_assert_eq!(lt, f64::NEG_INFINITY);
             }
         }
+    }
+
+    proptest! {
+        #[test]
+        fn graded_answers_split_better_and_the_five_sum_to_one(
+            z in -3.0f64..3.0, c in 0.0f64..0.999, eps in 0.0f64..0.999, k in 1.0f64..6.0,
+            m in 0.01f64..3.0, ridge in proptest::bool::ANY,
+        ) {
+            let n = if ridge { Noise::Ridge(m) } else { Noise::RidgeIntegrated(m) };
+            let a = AnswerModel::new(c, eps).with_much(k);
+            let (mb, sb) = (a.p_much_better(&n, z), a.p_slightly_better(&n, z));
+            let (mw, sw) = (a.p_much_better(&n, -z), a.p_slightly_better(&n, -z));
+            for p in [mb, sb, mw, sw] {
+                prop_assert!((0.0..=1.0).contains(&p));
+            }
+            // "much" and "slightly" are the two halves of "better"
+            prop_assert!((mb + sb - a.p_better(&n, z)).abs() < 1e-12);
+            prop_assert!((mb + sb + mw + sw + a.p_cant_tell(&n, z) - 1.0).abs() < 1e-12);
+            // a guess is never "much": without a lapse, "much better" needs z > 0, and z >= k M
+            // makes it certain among the sure answers
+            if eps == 0.0 {
+                prop_assert_eq!(mb > 0.0, z > 0.0 && (!ridge || z >= k * m));
+                if z >= k * m {
+                    prop_assert_eq!(mb, 1.0);
+                }
+            }
+            // "much" grows with the margin
+            prop_assert!(a.p_much_better(&n, z + 0.01) >= mb);
+            for (p, lp) in [(mb, a.ln_p_much_better(&n, z)), (sb, a.ln_p_slightly_better(&n, z))] {
+                prop_assert!(!lp.is_nan());
+                if p > 1e-300 {
+                    prop_assert!((lp - p.ln()).abs() < 1e-9 * (1.0 + p.ln().abs()), "{} vs {}", lp, p.ln());
+                } else {
+                    prop_assert!(p == 0.0 || lp < -600.0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn much_better_under_ridge_integrated_is_the_chance_that_the_threshold_is_below_z_over_k() {
+        // delta ~ U[0, M]: P(k delta <= z) = z / (k M) below k M; by hand at M = 1/4, k = 2
+        let n = Noise::RidgeIntegrated(0.25);
+        let a = AnswerModel::new(0.5, 0.0).with_much(2.0);
+        assert!((a.p_much_better(&n, 0.1) - 0.2).abs() < 1e-15);
+        assert_eq!(a.p_much_better(&n, 0.5), 1.0);
+        assert_eq!(a.p_much_better(&n, -0.1), 0.0);
+        // "slightly better" at z = 0.1: (1 - c) P(0.1) + c S(0.1) - 0.2, S(0.1) = 0.4
+        let x: f64 = 0.4;
+        let p = 1.0 - (1.0 - x + x * x.ln()) / 2.0;
+        let want = 0.5 * p + 0.5 * 0.4 - 0.2;
+        assert!((a.p_slightly_better(&n, 0.1) - want).abs() < 1e-15);
+        // a model without a threshold has no "much"
+        assert_eq!(Noise::Gaussian(0.3).p_much(1.0, 1.0), 0.0);
     }
 
     proptest! {

@@ -132,7 +132,7 @@ impl Learner {
         let mut next = self.clone();
         let mut reports = Vec::with_capacity(tells.len());
         for (j, verdict) in tells {
-            reports.push(next.tell_asked(&shown[j], Some(verdict), asked[j].clone())?);
+            reports.push(next.tell_asked(&shown[j], Some(verdict), None, asked[j].clone())?);
         }
         *self = next;
         Ok(reports)
@@ -211,7 +211,7 @@ pub fn run_simulated_choosing(
                 .select
                 .no_dead_ends
                 .then(|| asked[j].clone());
-            let report = learner.tell_asked(&us[j], Some(verdict), asked_j)?;
+            let report = learner.tell_asked(&us[j], Some(verdict), None, asked_j)?;
             let update_ms = clock.elapsed().as_secs_f64() * 1e3;
             interaction += 1;
             observer.on_step(

@@ -462,7 +462,7 @@ impl PartialSettings {
 
 impl From<&Settings> for PartialSettings {
     /// Every field given, as in `settings`: completing it gives `settings` back (validated),
-    /// whatever the preset. The destructuring names every field of [`Settings`] and its parts,
+    /// whatever the preset, but for `much` (graded answers, which no front end reads yet). The destructuring names every field of [`Settings`] and its parts,
     /// so a field added there and forgotten here does not compile.
     fn from(settings: &Settings) -> Self {
         let Settings {
@@ -479,6 +479,9 @@ impl From<&Settings> for PartialSettings {
                     rejuvenate,
                     competence_prior,
                     cant_tell,
+                    // Graded answers are read only through `Learner::tell_graded`, which no
+                    // front end offers yet: partial settings do not carry their ratio.
+                    much: _,
                     lapse,
                     sampler,
                     proposal,
@@ -620,6 +623,8 @@ mod tests {
                 rejuvenate: false,
                 competence_prior: Some([0.2, 1.5]),
                 cant_tell: 0.0,
+                // not carried by partial settings (no front end reads graded answers)
+                much: 0.0,
                 lapse: 0.07,
                 sampler: Sampler::Lanes,
                 proposal: Proposal::Adaptive,

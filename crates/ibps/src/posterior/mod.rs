@@ -67,6 +67,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::expert::Grade;
 use crate::named::named;
 use crate::noise::{AnswerModel, Noise};
 use crate::rng::Rng64;
@@ -103,6 +104,12 @@ pub struct PosteriorConfig {
     /// are recorded but carry no information (the binary model).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub cant_tell: f64,
+    /// The ratio `k` of graded answers (docs/algorithm.md §2, "Graded answers"): 0 (the default,
+    /// and what a file without the field means) reads a graded verdict as the plain one; `k >= 1`
+    /// reads "much better" as a margin of at least `k` times the judge's threshold. Needs a
+    /// threshold model.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub much: f64,
     /// Lapse rate `epsilon` of the answer model ([`AnswerModel`]), in `[0, 1)`: the chance that
     /// an answer is "better" or "worse" at random; 0 (the default, and what a file without the
     /// field means): no lapse.
@@ -283,6 +290,7 @@ impl PosteriorConfig {
         rejuvenate: true,
         competence_prior: None,
         cant_tell: 0.0,
+        much: 0.0,
         lapse: 0.0,
         sampler: Sampler::Scalar,
         proposal: Proposal::Paper,
@@ -301,7 +309,7 @@ impl PosteriorConfig {
 
     /// The answer model: the three-answer model's `cant_tell` and the `lapse`.
     pub fn answers(&self) -> AnswerModel {
-        AnswerModel::new(self.cant_tell, self.lapse)
+        AnswerModel::new(self.cant_tell, self.lapse).with_much(self.much)
     }
 
     /// Whether the answers are read with the three-answer model's scalar code (the joint chain,
@@ -324,6 +332,15 @@ impl PosteriorConfig {
             return Err(Error::Config {
                 name: "competence_prior",
                 message: format!("`{}` has no parameter to learn", noise.name()),
+            });
+        }
+        if self.much > 0.0 && !noise.has_threshold() {
+            return Err(Error::Config {
+                name: "much",
+                message: format!(
+                    "graded answers need a threshold model (ridge-integrated or ridge), not `{}`",
+                    noise.name()
+                ),
             });
         }
         if self.cant_tell > 0.0 && !noise.has_threshold() {
@@ -386,6 +403,15 @@ impl PosteriorConfig {
                 ),
             );
         }
+        if !(self.much == 0.0 || (self.much >= 1.0 && self.much.is_finite())) {
+            return bad(
+                "much",
+                format!(
+                    "the ratio of graded answers must be 0 (not read) or a finite number >= 1, got {}",
+                    self.much
+                ),
+            );
+        }
         if !(0.0..1.0).contains(&self.lapse) {
             return bad(
                 "lapse",
@@ -422,6 +448,13 @@ pub struct Diffs {
     /// preferences `winner - loser`), increasing.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cant_tell: Vec<usize>,
+    /// Indices of the preferences graded "much" (docs/algorithm.md §2, "Graded answers"),
+    /// increasing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub much: Vec<usize>,
+    /// Indices of the preferences graded "slightly", increasing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub slightly: Vec<usize>,
 }
 
 impl Diffs {
@@ -431,6 +464,8 @@ impl Diffs {
             dim,
             data: Vec::new(),
             cant_tell: Vec::new(),
+            much: Vec::new(),
+            slightly: Vec::new(),
         }
     }
     /// Number of judgments.
@@ -463,22 +498,51 @@ impl Diffs {
     pub fn has_cant_tell(&self) -> bool {
         !self.cant_tell.is_empty()
     }
+    /// Appends `winner - loser` graded `grade`.
+    pub fn push_graded(&mut self, winner: &[f64], loser: &[f64], grade: Grade) {
+        match grade {
+            Grade::Much => self.much.push(self.len()),
+            Grade::Slightly => self.slightly.push(self.len()),
+        }
+        self.push(winner, loser);
+    }
+    /// The grade of entry `i`, when it is a graded preference.
+    pub fn grade(&self, i: usize) -> Option<Grade> {
+        if self.much.binary_search(&i).is_ok() {
+            Some(Grade::Much)
+        } else if self.slightly.binary_search(&i).is_ok() {
+            Some(Grade::Slightly)
+        } else {
+            None
+        }
+    }
+    /// Whether some entry is more than a plain preference ("can't tell" or graded), so that the
+    /// answer model's scalar code reads the entries.
+    pub fn has_special(&self) -> bool {
+        !(self.cant_tell.is_empty() && self.much.is_empty() && self.slightly.is_empty())
+    }
     /// `P(answer_i | z)` of entry `i` at the margin `z = <w, d_i>` under the answer model
     /// `answers` (the three-answer model with its lapse): the one place an entry's likelihood is
     /// written, which every scalar sampler reads.
     pub fn p_entry(&self, noise: &Noise, answers: AnswerModel, z: f64, i: usize) -> f64 {
         if self.is_cant_tell(i) {
-            answers.p_cant_tell(noise, z)
-        } else {
-            answers.p_better(noise, z)
+            return answers.p_cant_tell(noise, z);
+        }
+        match self.grade(i) {
+            None => answers.p_better(noise, z),
+            Some(Grade::Much) => answers.p_much_better(noise, z),
+            Some(Grade::Slightly) => answers.p_slightly_better(noise, z),
         }
     }
     /// `ln P(answer_i | z)` of entry `i` at the margin `z` (see [`Diffs::p_entry`]).
     pub fn ln_p_entry_at(&self, noise: &Noise, answers: AnswerModel, z: f64, i: usize) -> f64 {
         if self.is_cant_tell(i) {
-            answers.ln_p_cant_tell(noise, z)
-        } else {
-            answers.ln_p_better(noise, z)
+            return answers.ln_p_cant_tell(noise, z);
+        }
+        match self.grade(i) {
+            None => answers.ln_p_better(noise, z),
+            Some(Grade::Much) => answers.ln_p_much_better(noise, z),
+            Some(Grade::Slightly) => answers.ln_p_slightly_better(noise, z),
         }
     }
     /// `ln P(answer_i | <w, d_i>)` of entry `i` under the answer model `answers`.
@@ -896,7 +960,7 @@ impl Posterior {
             });
         }
         let joint =
-            self.params.is_some() || self.config.needs_answer_model() || diffs.has_cant_tell();
+            self.params.is_some() || self.config.needs_answer_model() || diffs.has_special();
         let alive = if joint {
             self.add_judgments_joint(diffs)
         } else {

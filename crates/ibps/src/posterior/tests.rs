@@ -439,6 +439,76 @@ fn cant_tell_with_a_fixed_m_uses_the_joint_chain_and_matches_quadrature() {
 }
 
 #[test]
+fn graded_answers_match_quadrature_under_both_rejuvenations() {
+    let noise = Noise::RidgeIntegrated(0.5);
+    let mut diffs = diffs_of(2, &[&[0.1, 0.5]]);
+    diffs.push_graded(&[0.6, -0.2], &[0.0, 0.0], Grade::Much);
+    diffs.push_graded(&[0.0, 0.0], &[-0.3, -0.4], Grade::Slightly);
+    assert_eq!(diffs.grade(0), None);
+    assert_eq!(diffs.grade(1), Some(Grade::Much));
+    assert_eq!(diffs.grade(2), Some(Grade::Slightly));
+    assert!(diffs.has_special() && !diffs.has_cant_tell());
+    let (c, k) = (0.5, 2.0);
+    let answers = AnswerModel::new(c, 0.0).with_much(k);
+    let quadrature = |diffs: &Diffs| {
+        let n = 200_000;
+        let (mut num, mut den) = ([0.0; 2], 0.0);
+        for i in 0..n {
+            let t = std::f64::consts::TAU * i as f64 / n as f64;
+            let w = [t.cos(), t.sin()];
+            let p = diffs.ln_likelihood3(&noise, answers, &w, 0).exp();
+            num[0] += p * w[0];
+            num[1] += p * w[1];
+            den += p;
+        }
+        [num[0] / den, num[1] / den]
+    };
+    let want = quadrature(&diffs);
+    // the grades move the mean: read as plain preferences it is elsewhere
+    let plain = diffs_of(2, &[&[0.1, 0.5], &[0.6, -0.2], &[0.3, 0.4]]);
+    let ungraded = quadrature(&plain);
+    assert!(
+        (want[0] - ungraded[0]).hypot(want[1] - ungraded[1]) > 0.05,
+        "{want:?} vs {ungraded:?}"
+    );
+    for rejuvenation in [Rejuvenation::Paper, Rejuvenation::ResampleMove] {
+        let cfg = PosteriorConfig {
+            ess_ratio: 1.0 + 1e-12,
+            thin: 10,
+            chains: 2,
+            cant_tell: c,
+            much: k,
+            rejuvenation,
+            ..config(20_000)
+        };
+        assert_eq!(cfg.answers(), answers);
+        let mut post = Posterior::prior(2, cfg, noise, &mut stream(15, &[])).unwrap();
+        let report = post.observe(&diffs, |c| stream(16, &[c as u64])).unwrap();
+        assert!(report.rejuvenated);
+        let m = post.mean();
+        for j in 0..2 {
+            assert!(
+                (m[j] - want[j]).abs() < 0.03,
+                "{rejuvenation:?} w[{j}]: {} vs {}",
+                m[j],
+                want[j]
+            );
+        }
+    }
+    // a ratio below 1, or graded answers under a model without a threshold, are refused
+    let bad = PosteriorConfig {
+        much: 0.5,
+        ..config(10)
+    };
+    assert!(Posterior::prior(2, bad, noise, &mut stream(1, &[])).is_err());
+    let bad = PosteriorConfig {
+        much: 2.0,
+        ..config(10)
+    };
+    assert!(Posterior::prior(2, bad, Noise::Gaussian(0.3), &mut stream(1, &[])).is_err());
+}
+
+#[test]
 fn a_fixed_parameter_reports_itself_as_the_competence() {
     let post = Posterior::prior(
         2,

@@ -277,3 +277,48 @@ fn rows_count_the_demonstrations_shown_and_files_leave_out_what_is_derived() {
     let back: InteractionRecord = serde_json::from_str(&json).unwrap();
     assert_eq!(back, more[0]);
 }
+
+#[test]
+fn grades_are_kept_and_read_only_when_the_model_reads_them() {
+    use ibps::{Grade, Verdict};
+    let g = GridWorld::paper();
+    let mdp = g.build().unwrap();
+    let u0 = vec![0.04; 25];
+    let mut u1 = vec![0.0; 25];
+    u1[12] = 1.0;
+    let tell = |settings: Settings, grade: Option<Grade>| {
+        let mut l = Learner::new(mdp.clone(), settings, 5).unwrap();
+        l.tell(&u0, None).unwrap();
+        l.tell_graded(&u1, Some(Verdict::Better), grade).unwrap();
+        l
+    };
+    // without the ratio a grade is recorded and the posterior is the plain verdict's
+    let plain = tell(small(), None);
+    let graded = tell(small(), Some(Grade::Much));
+    assert_eq!(graded.posterior(), plain.posterior());
+    assert_eq!(graded.archive().grades, vec![(0, Grade::Much)]);
+    assert!(plain.archive().grades.is_empty());
+    // with it, "much" and "slightly" give other posteriors
+    let mut reads = small();
+    reads.posterior.cant_tell = 0.5;
+    reads.posterior.much = 2.0;
+    let much = tell(reads, Some(Grade::Much));
+    let slightly = tell(reads, Some(Grade::Slightly));
+    let mean_at = |l: &Learner| l.posterior_mean()[12];
+    assert!(
+        mean_at(&much) > mean_at(&slightly),
+        "{} vs {}",
+        mean_at(&much),
+        mean_at(&slightly)
+    );
+    assert_eq!(much.diffs().much, vec![0]);
+    assert_eq!(slightly.diffs().slightly, vec![0]);
+    // a grade goes with "better" or "worse" only, and a refused call changes nothing
+    let mut l = tell(reads, None);
+    let before = l.archive().clone();
+    assert!(
+        l.tell_graded(&u0, Some(Verdict::CantTell), Some(Grade::Much))
+            .is_err()
+    );
+    assert_eq!(l.archive(), &before);
+}

@@ -28,6 +28,9 @@
 //! and the learner's default on the grid reads the grades with the ratio `much` of
 //! docs/algorithm.md §2 or ignores them (docs/teach.md, "Graded answers").
 //!
+//! With `--pointing-study`, the persons also point at where a demonstration went wrong (docs/teach.md,
+//! "Pointing"), against verdicts alone.
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -154,6 +157,7 @@ fn choice_settings() -> Vec<StudySetting> {
             choose: k,
             draws: Draws::Session,
             grading: None,
+            pointing: false,
         });
     }
     out
@@ -269,6 +273,21 @@ fn graded_settings() -> Result<Vec<StudySetting>> {
     Ok(out)
 }
 
+/// The pointing study (`--pointing-study`): the default on the grid as in the graded study,
+/// with pairwise verdicts alone and with the persons also pointing at where a demonstration went
+/// wrong ([`ibps_lab::teach_study::ScriptedPerson::point`]).
+fn pointing_settings() -> Result<Vec<StudySetting>> {
+    let mut base = stuck_settings("default")?.remove(0).settings;
+    base.posterior.ellipses = Ellipses::Mixed;
+    Ok(vec![
+        StudySetting::pairwise("the default (gamma = 1 - 2/H), verdicts only", base),
+        StudySetting {
+            pointing: true,
+            ..StudySetting::pairwise("the same, pointing where it went wrong", base)
+        },
+    ])
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -284,6 +303,8 @@ struct Args {
     page_study: bool,
     /// `--graded-study`: graded verdicts read and not read.
     graded_study: bool,
+    /// `--pointing-study`: verdicts with and without pointing.
+    pointing_study: bool,
 }
 
 fn parse() -> Result<Args> {
@@ -298,6 +319,7 @@ fn parse() -> Result<Args> {
         ellipses_study: false,
         page_study: false,
         graded_study: false,
+        pointing_study: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -315,8 +337,9 @@ fn parse() -> Result<Args> {
             "--ellipses-study" => a.ellipses_study = true,
             "--page-study" => a.page_study = true,
             "--graded-study" => a.graded_study = true,
+            "--pointing-study" => a.pointing_study = true,
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study)"
             ),
         }
     }
@@ -328,7 +351,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if args.graded_study {
+    let (mut settings, baseline) = if args.pointing_study {
+        (pointing_settings()?, "verdicts only")
+    } else if args.graded_study {
         (graded_settings()?, "grades not read")
     } else if args.page_study {
         (page_settings()?, "the page's")

@@ -65,12 +65,60 @@ pub struct ScriptedPerson {
     person: Person,
     world: GridWorld,
     rng: Rng64,
+    /// The mistaken person's pointing mistakes (a stream of its own, so that pointing leaves
+    /// the verdicts' draws as they are).
+    point_rng: Rng64,
 }
 
 impl ScriptedPerson {
     /// A person of kind `person` with the goal of `world` in mind; `rng` draws the mistakes.
     pub fn new(person: Person, world: GridWorld, rng: Rng64) -> ScriptedPerson {
-        ScriptedPerson { person, world, rng }
+        let point_rng = stream(rng.clone().random::<u64>(), &[role::EXPERT]);
+        ScriptedPerson {
+            person,
+            world,
+            rng,
+            point_rng,
+        }
+    }
+
+    /// Where the person points as the step a demonstration went wrong, if anywhere: careful
+    /// (and mistaken) at the step where holding the robot would have scored best, when that
+    /// beats the whole demonstration (the first such step); naive at the first step of its
+    /// closest approach to the goal, when it ends farther away. The mistaken person points at
+    /// a step drawn uniformly instead one time in ten.
+    pub fn point(&mut self, states: &[usize]) -> Option<usize> {
+        if states.is_empty() {
+            return None;
+        }
+        let t = match self.person {
+            Person::Naive => {
+                let (t, d) = states
+                    .iter()
+                    .map(|&s| self.distance(s))
+                    .enumerate()
+                    .min_by_key(|&(t, d)| (d, t))?;
+                (self.distance(*states.last()?) > d).then_some(t)?
+            }
+            Person::Careful | Person::Mistaken => {
+                let whole = self.utility(states);
+                let (mut best_t, mut best) = (None, whole);
+                let mut held = states.to_vec();
+                for t in 0..states.len() {
+                    held[t..].fill(states[t]);
+                    let score = self.utility(&held);
+                    if score > best + 1e-12 {
+                        (best_t, best) = (Some(t), score);
+                    }
+                    held[t..].copy_from_slice(&states[t..]);
+                }
+                best_t?
+            }
+        };
+        if self.person == Person::Mistaken && self.point_rng.random::<f64>() < MISTAKE_RATE {
+            return Some(self.point_rng.random_range(0..states.len()));
+        }
+        Some(t)
     }
 
     fn distance(&self, s: usize) -> usize {
@@ -267,6 +315,7 @@ pub fn teach(
         max_shown,
         Draws::Session,
         None,
+        false,
     )
 }
 
@@ -322,6 +371,7 @@ pub fn teach_as_the_page(
         max_shown,
         Draws::Page,
         None,
+        false,
     )
 }
 
@@ -350,11 +400,13 @@ pub fn teach_choosing(
         max_shown,
         Draws::Session,
         None,
+        false,
     )
 }
 
-/// [`teach_choosing`] with the demonstrations drawn as `draws` says, and with pairwise verdicts
-/// graded by [`ScriptedPerson::judge_graded`] at `grading` when it is given.
+/// [`teach_choosing`] with the demonstrations drawn as `draws` says, with pairwise verdicts
+/// graded by [`ScriptedPerson::judge_graded`] at `grading` when it is given, and with the person
+/// pointing ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) when `pointing`.
 #[allow(clippy::too_many_arguments)]
 fn teach_drawn(
     person: Person,
@@ -365,6 +417,7 @@ fn teach_drawn(
     max_shown: usize,
     draws: Draws,
     grading: Option<f64>,
+    pointing: bool,
 ) -> Result<Option<usize>> {
     let world = GridWorld {
         goal,
@@ -433,7 +486,10 @@ fn teach_drawn(
             None => (judge.judge(new, old), None),
             Some(much) => judge.judge_graded(new, old, much),
         };
-        learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?;
+        match pointing.then(|| judge.point(&states)).flatten() {
+            Some(t) => learner.tell_pointed(&states, Some(verdict), t)?,
+            None => learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?,
+        };
         shown += 1;
         if verdict == Verdict::Better {
             best = states;
@@ -456,6 +512,9 @@ pub struct StudySetting {
     /// ([`ScriptedPerson::judge_graded`]); the learner reads the grades when its settings'
     /// `posterior.much` is positive.
     pub grading: Option<f64>,
+    /// Whether the persons point at where a demonstration went wrong
+    /// ([`ScriptedPerson::point`]).
+    pub pointing: bool,
 }
 
 impl StudySetting {
@@ -467,6 +526,7 @@ impl StudySetting {
             choose: 1,
             draws: Draws::Session,
             grading: None,
+            pointing: false,
         }
     }
 
@@ -536,6 +596,7 @@ pub fn run_study(
                 max_shown,
                 setting.draws,
                 setting.grading,
+                setting.pointing,
             )
             .with_context(|| format!("goal {goal:?}, seed {seed}"));
             let (shown, error) = match result {
@@ -680,6 +741,27 @@ mod tests {
             assert_eq!(v, b.judge(shown(near), shown(far)));
             assert_eq!(g, Some(Grade::Much));
         }
+    }
+
+    #[test]
+    fn the_persons_point_where_holding_would_have_been_best() {
+        let world = GridWorld::paper(); // goal E1 (4)
+        // through 3 (next to the goal) and back to 12: holding at 3 (step 3) scores best
+        let away: &[usize] = &[12, 7, 2, 3, 2, 7, 12];
+        let mut careful = ScriptedPerson::new(Person::Careful, world.clone(), stream(1, &[]));
+        assert_eq!(careful.point(away), Some(3));
+        // a demonstration that only gets closer: nothing to point at
+        assert_eq!(careful.point(&[12, 7, 2, 3, 4]), None);
+        // naive: the first step of the closest approach when it ends farther
+        let mut naive = ScriptedPerson::new(Person::Naive, world.clone(), stream(1, &[]));
+        assert_eq!(naive.point(away), Some(3));
+        assert_eq!(naive.point(&[12, 7, 2, 3, 3]), None);
+        // mistaken: careful's step, but about one time in ten another one
+        let mut mistaken = ScriptedPerson::new(Person::Mistaken, world, stream(1, &[]));
+        let other = (0..2000)
+            .filter(|_| mistaken.point(away) != Some(3))
+            .count();
+        assert!((100..300).contains(&other), "{other} of 2000");
     }
 
     #[test]

@@ -38,6 +38,10 @@ pub struct Archive {
     /// The graded verdicts: `(k, grade)` for `verdicts[k]`, increasing in `k`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub grades: Vec<(usize, Grade)>,
+    /// The pointed answers: `(k, held)` when the person pointed at where trajectory `k` went
+    /// wrong, `held` the features of trajectory `k` held at that step, increasing in `k`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pointed: Vec<(usize, Vec<f64>)>,
 }
 
 /// The archive, the judgments and the posterior of one learning session.
@@ -178,10 +182,45 @@ impl Belief {
         verdict: Option<Verdict>,
         grade: Option<Grade>,
     ) -> Result<Option<UpdateReport>> {
+        self.tell_full(u, verdict, grade, None)
+    }
+
+    /// [`Belief::tell`] with the person pointing at where the demonstration went wrong
+    /// (docs/algorithm.md §6, "Pointing"): `held` is the features of the demonstration held at
+    /// that step (its state kept from there on), and the answer adds the preference `held > u`
+    /// to the verdict's, in the same update. Recorded in the archive's `pointed`.
+    ///
+    /// # Errors
+    /// As [`Belief::tell`], the checks of `u` applying to `held` too; [`Error::OutOfTurn`] on the
+    /// first demonstration.
+    pub fn tell_pointed(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        held: &[f64],
+    ) -> Result<Option<UpdateReport>> {
+        self.tell_full(u, verdict, None, Some(held))
+    }
+
+    fn tell_full(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        grade: Option<Grade>,
+        held: Option<&[f64]>,
+    ) -> Result<Option<UpdateReport>> {
         if grade.is_some() && !matches!(verdict, Some(Verdict::Better | Verdict::Worse)) {
             return Err(Error::OutOfTurn(
                 "a grade (much or slightly) goes with a \"better\" or \"worse\" verdict".into(),
             ));
+        }
+        if let Some(h) = held {
+            if verdict.is_none() {
+                return Err(Error::OutOfTurn(
+                    "pointing at where a demonstration went wrong goes with a verdict".into(),
+                ));
+            }
+            self.check(h)?;
         }
         self.check(u)?;
         let first = self.archive.trajectories.is_empty();
@@ -232,6 +271,9 @@ impl Belief {
                 _ => diffs.push(side(j.winner), side(j.loser)),
             }
         }
+        if let Some(h) = held {
+            diffs.push(h, u);
+        }
         let report = if diffs.len() > self.diffs.len() {
             let mut posterior = self.posterior.clone();
             let (seed, step) = (self.seed, new as u64);
@@ -249,6 +291,9 @@ impl Belief {
         self.archive.trajectories.push(u.to_vec());
         if let Some(g) = grade {
             self.archive.grades.push((self.archive.verdicts.len(), g));
+        }
+        if let Some(h) = held {
+            self.archive.pointed.push((new, h.to_vec()));
         }
         self.archive.verdicts.push(verdict);
         if verdict == Verdict::Better {

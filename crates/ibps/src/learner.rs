@@ -84,6 +84,29 @@ fn particles_for(dim: usize) -> String {
     }
 }
 
+/// What a verdict comes with: a grade, or the features of the demonstration held where the
+/// person pointed.
+enum Answer<'a> {
+    Graded(Option<Grade>),
+    Pointed(&'a [f64]),
+}
+
+/// The trajectory `states` held at step `t`: `states[..=t]`, then `states[t]` to its end.
+///
+/// # Errors
+/// [`Error::Invalid`] for `t` out of range.
+pub fn held_at(states: &[usize], t: usize) -> Result<Vec<usize>> {
+    let Some(&s) = states.get(t) else {
+        return Err(Error::invalid(
+            format!("step {t}"),
+            format!("the demonstration has {} states", states.len()),
+        ));
+    };
+    let mut out = states.to_vec();
+    out[t..].fill(s);
+    Ok(out)
+}
+
 /// The IBPS learner for one tabular model.
 #[derive(Debug, Clone)]
 pub struct Learner {
@@ -301,6 +324,34 @@ impl Learner {
         verdict: Option<Verdict>,
         grade: Option<Grade>,
     ) -> Result<Option<UpdateReport>> {
+        self.tell_answer(u, verdict, Answer::Graded(grade))
+    }
+
+    /// [`Learner::tell`] with the person pointing at step `t` of the demonstration `states` as
+    /// where it went wrong (docs/algorithm.md §6, "Pointing"): the answer adds the preference of
+    /// the demonstration held at `t` (its state `states[t]` kept to the end) over the
+    /// demonstration itself. [`Learner::history`] and [`Learner::replay`] carry no pointing.
+    ///
+    /// # Errors
+    /// As [`Learner::tell`]; [`Error::Invalid`] for `t` out of range or a bad state;
+    /// [`Error::OutOfTurn`] on the first demonstration.
+    pub fn tell_pointed(
+        &mut self,
+        states: &[usize],
+        verdict: Option<Verdict>,
+        t: usize,
+    ) -> Result<Option<UpdateReport>> {
+        let u = self.features(states)?;
+        let held = self.features(&held_at(states, t)?)?;
+        self.tell_answer(&u, verdict, Answer::Pointed(&held))
+    }
+
+    fn tell_answer(
+        &mut self,
+        u: &[f64],
+        verdict: Option<Verdict>,
+        answer: Answer<'_>,
+    ) -> Result<Option<UpdateReport>> {
         let n = self.n_demonstrations();
         let asked = if self.settings.select.no_dead_ends && n > 0 && verdict.is_some() {
             match self.chosen.get() {
@@ -310,7 +361,14 @@ impl Learner {
         } else {
             None
         };
-        self.tell_asked(u, verdict, grade, asked)
+        match answer {
+            Answer::Graded(grade) => self.tell_asked(u, verdict, grade, asked),
+            Answer::Pointed(held) => {
+                let report = self.belief.tell_pointed(u, verdict, held)?;
+                self.record_asked(asked);
+                Ok(report)
+            }
+        }
     }
 
     /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
@@ -323,12 +381,18 @@ impl Learner {
         asked: Option<Vec<f64>>,
     ) -> Result<Option<UpdateReport>> {
         let report = self.belief.tell_graded(u, verdict, grade)?;
+        self.record_asked(asked);
+        Ok(report)
+    }
+
+    /// After a demonstration is told: what the learner asked for (with no dead ends), and the
+    /// choices cached for the step before forgotten.
+    fn record_asked(&mut self, asked: Option<Vec<f64>>) {
         if self.settings.select.no_dead_ends {
             self.asked.push(asked);
         }
         self.chosen = std::sync::OnceLock::new();
         self.chosen_set = std::sync::OnceLock::new();
-        Ok(report)
     }
 
     /// Rebuilds a learner by replaying an archive's demonstrations and verdicts: the result is the

@@ -285,6 +285,14 @@ fn pointing_settings() -> Result<Vec<StudySetting>> {
             pointing: true,
             ..StudySetting::pairwise("the same, pointing where it went wrong", base)
         },
+        StudySetting {
+            pointing: true,
+            ..StudySetting::pairwise("pointing, lapse = 0.02", {
+                let mut s = base;
+                s.posterior.lapse = 0.02;
+                s
+            })
+        },
     ])
 }
 

@@ -28,8 +28,9 @@
 //! and the learner's default on the grid reads the grades with the ratio `much` of
 //! docs/algorithm.md §2 or ignores them (docs/teach.md, "Graded answers").
 //!
-//! With `--pointing-study`, the persons also point at where a demonstration went wrong (docs/teach.md,
-//! "Pointing"), against verdicts alone.
+//! With `--pointing-study`, the persons also point at where a demonstration went wrong, read by
+//! the learner as the demonstration held there (with and without a lapse rate) or as the wrong
+//! move (docs/teach.md, "Pointing"), against verdicts alone.
 //!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
@@ -39,7 +40,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
-use ibps::{Ellipses, Settings};
+use ibps::{Ellipses, Pointing, Settings};
 use ibps_lab::plot::taught_figure;
 use ibps_lab::stats::bootstrap_mean;
 use ibps_lab::teach_study::{Draws, Person, StudySetting, run_study, summarize};
@@ -157,7 +158,7 @@ fn choice_settings() -> Vec<StudySetting> {
             choose: k,
             draws: Draws::Session,
             grading: None,
-            pointing: false,
+            pointing: None,
         });
     }
     out
@@ -275,23 +276,28 @@ fn graded_settings() -> Result<Vec<StudySetting>> {
 
 /// The pointing study (`--pointing-study`): the default on the grid as in the graded study,
 /// with pairwise verdicts alone and with the persons also pointing at where a demonstration went
-/// wrong ([`ibps_lab::teach_study::ScriptedPerson::point`]).
+/// wrong ([`ibps_lab::teach_study::ScriptedPerson::point`]): read as the demonstration held
+/// there, the same with a lapse rate of 0.02, and read as the wrong move.
 fn pointing_settings() -> Result<Vec<StudySetting>> {
     let mut base = stuck_settings("default")?.remove(0).settings;
     base.posterior.ellipses = Ellipses::Mixed;
     Ok(vec![
         StudySetting::pairwise("the default (gamma = 1 - 2/H), verdicts only", base),
         StudySetting {
-            pointing: true,
+            pointing: Some(Pointing::Held),
             ..StudySetting::pairwise("the same, pointing where it went wrong", base)
         },
         StudySetting {
-            pointing: true,
+            pointing: Some(Pointing::Held),
             ..StudySetting::pairwise("pointing, lapse = 0.02", {
                 let mut s = base;
                 s.posterior.lapse = 0.02;
                 s
             })
+        },
+        StudySetting {
+            pointing: Some(Pointing::Step),
+            ..StudySetting::pairwise("pointing, read as the wrong move", base)
         },
     ])
 }

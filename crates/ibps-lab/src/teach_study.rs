@@ -27,7 +27,7 @@ use anyhow::{Context, Result};
 use ibps::env::GridWorld;
 use ibps::mdp::{Behaviour, Mdp, Policy, sample_trajectory};
 use ibps::rng::{Rng64, demonstration, derive, role, stream};
-use ibps::{Choice, Expert, Grade, Learner, Settings, Shown, Verdict};
+use ibps::{Choice, Expert, Grade, Learner, Pointing, Settings, Shown, Verdict};
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -86,9 +86,10 @@ impl ScriptedPerson {
     /// (and mistaken) at the step where holding the robot would have scored best, when that
     /// beats the whole demonstration (the first such step); naive at the first step of its
     /// closest approach to the goal, when it ends farther away. The mistaken person points at
-    /// a step drawn uniformly instead one time in ten.
+    /// a step drawn uniformly instead one time in ten (one with a step after it). Never at the
+    /// last step.
     pub fn point(&mut self, states: &[usize]) -> Option<usize> {
-        if states.is_empty() {
+        if states.len() < 2 {
             return None;
         }
         let t = match self.person {
@@ -116,7 +117,7 @@ impl ScriptedPerson {
             }
         };
         if self.person == Person::Mistaken && self.point_rng.random::<f64>() < MISTAKE_RATE {
-            return Some(self.point_rng.random_range(0..states.len()));
+            return Some(self.point_rng.random_range(0..states.len() - 1));
         }
         Some(t)
     }
@@ -315,7 +316,7 @@ pub fn teach(
         max_shown,
         Draws::Session,
         None,
-        false,
+        None,
     )
 }
 
@@ -371,7 +372,7 @@ pub fn teach_as_the_page(
         max_shown,
         Draws::Page,
         None,
-        false,
+        None,
     )
 }
 
@@ -400,13 +401,14 @@ pub fn teach_choosing(
         max_shown,
         Draws::Session,
         None,
-        false,
+        None,
     )
 }
 
 /// [`teach_choosing`] with the demonstrations drawn as `draws` says, with pairwise verdicts
 /// graded by [`ScriptedPerson::judge_graded`] at `grading` when it is given, and with the person
-/// pointing ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) when `pointing`.
+/// pointing ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) read as `pointing` says when
+/// it is given.
 #[allow(clippy::too_many_arguments)]
 fn teach_drawn(
     person: Person,
@@ -417,7 +419,7 @@ fn teach_drawn(
     max_shown: usize,
     draws: Draws,
     grading: Option<f64>,
-    pointing: bool,
+    pointing: Option<Pointing>,
 ) -> Result<Option<usize>> {
     let world = GridWorld {
         goal,
@@ -486,8 +488,8 @@ fn teach_drawn(
             None => (judge.judge(new, old), None),
             Some(much) => judge.judge_graded(new, old, much),
         };
-        match pointing.then(|| judge.point(&states)).flatten() {
-            Some(t) => learner.tell_pointed(&states, Some(verdict), t)?,
+        match pointing.and_then(|r| Some((r, judge.point(&states)?))) {
+            Some((reading, t)) => learner.tell_pointed(&states, Some(verdict), t, reading)?,
             None => learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?,
         };
         shown += 1;
@@ -512,9 +514,9 @@ pub struct StudySetting {
     /// ([`ScriptedPerson::judge_graded`]); the learner reads the grades when its settings'
     /// `posterior.much` is positive.
     pub grading: Option<f64>,
-    /// Whether the persons point at where a demonstration went wrong
-    /// ([`ScriptedPerson::point`]).
-    pub pointing: bool,
+    /// With `Some(reading)`, the persons also point at where a demonstration went wrong
+    /// ([`ScriptedPerson::point`]), read by the learner as `reading` says.
+    pub pointing: Option<Pointing>,
 }
 
 impl StudySetting {
@@ -526,7 +528,7 @@ impl StudySetting {
             choose: 1,
             draws: Draws::Session,
             grading: None,
-            pointing: false,
+            pointing: None,
         }
     }
 

@@ -38,10 +38,11 @@ pub struct Archive {
     /// The graded verdicts: `(k, grade)` for `verdicts[k]`, increasing in `k`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub grades: Vec<(usize, Grade)>,
-    /// The pointed answers: `(k, held)` when the person pointed at where trajectory `k` went
-    /// wrong, `held` the features of trajectory `k` held at that step, increasing in `k`.
+    /// The pointed answers: `(k, winner, loser)` when the person pointed at where trajectory
+    /// `k` went wrong, read as the preference `winner > loser` (docs/algorithm.md §6,
+    /// "Pointing"), increasing in `k`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub pointed: Vec<(usize, Vec<f64>)>,
+    pub pointed: Vec<(usize, Vec<f64>, Vec<f64>)>,
 }
 
 /// The archive, the judgments and the posterior of one learning session.
@@ -186,20 +187,20 @@ impl Belief {
     }
 
     /// [`Belief::tell`] with the person pointing at where the demonstration went wrong
-    /// (docs/algorithm.md §6, "Pointing"): `held` is the features of the demonstration held at
-    /// that step (its state kept from there on), and the answer adds the preference `held > u`
-    /// to the verdict's, in the same update. Recorded in the archive's `pointed`.
+    /// (docs/algorithm.md §6, "Pointing"), read as the preference `winner > loser` (features
+    /// the caller derives from the demonstration and the step), added to the verdict's in the
+    /// same update. Recorded in the archive's `pointed`.
     ///
     /// # Errors
-    /// As [`Belief::tell`], the checks of `u` applying to `held` too; [`Error::OutOfTurn`] on the
-    /// first demonstration.
+    /// As [`Belief::tell`], the checks of `u` applying to `winner` and `loser` too;
+    /// [`Error::OutOfTurn`] on the first demonstration.
     pub fn tell_pointed(
         &mut self,
         u: &[f64],
         verdict: Option<Verdict>,
-        held: &[f64],
+        (winner, loser): (&[f64], &[f64]),
     ) -> Result<Option<UpdateReport>> {
-        self.tell_full(u, verdict, None, Some(held))
+        self.tell_full(u, verdict, None, Some((winner, loser)))
     }
 
     fn tell_full(
@@ -207,20 +208,21 @@ impl Belief {
         u: &[f64],
         verdict: Option<Verdict>,
         grade: Option<Grade>,
-        held: Option<&[f64]>,
+        pointed: Option<(&[f64], &[f64])>,
     ) -> Result<Option<UpdateReport>> {
         if grade.is_some() && !matches!(verdict, Some(Verdict::Better | Verdict::Worse)) {
             return Err(Error::OutOfTurn(
                 "a grade (much or slightly) goes with a \"better\" or \"worse\" verdict".into(),
             ));
         }
-        if let Some(h) = held {
+        if let Some((winner, loser)) = pointed {
             if verdict.is_none() {
                 return Err(Error::OutOfTurn(
                     "pointing at where a demonstration went wrong goes with a verdict".into(),
                 ));
             }
-            self.check(h)?;
+            self.check(winner)?;
+            self.check(loser)?;
         }
         self.check(u)?;
         let first = self.archive.trajectories.is_empty();
@@ -271,8 +273,8 @@ impl Belief {
                 _ => diffs.push(side(j.winner), side(j.loser)),
             }
         }
-        if let Some(h) = held {
-            diffs.push(h, u);
+        if let Some((winner, loser)) = pointed {
+            diffs.push(winner, loser);
         }
         let report = if diffs.len() > self.diffs.len() {
             let mut posterior = self.posterior.clone();
@@ -292,8 +294,10 @@ impl Belief {
         if let Some(g) = grade {
             self.archive.grades.push((self.archive.verdicts.len(), g));
         }
-        if let Some(h) = held {
-            self.archive.pointed.push((new, h.to_vec()));
+        if let Some((winner, loser)) = pointed {
+            self.archive
+                .pointed
+                .push((new, winner.to_vec(), loser.to_vec()));
         }
         self.archive.verdicts.push(verdict);
         if verdict == Verdict::Better {

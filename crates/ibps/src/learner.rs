@@ -84,11 +84,22 @@ fn particles_for(dim: usize) -> String {
     }
 }
 
-/// What a verdict comes with: a grade, or the features of the demonstration held where the
-/// person pointed.
+/// What a verdict comes with: a grade, or the preference a pointing reads as.
 enum Answer<'a> {
     Graded(Option<Grade>),
-    Pointed(&'a [f64]),
+    Pointed((&'a [f64], &'a [f64])),
+}
+
+/// How [`Learner::tell_pointed`] reads a pointing at step `t` (docs/algorithm.md §6,
+/// "Pointing").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Pointing {
+    /// The demonstration held at `t` ([`held_at`]) over the demonstration itself: "it should
+    /// have stopped there".
+    Held,
+    /// The state at `t` over the state at `t + 1`, each as a one-state trajectory: "that move
+    /// was wrong".
+    Step,
 }
 
 /// The trajectory `states` held at step `t`: `states[..=t]`, then `states[t]` to its end.
@@ -328,22 +339,37 @@ impl Learner {
     }
 
     /// [`Learner::tell`] with the person pointing at step `t` of the demonstration `states` as
-    /// where it went wrong (docs/algorithm.md §6, "Pointing"): the answer adds the preference of
-    /// the demonstration held at `t` (its state `states[t]` kept to the end) over the
-    /// demonstration itself. [`Learner::history`] and [`Learner::replay`] carry no pointing.
+    /// where it went wrong (docs/algorithm.md §6, "Pointing"), read as `reading` says: one more
+    /// preference in the same update. [`Learner::history`] and [`Learner::replay`] carry no
+    /// pointing.
     ///
     /// # Errors
-    /// As [`Learner::tell`]; [`Error::Invalid`] for `t` out of range or a bad state;
-    /// [`Error::OutOfTurn`] on the first demonstration.
+    /// As [`Learner::tell`]; [`Error::Invalid`] for `t` out of range (the step reading needs a
+    /// step after `t`) or a bad state; [`Error::OutOfTurn`] on the first demonstration.
     pub fn tell_pointed(
         &mut self,
         states: &[usize],
         verdict: Option<Verdict>,
         t: usize,
+        reading: Pointing,
     ) -> Result<Option<UpdateReport>> {
         let u = self.features(states)?;
-        let held = self.features(&held_at(states, t)?)?;
-        self.tell_answer(&u, verdict, Answer::Pointed(&held))
+        let (winner, loser) = match reading {
+            Pointing::Held => (self.features(&held_at(states, t)?)?, u.clone()),
+            Pointing::Step => {
+                let (Some(&a), Some(&b)) = (states.get(t), states.get(t + 1)) else {
+                    return Err(Error::invalid(
+                        format!("step {t}"),
+                        format!(
+                            "the step reading needs a step after it; the demonstration has {} states",
+                            states.len()
+                        ),
+                    ));
+                };
+                (self.features(&[a])?, self.features(&[b])?)
+            }
+        };
+        self.tell_answer(&u, verdict, Answer::Pointed((&winner, &loser)))
     }
 
     fn tell_answer(
@@ -363,8 +389,8 @@ impl Learner {
         };
         match answer {
             Answer::Graded(grade) => self.tell_asked(u, verdict, grade, asked),
-            Answer::Pointed(held) => {
-                let report = self.belief.tell_pointed(u, verdict, held)?;
+            Answer::Pointed(pair) => {
+                let report = self.belief.tell_pointed(u, verdict, pair)?;
                 self.record_asked(asked);
                 Ok(report)
             }

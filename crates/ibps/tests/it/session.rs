@@ -325,8 +325,8 @@ fn grades_are_kept_and_read_only_when_the_model_reads_them() {
 
 #[test]
 fn pointing_adds_the_held_demonstration_over_the_whole_and_is_kept() {
-    use ibps::Verdict;
     use ibps::learner::held_at;
+    use ibps::{Pointing, Verdict};
     assert_eq!(held_at(&[3, 4, 9, 14], 1).unwrap(), vec![3, 4, 4, 4]);
     assert_eq!(held_at(&[3, 4, 9, 14], 3).unwrap(), vec![3, 4, 9, 14]);
     assert!(held_at(&[3, 4], 2).is_err());
@@ -336,14 +336,15 @@ fn pointing_adds_the_held_demonstration_over_the_whole_and_is_kept() {
     let mut l = Learner::new(mdp.clone(), small(), 5).unwrap();
     l.tell(&l.features(&first).unwrap(), None).unwrap();
     let before = l.diffs().len();
-    l.tell_pointed(&states, Some(Verdict::Worse), 3).unwrap();
+    l.tell_pointed(&states, Some(Verdict::Worse), 3, Pointing::Held)
+        .unwrap();
     // the verdict's entry (best - new) and the pointing's (held - new)
     assert_eq!(l.diffs().len(), before + 2);
     let u = l.features(&states).unwrap();
     let held = l.features(&[12, 7, 2, 3, 3, 3]).unwrap();
     let want: Vec<f64> = held.iter().zip(&u).map(|(h, x)| h - x).collect();
     assert_eq!(l.diffs().get(before + 1), &want[..]);
-    assert_eq!(l.archive().pointed, vec![(1, held)]);
+    assert_eq!(l.archive().pointed, vec![(1, held, u.clone())]);
     // the pointing moves the posterior away from the plain verdict's
     let mut plain = Learner::new(mdp, small(), 5).unwrap();
     plain.tell(&plain.features(&first).unwrap(), None).unwrap();
@@ -351,9 +352,25 @@ fn pointing_adds_the_held_demonstration_over_the_whole_and_is_kept() {
     assert_ne!(plain.posterior(), l.posterior());
     // pointing needs a verdict and a step inside the demonstration; a refusal changes nothing
     let archive = l.archive().clone();
-    assert!(l.tell_pointed(&states, Some(Verdict::Better), 6).is_err());
-    assert_eq!(l.archive(), &archive);
+    for (t, reading) in [(6, Pointing::Held), (5, Pointing::Step)] {
+        assert!(
+            l.tell_pointed(&states, Some(Verdict::Better), t, reading)
+                .is_err()
+        );
+        assert_eq!(l.archive(), &archive);
+    }
     let mut fresh = Learner::new(GridWorld::paper().build().unwrap(), small(), 5).unwrap();
-    assert!(fresh.tell_pointed(&states, None, 1).is_err());
+    assert!(
+        fresh
+            .tell_pointed(&states, None, 1, Pointing::Held)
+            .is_err()
+    );
     assert_eq!(fresh.n_demonstrations(), 0);
+    // the step reading: the state at t over the state at t + 1, each as a one-state trajectory
+    l.tell_pointed(&states, Some(Verdict::Worse), 2, Pointing::Step)
+        .unwrap();
+    let (a, b) = (l.features(&[2]).unwrap(), l.features(&[3]).unwrap());
+    let want: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+    assert_eq!(l.diffs().get(l.diffs().len() - 1), &want[..]);
+    assert_eq!(l.archive().pointed[1], (2, a, b));
 }

@@ -21,18 +21,16 @@ use rayon::prelude::*;
 fn predictive(learner: &Learner, u: &[f64], verdict: Verdict) -> f64 {
     let post = learner.posterior();
     let best = learner.u_best().expect("after the first demonstration");
-    let answers = post.answers();
     let d: Vec<f64> = u.iter().zip(best).map(|(x, y)| x - y).collect();
     (0..post.n_particles())
         .filter(|&i| post.weights()[i] > 0.0)
         .map(|i| {
             let z = ibps::sphere::dot(post.point(i), &d);
-            let noise = post.noise_at(i);
             post.weights()[i]
                 * match verdict {
-                    Verdict::Better => answers.p_better(&noise, z),
-                    Verdict::Worse => answers.p_better(&noise, -z),
-                    Verdict::CantTell => answers.p_cant_tell(&noise, z),
+                    Verdict::Better => post.p_better_at(i, z),
+                    Verdict::Worse => post.p_better_at(i, -z),
+                    Verdict::CantTell => post.answers().p_cant_tell(&post.noise_at(i), z),
                 }
         })
         .sum()

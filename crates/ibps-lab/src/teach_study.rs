@@ -307,16 +307,12 @@ pub fn teach(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_drawn(
+    teach_setting(
         person,
         goal,
-        settings,
-        1,
+        &StudySetting::pairwise("", settings),
         seed,
         max_shown,
-        Draws::Session,
-        None,
-        None,
     )
 }
 
@@ -363,16 +359,12 @@ pub fn teach_as_the_page(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_drawn(
+    teach_setting(
         person,
         goal,
-        settings,
-        1,
+        &StudySetting::page("", settings),
         seed,
         max_shown,
-        Draws::Page,
-        None,
-        None,
     )
 }
 
@@ -392,35 +384,33 @@ pub fn teach_choosing(
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_drawn(
-        person,
-        goal,
-        settings,
+    let setting = StudySetting {
         choose,
-        seed,
-        max_shown,
-        Draws::Session,
-        None,
-        None,
-    )
+        ..StudySetting::pairwise("", settings)
+    };
+    teach_setting(person, goal, &setting, seed, max_shown)
 }
 
-/// [`teach_choosing`] with the demonstrations drawn as `draws` says, with pairwise verdicts
-/// graded by [`ScriptedPerson::judge_graded`] at `grading` when it is given, and with the person
-/// pointing ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) read as `pointing` says when
-/// it is given.
-#[allow(clippy::too_many_arguments)]
-fn teach_drawn(
+/// One session under `setting`: its learner settings, `choose` new demonstrations at a time,
+/// the demonstrations drawn as `draws` says, pairwise verdicts graded by
+/// [`ScriptedPerson::judge_graded`] at `grading` when it is given, and the person pointing
+/// ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) read as `pointing` says when it is
+/// given (its label is not read).
+fn teach_setting(
     person: Person,
     goal: (usize, usize),
-    settings: Settings,
-    choose: usize,
+    setting: &StudySetting,
     seed: u64,
     max_shown: usize,
-    draws: Draws,
-    grading: Option<f64>,
-    pointing: Option<Pointing>,
 ) -> Result<Option<usize>> {
+    let StudySetting {
+        settings,
+        choose,
+        draws,
+        grading,
+        pointing,
+        ..
+    } = *setting;
     let world = GridWorld {
         goal,
         ..GridWorld::paper()
@@ -589,18 +579,8 @@ pub fn run_study(
         .map(|(s, person, goal, repeat)| {
             let seed = session_seed(master, goal, repeat);
             let setting = &settings[s];
-            let result = teach_drawn(
-                person,
-                goal,
-                setting.settings,
-                setting.choose,
-                seed,
-                max_shown,
-                setting.draws,
-                setting.grading,
-                setting.pointing,
-            )
-            .with_context(|| format!("goal {goal:?}, seed {seed}"));
+            let result = teach_setting(person, goal, setting, seed, max_shown)
+                .with_context(|| format!("goal {goal:?}, seed {seed}"));
             let (shown, error) = match result {
                 Ok(shown) => (shown, None),
                 Err(e) => (None, Some(format!("{e:#}"))),

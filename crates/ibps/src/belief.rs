@@ -45,13 +45,30 @@ pub struct Archive {
     pub pointed: Vec<(usize, Vec<f64>, Vec<f64>)>,
 }
 
+/// What a verdict comes with, beyond itself (docs/algorithm.md §2, "Graded answers", and §6,
+/// "Pointing").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Answer<'a> {
+    /// Nothing: the verdict alone.
+    Plain,
+    /// A grade on a "better" or "worse".
+    Graded(Grade),
+    /// The person pointed at where the demonstration went wrong, read as the preference
+    /// `winner > loser` (features the caller derives from the demonstration and the step).
+    Pointed {
+        /// The preferred features.
+        winner: &'a [f64],
+        /// The other.
+        loser: &'a [f64],
+    },
+}
+
 /// The archive, the judgments and the posterior of one learning session.
 #[derive(Debug, Clone)]
 pub struct Belief {
     seed: u64,
     max_feature: f64,
     cant_tell: f64,
-    much: f64,
     posterior: Posterior,
     archive: Archive,
     diffs: Diffs,
@@ -77,7 +94,6 @@ impl Belief {
             seed,
             max_feature: MAX_FEATURE,
             cant_tell: settings.posterior.cant_tell,
-            much: settings.posterior.much,
             posterior,
             archive: Archive::default(),
             diffs: Diffs::new(dim),
@@ -167,49 +183,29 @@ impl Belief {
     /// the errors of [`Belief::check`]; [`Error::Inconsistent`] when the judgments admit no
     /// utility (the belief is then left as it was before the call).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
-        self.tell_graded(u, verdict, None)
+        self.tell_answer(u, verdict, Answer::Plain)
     }
 
-    /// [`Belief::tell`] with a grade on a "better" or "worse" verdict ("much" or "slightly"),
-    /// read by the answer model when [`crate::PosteriorConfig::much`] is positive and recorded
-    /// in the archive either way.
+    /// [`Belief::tell`] with what the verdict comes with ([`Answer`]): a grade, read by the
+    /// answer model when [`crate::PosteriorConfig::much`] is positive and recorded in the
+    /// archive's `grades` either way, or a pointing's preference, added to the verdict's in the
+    /// same update and recorded in the archive's `pointed`.
     ///
     /// # Errors
-    /// As [`Belief::tell`]; [`Error::OutOfTurn`] for a grade on a "can't tell" or on the first
-    /// demonstration.
-    pub fn tell_graded(
+    /// As [`Belief::tell`], the checks of `u` applying to a pointing's features too;
+    /// [`Error::OutOfTurn`] for a grade on anything but "better" or "worse", or a pointing on
+    /// the first demonstration.
+    pub fn tell_answer(
         &mut self,
         u: &[f64],
         verdict: Option<Verdict>,
-        grade: Option<Grade>,
+        answer: Answer<'_>,
     ) -> Result<Option<UpdateReport>> {
-        self.tell_full(u, verdict, grade, None)
-    }
-
-    /// [`Belief::tell`] with the person pointing at where the demonstration went wrong
-    /// (docs/algorithm.md §6, "Pointing"), read as the preference `winner > loser` (features
-    /// the caller derives from the demonstration and the step), added to the verdict's in the
-    /// same update. Recorded in the archive's `pointed`.
-    ///
-    /// # Errors
-    /// As [`Belief::tell`], the checks of `u` applying to `winner` and `loser` too;
-    /// [`Error::OutOfTurn`] on the first demonstration.
-    pub fn tell_pointed(
-        &mut self,
-        u: &[f64],
-        verdict: Option<Verdict>,
-        (winner, loser): (&[f64], &[f64]),
-    ) -> Result<Option<UpdateReport>> {
-        self.tell_full(u, verdict, None, Some((winner, loser)))
-    }
-
-    fn tell_full(
-        &mut self,
-        u: &[f64],
-        verdict: Option<Verdict>,
-        grade: Option<Grade>,
-        pointed: Option<(&[f64], &[f64])>,
-    ) -> Result<Option<UpdateReport>> {
+        let (grade, pointed) = match answer {
+            Answer::Plain => (None, None),
+            Answer::Graded(g) => (Some(g), None),
+            Answer::Pointed { winner, loser } => (None, Some((winner, loser))),
+        };
         if grade.is_some() && !matches!(verdict, Some(Verdict::Better | Verdict::Worse)) {
             return Err(Error::OutOfTurn(
                 "a grade (much or slightly) goes with a \"better\" or \"worse\" verdict".into(),
@@ -269,7 +265,9 @@ impl Belief {
                 }
             };
             match grade {
-                Some(g) if self.much > 0.0 => diffs.push_graded(side(j.winner), side(j.loser), g),
+                Some(g) if self.posterior.answers().much > 0.0 => {
+                    diffs.push_graded(side(j.winner), side(j.loser), g)
+                }
                 _ => diffs.push(side(j.winner), side(j.loser)),
             }
         }

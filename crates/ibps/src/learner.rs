@@ -13,7 +13,7 @@
 
 use std::time::Instant;
 
-pub use crate::belief::{Archive, Belief, Judgment};
+pub use crate::belief::{Answer, Archive, Belief, Judgment};
 use crate::error::{Error, Result};
 use crate::expert::{Expert, Grade, Shown, Verdict};
 use crate::mdp::{
@@ -82,12 +82,6 @@ fn particles_for(dim: usize) -> String {
     } else {
         format!("about {:.0}", n.ceil())
     }
-}
-
-/// What a verdict comes with: a grade, or the preference a pointing reads as.
-enum Answer<'a> {
-    Graded(Option<Grade>),
-    Pointed((&'a [f64], &'a [f64])),
 }
 
 /// How [`Learner::tell_pointed`] reads a pointing at step `t` (docs/algorithm.md §6,
@@ -319,7 +313,7 @@ impl Learner {
     /// [`crate::SelectOptions::no_dead_ends`], the errors of [`Learner::selection`] (the policy the learner
     /// asked for is recorded with the demonstration, and chosen again when `ask` was not called).
     pub fn tell(&mut self, u: &[f64], verdict: Option<Verdict>) -> Result<Option<UpdateReport>> {
-        self.tell_graded(u, verdict, None)
+        self.tell_answer(u, verdict, Answer::Plain)
     }
 
     /// [`Learner::tell`] with a grade ("much" or "slightly") on a "better" or "worse" verdict,
@@ -335,7 +329,7 @@ impl Learner {
         verdict: Option<Verdict>,
         grade: Option<Grade>,
     ) -> Result<Option<UpdateReport>> {
-        self.tell_answer(u, verdict, Answer::Graded(grade))
+        self.tell_answer(u, verdict, grade.map_or(Answer::Plain, Answer::Graded))
     }
 
     /// [`Learner::tell`] with the person pointing at step `t` of the demonstration `states` as
@@ -369,7 +363,14 @@ impl Learner {
                 (self.features(&[a])?, self.features(&[b])?)
             }
         };
-        self.tell_answer(&u, verdict, Answer::Pointed((&winner, &loser)))
+        self.tell_answer(
+            &u,
+            verdict,
+            Answer::Pointed {
+                winner: &winner,
+                loser: &loser,
+            },
+        )
     }
 
     fn tell_answer(
@@ -387,14 +388,7 @@ impl Learner {
         } else {
             None
         };
-        match answer {
-            Answer::Graded(grade) => self.tell_asked(u, verdict, grade, asked),
-            Answer::Pointed(pair) => {
-                let report = self.belief.tell_pointed(u, verdict, pair)?;
-                self.record_asked(asked);
-                Ok(report)
-            }
-        }
+        self.tell_asked(u, verdict, answer, asked)
     }
 
     /// [`Learner::tell`] with the `u_bar` of the policy the learner asked for given (recorded
@@ -403,22 +397,16 @@ impl Learner {
         &mut self,
         u: &[f64],
         verdict: Option<Verdict>,
-        grade: Option<Grade>,
+        answer: Answer<'_>,
         asked: Option<Vec<f64>>,
     ) -> Result<Option<UpdateReport>> {
-        let report = self.belief.tell_graded(u, verdict, grade)?;
-        self.record_asked(asked);
-        Ok(report)
-    }
-
-    /// After a demonstration is told: what the learner asked for (with no dead ends), and the
-    /// choices cached for the step before forgotten.
-    fn record_asked(&mut self, asked: Option<Vec<f64>>) {
+        let report = self.belief.tell_answer(u, verdict, answer)?;
         if self.settings.select.no_dead_ends {
             self.asked.push(asked);
         }
         self.chosen = std::sync::OnceLock::new();
         self.chosen_set = std::sync::OnceLock::new();
+        Ok(report)
     }
 
     /// Rebuilds a learner by replaying an archive's demonstrations and verdicts: the result is the

@@ -53,9 +53,9 @@ pub use env::{GridWorld, ReachingRobot, ReachingWorld, World, WorldSpec};
 pub use error::{Error, Result};
 pub use expert::{Choice, Expert, Grade, Shown, SimulatedExpert, Verdict};
 pub use learner::{
-    Archive, IntoValidSettings, Judgment, Learner, Observer, PartialSettings, Pointing, Settings,
-    Step, ValidSettings, check_memory, dimension_warning, discount_warning, run_simulated,
-    run_simulated_choosing,
+    Answer, Archive, IntoValidSettings, Judgment, Learner, Observer, PartialSettings, Pointing,
+    Settings, Step, ValidSettings, check_memory, dimension_warning, discount_warning,
+    run_simulated, run_simulated_choosing,
 };
 pub use mdp::{Behaviour, Environment, Mdp, Policy};
 pub use metrics::{InteractionRecord, Recorder, run_recorded};

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use super::{Learner, Observer, Step};
+use super::{Answer, Learner, Observer, Step};
 use crate::belief::Belief;
 use crate::error::{Error, Result};
 use crate::expert::{Choice, Expert, Shown, Verdict};
@@ -132,7 +132,12 @@ impl Learner {
         let mut next = self.clone();
         let mut reports = Vec::with_capacity(tells.len());
         for (j, verdict) in tells {
-            reports.push(next.tell_asked(&shown[j], Some(verdict), None, asked[j].clone())?);
+            reports.push(next.tell_asked(
+                &shown[j],
+                Some(verdict),
+                Answer::Plain,
+                asked[j].clone(),
+            )?);
         }
         *self = next;
         Ok(reports)
@@ -211,7 +216,7 @@ pub fn run_simulated_choosing(
                 .select
                 .no_dead_ends
                 .then(|| asked[j].clone());
-            let report = learner.tell_asked(&us[j], Some(verdict), None, asked_j)?;
+            let report = learner.tell_asked(&us[j], Some(verdict), Answer::Plain, asked_j)?;
             let update_ms = clock.elapsed().as_secs_f64() * 1e3;
             interaction += 1;
             observer.on_step(

@@ -66,8 +66,11 @@ class Mdp:
         start: Tuple[int, int] = (2, 2),
         goal: Tuple[int, int] = (0, 4),
         success: float = 0.5,
+        nearness: Optional[float] = None,
     ) -> Mdp:
-        """A grid world (the paper's 5 x 5 by default): up, down, left, right, stay."""
+        """A grid world (the paper's 5 x 5 by default): up, down, left, right, stay; one-hot
+        features, or with ``nearness = decay`` (in (0, 1), at most 400 cells) each cell
+        described by ``decay ** d`` to every cell."""
     @staticmethod
     def from_gymnasium(env: Any, features: Optional[npt.ArrayLike] = None) -> Mdp:
         """Converts a gymnasium environment exposing ``env.unwrapped.P`` (FrozenLake,

@@ -29,6 +29,22 @@ def test_a_smaller_grid():
         ibps.Mdp.gridworld(rows=2, cols=2, goal=(5, 5))
 
 
+def test_a_grid_with_nearness_features():
+    mdp = ibps.Mdp.gridworld(nearness=0.5)
+    assert (mdp.num_states, mdp.dim) == (25, 25)
+    phi = mdp.features
+    # cell (0, 4) seen from the far corner (4, 0): 8 steps away
+    assert phi[4, 4] == 1.0 and phi[20, 4] == 0.5**8 and phi[3, 4] == 0.5
+    np.testing.assert_array_equal(phi, phi.T)
+    # the same dynamics as one feature per cell
+    assert mdp.transitions(12, 0)[0].tolist() == ibps.Mdp.gridworld().transitions(12, 0)[0].tolist()
+    for bad in (0.0, 1.0, -0.5):
+        with pytest.raises(ValueError, match="decay must lie in"):
+            ibps.Mdp.gridworld(nearness=bad)
+    with pytest.raises(ValueError, match="20 x 20"):
+        ibps.Mdp.gridworld(rows=21, cols=21, nearness=0.5)
+
+
 def test_sample_follows_the_model():
     mdp = ibps.Mdp.gridworld()
     states = mdp.sample(None, horizon=200, seed=3)

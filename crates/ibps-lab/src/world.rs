@@ -295,6 +295,7 @@ impl EnvSpec {
                 WorldSpec::Gridworld {
                     size: *size,
                     tiles: *tiles,
+                    nearness: None,
                 },
                 0,
                 Teacher::Grid(*utility),
@@ -358,7 +359,7 @@ impl EnvSpec {
         } = self.resolve(base_dir)?;
         let built = world.build(&mut stream(model_seed, &[]));
         match (teacher, &world) {
-            (Teacher::Grid(utility), WorldSpec::Gridworld { size, tiles }) => {
+            (Teacher::Grid(utility), WorldSpec::Gridworld { size, tiles, .. }) => {
                 let env = built?.into_model()?;
                 let g = GridWorld::square(size.unwrap_or(ibps::env::GRID_SIZE));
                 let (w_star, what) = match utility {
@@ -481,7 +482,8 @@ mod tests {
             r.world,
             WorldSpec::Gridworld {
                 size: Some(4),
-                tiles: None
+                tiles: None,
+                nearness: None,
             }
         );
         assert_eq!(r.teacher, Teacher::Grid(GridUtility::GoalOnly));

@@ -205,15 +205,18 @@ impl Mdp {
     }
 
     /// A rectangular grid world (the paper's 5 x 5 by default): actions up, down, left, right,
-    /// stay; a move succeeds with probability `success`, else the robot stays; one-hot features.
+    /// stay; a move succeeds with probability `success`, else the robot stays; one-hot features,
+    /// or with `nearness = decay` (in (0, 1), at most 400 cells) each cell described by its
+    /// nearness to every cell, `decay ** d` (the web page's grid uses 0.5: docs/teach.md).
     #[staticmethod]
-    #[pyo3(signature = (rows = 5, cols = 5, start = (2, 2), goal = (0, 4), success = 0.5))]
+    #[pyo3(signature = (rows = 5, cols = 5, start = (2, 2), goal = (0, 4), success = 0.5, nearness = None))]
     fn gridworld(
         rows: usize,
         cols: usize,
         start: (usize, usize),
         goal: (usize, usize),
         success: f64,
+        nearness: Option<f64>,
     ) -> PyResult<Mdp> {
         let g = ibps::GridWorld {
             rows,
@@ -222,7 +225,13 @@ impl Mdp {
             goal,
             success,
         };
-        native::quick(|| Ok(g.build()?)).map(Mdp::new)
+        native::quick(|| {
+            Ok(match nearness {
+                None => g.build()?,
+                Some(decay) => g.build_nearness(decay)?,
+            })
+        })
+        .map(Mdp::new)
     }
 
     /// Converts a gymnasium environment that exposes its model (`env.unwrapped.P`, as the

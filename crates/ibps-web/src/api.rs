@@ -191,6 +191,7 @@ fn default_env() -> EnvironmentSpec {
     EnvironmentSpec::Gridworld {
         size: None,
         tiles: None,
+        nearness: None,
     }
 }
 

@@ -49,6 +49,7 @@ fn the_budget_bounds_the_measured_peak() {
     let spec = EnvironmentSpec::Gridworld {
         size: None,
         tiles: None,
+        nearness: None,
     };
     let mut estimate = 0;
     let mut search = 0;

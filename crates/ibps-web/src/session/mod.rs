@@ -844,6 +844,7 @@ mod tests {
             EnvironmentSpec::Gridworld {
                 size: None,
                 tiles: None,
+                nearness: None,
             },
             settings,
             &Limits::default(),

@@ -1189,3 +1189,62 @@ async fn a_reaching_robot_other_than_the_papers_is_refused_naming_the_fields() {
         assert!(e.contains("`robot`, `model_samples`"), "{env}: {e}");
     }
 }
+
+#[tokio::test]
+async fn a_grid_with_nearness_features_is_taught_and_kept_and_bad_ones_are_refused() {
+    let app = test_app(Config::default());
+    let body = json!({
+        "environment": { "kind": "gridworld", "nearness": 0.5 },
+        "settings": small_settings(),
+        "seed": 3
+    })
+    .to_string();
+    let (status, v) = send(
+        &app,
+        request("POST", "/api/sessions", Some(&body), None, None),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let (id, secret) = (v["id"].as_str().unwrap(), v["secret"].as_str().unwrap());
+    let (status, v) = post_demo(&app, id, secret, json!({ "step": 0 })).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    let v = session(&app, id, secret).await;
+    // one utility per cell, the nearness of 25 cells: smooth, so no cell is exactly 0
+    let u = v["belief"]["state_utility"].as_array().unwrap();
+    assert_eq!(u.len(), 25);
+    let (status, x) = send(
+        &app,
+        request(
+            "GET",
+            &format!("/api/sessions/{id}/export"),
+            None,
+            Some(secret),
+            None,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{x}");
+    assert_eq!(
+        x["environment"],
+        json!({ "kind": "gridworld", "nearness": 0.5 })
+    );
+    for (environment, needle) in [
+        (
+            json!({ "kind": "gridworld", "tiles": 2, "nearness": 0.5 }),
+            "nearness",
+        ),
+        (json!({ "kind": "gridworld", "nearness": 1.0 }), "(0, 1)"),
+        (
+            json!({ "kind": "gridworld", "size": 21, "nearness": 0.5 }),
+            "20 x 20",
+        ),
+    ] {
+        let body = json!({ "environment": environment, "settings": small_settings() }).to_string();
+        let (status, v) = send(
+            &app,
+            request("POST", "/api/sessions", Some(&body), None, None),
+        )
+        .await;
+        assert_error(status, &v, StatusCode::UNPROCESSABLE_ENTITY, needle);
+    }
+}

@@ -26,6 +26,10 @@ pub struct GridWorld {
     pub success: f64,
 }
 
+/// The most cells [`GridWorld::build_nearness`] describes (a 20 x 20 grid): its features are
+/// `cells^2` numbers, and `D = cells` is what the particles must cover.
+pub const NEARNESS_MAX_CELLS: usize = 400;
+
 /// Action names, in index order.
 pub const ACTIONS: [&str; 5] = ["up", "down", "left", "right", "stay"];
 
@@ -192,6 +196,49 @@ impl GridWorld {
             .with_name(format!("gridworld-{r}x{c}-tiles{k}x{k}")))
     }
 
+    /// Builds the MDP with nearness features: one per cell `c`, `phi_c(s) = decay^d(s, c)`, `d`
+    /// the Manhattan distance (`D` the number of cells, as one-hot; `phi_c(c) = 1`). A utility
+    /// over these features is smooth over the grid: a cell's worth is shared with its
+    /// neighbours in proportion to their nearness, so what a judgment says of one cell says
+    /// something of the cells around it. `decay -> 0` gives the one-hot features back.
+    ///
+    /// # Errors
+    /// As [`GridWorld::build`]; [`Error::Config`] when `decay` is not in `(0, 1)` or the grid
+    /// has more than [`NEARNESS_MAX_CELLS`] cells (its features are `cells^2` numbers).
+    pub fn build_nearness(&self, decay: f64) -> Result<Mdp> {
+        if !(decay > 0.0 && decay < 1.0) {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!("the decay must lie in (0, 1), got {decay}"),
+            });
+        }
+        let (r, c) = (self.rows, self.cols);
+        if r.saturating_mul(c) > NEARNESS_MAX_CELLS {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!(
+                    "nearness features describe each cell by its nearness to every cell, \
+                     {NEARNESS_MAX_CELLS} cells at most (20 x 20), but the grid is {r} x {c}: \
+                     use one feature per cell or tiles"
+                ),
+            });
+        }
+        let mdp = self.build()?;
+        let rows: Vec<Vec<f64>> = (0..r * c)
+            .map(|s| {
+                (0..r * c)
+                    .map(|t| {
+                        let d = (s / c).abs_diff(t / c) + (s % c).abs_diff(t % c);
+                        decay.powi(d as i32)
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(mdp
+            .with_features(&rows)?
+            .with_name(format!("gridworld-{r}x{c}-nearness{decay}")))
+    }
+
     /// The true utility for the features of [`GridWorld::build_tiled`]: for tiles,
     /// `w*(tile) ~ 2^{-d}`, `d` the Manhattan distance in tiles from the goal's tile,
     /// unit-normalised; for `None`, [`GridWorld::true_utility`].
@@ -239,6 +286,45 @@ impl GridWorld {
 mod tests {
     use super::*;
     use crate::mdp::{PiOptions, policy_iteration};
+
+    #[test]
+    fn nearness_features_are_the_decay_to_the_power_of_the_distance() {
+        let g = GridWorld::paper();
+        let m = g.build_nearness(0.5).unwrap();
+        assert_eq!((m.n_states(), m.dim()), (25, 25));
+        // the same dynamics and layout as one feature per cell
+        let cells = g.build().unwrap();
+        assert_eq!(m.layout(), cells.layout());
+        assert_eq!(m.start(), cells.start());
+        // a unit weight on the goal (0, 4) is the utility 2^-d of the paper's grid: 1 at the
+        // goal, 1/2 beside it, 2^-8 at the far corner (4, 0), 2^-4 at the start
+        let mut w = vec![0.0; 25];
+        w[4] = 1.0;
+        let r = m.reward(&w).unwrap();
+        assert_eq!(
+            (r[4], r[3], r[9], r[20], r[12]),
+            (1.0, 0.5, 0.5, 0.00390625, 0.0625)
+        );
+        let star = g.true_utility();
+        for s in 0..25 {
+            assert!(
+                (r[s] / r[12] - star[s] / star[12]).abs() < 1e-12,
+                "cell {s}"
+            );
+        }
+        // every cell's worth is shared: a weight on the centre rates its neighbours 0.3 of it
+        let m = g.build_nearness(0.3).unwrap();
+        let mut w = vec![0.0; 25];
+        w[12] = 1.0;
+        let r = m.reward(&w).unwrap();
+        assert!((r[7] - 0.3).abs() < 1e-15 && (r[0] - 0.3f64.powi(4)).abs() < 1e-15);
+        for bad in [0.0, 1.0, f64::NAN, -0.2] {
+            assert!(g.build_nearness(bad).is_err(), "{bad}");
+        }
+        assert!(GridWorld::square(20).build_nearness(0.5).is_ok());
+        let e = GridWorld::square(21).build_nearness(0.5).unwrap_err();
+        assert!(e.to_string().contains("21 x 21"), "{e}");
+    }
 
     #[test]
     fn paper_grid_has_the_papers_dynamics() {

@@ -7,6 +7,7 @@
 //! The JSON form is tagged by `kind`:
 //! ```json
 //! {"kind": "gridworld", "size": 6, "tiles": 3}
+//! {"kind": "gridworld", "nearness": 0.5}
 //! {"kind": "mdp", "mdp": {"format": "ibps-mdp/1", "...": "..."}}
 //! {"kind": "reaching"}
 //! {"kind": "pool", "pool": {"format": "ibps-pool/1", "features": [[0.1, 2.0], [0.3, 1.0]]}}
@@ -33,15 +34,21 @@ pub const GRID_SIZE: usize = 5;
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum WorldSpec {
     /// The grid world of the paper's section 3.2 on `size x size` cells (default: the paper's
-    /// [`GRID_SIZE`]), its cells one-hot or described by a `tiles x tiles` tiling
-    /// (`D = tiles^2`).
+    /// [`GRID_SIZE`]), its cells one-hot, described by a `tiles x tiles` tiling
+    /// (`D = tiles^2`) or by their nearness to every cell ([`GridWorld::build_nearness`]).
+    /// Without `tiles` and `nearness` the features are one per cell, so a stored session's
+    /// world keeps its meaning.
     Gridworld {
         /// Side of the square grid (`None`: [`GRID_SIZE`]).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         size: Option<usize>,
-        /// Tiles per side (`None`: one feature per cell).
+        /// Tiles per side (`None`: one feature per cell, or nearness).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         tiles: Option<usize>,
+        /// The decay of nearness features (`None`: one feature per cell, or tiles); not with
+        /// `tiles`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        nearness: Option<f64>,
     },
     /// A tabular model, an `ibps-mdp/1` document (docs/algorithm.md §9) held as written;
     /// demonstrations are sampled in it.
@@ -184,13 +191,31 @@ impl WorldSpec {
     /// [`crate::mdp::parse_mdp`] and [`PoolFile::into_pool`]); model estimation.
     pub fn build(&self, model_rng: &mut Rng64) -> Result<Built> {
         Ok(Built::Model(Box::new(match self {
-            WorldSpec::Gridworld { size, tiles } => {
+            WorldSpec::Gridworld {
+                size,
+                tiles,
+                nearness,
+            } => {
                 let size = size.unwrap_or(GRID_SIZE);
-                let tiling = tiles.map_or_else(String::new, |k| format!(", {k}x{k} tiles"));
+                let grid = GridWorld::square(size);
+                let (model, described) = match (tiles, nearness) {
+                    (Some(_), Some(_)) => {
+                        return Err(Error::Config {
+                            name: "nearness",
+                            message: "`tiles` and `nearness` are two kinds of features: give one"
+                                .into(),
+                        });
+                    }
+                    (None, Some(decay)) => {
+                        (grid.build_nearness(*decay)?, format!(", nearness {decay}"))
+                    }
+                    (Some(k), None) => (grid.build_tiled(Some(*k))?, format!(", {k}x{k} tiles")),
+                    (None, None) => (grid.build()?, String::new()),
+                };
                 World {
-                    model: GridWorld::square(size).build_tiled(*tiles)?,
+                    model,
                     robot: None,
-                    name: format!("gridworld {size}x{size}{tiling}"),
+                    name: format!("gridworld {size}x{size}{described}"),
                 }
             }
             // Through the text, so that the declared counts are checked before the arrays are
@@ -303,6 +328,7 @@ mod tests {
         let grid = WorldSpec::Gridworld {
             size: Some(6),
             tiles: Some(3),
+            nearness: None,
         }
         .build(&mut stream(1, &[]))
         .and_then(Built::into_model)
@@ -343,6 +369,7 @@ mod tests {
                 WorldSpec::Gridworld {
                     size: None,
                     tiles: None,
+                    nearness: None,
                 },
             ),
             (
@@ -350,6 +377,15 @@ mod tests {
                 WorldSpec::Gridworld {
                     size: Some(6),
                     tiles: Some(3),
+                    nearness: None,
+                },
+            ),
+            (
+                r#"{"kind":"gridworld","nearness":0.5}"#,
+                WorldSpec::Gridworld {
+                    size: None,
+                    tiles: None,
+                    nearness: Some(0.5),
                 },
             ),
             (r#"{"kind":"reaching"}"#, WorldSpec::reaching()),
@@ -429,6 +465,14 @@ mod tests {
         assert!(e.contains("format") && e.contains("ibps-pool/1"), "{e}");
         let e = build(r#"{"kind":"gridworld","size":0}"#);
         assert!(!e.is_empty());
+        let e = build(r#"{"kind":"gridworld","tiles":2,"nearness":0.5}"#);
+        assert!(e.contains("tiles") && e.contains("nearness"), "{e}");
+        for bad in ["0", "1", "-0.5", "1.5"] {
+            let e = build(&format!(r#"{{"kind":"gridworld","nearness":{bad}}}"#));
+            assert!(e.contains("decay") && e.contains("(0, 1)"), "{bad}: {e}");
+        }
+        let e = build(r#"{"kind":"gridworld","size":21,"nearness":0.5}"#);
+        assert!(e.contains("21 x 21") && e.contains("20 x 20"), "{e}");
         // A pool's rows are checked while they are read.
         let e = serde_json::from_str::<WorldSpec>(
             r#"{"kind":"pool","pool":{"format":"ibps-pool/1","features":[[1,2],[3]]}}"#,
@@ -439,6 +483,7 @@ mod tests {
         let grid = WorldSpec::Gridworld {
             size: None,
             tiles: None,
+            nearness: None,
         };
         assert!(
             grid.build_pool()

@@ -14,7 +14,8 @@
 //! wants taught); the posterior's ESS, its mean utility's top cell and the goal's rank in it;
 //! and whether the answer (`best_policy`) leads to the goal. `--quick` takes the page's Quick
 //! preset (`gamma = 0.95`) instead of the default, `--feature-candidates` turns them on, `--lapse
-//! EPS` gives the learner's answer model a lapse rate (docs/algorithm.md §2), and
+//! EPS` gives the learner's answer model a lapse rate (docs/algorithm.md §2), `--nearness
+//! DECAY` the grid's nearness features, `--ellipses mixed` the default's ellipses, and
 //! `--dump N` prints the posterior after the N-th demonstration.
 //!
 //! With `--stuck FILE` (the teach study's stuck lines, `stuck: ... / PERSON / goal (row R, col
@@ -29,7 +30,9 @@ use ibps::env::GridWorld;
 use ibps::mdp::{Behaviour, Policy, policy_iteration, sample_trajectory};
 use ibps::rng::{role, stream};
 use ibps::{Expert, Learner, Settings, Shown, Verdict};
-use ibps_lab::teach_study::{Person, ScriptedPerson, leads_to_goal, session_seed, teach};
+use ibps_lab::teach_study::{
+    Person, ScriptedPerson, StudySetting, leads_to_goal, session_seed, teach_setting,
+};
 
 /// Where following the policy's intended moves from the start stops (a cell it stays in), or
 /// `None` when the arrows go round in a loop.
@@ -118,7 +121,7 @@ fn dump(learner: &Learner, goal: usize) {
     let post = learner.posterior();
     let mean = learner.posterior_mean();
     let spread = post.spread();
-    println!("posterior mean (sd) per cell:");
+    println!("posterior mean (sd) per feature (one per cell, row by row):");
     for r in 0..5 {
         let row: Vec<String> = (0..5)
             .map(|c| format!("{:+.3} ({:.3})", mean[r * 5 + c], spread[r * 5 + c]))
@@ -167,6 +170,10 @@ struct Args {
     dump: Option<usize>,
     feature_candidates: bool,
     lapse: f64,
+    /// `--nearness DECAY`: the grid's nearness features instead of one per cell.
+    nearness: Option<f64>,
+    /// `--ellipses NAME`: resample-move's ellipses (the stuck study pinned `fitted`).
+    ellipses: ibps::Ellipses,
     stuck: Option<String>,
 }
 
@@ -181,6 +188,8 @@ fn parse() -> Result<Args> {
         dump: None,
         feature_candidates: false,
         lapse: 0.0,
+        nearness: None,
+        ellipses: ibps::Ellipses::Fitted,
         stuck: None,
     };
     let mut it = std::env::args().skip(1);
@@ -216,10 +225,14 @@ fn parse() -> Result<Args> {
             "--quick" => a.quick = true,
             "--feature-candidates" => a.feature_candidates = true,
             "--lapse" => a.lapse = value()?.parse().context("--lapse: not a number")?,
+            "--nearness" => {
+                a.nearness = Some(value()?.parse().context("--nearness: not a number")?)
+            }
+            "--ellipses" => a.ellipses = value()?.parse()?,
             "--stuck" => a.stuck = Some(value()?),
             "--dump" => a.dump = Some(value()?.parse().context("--dump: not an integer")?),
             other => bail!(
-                "unknown flag `{other}` (flags: --person P, --goal ROW,COL, --repeat K, --seed S, --max-shown M, --quick, --dump N, --feature-candidates, --lapse EPS, --stuck FILE)"
+                "unknown flag `{other}` (flags: --person P, --goal ROW,COL, --repeat K, --seed S, --max-shown M, --quick, --dump N, --feature-candidates, --lapse EPS, --nearness DECAY, --ellipses fitted|mixed, --stuck FILE)"
             ),
         }
     }
@@ -283,8 +296,8 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
     let mut settings = Settings::DEFAULT;
     settings.select.horizon = 60;
     settings.select.samples = 10;
-    // as the stuck study ran
-    settings.posterior.ellipses = ibps::Ellipses::Fitted;
+    // `fitted` as the stuck study ran, unless told otherwise
+    settings.posterior.ellipses = args.ellipses;
     settings.fit_default_gamma();
     if args.quick {
         settings.select.gamma = 0.95;
@@ -296,11 +309,15 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
         goal: args.goal,
         ..GridWorld::paper()
     };
-    let mdp = world.build()?;
+    let cells = world.build()?;
+    let mdp = match args.nearness {
+        None => cells.clone(),
+        Some(decay) => world.build_nearness(decay)?,
+    };
     let horizon = settings.select.horizon;
     let optimal = policy_iteration(
-        &mdp,
-        &mdp.reward(&world.true_utility())?,
+        &cells,
+        &cells.reward(&world.true_utility())?,
         &settings.select.pi(),
     )?;
     let mut judge = ScriptedPerson::new(args.person, world.clone(), stream(seed, &[role::EXPERT]));
@@ -341,15 +358,19 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
             "n | verdict | demo end, score | best (#) end, score | asked ends at, leads, P(better) | optimum P(better) | EUS asked, optimum; candidates (to the goal) | P(goal top) | ESS | mean's top cell, goal rank, mean at goal | answer ends at"
         );
     }
-    let p_goal_top = |post: &ibps::Posterior| -> f64 {
-        (0..post.n_particles())
-            .filter(|&i| {
-                let w = post.point(i);
-                (0..w.len()).all(|k| w[k] <= w[goal])
-            })
+    // a particle's utility of each cell (its weights themselves for one feature per cell)
+    let of_cells = |w: &[f64]| -> Result<Vec<f64>> { Ok(mdp.reward(w)?) };
+    let p_goal_top = |post: &ibps::Posterior| -> Result<f64> {
+        let mut top = Vec::with_capacity(post.n_particles());
+        for i in 0..post.n_particles() {
+            let r = of_cells(post.point(i))?;
+            top.push((0..r.len()).all(|k| r[k] <= r[goal]));
+        }
+        Ok((0..post.n_particles())
+            .filter(|&i| top[i])
             .map(|i| post.weights()[i])
             .sum::<f64>()
-            / post.weights().iter().sum::<f64>()
+            / post.weights().iter().sum::<f64>())
     };
     sum.taught = loop {
         let answer = learner.best_policy();
@@ -374,7 +395,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
             .iter()
             .filter(|c| destination(&world, &c.policy) == Some(goal))
             .count();
-        let top_before = p_goal_top(post);
+        let top_before = p_goal_top(post)?;
         let p_asked = p_better(&world, &mdp, args.person, asked, &best, horizon, 400);
         let p_opt = p_better(&world, &mdp, args.person, &optimal, &best, horizon, 400);
         let states = sample_trajectory(&mdp, &behaviour, horizon, &mut rng);
@@ -422,7 +443,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
             sum.min_ess = sum.min_ess.min(r.ess);
         }
         shown += 1;
-        let mean = learner.posterior_mean();
+        let mean = of_cells(&learner.posterior_mean())?;
         let top = (0..mean.len())
             .max_by(|&a, &b| mean[a].total_cmp(&mean[b]))
             .unwrap_or(0);
@@ -458,14 +479,18 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
             best_at = shown;
         }
     };
-    sum.p_goal_top = p_goal_top(learner.posterior());
+    sum.p_goal_top = p_goal_top(learner.posterior())?;
     let tail = &recent[recent.len().saturating_sub(30)..];
     let n = tail.len().max(1) as f64;
     sum.same_end = tail.iter().filter(|x| x.0).count() as f64 / n;
     sum.p_asked = tail.iter().map(|x| x.1).sum::<f64>() / n;
     sum.p_optimum = tail.iter().map(|x| x.2).sum::<f64>() / n;
     sum.eus_gap = tail.iter().map(|x| x.3).sum::<f64>() / n;
-    let study = teach(args.person, args.goal, settings, seed, args.max_shown)?;
+    let setting = StudySetting {
+        nearness: args.nearness,
+        ..StudySetting::pairwise("", settings)
+    };
+    let study = teach_setting(args.person, args.goal, &setting, seed, args.max_shown)?;
     if sum.taught != study {
         bail!(
             "the trace ({:?}) does not follow the study's session ({study:?})",

@@ -32,6 +32,9 @@
 //! the learner as the demonstration held there (with and without a lapse rate) or as the wrong
 //! move (docs/teach.md, "Pointing"), against verdicts alone.
 //!
+//! With `--features-study default` (or `page`, `page-variants`), the learner's features are one
+//! per cell against the grid's nearness features (docs/teach.md, "The grid's features").
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -63,10 +66,11 @@ fn quick() -> Settings {
     s
 }
 
-/// What the web page's setup sends when nothing on it is changed (its `settings()`, the Quick
-/// preset's values, a discount of 0.95 and "let the robot learn how reliable I am" ticked), or
-/// with that box unticked (`M = 1/4`, the noise field's value), completed by the server as it
-/// completes them.
+/// What the web page's setup sent when nothing on it was changed, before the features study
+/// (its `settings()`, the Quick preset's values, a discount of 0.95 and "let the robot learn how
+/// reliable I am" ticked), or with that box unticked (`M = 1/4`, the noise field's value: the
+/// page's default since the features study, on nearness features), completed by the server as
+/// it completes them.
 fn page_defaults(learn: bool) -> Result<Settings> {
     let noise = if learn {
         r#""ridge-integrated:learn""#
@@ -159,6 +163,7 @@ fn choice_settings() -> Vec<StudySetting> {
             draws: Draws::Session,
             grading: None,
             pointing: None,
+            nearness: None,
         });
     }
     out
@@ -302,6 +307,64 @@ fn pointing_settings() -> Result<Vec<StudySetting>> {
     ])
 }
 
+/// The features study (`--features-study BASE`): the default on the grid as in the graded
+/// study (`default`), or the page's own sessions under its defaults (`page`, as the first row of
+/// `--page-study`), with one feature per cell and with the grid's nearness features
+/// ([`ibps::env::GridWorld::build_nearness`]) at a decay of 1/4, 1/2 (the careful person's own
+/// `2^-d`) and 0.7.
+fn features_settings(base: &str) -> Result<Vec<StudySetting>> {
+    let (label, first) = match base {
+        "default" => {
+            let mut s = stuck_settings("default")?.remove(0).settings;
+            s.posterior.ellipses = Ellipses::Mixed;
+            (
+                "the default (gamma = 1 - 2/H)",
+                StudySetting::pairwise("", s),
+            )
+        }
+        "page" => ("the page's defaults", page_settings()?.remove(0)),
+        "page-variants" => {
+            // the page's defaults with nearness features at 1/2, the discount or the noise
+            // parameter changed to the learner's default on the grid
+            let page = page_settings()?.remove(0);
+            let near = |label: &str, s: Settings| StudySetting {
+                label: format!("the page, nearness 0.5, {label}"),
+                nearness: Some(0.5),
+                settings: s,
+                ..page.clone()
+            };
+            let mut gamma = page.settings;
+            gamma.select.gamma = 1.0 - 2.0 / gamma.select.horizon as f64;
+            let fixed = page_settings()?.remove(3).settings;
+            let mut both = fixed;
+            both.select.gamma = gamma.select.gamma;
+            return Ok(vec![
+                StudySetting {
+                    label: "the page's defaults, one feature per cell".into(),
+                    ..page.clone()
+                },
+                near("as the page", page.settings),
+                near("gamma = 1 - 2/H", gamma),
+                near("M = 1/4 fixed", fixed),
+                near("M = 1/4 fixed, gamma = 1 - 2/H", both),
+            ]);
+        }
+        other => bail!("--features-study: `{other}` (default, page or page-variants)"),
+    };
+    let mut out = vec![StudySetting {
+        label: format!("{label}, one feature per cell"),
+        ..first.clone()
+    }];
+    for decay in [0.25, 0.5, 0.7] {
+        out.push(StudySetting {
+            label: format!("{label}, nearness features, decay {decay}"),
+            nearness: Some(decay),
+            ..first.clone()
+        });
+    }
+    Ok(out)
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -319,6 +382,8 @@ struct Args {
     graded_study: bool,
     /// `--pointing-study`: verdicts with and without pointing.
     pointing_study: bool,
+    /// `--features-study BASE`: one feature per cell against nearness features.
+    features_study: Option<String>,
 }
 
 fn parse() -> Result<Args> {
@@ -334,6 +399,7 @@ fn parse() -> Result<Args> {
         page_study: false,
         graded_study: false,
         pointing_study: false,
+        features_study: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -352,8 +418,9 @@ fn parse() -> Result<Args> {
             "--page-study" => a.page_study = true,
             "--graded-study" => a.graded_study = true,
             "--pointing-study" => a.pointing_study = true,
+            "--features-study" => a.features_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page)"
             ),
         }
     }
@@ -365,7 +432,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if args.pointing_study {
+    let (mut settings, baseline) = if let Some(base) = &args.features_study {
+        (features_settings(base)?, "one feature per cell")
+    } else if args.pointing_study {
         (pointing_settings()?, "verdicts only")
     } else if args.graded_study {
         (graded_settings()?, "grades not read")

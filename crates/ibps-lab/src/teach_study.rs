@@ -347,25 +347,23 @@ impl Draws {
 }
 
 /// [`teach`] as the web page runs it ([`Draws::Page`]): the page's session with this seed, its
-/// settings and the grid world, judged by `person`. The browser test plays the careful person
-/// on the page and asserts this count.
+/// settings and the grid world (its nearness features when `nearness` is given), judged by
+/// `person`. The browser test plays the careful person on the page and asserts this count.
 ///
 /// # Errors
 /// As [`teach`].
 pub fn teach_as_the_page(
     person: Person,
     goal: (usize, usize),
-    settings: Settings,
+    (settings, nearness): (Settings, Option<f64>),
     seed: u64,
     max_shown: usize,
 ) -> Result<Option<usize>> {
-    teach_setting(
-        person,
-        goal,
-        &StudySetting::page("", settings),
-        seed,
-        max_shown,
-    )
+    let setting = StudySetting {
+        nearness,
+        ..StudySetting::page("", settings)
+    };
+    teach_setting(person, goal, &setting, seed, max_shown)
 }
 
 /// [`teach`] with the person shown `choose` new demonstrations at once and naming the best of
@@ -395,8 +393,12 @@ pub fn teach_choosing(
 /// the demonstrations drawn as `draws` says, pairwise verdicts graded by
 /// [`ScriptedPerson::judge_graded`] at `grading` when it is given, and the person pointing
 /// ([`ScriptedPerson::point`], [`Learner::tell_pointed`]) read as `pointing` says when it is
-/// given (its label is not read).
-fn teach_setting(
+/// given, on the grid's nearness features when `nearness` is given (its label is not read):
+/// the count of demonstrations watched, as [`teach`].
+///
+/// # Errors
+/// As [`teach`].
+pub fn teach_setting(
     person: Person,
     goal: (usize, usize),
     setting: &StudySetting,
@@ -409,13 +411,17 @@ fn teach_setting(
         draws,
         grading,
         pointing,
+        nearness,
         ..
     } = *setting;
     let world = GridWorld {
         goal,
         ..GridWorld::paper()
     };
-    let mdp = world.build()?;
+    let mdp = match nearness {
+        None => world.build()?,
+        Some(decay) => world.build_nearness(decay)?,
+    };
     let mut judge = ScriptedPerson::new(person, world.clone(), stream(seed, &[role::EXPERT]));
     let mut learner = Learner::new(mdp.clone(), settings, seed)?;
     let mut rng = stream(seed, &[role::WORLD]);
@@ -507,6 +513,9 @@ pub struct StudySetting {
     /// With `Some(reading)`, the persons also point at where a demonstration went wrong
     /// ([`ScriptedPerson::point`]), read by the learner as `reading` says.
     pub pointing: Option<Pointing>,
+    /// With `Some(decay)`, the learner's features are the grid's nearness features
+    /// ([`GridWorld::build_nearness`]) instead of one per cell.
+    pub nearness: Option<f64>,
 }
 
 impl StudySetting {
@@ -519,6 +528,7 @@ impl StudySetting {
             draws: Draws::Session,
             grading: None,
             pointing: None,
+            nearness: None,
         }
     }
 

@@ -511,10 +511,21 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
     // exactly as the study's code does.
     let stored = js(&c, "return S.view.settings;").await;
     let settings: ibps::Settings = serde_json::from_value(stored.clone()).expect("the settings");
+    // the page's default grid: nearness features at 1/2, D = 25 as one per cell
+    let nearness = js(
+        &c,
+        "return document.getElementById('grid-nearness').checked;",
+    )
+    .await;
+    assert_eq!(
+        nearness,
+        json!(true),
+        "the page's grid defaults to nearness features"
+    );
     let study = ibps_lab::teach_study::teach_as_the_page(
         ibps_lab::teach_study::Person::Careful,
         (0, 4),
-        settings,
+        (settings, Some(0.5)),
         2,
         MAX_SHOWN,
     )

@@ -3,7 +3,8 @@
 For each task (FrozenLake 4x4 and 8x8, slippery; CliffWalking; Taxi) and seed, a learner plans in
 the task's own model (``ibps.Mdp.from_gymnasium``, one-hot features; ``taxi-features`` is Taxi with
 five features that describe the task, ``taxi_features`` below, and ``frozenlake8-features``
-FrozenLake 8x8 with one feature per map letter); each demonstration is played in gymnasium itself
+FrozenLake 8x8 with one feature per map letter; ``*-nearness`` the grid's nearness features,
+``nearness_features`` below); each demonstration is played in gymnasium itself
 for the task's time limit, and the teacher judges it by gymnasium's own reward: "better" when its
 return beats the best demonstration's, "worse" when it falls short, "can't tell" on a tie
 (two failed FrozenLake episodes, say). After each answer the learner's answer (``best_policy``) is
@@ -38,6 +39,9 @@ TASKS = {
     "taxi": (["Taxi-v4", "Taxi-v3"], {}),
     "taxi-features": (["Taxi-v4", "Taxi-v3"], {}),
     "frozenlake8-features": (["FrozenLake-v1"], {"map_name": "8x8", "is_slippery": True}),
+    "frozenlake4-nearness": (["FrozenLake-v1"], {"map_name": "4x4", "is_slippery": True}),
+    "frozenlake8-nearness": (["FrozenLake-v1"], {"map_name": "8x8", "is_slippery": True}),
+    "cliffwalking-nearness": (["CliffWalking-v1", "CliffWalking-v0"], {}),
 }
 def taxi_features(env):
     """Five features that describe the Taxi task (the same as ``ibps mdp taxi``'s), from the
@@ -61,8 +65,25 @@ def map_features(env):
     return np.array([[float(x == k) for k in "SFHG"] for x in letters])
 
 
-# Tasks whose learner plans with features that describe the task (the rest are one-hot).
-FEATURES = {"taxi-features": taxi_features, "frozenlake8-features": map_features}
+def nearness_features(env, decay=0.5):
+    """The grid's nearness features (those of the web page's grid, docs/teach.md): one per
+    cell, ``decay ** d`` with ``d`` the Manhattan distance between the state's cell and that
+    cell. They know the map's shape only, not what its cells are."""
+    n = env.unwrapped.observation_space.n
+    cols = env.unwrapped.shape[1] if hasattr(env.unwrapped, "shape") else len(env.unwrapped.desc[0])
+    rc = np.array([divmod(s, cols) for s in range(n)])
+    d = np.abs(rc[:, None, :] - rc[None, :, :]).sum(axis=2)
+    return decay ** d.astype(float)
+
+
+# Tasks whose learner plans with features other than one-hot.
+FEATURES = {
+    "taxi-features": taxi_features,
+    "frozenlake8-features": map_features,
+    "frozenlake4-nearness": nearness_features,
+    "frozenlake8-nearness": nearness_features,
+    "cliffwalking-nearness": nearness_features,
+}
 # CliffWalking has no time limit of its own.
 DEFAULT_HORIZON = 100
 

@@ -22,7 +22,7 @@ pub struct RunArgs {
     pub mdp: Option<PathBuf>,
     /// A pool of candidate behaviours: an ibps-pool/1 file or a .npy array of shape [N, D]
     /// (one row of D features per candidate); the learner asks about candidates of the pool.
-    #[arg(long, requires = "utility", conflicts_with_all = ["mdp", "grid", "tiles"])]
+    #[arg(long, requires = "utility", conflicts_with_all = ["mdp", "grid", "tiles", "nearness"])]
     pub pool: Option<PathBuf>,
     /// The built-in grid world's side N (N x N cells, start in the centre, goal in the
     /// upper-right corner; default 5, the paper's).
@@ -31,6 +31,11 @@ pub struct RunArgs {
     /// Describe the grid's cells by a K x K tiling (D = K^2) instead of one-hot cells.
     #[arg(long, conflicts_with = "mdp")]
     pub tiles: Option<usize>,
+    /// Describe each of the grid's cells by its nearness to every cell, DECAY^d (0 < DECAY < 1,
+    /// at most 20 x 20 cells; the web page's grid uses 0.5); the expert's utility of each cell
+    /// is unchanged.
+    #[arg(long, value_name = "DECAY", conflicts_with_all = ["mdp", "tiles"])]
+    pub nearness: Option<f64>,
     /// The expert's true utility, an ibps-utility/1 file (required with --mdp and --pool).
     #[arg(long)]
     pub utility: Option<PathBuf>,
@@ -92,6 +97,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             utility: GridUtility::Distance,
             size: args.grid,
             tiles: args.tiles,
+            nearness: args.nearness,
         },
     };
     ibps::select::check_choice(args.choose)?;

@@ -650,6 +650,7 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
                 utility: GridUtility::GoalOnly,
                 size: None,
                 tiles: None,
+                nearness: None,
             }
         );
         let text = FILE.replace(
@@ -663,5 +664,17 @@ learner = { agent_noise = { model = "ridge-integrated", param = 1.0 }, restarts 
             (400, 16)
         );
         assert_eq!(world.name, "gridworld 20x20, 4x4 tiles, w* ~ 2^-d");
+        // nearness features: the teacher's w* gives each cell the one-hot teacher's utility
+        let text = FILE.replace(
+            "[learner]",
+            "[environment]\nkind = \"gridworld\"\nnearness = 0.5\n\n[learner]",
+        );
+        let p = parse(&text, &[]).expect("valid");
+        let world = p.settings[0].environment.build(Path::new(".")).unwrap();
+        assert_eq!(world.name, "gridworld 5x5, nearness 0.5, w* ~ 2^-d");
+        let w = world.w_star.clone();
+        let top = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
+        assert_eq!(top, 4);
+        assert!((w[4] - 1.0).abs() < 1e-12 && w.iter().filter(|x| x.abs() > 1e-12).count() == 1);
     }
 }

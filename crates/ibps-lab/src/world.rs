@@ -45,6 +45,12 @@ pub enum EnvSpec {
         /// true utility is then `2^-d` per tile (or 1 at the goal's tile).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         tiles: Option<usize>,
+        /// Describe the cells by their nearness to every cell at this decay
+        /// ([`GridWorld::build_nearness`]); the teacher's `w*` then gives each cell the utility
+        /// the one-hot grid's teacher gives it ([`GridWorld::nearness_weights`]), unit-normalised
+        /// as every teacher's is.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        nearness: Option<f64>,
     },
     /// An `ibps-mdp/1` file and an `ibps-utility/1` file (paths relative to the sweep file).
     File {
@@ -137,6 +143,7 @@ impl Default for EnvSpec {
             utility: GridUtility::Distance,
             size: None,
             tiles: None,
+            nearness: None,
         }
     }
 }
@@ -291,11 +298,12 @@ impl EnvSpec {
                 utility,
                 size,
                 tiles,
+                nearness,
             } => (
                 WorldSpec::Gridworld {
                     size: *size,
                     tiles: *tiles,
-                    nearness: None,
+                    nearness: *nearness,
                 },
                 0,
                 Teacher::Grid(*utility),
@@ -359,12 +367,28 @@ impl EnvSpec {
         } = self.resolve(base_dir)?;
         let built = world.build(&mut stream(model_seed, &[]));
         match (teacher, &world) {
-            (Teacher::Grid(utility), WorldSpec::Gridworld { size, tiles, .. }) => {
+            (
+                Teacher::Grid(utility),
+                WorldSpec::Gridworld {
+                    size,
+                    tiles,
+                    nearness,
+                },
+            ) => {
                 let env = built?.into_model()?;
                 let g = GridWorld::square(size.unwrap_or(ibps::env::GRID_SIZE));
                 let (w_star, what) = match utility {
                     GridUtility::Distance => (g.true_utility_tiled(*tiles)?, "w* ~ 2^-d"),
                     GridUtility::GoalOnly => (g.goal_only_utility_tiled(*tiles)?, "goal-only w*"),
+                };
+                // the same utility of each cell, in the nearness features' weights
+                let w_star = match nearness {
+                    Some(decay) => {
+                        let w = g.nearness_weights(*decay, &w_star)?;
+                        let n = ibps::sphere::norm(&w);
+                        w.into_iter().map(|x| x / n).collect()
+                    }
+                    None => w_star,
                 };
                 let name = format!("{}, {what}", env.name());
                 let mut world = World::new(env, w_star, name, false);
@@ -476,6 +500,7 @@ mod tests {
             utility: GridUtility::GoalOnly,
             size: Some(4),
             tiles: None,
+            nearness: None,
         };
         let r = grid.resolve(Path::new(".")).unwrap();
         assert_eq!(

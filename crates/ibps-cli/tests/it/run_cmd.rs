@@ -425,3 +425,60 @@ fn run_with_choose_writes_one_row_per_demonstration_judged_and_records_the_choic
     assert!(!o.status.success());
     assert!(stderr(&o).contains("choose"), "{}", stderr(&o));
 }
+
+#[test]
+fn run_teaches_the_grid_on_nearness_features_and_refuses_bad_decays() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec![
+        "run",
+        "--interactions",
+        "4",
+        "--nearness",
+        "0.5",
+        "--out",
+        "n.jsonl",
+    ];
+    args.extend_from_slice(SMALL);
+    let o = ibps(dir.path(), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("n.jsonl")).unwrap();
+    let header: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    let env = &header["header"]["settings"][0]["environment"];
+    assert_eq!(env["nearness"], 0.5, "{header}");
+    assert_eq!(text.lines().count(), 1 + 4);
+    // the expert's utility of each cell is the one-hot grid's up to its scale: the same optimal
+    // policy, whose true utility is the one-hot one's times |2^-d| over the cells (1.33203125),
+    // the unit weight on the goal against w* ~ 2^-d normalised
+    let optimum = |file: &str| -> f64 {
+        let text = std::fs::read_to_string(dir.path().join(file)).unwrap();
+        let row: serde_json::Value = serde_json::from_str(text.lines().nth(1).unwrap()).unwrap();
+        row["optimal_true_utility"].as_f64().unwrap()
+    };
+    let mut args = vec!["run", "--interactions", "4", "--out", "c.jsonl"];
+    args.extend_from_slice(SMALL);
+    let o = ibps(dir.path(), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ratio = optimum("n.jsonl") / optimum("c.jsonl");
+    assert!((ratio - 1.332_031_25).abs() < 1e-9, "{ratio}");
+    for (bad, needle) in [("1.5", "(0, 1)"), ("0", "(0, 1)")] {
+        let mut args = vec!["run", "--interactions", "2", "--nearness", bad];
+        args.extend_from_slice(SMALL);
+        let o = ibps(dir.path(), &args);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains(needle), "{bad}: {}", stderr(&o));
+    }
+    let o = ibps(
+        dir.path(),
+        &[
+            "run",
+            "--nearness",
+            "0.5",
+            "--tiles",
+            "2",
+            "--interactions",
+            "2",
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--tiles"), "{}", stderr(&o));
+}

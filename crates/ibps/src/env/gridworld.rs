@@ -239,6 +239,54 @@ impl GridWorld {
             .with_name(format!("gridworld-{r}x{c}-nearness{decay}")))
     }
 
+    /// The weights `w` of the nearness features ([`GridWorld::build_nearness`]) whose utility of
+    /// each cell, `<w, phi(s)>`, is `cell_utility[s]`: the features' matrix is the Kronecker
+    /// product of the rows' and the columns' kernels `decay^|i - j|`, each of which has a
+    /// tridiagonal inverse, so `w` is exact. A teacher whose utility of the cells is the one-hot
+    /// grid's has these weights under nearness features.
+    ///
+    /// # Errors
+    /// As [`GridWorld::build_nearness`]; [`Error::Config`] when `cell_utility` does not have one
+    /// number per cell.
+    pub fn nearness_weights(&self, decay: f64, cell_utility: &[f64]) -> Result<Vec<f64>> {
+        self.build_nearness(decay)?;
+        let (r, c) = (self.rows, self.cols);
+        if cell_utility.len() != r * c {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!("{} cell utilities for a {r} x {c} grid", cell_utility.len()),
+            });
+        }
+        // K^-1 x for the kernel K_ij = decay^|i - j| of one line of n cells
+        let line = |x: &[f64]| -> Vec<f64> {
+            let n = x.len();
+            if n == 1 {
+                return x.to_vec();
+            }
+            let (a, scale) = (decay, 1.0 / (1.0 - decay * decay));
+            (0..n)
+                .map(|i| {
+                    let left = if i > 0 { x[i - 1] } else { 0.0 };
+                    let right = if i + 1 < n { x[i + 1] } else { 0.0 };
+                    let diagonal = if i == 0 || i + 1 == n {
+                        1.0
+                    } else {
+                        1.0 + a * a
+                    };
+                    (diagonal * x[i] - a * (left + right)) * scale
+                })
+                .collect()
+        };
+        let mut w: Vec<f64> = cell_utility.chunks(c).flat_map(line).collect();
+        for col in 0..c {
+            let column: Vec<f64> = (0..r).map(|row| w[row * c + col]).collect();
+            for (row, x) in line(&column).into_iter().enumerate() {
+                w[row * c + col] = x;
+            }
+        }
+        Ok(w)
+    }
+
     /// The true utility for the features of [`GridWorld::build_tiled`]: for tiles,
     /// `w*(tile) ~ 2^{-d}`, `d` the Manhattan distance in tiles from the goal's tile,
     /// unit-normalised; for `None`, [`GridWorld::true_utility`].
@@ -324,6 +372,37 @@ mod tests {
         assert!(GridWorld::square(20).build_nearness(0.5).is_ok());
         let e = GridWorld::square(21).build_nearness(0.5).unwrap_err();
         assert!(e.to_string().contains("21 x 21"), "{e}");
+    }
+
+    #[test]
+    fn nearness_weights_give_each_cell_the_utility_asked_for() {
+        // the paper's w* ~ 2^-d is a unit weight on the goal under decay 1/2
+        let g = GridWorld::paper();
+        let w = g.nearness_weights(0.5, &g.true_utility()).unwrap();
+        let top = w[4];
+        for (s, x) in w.iter().enumerate() {
+            let want = if s == 4 { top } else { 0.0 };
+            assert!((x - want).abs() < 1e-12, "cell {s}: {x}");
+        }
+        // any utility of the cells, on a grid that is not square, at another decay
+        let g = GridWorld {
+            rows: 3,
+            cols: 4,
+            start: (1, 1),
+            goal: (0, 3),
+            success: 0.5,
+        };
+        let r: Vec<f64> = (0..12).map(|s| (s as f64 * 0.7).sin()).collect();
+        let w = g.nearness_weights(0.3, &r).unwrap();
+        let back = g.build_nearness(0.3).unwrap().reward(&w).unwrap();
+        for s in 0..12 {
+            assert!((back[s] - r[s]).abs() < 1e-12, "cell {s}");
+        }
+        // a line of one cell
+        let one = GridWorld::square(1);
+        assert_eq!(one.nearness_weights(0.5, &[2.0]).unwrap(), vec![2.0]);
+        assert!(g.nearness_weights(0.3, &r[..5]).is_err());
+        assert!(g.nearness_weights(1.0, &r).is_err());
     }
 
     #[test]

@@ -385,8 +385,7 @@ impl EnvSpec {
                 let w_star = match nearness {
                     Some(decay) => {
                         let w = g.nearness_weights(*decay, &w_star)?;
-                        let n = ibps::sphere::norm(&w);
-                        w.into_iter().map(|x| x / n).collect()
+                        ibps::sphere::unit(&w, w.len(), "w*")?
                     }
                     None => w_star,
                 };

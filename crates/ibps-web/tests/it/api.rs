@@ -1192,7 +1192,18 @@ async fn a_reaching_robot_other_than_the_papers_is_refused_naming_the_fields() {
 
 #[tokio::test]
 async fn a_grid_with_nearness_features_is_taught_and_kept_and_bad_ones_are_refused() {
-    let app = test_app(Config::default());
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let open = || {
+        ibps_web::app(
+            ibps_web::AppState::new(
+                ibps_web::store::Store::open(&db).unwrap(),
+                Config::default(),
+            )
+            .unwrap(),
+        )
+    };
+    let app = open();
     let body = json!({
         "environment": { "kind": "gridworld", "nearness": 0.5 },
         "settings": small_settings(),
@@ -1206,28 +1217,50 @@ async fn a_grid_with_nearness_features_is_taught_and_kept_and_bad_ones_are_refus
     .await;
     assert_eq!(status, StatusCode::CREATED, "{v}");
     let (id, secret) = (v["id"].as_str().unwrap(), v["secret"].as_str().unwrap());
-    let (status, v) = post_demo(&app, id, secret, json!({ "step": 0 })).await;
-    assert_eq!(status, StatusCode::OK, "{v}");
-    let v = session(&app, id, secret).await;
-    // one utility per cell, the nearness of 25 cells: smooth, so no cell is exactly 0
-    let u = v["belief"]["state_utility"].as_array().unwrap();
-    assert_eq!(u.len(), 25);
-    let (status, x) = send(
-        &app,
-        request(
-            "GET",
-            &format!("/api/sessions/{id}/export"),
-            None,
-            Some(secret),
-            None,
-        ),
-    )
-    .await;
+    for step in 0..3 {
+        let verdict = if step == 0 {
+            json!(null)
+        } else {
+            json!("better")
+        };
+        let (status, v) = post_demo(
+            &app,
+            id,
+            secret,
+            json!({ "step": step, "verdict": verdict }),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{v}");
+    }
+    let uri = format!("/api/sessions/{id}");
+    let (_, before) = get(&app, &uri, secret).await;
+    assert_eq!(before["mdp_name"], "gridworld-5x5-nearness0.5", "{before}");
+    assert_eq!(
+        before["belief"]["state_utility"].as_array().unwrap().len(),
+        25
+    );
+    let (status, x) = get(&app, &format!("{uri}/export"), secret).await;
     assert_eq!(status, StatusCode::OK, "{x}");
     assert_eq!(
         x["environment"],
         json!({ "kind": "gridworld", "nearness": 0.5 })
     );
+    // a restarted server restores the session on the same features, to the same belief
+    drop(app);
+    let app = open();
+    let (status, mut after) = get(&app, &uri, secret).await;
+    assert_eq!(status, StatusCode::OK, "{after}");
+    assert_eq!(after["mdp_name"], before["mdp_name"]);
+    // wall times (of the last update, of the selection, of showing) are not the session's
+    let mut before = before;
+    for v in [&mut before, &mut after] {
+        v["belief"].as_object_mut().unwrap().remove("update_ms");
+        let next = v["next"].as_object_mut().unwrap();
+        next.remove("select_ms");
+        next.remove("shown_ms");
+    }
+    assert_eq!(after["belief"], before["belief"]);
+    assert_eq!(after["next"], before["next"]);
     for (environment, needle) in [
         (
             json!({ "kind": "gridworld", "tiles": 2, "nearness": 0.5 }),

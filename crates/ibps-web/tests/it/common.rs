@@ -50,6 +50,11 @@ pub async fn send(app: &Router, req: Request<Body>) -> (StatusCode, Value) {
     (status, v)
 }
 
+/// A GET with the session's secret; returns status and body.
+pub async fn get(app: &Router, uri: &str, secret: &str) -> (StatusCode, Value) {
+    send(app, request("GET", uri, None, Some(secret), None)).await
+}
+
 /// Creates a grid-world session with small settings; returns (id, secret, session view).
 pub async fn create(app: &Router, seed: u64, token: Option<&str>) -> (String, String, Value) {
     let body = json!({ "environment": { "kind": "gridworld" }, "settings": small_settings(), "seed": seed }).to_string();

@@ -206,24 +206,9 @@ impl GridWorld {
     /// As [`GridWorld::build`]; [`Error::Config`] when `decay` is not in `(0, 1)` or the grid
     /// has more than [`NEARNESS_MAX_CELLS`] cells (its features are `cells^2` numbers).
     pub fn build_nearness(&self, decay: f64) -> Result<Mdp> {
-        if !(decay > 0.0 && decay < 1.0) {
-            return Err(Error::Config {
-                name: "nearness",
-                message: format!("the decay must lie in (0, 1), got {decay}"),
-            });
-        }
-        let (r, c) = (self.rows, self.cols);
-        if r.saturating_mul(c) > NEARNESS_MAX_CELLS {
-            return Err(Error::Config {
-                name: "nearness",
-                message: format!(
-                    "nearness features describe each cell by its nearness to every cell, \
-                     {NEARNESS_MAX_CELLS} cells at most (20 x 20), but the grid is {r} x {c}: \
-                     use one feature per cell or tiles"
-                ),
-            });
-        }
+        self.check_nearness(decay)?;
         let mdp = self.build()?;
+        let (r, c) = (self.rows, self.cols);
         let rows: Vec<Vec<f64>> = (0..r * c)
             .map(|s| {
                 (0..r * c)
@@ -239,6 +224,34 @@ impl GridWorld {
             .with_name(format!("gridworld-{r}x{c}-nearness{decay}")))
     }
 
+    /// The decay and the grid's size [`GridWorld::build_nearness`] takes.
+    fn check_nearness(&self, decay: f64) -> Result<()> {
+        if !(decay > 0.0 && decay < 1.0) {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!("the decay must lie in (0, 1), got {decay}"),
+            });
+        }
+        let (r, c) = (self.rows, self.cols);
+        if r == 0 || c == 0 {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!("an empty grid ({r} x {c}) has no cells to describe"),
+            });
+        }
+        if r.saturating_mul(c) > NEARNESS_MAX_CELLS {
+            return Err(Error::Config {
+                name: "nearness",
+                message: format!(
+                    "nearness features describe each cell by its nearness to every cell, \
+                     {NEARNESS_MAX_CELLS} cells at most (20 x 20), but the grid is {r} x {c}: \
+                     use one feature per cell or tiles"
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// The weights `w` of the nearness features ([`GridWorld::build_nearness`]) whose utility of
     /// each cell, `<w, phi(s)>`, is `cell_utility[s]`: the features' matrix is the Kronecker
     /// product of the rows' and the columns' kernels `decay^|i - j|`, each of which has a
@@ -246,10 +259,10 @@ impl GridWorld {
     /// grid's has these weights under nearness features.
     ///
     /// # Errors
-    /// As [`GridWorld::build_nearness`]; [`Error::Config`] when `cell_utility` does not have one
-    /// number per cell.
+    /// [`Error::Config`] for a decay or a grid [`GridWorld::build_nearness`] refuses, or when
+    /// `cell_utility` does not have one number per cell.
     pub fn nearness_weights(&self, decay: f64, cell_utility: &[f64]) -> Result<Vec<f64>> {
-        self.build_nearness(decay)?;
+        self.check_nearness(decay)?;
         let (r, c) = (self.rows, self.cols);
         if cell_utility.len() != r * c {
             return Err(Error::Config {
@@ -403,6 +416,9 @@ mod tests {
         assert_eq!(one.nearness_weights(0.5, &[2.0]).unwrap(), vec![2.0]);
         assert!(g.nearness_weights(0.3, &r[..5]).is_err());
         assert!(g.nearness_weights(1.0, &r).is_err());
+        let empty = GridWorld { cols: 0, ..g };
+        assert!(empty.nearness_weights(0.3, &[]).is_err());
+        assert!(empty.build_nearness(0.3).is_err());
     }
 
     #[test]

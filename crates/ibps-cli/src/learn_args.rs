@@ -91,6 +91,11 @@ pub struct LearnArgs {
     /// paper's selection. [default: true; --preset paper: false]
     #[arg(long, num_args = 0..=1, default_missing_value = "true", require_equals = true)]
     pub no_dead_ends: Option<bool>,
+    /// After "can't tell", the newer demonstration becomes the best so far, the one the next is
+    /// judged against (docs/algorithm.md §6, "Ties"); --cant-tell-newer=false keeps the older,
+    /// as the paper does. [default: true; --preset paper: false]
+    #[arg(long, num_args = 0..=1, default_missing_value = "true", require_equals = true)]
+    pub cant_tell_newer: Option<bool>,
     /// Feature candidates: the selection also scores, for each feature, the policy heading for it
     /// (docs/algorithm.md §5; docs/teach.md "Why sessions get stuck" measures it). Off in both
     /// presets.
@@ -148,6 +153,7 @@ impl LearnArgs {
             k_max: Some(a.k_max),
             samples: Some(a.samples),
             no_dead_ends: a.no_dead_ends,
+            cant_tell_newer: a.cant_tell_newer,
             feature_candidates: Some(a.feature_candidates),
             horizon: Some(a.horizon),
             gamma: a.gamma,
@@ -213,6 +219,7 @@ mod tests {
         same.posterior.ellipses = p.posterior.ellipses;
         same.select.restarts = p.select.restarts;
         same.select.no_dead_ends = p.select.no_dead_ends;
+        same.select.cant_tell_newer = p.select.cant_tell_newer;
         same.select.gamma = p.select.gamma;
         assert_eq!(same, p, "the presets differ in a flag with a fixed default");
         let help = <Cli as clap::CommandFactory>::command()
@@ -225,6 +232,10 @@ mod tests {
             ("restarts", both(|s| s.select.restarts.to_string())),
             ("cant-tell", both(|s| s.posterior.cant_tell.to_string())),
             ("no-dead-ends", both(|s| s.select.no_dead_ends.to_string())),
+            (
+                "cant-tell-newer",
+                both(|s| s.select.cant_tell_newer.to_string()),
+            ),
             ("ellipses", both(|s| s.posterior.ellipses.to_string())),
         ] {
             let want = format!("[default: {dv}");
@@ -255,6 +266,14 @@ mod tests {
             .expect("flags parse");
         assert!(ValidSettings::try_from(&cli.learn).is_err());
         assert!(!parse(&["--no-dead-ends=false"]).select.no_dead_ends);
+        assert!(parse(&[]).select.cant_tell_newer);
+        assert!(!parse(&["--cant-tell-newer=false"]).select.cant_tell_newer);
+        assert!(!parse(&["--preset=paper"]).select.cant_tell_newer);
+        assert!(
+            parse(&["--preset=paper", "--cant-tell-newer"])
+                .select
+                .cant_tell_newer
+        );
         assert!(
             parse(&["--preset=paper", "--no-dead-ends"])
                 .select

@@ -101,6 +101,8 @@ fn main() -> Result<()> {
     settings.select.horizon = 60;
     settings.select.samples = 10;
     settings.posterior.ellipses = Ellipses::Fitted;
+    // the best so far kept on "can't tell", as when the table was made
+    settings.select.cant_tell_newer = false;
     settings.fit_default_gamma();
     let jobs: Vec<((usize, usize), usize)> = (0..25)
         .flat_map(|g| (0..12).map(move |r| ((g / 5, g % 5), r)))

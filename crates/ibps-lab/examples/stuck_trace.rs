@@ -15,7 +15,8 @@
 //! and whether the answer (`best_policy`) leads to the goal. `--quick` takes the page's Quick
 //! preset (`gamma = 0.95`) instead of the default, `--feature-candidates` turns them on, `--lapse
 //! EPS` gives the learner's answer model a lapse rate (docs/algorithm.md §2), `--nearness
-//! DECAY` the grid's nearness features, `--ellipses mixed` the default's ellipses, and
+//! DECAY` the grid's nearness features, `--ellipses mixed` the default's ellipses,
+//! `--cant-tell-newer` makes the newer demonstration the best on "can't tell", and
 //! `--dump N` prints the posterior after the N-th demonstration.
 //!
 //! With `--stuck FILE` (the teach study's stuck lines, `stuck: ... / PERSON / goal (row R, col
@@ -174,6 +175,9 @@ struct Args {
     nearness: Option<f64>,
     /// `--ellipses NAME`: resample-move's ellipses (the stuck study pinned `fitted`).
     ellipses: ibps::Ellipses,
+    /// `--cant-tell-newer`: the newer demonstration becomes the best on "can't tell" (the
+    /// default's since the ties study; off, as the stuck study ran, unless given).
+    cant_tell_newer: bool,
     stuck: Option<String>,
 }
 
@@ -190,6 +194,7 @@ fn parse() -> Result<Args> {
         lapse: 0.0,
         nearness: None,
         ellipses: ibps::Ellipses::Fitted,
+        cant_tell_newer: false,
         stuck: None,
     };
     let mut it = std::env::args().skip(1);
@@ -229,6 +234,7 @@ fn parse() -> Result<Args> {
                 a.nearness = Some(value()?.parse().context("--nearness: not a number")?)
             }
             "--ellipses" => a.ellipses = value()?.parse()?,
+            "--cant-tell-newer" => a.cant_tell_newer = true,
             "--stuck" => a.stuck = Some(value()?),
             "--dump" => a.dump = Some(value()?.parse().context("--dump: not an integer")?),
             other => bail!(
@@ -303,6 +309,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
         settings.select.gamma = 0.95;
     }
     settings.select.feature_candidates = args.feature_candidates;
+    settings.select.cant_tell_newer = args.cant_tell_newer;
     settings.posterior.lapse = args.lapse;
     let seed = session_seed(args.seed, args.goal, args.repeat);
     let world = GridWorld {
@@ -474,7 +481,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
         if args.dump == Some(shown) {
             dump(&learner, goal);
         }
-        if verdict == Verdict::Better {
+        if verdict == Verdict::Better || (verdict == Verdict::CantTell && args.cant_tell_newer) {
             best = states;
             best_at = shown;
         }

@@ -35,6 +35,9 @@
 //! With `--features-study default` (or `page`, `page-variants`), the learner's features are one
 //! per cell against the grid's nearness features (docs/teach.md, "The grid's features").
 //!
+//! With `--ties-study default` (or `default-nearness`, `page`), the best so far is kept on
+//! "can't tell" against the newer demonstration made the best (docs/teach.md, "Ties").
+//!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
 //! several"), the differences taken against pairwise.
@@ -51,7 +54,8 @@ use ibps_lab::teach_study::{Draws, Person, StudySetting, run_study, summarize};
 /// The web page's quick preset on the grid world as it was when the study ran: 1,000
 /// particles, 20 restarts, thin 50, the grid's 60-step horizon, 10 sampled trajectories,
 /// "can't tell" uninformative, the paper's selection and `gamma = 0.95`; the rest the defaults,
-/// but resample-move's ellipses `fitted`, as every setting of the study had them when it ran.
+/// but resample-move's ellipses `fitted`, as every setting of the study had them when it ran,
+/// and the best so far kept on "can't tell" (`cant_tell_newer` off: the ties study turns it on).
 fn quick() -> Settings {
     let mut s = Settings::default();
     s.posterior.particles = 1000;
@@ -61,6 +65,7 @@ fn quick() -> Settings {
     s.select.samples = 10;
     s.posterior.cant_tell = 0.0;
     s.select.no_dead_ends = false;
+    s.select.cant_tell_newer = false;
     s.select.gamma = 0.95;
     s.posterior.ellipses = Ellipses::Fitted;
     s
@@ -70,7 +75,8 @@ fn quick() -> Settings {
 /// (its `settings()`, the Quick preset's values, a discount of 0.95 and "let the robot learn how
 /// reliable I am" ticked), or with that box unticked (`M = 1/4`, the noise field's value: the
 /// page's default since the features study, on nearness features), completed by the server as
-/// it completes them.
+/// it completes them; the best so far kept on "can't tell", as the page did before the ties
+/// study.
 fn page_defaults(learn: bool) -> Result<Settings> {
     let noise = if learn {
         r#""ridge-integrated:learn""#
@@ -80,7 +86,7 @@ fn page_defaults(learn: bool) -> Result<Settings> {
     let sent = format!(
         r#"{{"agent_noise": {noise}, "particles": 1000, "restarts": 20, "thin": 50,
         "horizon": 60, "samples": 10, "gamma": 0.95, "rejuvenation": "resample-move",
-        "no_dead_ends": true, "cant_tell": 0.5}}"#
+        "no_dead_ends": true, "cant_tell": 0.5, "cant_tell_newer": false}}"#
     );
     let given: ibps::PartialSettings = serde_json::from_str(&sent)?;
     Ok(*given.complete(true)?)
@@ -189,6 +195,7 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
                 s.select.horizon = quick.select.horizon;
                 s.select.samples = quick.select.samples;
                 s.posterior.ellipses = quick.posterior.ellipses;
+                s.select.cant_tell_newer = false;
                 s
             };
             s.fit_default_gamma();
@@ -365,6 +372,52 @@ fn features_settings(base: &str) -> Result<Vec<StudySetting>> {
     Ok(out)
 }
 
+/// The ties study (`--ties-study BASE`): after "can't tell", the best so far kept (the paper's
+/// loop, and these settings as the studies above ran them) against the newer demonstration made
+/// the best (`cant_tell_newer`, docs/algorithm.md §6, "Ties"), on the learner's default on the
+/// grid with one feature per cell (`default`) or nearness features at 1/2 (`default-nearness`),
+/// or on the page's own sessions under its defaults (`page`: nearness at 1/2, `M = 1/4`).
+fn ties_settings(base: &str) -> Result<Vec<StudySetting>> {
+    let (label, kept) = match base {
+        "default" | "default-nearness" => {
+            let mut s = stuck_settings("default")?.remove(0).settings;
+            s.posterior.ellipses = Ellipses::Mixed;
+            let (label, nearness) = if base == "default" {
+                ("the default (gamma = 1 - 2/H), one feature per cell", None)
+            } else {
+                ("the default (gamma = 1 - 2/H), nearness 0.5", Some(0.5))
+            };
+            (
+                label,
+                StudySetting {
+                    nearness,
+                    ..StudySetting::pairwise("", s)
+                },
+            )
+        }
+        "page" => (
+            "the page's defaults (nearness 0.5, M = 1/4)",
+            StudySetting {
+                nearness: Some(0.5),
+                ..StudySetting::page("", page_defaults(false)?)
+            },
+        ),
+        other => bail!("--ties-study: `{other}` (default, default-nearness or page)"),
+    };
+    let mut newer = kept.clone();
+    newer.settings.select.cant_tell_newer = true;
+    Ok(vec![
+        StudySetting {
+            label: format!("{label}, the best kept on can't tell"),
+            ..kept
+        },
+        StudySetting {
+            label: format!("{label}, the newer made the best"),
+            ..newer
+        },
+    ])
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -384,6 +437,8 @@ struct Args {
     pointing_study: bool,
     /// `--features-study BASE`: one feature per cell against nearness features.
     features_study: Option<String>,
+    /// `--ties-study BASE`: the best so far kept on "can't tell" against the newer made best.
+    ties_study: Option<String>,
 }
 
 fn parse() -> Result<Args> {
@@ -400,6 +455,7 @@ fn parse() -> Result<Args> {
         graded_study: false,
         pointing_study: false,
         features_study: None,
+        ties_study: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -419,8 +475,9 @@ fn parse() -> Result<Args> {
             "--graded-study" => a.graded_study = true,
             "--pointing-study" => a.pointing_study = true,
             "--features-study" => a.features_study = Some(value()?),
+            "--ties-study" => a.ties_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page|page-variants, --ties-study default|default-nearness|page)"
             ),
         }
     }
@@ -432,7 +489,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if let Some(base) = &args.features_study {
+    let (mut settings, baseline) = if let Some(base) = &args.ties_study {
+        (ties_settings(base)?, "the best kept")
+    } else if let Some(base) = &args.features_study {
         (features_settings(base)?, "one feature per cell")
     } else if args.pointing_study {
         (pointing_settings()?, "verdicts only")

@@ -463,8 +463,13 @@ pub fn teach_setting(
                 .collect::<ibps::Result<Vec<_>>>()?;
             learner.tell_choice(&us, choice)?;
             shown += us.len();
-            if let Choice::New(j) = choice {
-                best = states[j].clone();
+            match choice {
+                Choice::New(j) => best = states[j].clone(),
+                // every one told "can't tell" in turn: the last becomes the best
+                Choice::CantTell if settings.select.cant_tell_newer => {
+                    best = states.last().cloned().unwrap_or(best)
+                }
+                _ => {}
             }
             continue;
         }
@@ -489,7 +494,8 @@ pub fn teach_setting(
             None => learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?,
         };
         shown += 1;
-        if verdict == Verdict::Better {
+        let newer = verdict == Verdict::CantTell && settings.select.cant_tell_newer;
+        if verdict == Verdict::Better || newer {
             best = states;
         }
     }
@@ -648,6 +654,7 @@ mod tests {
 
     fn settings() -> Settings {
         let mut s = Settings::default();
+        s.select.cant_tell_newer = false;
         s.posterior.particles = 300;
         s.posterior.thin = 10;
         s.select.restarts = 5;

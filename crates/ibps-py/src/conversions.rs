@@ -308,6 +308,7 @@ pub(crate) fn setting_shapes() -> serde_json::Map<String, serde_json::Value> {
         },
         select: ibps::SelectOptions {
             no_dead_ends: true,
+            cant_tell_newer: true,
             feature_candidates: true,
             ..d.select
         },
@@ -424,6 +425,7 @@ pub(crate) fn settings_to_py<'py>(py: Python<'py>, s: &Settings) -> PyResult<Bou
     m.insert("cant_tell".into(), s.posterior.cant_tell.into());
     m.insert("lapse".into(), s.posterior.lapse.into());
     m.insert("no_dead_ends".into(), s.select.no_dead_ends.into());
+    m.insert("cant_tell_newer".into(), s.select.cant_tell_newer.into());
     m.insert(
         "feature_candidates".into(),
         s.select.feature_candidates.into(),

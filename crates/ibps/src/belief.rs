@@ -69,6 +69,9 @@ pub struct Belief {
     seed: u64,
     max_feature: f64,
     cant_tell: f64,
+    /// After "can't tell", the newer demonstration becomes the best so far
+    /// ([`crate::SelectOptions::cant_tell_newer`]).
+    cant_tell_newer: bool,
     posterior: Posterior,
     archive: Archive,
     diffs: Diffs,
@@ -94,6 +97,7 @@ impl Belief {
             seed,
             max_feature: MAX_FEATURE,
             cant_tell: settings.posterior.cant_tell,
+            cant_tell_newer: settings.select.cant_tell_newer,
             posterior,
             archive: Archive::default(),
             diffs: Diffs::new(dim),
@@ -298,11 +302,51 @@ impl Belief {
                 .push((new, winner.to_vec(), loser.to_vec()));
         }
         self.archive.verdicts.push(verdict);
-        if verdict == Verdict::Better {
+        if verdict == Verdict::Better || (verdict == Verdict::CantTell && self.cant_tell_newer) {
             self.archive.best = new;
         }
         self.last_update = report;
         Ok(report)
+    }
+
+    /// The demonstrations tied to the best so far through "can't tell", the best first and the
+    /// others in the order shown: each was judged "can't tell" against a member, or a member
+    /// was judged "can't tell" against it. In the paper's loop these are the best and every
+    /// later demonstration judged "can't tell" against it; with
+    /// [`crate::SelectOptions::cant_tell_newer`] the best moves along a run of "can't tell",
+    /// and the run stays tied to it.
+    pub fn tied_to_best(&self) -> Vec<usize> {
+        let a = &self.archive;
+        if a.trajectories.is_empty() {
+            return Vec::new();
+        }
+        // the best each demonstration was judged against
+        let mut against = Vec::with_capacity(a.verdicts.len());
+        let mut best = 0;
+        for (k, &v) in a.verdicts.iter().enumerate() {
+            against.push(best);
+            if v == Verdict::Better || (v == Verdict::CantTell && self.cant_tell_newer) {
+                best = k + 1;
+            }
+        }
+        let mut tied = vec![false; a.trajectories.len()];
+        tied[a.best] = true;
+        // spread the tie along every "can't tell" until nothing changes
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for (k, &v) in a.verdicts.iter().enumerate().rev() {
+                let (new, old) = (k + 1, against[k]);
+                if v == Verdict::CantTell && tied[new] != tied[old] {
+                    tied[new] = true;
+                    tied[old] = true;
+                    changed = true;
+                }
+            }
+        }
+        std::iter::once(a.best)
+            .chain((0..a.trajectories.len()).filter(|&k| tied[k] && k != a.best))
+            .collect()
     }
 
     /// The (demonstration, verdict) sequence that replaying takes.

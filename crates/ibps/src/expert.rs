@@ -77,7 +77,9 @@ impl Choice {
     /// (docs/algorithm.md §11, the rank-breaking approximation), in the order to tell them, as
     /// (index of the new demonstration, verdict against the best so far at that point):
     /// `New(c)` is `(c, Better)` then `(j, Worse)` for every other `j` (each then against `c`);
-    /// `Kept` is `(j, Worse)` for every `j`; `CantTell` is `(j, CantTell)` for every `j`.
+    /// `Kept` is `(j, Worse)` for every `j`; `CantTell` is `(j, CantTell)` for every `j` (with
+    /// [`crate::SelectOptions::cant_tell_newer`] each becomes the best in turn, so the last
+    /// shown ends as the best so far).
     ///
     /// # Errors
     /// [`crate::Error::Invalid`] naming `choice` when `New(c)` has `c >= k`, or when `k = 0`.

@@ -260,27 +260,18 @@ impl Learner {
     }
 
     /// The behaviours the next selection must not show, with [`crate::SelectOptions::no_dead_ends`] (empty
-    /// without): the `u_bar` of the policy behind the best so far, and of every policy judged
-    /// "can't tell" against it. Each demonstration is taken to be of the policy the learner
-    /// asked for.
+    /// without): the `u_bar` of the policy behind the best so far, and of every policy tied to it
+    /// through "can't tell" ([`crate::belief::Belief::tied_to_best`]). Each demonstration is taken to be of the
+    /// policy the learner asked for.
     pub fn dead_ends(&self) -> Vec<Vec<f64>> {
         if !self.settings.select.no_dead_ends {
             return Vec::new();
         }
-        let a = self.archive();
-        let mut out: Vec<Vec<f64>> = Vec::new();
-        let mut add = |k: usize| {
-            if let Some(Some(u)) = self.asked.get(k) {
-                out.push(u.clone());
-            }
-        };
-        add(a.best);
-        for k in a.best + 1..a.trajectories.len() {
-            if a.verdicts[k - 1] == Verdict::CantTell {
-                add(k);
-            }
-        }
-        out
+        self.belief
+            .tied_to_best()
+            .into_iter()
+            .filter_map(|k| self.asked.get(k).cloned().flatten())
+            .collect()
     }
 
     /// The feature vector of a trajectory of model states, with the session's `gamma` and normalisation.

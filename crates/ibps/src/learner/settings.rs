@@ -30,7 +30,7 @@ use crate::select::{SelectOptions, Strategy};
 /// fields stand beside `agent_noise` and `strategy` in one flat object, in the order of the
 /// fields here, and a field that is not always written (`competence_prior`, `cant_tell`, `lapse`,
 /// `sampler`, `proposal`, `rejuvenation`, `moves`, `ellipses`, `no_dead_ends`,
-/// `feature_candidates`) is left out when it has the value a file without it means. Read back,
+/// `cant_tell_newer`, `feature_candidates`) is left out when it has the value a file without it means. Read back,
 /// a missing field means the paper's value, what files written before those fields existed
 /// used; an unknown field is refused. Front ends that read partial settings from a person (sweep
 /// files, the robot API, Python keywords) first fill the missing fields from the preset
@@ -72,7 +72,8 @@ impl Settings {
     /// The defaults, made for a person teaching (the preset `default`; the teach study of
     /// docs/teach.md chose them): the paper's settings with 1,000 particles renewed by
     /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
-    /// demonstrations are close (`cant_tell = 1/2`), no dead ends (docs/algorithm.md §5) and the
+    /// demonstrations are close (`cant_tell = 1/2`) and makes the newer the best so far
+    /// (`cant_tell_newer`, docs/algorithm.md §6), no dead ends (docs/algorithm.md §5) and the
     /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9933 for 300 steps). A
     /// selection then takes tens of milliseconds on the grid world, where the paper's takes
     /// seconds. The command line's flags, sweep files, the web API's settings and Python's
@@ -89,6 +90,7 @@ impl Settings {
         select: SelectOptions {
             restarts: 20,
             no_dead_ends: true,
+            cant_tell_newer: true,
             // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
             gamma: 1.0 - 2.0 / 300.0,
             ..SelectOptions::DEFAULT
@@ -376,6 +378,7 @@ pub struct PartialSettings {
     pub k_max: Option<usize>,
     pub samples: Option<usize>,
     pub no_dead_ends: Option<bool>,
+    pub cant_tell_newer: Option<bool>,
     pub feature_candidates: Option<bool>,
     pub horizon: Option<usize>,
     pub gamma: Option<f64>,
@@ -429,6 +432,7 @@ impl PartialSettings {
             k_max,
             samples,
             no_dead_ends,
+            cant_tell_newer,
             feature_candidates,
             horizon,
             gamma,
@@ -495,6 +499,7 @@ impl From<&Settings> for PartialSettings {
                     k_max,
                     samples,
                     no_dead_ends,
+                    cant_tell_newer,
                     feature_candidates,
                     horizon,
                     gamma,
@@ -524,6 +529,7 @@ impl From<&Settings> for PartialSettings {
             k_max: Some(k_max),
             samples: Some(samples),
             no_dead_ends: Some(no_dead_ends),
+            cant_tell_newer: Some(cant_tell_newer),
             feature_candidates: Some(feature_candidates),
             horizon: Some(horizon),
             gamma: Some(gamma),
@@ -637,6 +643,7 @@ mod tests {
                 k_max: 11,
                 samples: 5,
                 no_dead_ends: true,
+                cant_tell_newer: true,
                 feature_candidates: true,
                 horizon: 77,
                 gamma: 0.9,
@@ -859,6 +866,9 @@ mod tests {
             text,
             r#"{"agent_noise":{"model":"ridge-integrated","param":0.25},"strategy":"eus","particles":10000,"ess_ratio":5.0,"thin":500,"d_min":0.4,"d_max":3.0,"chains":1,"rejuvenate":true,"restarts":50,"k_max":20,"samples":10,"horizon":300,"gamma":0.95,"normalize":true}"#
         );
+        // The defaults' fields beyond the paper's are written; the paper's are left out.
+        let text = serde_json::to_string(&Settings::DEFAULT).unwrap();
+        assert!(text.contains(r#""cant_tell_newer":true"#), "{text}");
         for s in [Settings::PAPER, Settings::DEFAULT, Settings::reaching()] {
             let text = serde_json::to_string(&s).unwrap();
             assert_eq!(

@@ -142,18 +142,16 @@ impl PoolLearner {
     }
 
     /// The behaviours the next selection must not show, with [`crate::SelectOptions::no_dead_ends`] (empty
-    /// without): the best so far and every demonstration judged "can't tell" against it, by
-    /// their features.
+    /// without): the best so far and every demonstration tied to it through "can't tell"
+    /// ([`crate::belief::Belief::tied_to_best`]), by their features.
     pub fn dead_ends(&self) -> Vec<Vec<f64>> {
         if !self.settings.select.no_dead_ends {
             return Vec::new();
         }
         let a = self.belief.archive();
-        std::iter::once(a.best)
-            .chain(
-                (a.best + 1..a.trajectories.len())
-                    .filter(|&k| a.verdicts[k - 1] == Verdict::CantTell),
-            )
+        self.belief
+            .tied_to_best()
+            .into_iter()
             .map(|k| a.trajectories[k].clone())
             .collect()
     }

@@ -51,6 +51,15 @@ pub struct SelectOptions {
     /// absent from a file means off.
     #[serde(skip_serializing_if = "is_false")]
     pub no_dead_ends: bool,
+    /// After "can't tell", the newer demonstration becomes the best so far, the one the next
+    /// is judged against and the selection's `u_best` (docs/algorithm.md §6, "Ties"): the
+    /// person said the two look the same, so either may stand for the best, and the newer one
+    /// moves the comparison on. With [`SelectOptions::no_dead_ends`] every demonstration tied
+    /// to the best through "can't tell" stays a dead end. On in [`crate::Settings::DEFAULT`];
+    /// off in the paper's loop (the best so far changes only on "better"), and absent from a
+    /// file means off.
+    #[serde(skip_serializing_if = "is_false")]
+    pub cant_tell_newer: bool,
     /// Feature candidates (docs/algorithm.md §5): the selection also scores, for each feature
     /// (up to [`MAX_FEATURE_CANDIDATES`], those of the largest posterior spread), the policy
     /// optimal for the posterior mean with that feature raised to the top, and shows it when it
@@ -80,6 +89,7 @@ impl SelectOptions {
         k_max: 20,
         samples: 10,
         no_dead_ends: false,
+        cant_tell_newer: false,
         feature_candidates: false,
         horizon: 300,
         gamma: 0.95,

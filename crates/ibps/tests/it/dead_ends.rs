@@ -1,6 +1,8 @@
 //! No dead ends (docs/algorithm.md §5): after a "can't tell", the learner does not show the
-//! same behaviour again.
+//! same behaviour again; and ties (docs/algorithm.md §6): with `cant_tell_newer` the best so
+//! far moves along "can't tell", and the dead ends follow it.
 
+use ibps::belief::Belief;
 use ibps::mdp::{Behaviour, sample_trajectory};
 use ibps::rng::{role, stream};
 use ibps::select::equivalent;
@@ -15,6 +17,7 @@ fn quick(no_dead_ends: bool) -> Settings {
     s.posterior.thin = 50;
     s.select.horizon = 60;
     s.select.no_dead_ends = no_dead_ends;
+    s.select.cant_tell_newer = false;
     s.posterior.cant_tell = 0.0;
     s
 }
@@ -63,6 +66,11 @@ fn naive_session(settings: Settings, seed: u64, judgments: usize) -> (Vec<bool>,
             best_policy_u = Some(u_bar);
             judged_equal.clear();
         } else {
+            // a "can't tell": with `cant_tell_newer` the new one is the best the person sees
+            // next, and still tied to the ones before
+            if settings.select.cant_tell_newer {
+                best_end = end;
+            }
             judged_equal.push(u_bar);
         }
         verdicts.push(verdict);
@@ -113,4 +121,56 @@ fn no_dead_ends_changes_nothing_while_nothing_would_repeat_and_replays_exactly()
         "five can't-tells, the best a random walk"
     );
     assert_eq!(r.ask().unwrap(), l.ask().unwrap());
+}
+
+#[test]
+fn with_the_newer_made_best_a_naive_person_still_meets_no_dead_end() {
+    for seed in 0..3 {
+        let mut s = quick(true);
+        s.select.cant_tell_newer = true;
+        let (with, verdicts) = naive_session(s, seed, 25);
+        assert!(
+            with.iter().all(|&r| !r),
+            "seed {seed}: a dead end at judgment {:?} ({verdicts:?})",
+            with.iter().position(|&r| r)
+        );
+    }
+}
+
+#[test]
+fn cant_tell_moves_the_best_only_when_asked_and_the_ties_follow_it() {
+    use Verdict::{Better, CantTell, Worse};
+    // Verdicts on demonstrations 1 to 5. Kept: 2 beats 0, and 3 and 5 tie with 2. Newer: 1
+    // ties with 0 and becomes the best, 2 beats 1, 3 ties with 2 and becomes the best, 4 loses
+    // to 3, 5 ties with 3 and becomes the best: 5, 3 and 2 are tied; 1 and 0 are tied with
+    // each other, not with the best (2 beat 1).
+    let verdicts = [CantTell, Better, CantTell, Worse, CantTell];
+    let u = |k: usize| vec![k as f64 / 10.0, 0.5, 1.0 - k as f64 / 10.0];
+    for (newer, best, tied) in [(false, 2, vec![2, 3, 5]), (true, 5, vec![5, 2, 3])] {
+        let mut s = Settings::DEFAULT;
+        s.select.cant_tell_newer = newer;
+        let mut b = Belief::new(3, s, 1).unwrap();
+        assert!(b.tied_to_best().is_empty(), "nothing shown yet");
+        b.tell(&u(0), None).unwrap();
+        assert_eq!(b.tied_to_best(), vec![0]);
+        for (k, &v) in verdicts.iter().enumerate() {
+            b.tell(&u(k + 1), Some(v)).unwrap();
+        }
+        assert_eq!(b.archive().best, best, "newer = {newer}");
+        assert_eq!(b.u_best().unwrap(), &u(best)[..]);
+        assert_eq!(b.tied_to_best(), tied, "newer = {newer}");
+    }
+    // A choice answered "can't tell" tells each shown one "can't tell" in turn: the last shown
+    // becomes the best.
+    let mdp = GridWorld::paper().build().unwrap();
+    let mut s = quick(true);
+    s.select.cant_tell_newer = true;
+    let mut l = Learner::new(mdp, s, 2).unwrap();
+    let us: Vec<Vec<f64>> = (0..3)
+        .map(|k| l.features(&[k, k + 1, k + 2]).unwrap())
+        .collect();
+    l.tell(&us[0], None).unwrap();
+    l.tell_choice(&us[1..], ibps::Choice::CantTell).unwrap();
+    assert_eq!(l.archive().best, 2);
+    assert_eq!(l.belief().tied_to_best(), vec![2, 0, 1]);
 }

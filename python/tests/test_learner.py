@@ -202,6 +202,15 @@ def test_the_defaults_are_made_for_people_and_the_paper_is_a_preset():
     paper = ibps.Learner(mdp, preset="paper").settings
     assert (paper["particles"], paper["thin"], paper["restarts"]) == (10000, 500, 50)
     assert (paper["cant_tell"], paper["no_dead_ends"], paper["rejuvenation"]) == (0.0, False, "paper")
+    # after "can't tell" the newer is the best so far, but in the paper's loop
+    assert (people["cant_tell_newer"], paper["cant_tell_newer"]) == (True, False)
+    kept = ibps.Learner(mdp, cant_tell_newer=False, seed=3)
+    newer = ibps.Learner(mdp, seed=3)
+    for learner in (kept, newer):
+        learner.tell(learner.features([12, 13, 14]), None)
+        learner.tell(learner.features([12, 7, 2]), "cant_tell")
+    assert list(kept.u_best) == list(kept.features([12, 13, 14]))
+    assert list(newer.u_best) == list(newer.features([12, 7, 2]))
     # a model without a threshold has no three-answer form: the default "can't tell" gives way
     assert ibps.Learner(mdp, agent_noise="logistic:0.05").settings["cant_tell"] == 0.0
     with pytest.raises(ValueError, match="threshold"):

@@ -36,7 +36,9 @@
 //! per cell against the grid's nearness features (docs/teach.md, "The grid's features").
 //!
 //! With `--ties-study default` (or `default-nearness`, `page`), the best so far is kept on
-//! "can't tell" against the newer demonstration made the best (docs/teach.md, "Ties").
+//! "can't tell" against the newer demonstration made the best (docs/teach.md, "Ties"); with
+//! `--lapse-study BASE` the newer row at lapse rates 0, 0.02 and 0.05. `--lapse EPS` gives every
+//! setting's answer model that lapse rate.
 //!
 //! With `--choice`, the settings are instead the choice study's: pairwise verdicts against the
 //! choice of the best of 2 and of 3 new demonstrations (docs/teach.md, "Choosing the best of
@@ -418,6 +420,21 @@ fn ties_settings(base: &str) -> Result<Vec<StudySetting>> {
     ])
 }
 
+/// The lapse study (`--lapse-study BASE`): the ties study's "newer made the best" row of `BASE`
+/// with the answer model's lapse rate at 0, 0.02 and 0.05 (docs/algorithm.md §2).
+fn lapse_settings(base: &str) -> Result<Vec<StudySetting>> {
+    let newer = ties_settings(base)?.remove(1);
+    Ok([0.0, 0.02, 0.05]
+        .into_iter()
+        .map(|eps| {
+            let mut s = newer.clone();
+            s.settings.posterior.lapse = eps;
+            s.label = format!("{}, lapse {eps}", newer.label);
+            s
+        })
+        .collect())
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -427,6 +444,8 @@ struct Args {
     stuck_study: Option<String>,
     /// `--ellipses NAME`: every setting's resample-move ellipses (the study pins `fitted`).
     ellipses: Option<Ellipses>,
+    /// `--lapse EPS`: every setting's answer model with a lapse rate (docs/algorithm.md §2).
+    lapse: Option<f64>,
     /// `--ellipses-study`: the default with `fitted` against `mixed` ellipses.
     ellipses_study: bool,
     /// `--page-study`: the page's own sessions under its defaults and two variants.
@@ -439,6 +458,8 @@ struct Args {
     features_study: Option<String>,
     /// `--ties-study BASE`: the best so far kept on "can't tell" against the newer made best.
     ties_study: Option<String>,
+    /// `--lapse-study BASE`: the ties study's newer row at three lapse rates.
+    lapse_study: Option<String>,
 }
 
 fn parse() -> Result<Args> {
@@ -450,12 +471,14 @@ fn parse() -> Result<Args> {
         choice: false,
         stuck_study: None,
         ellipses: None,
+        lapse: None,
         ellipses_study: false,
         page_study: false,
         graded_study: false,
         pointing_study: false,
         features_study: None,
         ties_study: None,
+        lapse_study: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -470,14 +493,16 @@ fn parse() -> Result<Args> {
             "--choice" => a.choice = true,
             "--stuck-study" => a.stuck_study = Some(value()?),
             "--ellipses" => a.ellipses = Some(value()?.parse()?),
+            "--lapse" => a.lapse = Some(value()?.parse().context("--lapse: not a number")?),
             "--ellipses-study" => a.ellipses_study = true,
             "--page-study" => a.page_study = true,
             "--graded-study" => a.graded_study = true,
             "--pointing-study" => a.pointing_study = true,
             "--features-study" => a.features_study = Some(value()?),
             "--ties-study" => a.ties_study = Some(value()?),
+            "--lapse-study" => a.lapse_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page|page-variants, --ties-study default|default-nearness|page)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --lapse EPS, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page|page-variants, --ties-study default|default-nearness|page, --lapse-study default|default-nearness|page)"
             ),
         }
     }
@@ -489,7 +514,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if let Some(base) = &args.ties_study {
+    let (mut settings, baseline) = if let Some(base) = &args.lapse_study {
+        (lapse_settings(base)?, "no lapse")
+    } else if let Some(base) = &args.ties_study {
         (ties_settings(base)?, "the best kept")
     } else if let Some(base) = &args.features_study {
         (features_settings(base)?, "one feature per cell")
@@ -510,6 +537,12 @@ fn run() -> Result<()> {
         settings
             .iter_mut()
             .for_each(|s| s.settings.posterior.ellipses = e);
+    }
+    if let Some(eps) = args.lapse {
+        for s in &mut settings {
+            s.settings.posterior.lapse = eps;
+            s.label = format!("{}, lapse {eps}", s.label);
+        }
     }
     let baseline = if args.ellipses_study {
         // The default on the grid (the stuck study's first row) with each kind of ellipses.

@@ -511,6 +511,10 @@ async fn a_newcomer_teaches_the_grid_robot_its_goal_from_the_first_screen() {
     // exactly as the study's code does.
     let stored = js(&c, "return S.view.settings;").await;
     let settings: ibps::Settings = serde_json::from_value(stored.clone()).expect("the settings");
+    // the page's defaults for people (docs/teach.md, "Ties"): after "can't tell" the newer is
+    // the best so far, and the answer model has a lapse rate of 0.05
+    assert!(settings.select.cant_tell_newer, "{stored}");
+    assert_eq!(settings.posterior.lapse, 0.05, "{stored}");
     // the page's default grid: nearness features at 1/2, D = 25 as one per cell
     let nearness = js(
         &c,

@@ -19,7 +19,10 @@ estimated on the same episode seeds. Run from the repository's root after
     python examples/python/gymnasium_table.py --seeds 3 --tasks frozenlake4 --set gamma=0.99
 
 ``--set KEY=VALUE`` passes learner settings (numbers or names) over the defaults; ``--figure
-FILE.png`` plots the share of seeds solved against the answers.
+FILE.png`` plots the share of seeds solved against the answers. ``--against KEY=VALUE`` runs
+every seed a second time with those settings over the ``--set`` ones instead, and prints the
+paired difference in answers to solve (an unsolved run counts as one more than the answers; the
+mean of the per-seed differences, second minus first, with a 95% percentile bootstrap).
 """
 
 import argparse
@@ -187,6 +190,30 @@ def value(text):
     return {"true": True, "false": False}.get(text, text)
 
 
+def compare(args, settings, other):
+    """Every task and seed under ``settings`` and under ``settings`` with ``other`` over them:
+    the solved counts and the paired mean difference in answers to solve."""
+    second = {**settings, **other}
+    print(f"settings over the defaults: {settings or 'none'} against {second}; {args.answers} "
+          f"answers, {args.seeds} seeds; an unsolved run counts as {args.answers + 1}")
+    print("| task | solved, first | solved, second | answers to solve, second minus first: "
+          "mean [95% percentile bootstrap] |")
+    print("|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for task in args.tasks.split(","):
+        pairs = []
+        for seed in range(args.seeds):
+            a, b = (teach(task, seed, args.answers, s, args.episodes)["solved"]
+                    for s in (settings, second))
+            pairs.append((a, b))
+        d = np.array([(b or args.answers + 1) - (a or args.answers + 1) for a, b in pairs], float)
+        means = d[rng.integers(len(d), size=(10_000, len(d)))].mean(axis=1)
+        lo, hi = np.quantile(means, [0.025, 0.975])
+        print(f"| {task} | {sum(a is not None for a, _ in pairs)} of {len(pairs)} | "
+              f"{sum(b is not None for _, b in pairs)} of {len(pairs)} | "
+              f"{d.mean():+.2f} [{lo:+.2f}, {hi:+.2f}] |", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tasks", default="frozenlake4,frozenlake8,cliffwalking,taxi")
@@ -195,8 +222,13 @@ def main():
     ap.add_argument("--episodes", type=int, default=100, help="episodes that score an answer")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--figure")
+    ap.add_argument("--against", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     settings = dict((kv.split("=", 1)[0], value(kv.split("=", 1)[1])) for kv in args.set)
+    if args.against:
+        compare(args, settings,
+                dict((kv.split("=", 1)[0], value(kv.split("=", 1)[1])) for kv in args.against))
+        return
     print(f"settings over the defaults: {settings or 'none'}; {args.answers} answers, "
           f"{args.seeds} seeds, answers scored over {args.episodes} episodes")
     print("| task | D | solved within the answers | answers to solve: median (min to max) | "

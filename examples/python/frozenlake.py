@@ -70,6 +70,11 @@ def success_rate(policy, episodes=200):
 
 
 optimum = mdp.expected_features(mdp.optimal_policy(w_star, GAMMA, HORIZON), GAMMA, HORIZON) @ w_star
+# The uniformly random policy's utility (a mean over 500 sampled runs): the curve reads
+# (u - random) / (optimum - random), 0 for random actions and 1 for the optimum, whatever the
+# utilities' sign.
+u_random = np.mean([learner.features(mdp.sample("random", HORIZON, seed=s)) @ w_star
+                  for s in range(500)])
 learner.tell(learner.features(demonstrate(learner.ask(), 0)))
 curve, errors = [], 0
 for t in range(1, INTERACTIONS + 1):
@@ -77,11 +82,12 @@ for t in range(1, INTERACTIONS + 1):
     verdict = teacher(u, learner.u_best)
     errors += verdict != "cant_tell" and (verdict == "better") != ((u - learner.u_best) @ w_star > 0)
     learner.tell(u, verdict)
-    curve.append(learner.expected_features(learner.best_policy()) @ w_star / optimum)
+    answer = learner.expected_features(learner.best_policy()) @ w_star
+    curve.append((answer - u_random) / (optimum - u_random))
 
 policy = learner.best_policy()
 print(f"after {INTERACTIONS} verdicts ({learner.n_judgments} preferences, {errors} of them mistaken): "
-      f"{100 * curve[-1]:.1f}% of the optimal utility; the answer reaches the goal in "
+      f"{100 * curve[-1]:.1f}% of the way from random actions' utility to the optimum; the answer reaches the goal in "
       f"{100 * success_rate(policy):.0f}% of 200 episodes (the optimal policy: "
       f"{100 * success_rate(mdp.optimal_policy(w_star, GAMMA, HORIZON)):.0f}%, "
       f"random actions: {100 * success_rate('random'):.0f}%)")
@@ -91,7 +97,7 @@ fig, ax = plt.subplots(figsize=(6, 3.5))
 ax.plot(range(1, INTERACTIONS + 1), curve, marker="o", markersize=3)
 ax.axhline(1.0, color="grey", linestyle="--", linewidth=1)
 ax.set_xlabel("verdicts (better, worse or can't tell)")
-ax.set_ylabel("utility of the answer / optimum")
+ax.set_ylabel("(answer - random) / (optimum - random)")
 ax.set_title("IBPS learns FrozenLake 4x4 (slippery) from preferences")
 ax.set_ylim(min(0.0, min(curve)) - 0.05, 1.05)
 fig.tight_layout()

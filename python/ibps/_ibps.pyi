@@ -350,7 +350,7 @@ def run(
 ) -> list[dict[str, Any]]:
     """Simulated sessions; the rows of the JSON Lines records that ``ibps run`` writes.
     ``cant_tell=None`` (the default) fits it to the simulated expert, which never says "can't
-    tell": 0. ``gamma=None`` (the default) is ``max(0.95, 1 - 2/horizon)`` (the paper's preset:
+    tell": 0. ``gamma=None`` (the default) is ``max(0.95, 1 - 1/horizon)`` (the paper's preset:
     0.95)."""
 
 @overload

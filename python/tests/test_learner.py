@@ -187,7 +187,7 @@ def test_the_type_stubs_defaults_are_the_engines():
     # `gamma=None` is fitted to the horizon: max(0.95, 1 - 2/H)
     fitted = defaults(learner_init)
     assert fitted.pop("gamma") is None
-    assert engine["gamma"] == max(0.95, 1 - 2 / engine["horizon"])
+    assert engine["gamma"] == max(0.95, 1 - 1 / engine["horizon"])
     assert fitted == {k: v for k, v in engine.items() if k != "gamma"}
     # `ibps.run`'s simulated expert never says "can't tell": its default is fitted to it (0)
     ran = defaults(run)

@@ -104,7 +104,7 @@ pub struct LearnArgs {
     /// Demonstration horizon H.
     #[arg(long, default_value_t = DEFAULT.select.horizon)]
     pub horizon: usize,
-    /// Discount gamma in (0, 1]. [default: max(0.95, 1 - 2/H) for the horizon H; --preset paper: 0.95]
+    /// Discount gamma in (0, 1]. [default: max(0.95, 1 - 1/H) for the horizon H; --preset paper: 0.95]
     #[arg(long)]
     pub gamma: Option<f64>,
     /// Do not L1-normalise trajectory features.
@@ -280,7 +280,7 @@ mod tests {
                 .no_dead_ends
         );
         // the discount follows the horizon unless given, or under the paper's preset
-        assert_eq!(parse(&["--horizon=100"]).select.gamma, 0.98);
+        assert_eq!(parse(&["--horizon=100"]).select.gamma, 0.99);
         assert_eq!(parse(&["--horizon=20"]).select.gamma, 0.95);
         assert_eq!(parse(&["--horizon=100", "--gamma=0.9"]).select.gamma, 0.9);
         assert_eq!(

@@ -103,7 +103,8 @@ fn main() -> Result<()> {
     settings.posterior.ellipses = Ellipses::Fitted;
     // the best so far kept on "can't tell", as when the table was made
     settings.select.cant_tell_newer = false;
-    settings.fit_default_gamma();
+    // the discount the default fitted to the horizon when the study ran, max(0.95, 1 - 2/H)
+    settings.select.gamma = (1.0 - 2.0 / settings.select.horizon as f64).max(0.95);
     let jobs: Vec<((usize, usize), usize)> = (0..25)
         .flat_map(|g| (0..12).map(move |r| ((g / 5, g % 5), r)))
         .collect();

@@ -304,7 +304,8 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
     settings.select.samples = 10;
     // `fitted` as the stuck study ran, unless told otherwise
     settings.posterior.ellipses = args.ellipses;
-    settings.fit_default_gamma();
+    // the discount the default fitted to the horizon when the study ran, max(0.95, 1 - 2/H)
+    settings.select.gamma = (1.0 - 2.0 / settings.select.horizon as f64).max(0.95);
     if args.quick {
         settings.select.gamma = 0.95;
     }

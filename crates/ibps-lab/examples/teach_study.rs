@@ -200,7 +200,8 @@ fn stuck_settings(base: &str) -> Result<Vec<StudySetting>> {
                 s.select.cant_tell_newer = false;
                 s
             };
-            s.fit_default_gamma();
+            // the discount the default fitted to the horizon when the study ran, 1 - 2/H
+            s.select.gamma = (1.0 - 2.0 / s.select.horizon as f64).max(0.95);
             s.select.feature_candidates = false;
             ("the default (gamma = 1 - 2/H)", s)
         }
@@ -435,6 +436,17 @@ fn lapse_settings(base: &str) -> Result<Vec<StudySetting>> {
         .collect())
 }
 
+/// The discount study (`--gamma-study BASE`): the ties study's "newer made the best" row of
+/// `BASE` (the defaults, with the discount fitted to the horizon, `1 - 2/H`) against the discount
+/// `1 - 1/H`.
+fn gamma_settings(base: &str) -> Result<Vec<StudySetting>> {
+    let fitted = ties_settings(base)?.remove(1);
+    let mut longer = fitted.clone();
+    longer.settings.select.gamma = 1.0 - 1.0 / longer.settings.select.horizon as f64;
+    longer.label = format!("{}, gamma = 1 - 1/H", fitted.label);
+    Ok(vec![fitted, longer])
+}
+
 struct Args {
     seed: u64,
     repeats: usize,
@@ -460,6 +472,8 @@ struct Args {
     ties_study: Option<String>,
     /// `--lapse-study BASE`: the ties study's newer row at three lapse rates.
     lapse_study: Option<String>,
+    /// `--gamma-study BASE`: the ties study's newer row at two discounts.
+    gamma_study: Option<String>,
 }
 
 fn parse() -> Result<Args> {
@@ -479,6 +493,7 @@ fn parse() -> Result<Args> {
         features_study: None,
         ties_study: None,
         lapse_study: None,
+        gamma_study: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -501,8 +516,9 @@ fn parse() -> Result<Args> {
             "--features-study" => a.features_study = Some(value()?),
             "--ties-study" => a.ties_study = Some(value()?),
             "--lapse-study" => a.lapse_study = Some(value()?),
+            "--gamma-study" => a.gamma_study = Some(value()?),
             other => bail!(
-                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --lapse EPS, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page|page-variants, --ties-study default|default-nearness|page, --lapse-study default|default-nearness|page)"
+                "unknown flag `{other}` (flags: --seed S, --repeats N, --max-shown M, --figure FILE.png, --choice, --stuck-study default|page|default-lapse|page-lapse, --ellipses fitted|mixed, --lapse EPS, --ellipses-study, --page-study, --graded-study, --pointing-study, --features-study default|page|page-variants, --ties-study default|default-nearness|page, --lapse-study default|default-nearness|page, --gamma-study default|default-nearness)"
             ),
         }
     }
@@ -514,7 +530,9 @@ fn parse() -> Result<Args> {
 
 fn run() -> Result<()> {
     let args = parse()?;
-    let (mut settings, baseline) = if let Some(base) = &args.lapse_study {
+    let (mut settings, baseline) = if let Some(base) = &args.gamma_study {
+        (gamma_settings(base)?, "1 - 2/H")
+    } else if let Some(base) = &args.lapse_study {
         (lapse_settings(base)?, "no lapse")
     } else if let Some(base) = &args.ties_study {
         (ties_settings(base)?, "the best kept")

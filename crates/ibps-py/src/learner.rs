@@ -148,7 +148,7 @@ fn history_from(history: &Bound<'_, PyAny>, dim: usize) -> PyResult<Vec<Demo>> {
 /// `Learner(mdp, seed=0, **settings)`: every setting of the command line is a keyword, named as
 /// in `ibps run --help` with underscores (`agent_noise="ridge-integrated:0.25"` or `"MODEL:learn"`, `strategy="eus"`,
 /// `particles=1000`, `ess_ratio=5.0`, `thin=50`, `d_min=0.4`, `d_max=3.0`, `chains=1`,
-/// `rejuvenate=True`, `competence_prior=None`, `cant_tell=0.5`, `lapse=0.0`, `restarts=20`, `k_max=20`, `samples=10`, `no_dead_ends=True`, `cant_tell_newer=True`, `feature_candidates=False`, `horizon=300`, `gamma=0.95`,
+/// `rejuvenate=True`, `competence_prior=None`, `cant_tell=0.5`, `lapse=0.0`, `restarts=20`, `k_max=20`, `samples=10`, `no_dead_ends=True`, `cant_tell_newer=True`, `feature_candidates=False`, `horizon=300`, `gamma` (fitted to the horizon when not given: `max(0.95, 1 - 1/H)`),
 /// `normalize=True`); the defaults are made for people, and `preset="paper"` gives the paper's. The same seed and the same verdicts give the
 /// same learner: `Learner.replay(mdp, learner.history(), seed=learner.seed, **learner.settings)`
 /// rebuilds it bit for bit, and so do pickling and `copy.deepcopy`.

@@ -74,7 +74,7 @@ impl Settings {
     /// resample-move (docs/algorithm.md §3), `R = 20` restarts, a "can't tell" that says the two
     /// demonstrations are close (`cant_tell = 1/2`) and makes the newer the best so far
     /// (`cant_tell_newer`, docs/algorithm.md §6), no dead ends (docs/algorithm.md §5) and the
-    /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9933 for 300 steps). A
+    /// discount fitted to the horizon ([`Settings::fit_default_gamma`]: 0.9967 for 300 steps). A
     /// selection then takes tens of milliseconds on the grid world, where the paper's takes
     /// seconds. The command line's flags, sweep files, the web API's settings and Python's
     /// keywords are views of it.
@@ -91,8 +91,8 @@ impl Settings {
             restarts: 20,
             no_dead_ends: true,
             cant_tell_newer: true,
-            // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 2/H)
-            gamma: 1.0 - 2.0 / 300.0,
+            // `fit_default_gamma` at the default horizon (300): max(0.95, 1 - 1/H)
+            gamma: 1.0 - 1.0 / 300.0,
             ..SelectOptions::DEFAULT
         },
         ..Settings::PAPER
@@ -133,12 +133,13 @@ impl Settings {
 
     /// Fits the default discount to the horizon, for front ends to call when `gamma` was not given
     /// and the settings start from the default preset (not the paper's): `gamma = max(0.95,
-    /// 1 - 2/H)`, so that what a demonstration reaches late still counts (0.967 for the grid's
-    /// 60 steps, 0.99 for 200). With the paper's fixed 0.95, a goal reached after 100 steps
-    /// weighs 0.6% of one reached at once, and a teacher who only rewards reaching it teaches
-    /// little (docs/python.md, the gymnasium table).
+    /// 1 - 1/H)`, so that what a demonstration reaches late still counts (0.983 for the grid's
+    /// 60 steps, 0.99 for 100, 0.995 for 200: the last step weighs `1/e` of the first). With the
+    /// paper's fixed 0.95, a goal reached after 100 steps weighs 0.6% of one reached at once, and
+    /// a teacher who only rewards reaching it teaches little (docs/python.md, the gymnasium
+    /// table, where `1 - 1/H` solved FrozenLake 8x8 in 21 of 30 seeds and `1 - 2/H` in 6).
     pub fn fit_default_gamma(&mut self) {
-        let from_horizon = 1.0 - 2.0 / self.select.horizon.max(1) as f64;
+        let from_horizon = 1.0 - 1.0 / self.select.horizon.max(1) as f64;
         self.select.gamma = Settings::PAPER.select.gamma.max(from_horizon);
     }
 
@@ -678,7 +679,7 @@ mod tests {
         );
         // Without `gamma`, the default's discount follows the given horizon.
         let fitted = given(r#"{"horizon": 200}"#).complete(true).unwrap();
-        assert!((fitted.select.gamma - 0.99).abs() < 1e-12);
+        assert!((fitted.select.gamma - 0.995).abs() < 1e-12);
         // `null` is not given.
         let null = given(r#"{"gamma": null, "cant_tell": null}"#)
             .complete(false)
@@ -807,7 +808,7 @@ mod tests {
         let w = short
             .discount_warning(&short.complete(true).unwrap())
             .expect("a warning");
-        assert!(w.contains("step 150") && w.contains("0.9933"), "{w}");
+        assert!(w.contains("step 150") && w.contains("0.9967"), "{w}");
         // Not when fitted, not under the paper's preset, not for a short horizon or a long
         // discount.
         for quiet in [

@@ -20,6 +20,16 @@ import ibps
 SLOW = dict(particles=20000, thin=200, restarts=400, samples=40, ess_ratio=1.001, rejuvenation="paper")
 
 
+@pytest.fixture(autouse=True)
+def sigint_raises_keyboard_interrupt():
+    """Ctrl-C raises KeyboardInterrupt in these tests whatever the process inherited: a shell
+    that starts a job in the background (or under nohup) leaves SIGINT ignored, and Python then
+    keeps it so, which would let an interrupted 100,000-interaction run go on for hours."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def interrupt_after(delay, how):
     """Sends SIGINT (or Python's simulated one) to this process from a timer thread."""
     if how == "kill":

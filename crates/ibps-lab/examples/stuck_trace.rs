@@ -482,7 +482,7 @@ fn session(args: &Args, print: bool) -> Result<Summary> {
         if args.dump == Some(shown) {
             dump(&learner, goal);
         }
-        if verdict == Verdict::Better || (verdict == Verdict::CantTell && args.cant_tell_newer) {
+        if learner.belief().takes_best(verdict) {
             best = states;
             best_at = shown;
         }

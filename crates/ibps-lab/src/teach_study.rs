@@ -494,8 +494,7 @@ pub fn teach_setting(
             None => learner.tell_graded(&learner.features(&states)?, Some(verdict), grade)?,
         };
         shown += 1;
-        let newer = verdict == Verdict::CantTell && settings.select.cant_tell_newer;
-        if verdict == Verdict::Better || newer {
+        if learner.belief().takes_best(verdict) {
             best = states;
         }
     }

@@ -302,11 +302,17 @@ impl Belief {
                 .push((new, winner.to_vec(), loser.to_vec()));
         }
         self.archive.verdicts.push(verdict);
-        if verdict == Verdict::Better || (verdict == Verdict::CantTell && self.cant_tell_newer) {
+        if self.takes_best(verdict) {
             self.archive.best = new;
         }
         self.last_update = report;
         Ok(report)
+    }
+
+    /// Whether a demonstration given `verdict` becomes the best so far: on "better", and on
+    /// "can't tell" with [`crate::SelectOptions::cant_tell_newer`].
+    pub fn takes_best(&self, verdict: Verdict) -> bool {
+        verdict == Verdict::Better || (verdict == Verdict::CantTell && self.cant_tell_newer)
     }
 
     /// The demonstrations tied to the best so far through "can't tell", the best first and the
@@ -325,7 +331,7 @@ impl Belief {
         let mut best = 0;
         for (k, &v) in a.verdicts.iter().enumerate() {
             against.push(best);
-            if v == Verdict::Better || (v == Verdict::CantTell && self.cant_tell_newer) {
+            if self.takes_best(v) {
                 best = k + 1;
             }
         }
